@@ -1,0 +1,63 @@
+//! The actuator law, eq. (1), with Table 1's torque limits and a DC-motor envelope (SPEC §2).
+
+use crate::config::ActuatorConfig;
+use crate::robot::JointSpec;
+use crate::sim::JointState;
+
+/// One joint's command: eq. (1)'s q_d, q̇_d and τ_ff.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct JointCommand {
+    pub q_d: f32,
+    pub qd_d: f32,
+    pub tau_ff: f32,
+}
+
+/// Eq. (1): τ = τ_ff + K_p (q_d − q) + K_d (q̇_d − q̇), then [`motor_limit`].
+pub fn pd_torque(kp: f32, kd: f32, cmd: JointCommand, s: JointState, joint: &JointSpec, tau_sat_ratio: f32) -> f32 {
+    let tau = cmd.tau_ff + kp * (cmd.q_d - s.q) + kd * (cmd.qd_d - s.qd);
+    motor_limit(tau, s.qd, joint, tau_sat_ratio)
+}
+
+/// Clips a torque to what the motor can give at rate `qd`: ±τ_max always and, with the DC
+/// envelope on (`tau_sat_ratio` > 0), at most τ_sat·(1 − |q̇|/q̇_max) in the direction of motion,
+/// τ_sat = `tau_sat_ratio`·τ_max. Braking torque (against the motion) is limited by τ_max alone.
+pub fn motor_limit(tau: f32, qd: f32, joint: &JointSpec, tau_sat_ratio: f32) -> f32 {
+    let tau_max = joint.effort;
+    let mut lo = -tau_max;
+    let mut hi = tau_max;
+    if tau_sat_ratio > 0.0 {
+        let envelope = (tau_sat_ratio * tau_max * (1.0 - qd.abs() / joint.velocity)).max(0.0);
+        if qd > 0.0 {
+            hi = hi.min(envelope);
+        } else if qd < 0.0 {
+            lo = lo.max(-envelope);
+        }
+    }
+    if tau.is_nan() {
+        return 0.0;
+    }
+    tau.clamp(lo, hi)
+}
+
+/// The gains of eq. (1) for the policy's joints and of the PD loop holding the hips.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Actuator {
+    pub cfg: ActuatorConfig,
+}
+
+impl Actuator {
+    pub fn new(cfg: &ActuatorConfig) -> Self {
+        Self { cfg: cfg.clone() }
+    }
+
+    /// Torque of a policy-controlled thigh or calf joint.
+    pub fn joint(&self, cmd: JointCommand, s: JointState, joint: &JointSpec) -> f32 {
+        pd_torque(self.cfg.kp, self.cfg.kd, cmd, s, joint, self.cfg.tau_sat_ratio)
+    }
+
+    /// Torque of a hip abduction joint, held at `q_hip` by PD (SPEC §1).
+    pub fn hip(&self, q_hip: f32, s: JointState, joint: &JointSpec) -> f32 {
+        let cmd = JointCommand { q_d: q_hip, qd_d: 0.0, tau_ff: 0.0 };
+        pd_torque(self.cfg.kp_hip, self.cfg.kd_hip, cmd, s, joint, self.cfg.tau_sat_ratio)
+    }
+}

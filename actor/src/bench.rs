@@ -1,0 +1,76 @@
+//! `actor bench`: environment speed on one core under random actions, as one JSON line.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::config::EnvConfig;
+use crate::env::JumpEnv;
+use crate::robot::RobotModel;
+use crate::spaces::Action;
+
+/// The figures `actor bench` prints.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    pub physics_steps_per_s: f64,
+    pub env_steps_per_s: f64,
+    pub episodes_per_s: f64,
+    pub resets_per_s: f64,
+    pub env_steps: u64,
+    pub episodes: u64,
+    pub seconds: f64,
+    pub substeps: usize,
+    pub solver_iterations: usize,
+    pub peak_rss_bytes: u64,
+}
+
+/// Steps one environment with uniform random actions for about `seconds`.
+pub fn run(cfg: &EnvConfig, model: Arc<RobotModel>, seconds: f64, seed: u64) -> BenchReport {
+    let mut env = JumpEnv::new(cfg, model, false);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (mut steps, mut episodes) = (0u64, 0u64);
+    let mut reset_time = 0.0;
+    let start = Instant::now();
+    env.reset(seed);
+    while start.elapsed().as_secs_f64() < seconds {
+        let a: [f32; Action::DIM] = std::array::from_fn(|_| rng.random_range(-1.0..=1.0));
+        steps += 1;
+        if env.step(&a).done {
+            episodes += 1;
+            let _ = env.take_episode();
+            let r = Instant::now();
+            env.reset(seed + episodes);
+            reset_time += r.elapsed().as_secs_f64();
+        }
+    }
+    let secs = start.elapsed().as_secs_f64();
+    let substeps = cfg.sim.substeps();
+    BenchReport {
+        physics_steps_per_s: (steps * substeps as u64) as f64 / secs,
+        env_steps_per_s: steps as f64 / secs,
+        episodes_per_s: episodes as f64 / secs,
+        resets_per_s: if reset_time > 0.0 { episodes as f64 / reset_time } else { 0.0 },
+        env_steps: steps,
+        episodes,
+        seconds: secs,
+        substeps,
+        solver_iterations: cfg.sim.solver_iterations,
+        peak_rss_bytes: peak_rss_bytes(),
+    }
+}
+
+/// Peak resident set size of this process (VmHWM), bytes; 0 where /proc is unavailable.
+pub fn peak_rss_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<u64>().ok())
+        })
+        .map_or(0, |kb| kb * 1024)
+}

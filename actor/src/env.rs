@@ -1,0 +1,655 @@
+//! The two-phase jumping task of Algorithm 1: reset, the take-off and flight-landing phases and
+//! their switching rules, rewards (fixed for take-off when the episode ends), episode summaries.
+
+use std::sync::Arc;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier3d::math::{Pose, Vector};
+use serde::{Deserialize, Serialize};
+
+use crate::actuator::{Actuator, JointCommand};
+use crate::config::{EnvConfig, JumpMeasure, LiftOffRule, TakeOffDeadline, TrajScale};
+use crate::reward::{self, Point, TrajErrors, TrajNorm};
+use crate::robot::{Leg, RobotModel};
+use crate::sim::{foot_bottom, RobotPose, Sim};
+use crate::spaces::{Action, ActionMap, JointGroup, Observation};
+
+/// The two phases of §4.1, each with its own SAC agent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    TakeOff,
+    FlightLanding,
+}
+
+/// The weighted reward terms of one transition (before the take-off factor λ·μ): the reward is
+/// `factor · sum()` for take-off, `sum()` for flight-landing. r_c is added by the learner.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct RewardTerms {
+    /// ω_pos r_pos, eq. (11).
+    pub pos: f32,
+    /// ω_vel r_vel, eq. (12).
+    pub vel: f32,
+    /// ω_traj r_traj, eq. (13) (scaled per SPEC §6A.1 in the default reading).
+    pub traj: f32,
+    /// ω_φtf r_φtf, eq. (14).
+    pub phi_tf: f32,
+    /// ω_comx r_comx, eq. (15).
+    pub comx: f32,
+    /// ω_comz r_comz, eq. (16).
+    pub comz: f32,
+    /// ω_φfl r_φfl, eq. (17).
+    pub phi_fl: f32,
+}
+
+impl RewardTerms {
+    pub fn sum(&self) -> f32 {
+        self.pos + self.vel + self.traj + self.phi_tf + self.comx + self.comz + self.phi_fl
+    }
+
+    fn add(&mut self, o: &RewardTerms) {
+        self.pos += o.pos;
+        self.vel += o.vel;
+        self.traj += o.traj;
+        self.phi_tf += o.phi_tf;
+        self.comx += o.comx;
+        self.comz += o.comz;
+        self.phi_fl += o.phi_fl;
+    }
+}
+
+/// One SAC transition of one phase. Observations are in physical units (see
+/// [`Observation::SCALE`] for the network scaling).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Transition {
+    pub phase: Phase,
+    pub obs: [f32; Observation::DIM],
+    pub action: [f32; Action::DIM],
+    /// The environment's reward (the take-off factor included; r_c not).
+    pub reward: f32,
+    pub next_obs: [f32; Observation::DIM],
+    /// End of the phase: no bootstrap.
+    pub terminal: bool,
+    /// Cut by the step limit: bootstrap.
+    pub truncated: bool,
+    pub terms: RewardTerms,
+}
+
+/// The lift-off moment: the end of the take-off phase.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LiftOff {
+    pub step: usize,
+    pub v_x: f32,
+    pub v_z: f32,
+    /// Pitch, rad.
+    pub pitch: f32,
+}
+
+/// The touch-down moment: the end of the flight-landing phase.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TouchDown {
+    pub step: usize,
+    pub x: f32,
+    pub z: f32,
+    /// Pitch, rad.
+    pub pitch: f32,
+}
+
+/// What one episode did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeSummary {
+    pub seed: u64,
+    /// Control steps, both phases (the settle window not counted).
+    pub steps: usize,
+    /// The jump p_i = (x_i, z_i) of eq. (11), (23), m.
+    pub jump: Point,
+    /// Largest COM height above z_s over the episode, and largest forward COM displacement
+    /// from the start point, m (whatever the jump measure).
+    pub max_height: f32,
+    pub max_forward: f32,
+    pub lift_off: Option<LiftOff>,
+    pub touch_down: Option<TouchDown>,
+    /// λ of eq. (23) and the factor applied to the take-off rewards (λ_eff·μ-factor).
+    pub lambda: f32,
+    pub take_off_factor: f32,
+    pub return_take_off: f32,
+    pub return_flight_landing: f32,
+    pub terms_take_off: RewardTerms,
+    pub terms_flight_landing: RewardTerms,
+    /// Evaluation only: landed on its feet and stood through the settle window (SPEC §5).
+    pub success: Option<bool>,
+}
+
+/// A finished episode: both phases' transitions, rewards fixed, and its summary.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Episode {
+    pub take_off: Vec<Transition>,
+    pub flight_landing: Vec<Transition>,
+    pub summary: EpisodeSummary,
+}
+
+/// What a step returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepResult {
+    pub obs: Observation,
+    /// The phase whose policy acted in this step.
+    pub phase: Phase,
+    /// The episode is over; [`JumpEnv::take_episode`] returns it.
+    pub done: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stage {
+    TakeOff,
+    FlightLanding,
+    /// Evaluation only: π_fl keeps acting after touch-down.
+    Settle,
+    Done,
+}
+
+/// Success conditions of the settle window (SPEC §5).
+pub const SETTLE_MIN_HEIGHT: f32 = 0.2;
+pub const SETTLE_MAX_PITCH_DEG: f32 = 30.0;
+
+/// One Aliengo on flat ground performing jump episodes.
+pub struct JumpEnv {
+    cfg: EnvConfig,
+    model: Arc<RobotModel>,
+    sim: Sim,
+    actuator: Actuator,
+    amap: ActionMap,
+    norm: TrajNorm,
+    v_d: Point,
+    /// Per-group joint limits for the reset pose: the pose at rest under the stance command.
+    rest: RobotPose,
+    eval: bool,
+    seed: u64,
+    stage: Stage,
+    step: usize,
+    settle_left: usize,
+    settle_ok: bool,
+    x0: f32,
+    obs: Observation,
+    lift_off: Option<LiftOff>,
+    lift_off_x: f32,
+    touch_down: Option<TouchDown>,
+    /// Running p_i and the unconditional maxima.
+    jump: Point,
+    max_height: f32,
+    max_forward: f32,
+    take_off: Vec<Transition>,
+    flight_landing: Vec<Transition>,
+    /// p_{i−1} of this environment instance (eq. 23).
+    history: Option<Point>,
+    finished: Option<Episode>,
+}
+
+impl JumpEnv {
+    /// A new environment; `eval` adds the settle window and success judgement.
+    pub fn new(cfg: &EnvConfig, model: Arc<RobotModel>, eval: bool) -> Self {
+        let amap = ActionMap::new(&cfg.task, &model);
+        let norm = TrajNorm {
+            range: std::array::from_fn(|g| amap.upper[g] - amap.lower[g]),
+            qd_max: amap.qd_max,
+            tau_max: amap.tau_max,
+        };
+        let v_d = reward::ballistic_velocity(cfg.task.x_d, cfg.task.z_d, cfg.sim.gravity);
+        let rest = rest_pose(cfg, &model);
+        let sim = Sim::new(&model, &cfg.sim, &rest);
+        let mut env = Self {
+            cfg: cfg.clone(),
+            actuator: Actuator::new(&cfg.actuator),
+            model,
+            sim,
+            amap,
+            norm,
+            v_d,
+            rest,
+            eval,
+            seed: 0,
+            stage: Stage::Done,
+            step: 0,
+            settle_left: 0,
+            settle_ok: true,
+            x0: 0.0,
+            obs: Observation::default(),
+            lift_off: None,
+            lift_off_x: 0.0,
+            touch_down: None,
+            jump: [0.0; 2],
+            max_height: 0.0,
+            max_forward: 0.0,
+            take_off: Vec::new(),
+            flight_landing: Vec::new(),
+            history: None,
+            finished: None,
+        };
+        env.reset(0);
+        env
+    }
+
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+
+    pub fn sim(&self) -> &Sim {
+        &self.sim
+    }
+
+    pub fn sim_mut(&mut self) -> &mut Sim {
+        &mut self.sim
+    }
+
+    pub fn action_map(&self) -> &ActionMap {
+        &self.amap
+    }
+
+    /// p_{i−1}, the previous episode's jump of this instance.
+    pub fn history(&self) -> Option<Point> {
+        self.history
+    }
+
+    pub fn set_history(&mut self, p: Option<Point>) {
+        self.history = p;
+    }
+
+    /// The phase whose policy acts next, or `None` when the episode is over.
+    pub fn phase(&self) -> Option<Phase> {
+        match self.stage {
+            Stage::TakeOff => Some(Phase::TakeOff),
+            Stage::FlightLanding | Stage::Settle => Some(Phase::FlightLanding),
+            Stage::Done => None,
+        }
+    }
+
+    pub fn observation(&self) -> Observation {
+        self.obs
+    }
+
+    /// Control steps taken in this episode.
+    pub fn steps(&self) -> usize {
+        self.step
+    }
+
+    /// Starts a new episode from a seeded, slightly randomized stance. The unfinished episode,
+    /// if any, is dropped; the λ history is kept.
+    pub fn reset(&mut self, seed: u64) -> Observation {
+        let t = &self.cfg.task;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut q = self.rest.q;
+        if t.reset_joint_noise > 0.0 {
+            for leg in q.iter_mut() {
+                for v in leg.iter_mut() {
+                    *v += rng.random_range(-t.reset_joint_noise..=t.reset_joint_noise);
+                }
+            }
+        }
+        let lift = if t.reset_height_noise > 0.0 { rng.random_range(0.0..=t.reset_height_noise) } else { 0.0 };
+        let z = -foot_bottom(&self.model, &q) + lift;
+        let pose = RobotPose { trunk: Pose::from_translation(Vector::new(0.0, 0.0, z)), q };
+        self.sim = Sim::new(&self.model, &self.cfg.sim, &pose);
+        self.x0 = self.sim.trunk_com().x;
+        self.seed = seed;
+        self.stage = Stage::TakeOff;
+        self.step = 0;
+        self.settle_left = 0;
+        self.settle_ok = true;
+        self.lift_off = None;
+        self.touch_down = None;
+        self.jump = [0.0; 2];
+        self.max_height = self.sim.trunk_com().z - t.z_s;
+        self.max_forward = 0.0;
+        self.take_off.clear();
+        self.flight_landing.clear();
+        self.finished = None;
+        self.obs = self.observe();
+        self.obs
+    }
+
+    /// One control step with the policy output `a` in [−1, 1]: the action is held for
+    /// `control_dt / dt` physics steps of eq. (1).
+    pub fn step(&mut self, a: &[f32; Action::DIM]) -> StepResult {
+        let Some(phase) = self.phase() else {
+            return StepResult { obs: self.obs, phase: Phase::FlightLanding, done: true };
+        };
+        let obs_before = self.obs;
+        let cmd = self.amap.from_unit(a);
+        let tau_mean = self.run_physics(&cmd);
+        self.obs = self.observe();
+        let contacts = self.contacts();
+        let com = self.sim.trunk_com();
+        let errors = self.traj_errors(&cmd, &tau_mean);
+        let t = self.cfg.task.clone();
+        let w = self.cfg.reward.clone();
+        let last_step = self.step + 1 >= t.max_steps;
+        self.step += 1;
+
+        let mut terms = RewardTerms::default();
+        let (mut terminal, mut truncated) = (false, false);
+        match self.stage {
+            Stage::TakeOff => {
+                terms.traj = w.w_traj_tf * self.per_step(reward::r_traj(
+                    &errors,
+                    w.eps_q_tf,
+                    w.eps_qd_tf,
+                    w.eps_tau_tf,
+                    self.traj_norm(),
+                ));
+                let airborne = contacts.iter().all(|c| !c);
+                let lifted = airborne
+                    && match t.lift_off {
+                        LiftOffRule::Paper => true,
+                        LiftOffRule::Rising => com.z > t.z_s && self.obs.v_z > 0.0,
+                    };
+                if lifted || last_step {
+                    // Once-per-phase terms at lift-off (or at the cut); r_pos waits for p_i.
+                    let v = [self.obs.v_x, self.obs.v_z];
+                    terms.vel = w.w_vel * reward::r_vel(v, self.v_d, w.rho_x, w.rho_z);
+                    terms.phi_tf = w.w_phi_tf * reward::r_phi_tf(self.obs.pitch, w.pitch_unit);
+                }
+                if lifted {
+                    terminal = true;
+                    self.lift_off =
+                        Some(LiftOff { step: self.step, v_x: self.obs.v_x, v_z: self.obs.v_z, pitch: self.obs.pitch });
+                    self.lift_off_x = com.x;
+                    if t.jump_measure == JumpMeasure::FromLiftOff {
+                        self.jump = [0.0, com.z - t.z_s];
+                    }
+                    self.stage = Stage::FlightLanding;
+                } else if last_step {
+                    match t.take_off_deadline {
+                        TakeOffDeadline::Terminal => terminal = true,
+                        TakeOffDeadline::Truncate => truncated = true,
+                    }
+                    self.stage = Stage::Done;
+                }
+                self.take_off.push(self.transition(Phase::TakeOff, obs_before, a, terms, terminal, truncated));
+            }
+            Stage::FlightLanding => {
+                terms.traj = w.w_traj_fl * self.per_step(reward::r_traj(
+                    &errors,
+                    w.eps_q_fl,
+                    w.eps_qd_fl,
+                    w.eps_tau_fl,
+                    self.traj_norm(),
+                ));
+                let landed = contacts.iter().all(|c| *c);
+                if landed || last_step {
+                    let x_f = self.mean_joint_x(true);
+                    let x_r = self.mean_joint_x(false);
+                    terms.comx = w.w_comx * reward::r_comx(com.x, x_r, x_f, w.comx_empty_penalty);
+                    terms.comz = w.w_comz * reward::r_comz(com.z, t.z_s);
+                    terms.phi_fl = w.w_phi_fl * reward::r_phi_fl(self.obs.pitch, w.pitch_unit);
+                }
+                if landed {
+                    terminal = true;
+                    self.touch_down =
+                        Some(TouchDown { step: self.step, x: self.obs.x, z: self.obs.z, pitch: self.obs.pitch });
+                    if self.eval && t.settle_s > 0.0 {
+                        self.stage = Stage::Settle;
+                        self.settle_left = (t.settle_s / self.cfg.sim.control_dt).round() as usize;
+                        self.settle_ok = self.standing();
+                    } else {
+                        self.stage = Stage::Done;
+                    }
+                } else if last_step {
+                    truncated = true;
+                    self.stage = Stage::Done;
+                }
+                self.flight_landing
+                    .push(self.transition(Phase::FlightLanding, obs_before, a, terms, terminal, truncated));
+            }
+            Stage::Settle => {
+                self.step -= 1; // the settle window is not part of the episode's N steps
+                self.settle_ok &= self.standing();
+                self.settle_left = self.settle_left.saturating_sub(1);
+                if self.settle_left == 0 {
+                    self.stage = Stage::Done;
+                }
+            }
+            Stage::Done => unreachable!("phase() is None when done"),
+        }
+        if self.stage == Stage::Done {
+            self.finish();
+        }
+        StepResult { obs: self.obs, phase, done: self.stage == Stage::Done }
+    }
+
+    /// The finished episode, once `step` has returned `done`.
+    pub fn take_episode(&mut self) -> Option<Episode> {
+        self.finished.take()
+    }
+
+    fn per_step(&self, r: f32) -> f32 {
+        match self.cfg.reward.traj_scale {
+            TrajScale::NormalizedDt => r * self.cfg.sim.control_dt,
+            TrajScale::Paper => r,
+        }
+    }
+
+    fn traj_norm(&self) -> Option<&TrajNorm> {
+        match self.cfg.reward.traj_scale {
+            TrajScale::NormalizedDt => Some(&self.norm),
+            TrajScale::Paper => None,
+        }
+    }
+
+    fn transition(
+        &self,
+        phase: Phase,
+        obs: Observation,
+        a: &[f32; Action::DIM],
+        terms: RewardTerms,
+        terminal: bool,
+        truncated: bool,
+    ) -> Transition {
+        Transition {
+            phase,
+            obs: obs.to_array(),
+            action: *a,
+            reward: terms.sum(),
+            next_obs: self.obs.to_array(),
+            terminal,
+            truncated,
+            terms,
+        }
+    }
+
+    /// Holds the command for one control period; returns the mean |τ| per joint group.
+    fn run_physics(&mut self, cmd: &Action) -> [f32; 4] {
+        let n = self.cfg.sim.substeps();
+        let t = &self.cfg.task;
+        let mut tau_abs = [0.0f32; 4];
+        let track_jump = match t.jump_measure {
+            JumpMeasure::Paper => true,
+            JumpMeasure::FromLiftOff => self.stage == Stage::FlightLanding,
+        };
+        for _ in 0..n {
+            let states = self.sim.joint_states();
+            let mut tau = [[0.0f32; 3]; 4];
+            for (l, leg) in self.model.legs.iter().enumerate() {
+                tau[l][0] = self.actuator.hip(t.stance_hip, states[l][0], &leg.joints[0]);
+                for k in 1..3 {
+                    let g = JointGroup::of(leg.leg, k).expect("thigh and calf belong to a group").index();
+                    let c = JointCommand { q_d: cmd.q_d[g], qd_d: cmd.qd_d[g], tau_ff: cmd.tau_ff[g] };
+                    tau[l][k] = self.actuator.joint(c, states[l][k], &leg.joints[k]);
+                    tau_abs[g] += 0.5 * tau[l][k].abs();
+                }
+            }
+            self.sim.set_joint_torques(&tau);
+            self.sim.step();
+            let com = self.sim.trunk_com();
+            self.max_height = self.max_height.max(com.z - t.z_s);
+            self.max_forward = self.max_forward.max(com.x - self.x0);
+            if track_jump && self.stage != Stage::Settle {
+                let x_ref = if t.jump_measure == JumpMeasure::FromLiftOff { self.lift_off_x } else { self.x0 };
+                self.jump[0] = self.jump[0].max(com.x - x_ref);
+                self.jump[1] = self.jump[1].max(com.z - t.z_s);
+            }
+        }
+        tau_abs.map(|v| v / n as f32)
+    }
+
+    fn observe(&self) -> Observation {
+        let com = self.sim.trunk_com();
+        let v = self.sim.trunk_velocity();
+        let f = self.sim.foot_forces();
+        let states = self.sim.joint_states();
+        let mut o = Observation {
+            x: com.x - self.x0,
+            z: com.z,
+            v_x: v.x,
+            v_z: v.z,
+            pitch: self.sim.pitch(),
+            ..Default::default()
+        };
+        for (l, leg) in Leg::ALL.iter().enumerate() {
+            if leg.is_fore() {
+                o.fore_fx += f[l].x;
+                o.fore_fz += f[l].z;
+            } else {
+                o.rear_fx += f[l].x;
+                o.rear_fz += f[l].z;
+            }
+            for k in 1..3 {
+                let g = JointGroup::of(*leg, k).expect("thigh and calf belong to a group").index();
+                o.q[g] += 0.5 * states[l][k].q;
+                o.qd[g] += 0.5 * states[l][k].qd;
+            }
+        }
+        o
+    }
+
+    /// Per-foot contact: normal force above the threshold.
+    pub fn contacts(&self) -> [bool; 4] {
+        let thr = self.cfg.task.contact_threshold;
+        self.sim.foot_forces().map(|f| f.z > thr)
+    }
+
+    fn traj_errors(&self, cmd: &Action, tau_mean: &[f32; 4]) -> TrajErrors {
+        TrajErrors {
+            q: std::array::from_fn(|g| (cmd.q_d[g] - self.obs.q[g]).abs()),
+            qd: std::array::from_fn(|g| (cmd.qd_d[g] - self.obs.qd[g]).abs()),
+            tau: *tau_mean,
+        }
+    }
+
+    /// x̄_f or x̄_r of eq. (15): mean forward position of the thigh and calf joints of the pair.
+    fn mean_joint_x(&self, fore: bool) -> f32 {
+        let mut sum = 0.0;
+        let mut n = 0.0;
+        for leg in Leg::ALL.into_iter().filter(|l| l.is_fore() == fore) {
+            for k in 1..3 {
+                sum += self.sim.joint_position(leg, k).x;
+                n += 1.0;
+            }
+        }
+        sum / n
+    }
+
+    /// The settle window's standing test: trunk above 0.2 m, |pitch| < 30°, only feet touching.
+    fn standing(&self) -> bool {
+        self.sim.trunk_com().z > SETTLE_MIN_HEIGHT
+            && self.sim.pitch().abs().to_degrees() < SETTLE_MAX_PITCH_DEG
+            && !self.sim.non_foot_ground_contact()
+    }
+
+    /// Fixes the take-off rewards with p_i, λ and μ (eq. 8, 11, 23, 24) and builds the summary.
+    fn finish(&mut self) {
+        let t = &self.cfg.task;
+        let w = &self.cfg.reward;
+        let p_d = [t.x_d, t.z_d];
+        let p_i = match (t.jump_measure, self.lift_off) {
+            (JumpMeasure::FromLiftOff, None) => [0.0, 0.0],
+            _ => self.jump,
+        };
+        let lambda = reward::lambda_guide(p_d, p_i, self.history);
+        let factor = reward::lambda_effective(lambda, w.lambda, w.lambda_min)
+            * reward::mu_factor(p_d, p_i, w.mu, w.delta, w.lambda);
+        if let Some(last) = self.take_off.last_mut() {
+            last.terms.pos = w.w_pos * reward::r_pos(p_i, p_d, w.sigma_x, w.sigma_z);
+        }
+        let mut terms_tf = RewardTerms::default();
+        let mut ret_tf = 0.0;
+        for tr in &mut self.take_off {
+            tr.reward = factor * tr.terms.sum();
+            terms_tf.add(&tr.terms);
+            ret_tf += tr.reward;
+        }
+        let mut terms_fl = RewardTerms::default();
+        let mut ret_fl = 0.0;
+        for tr in &self.flight_landing {
+            terms_fl.add(&tr.terms);
+            ret_fl += tr.reward;
+        }
+        self.history = Some(p_i);
+        let success = self.eval.then(|| self.touch_down.is_some() && self.settle_ok);
+        let summary = EpisodeSummary {
+            seed: self.seed,
+            steps: self.step,
+            jump: p_i,
+            max_height: self.max_height,
+            max_forward: self.max_forward,
+            lift_off: self.lift_off,
+            touch_down: self.touch_down,
+            lambda,
+            take_off_factor: factor,
+            return_take_off: ret_tf,
+            return_flight_landing: ret_fl,
+            terms_take_off: terms_tf,
+            terms_flight_landing: terms_fl,
+            success,
+        };
+        self.finished = Some(Episode {
+            take_off: std::mem::take(&mut self.take_off),
+            flight_landing: std::mem::take(&mut self.flight_landing),
+            summary,
+        });
+    }
+}
+
+/// The stance pose placed on the ground (trunk level, feet touching), before any settling.
+pub fn stance_pose(cfg: &EnvConfig, model: &RobotModel) -> RobotPose {
+    let t = &cfg.task;
+    let q = [[t.stance_hip, t.stance_thigh, t.stance_calf]; 4];
+    let z = -foot_bottom(model, &q);
+    RobotPose { trunk: Pose::from_translation(Vector::new(0.0, 0.0, z)), q }
+}
+
+/// The reset pose: where the stance command comes to rest under the robot's weight (legs sag
+/// under finite K_p), so that episodes start at rest instead of with a sag transient.
+fn rest_pose(cfg: &EnvConfig, model: &RobotModel) -> RobotPose {
+    let stance = stance_pose(cfg, model);
+    let mut sim = Sim::new(model, &cfg.sim, &stance);
+    let actuator = Actuator::new(&cfg.actuator);
+    let t = &cfg.task;
+    let n = (1.0 / cfg.sim.dt).round() as usize;
+    for _ in 0..n {
+        let states = sim.joint_states();
+        let mut tau = [[0.0f32; 3]; 4];
+        for (l, leg) in model.legs.iter().enumerate() {
+            tau[l][0] = actuator.hip(t.stance_hip, states[l][0], &leg.joints[0]);
+            for k in 1..3 {
+                let q_d = if k == 1 { t.stance_thigh } else { t.stance_calf };
+                let c = JointCommand { q_d, qd_d: 0.0, tau_ff: 0.0 };
+                tau[l][k] = actuator.joint(c, states[l][k], &leg.joints[k]);
+            }
+        }
+        sim.set_joint_torques(&tau);
+        sim.step();
+    }
+    // Symmetric pose: the mean settled angle of each joint over the four legs (per pair for
+    // thigh and calf, whose loads differ fore and aft).
+    let s = sim.joint_states();
+    let mut q = [[0.0f32; 3]; 4];
+    for (l, leg) in Leg::ALL.iter().enumerate() {
+        let mates: Vec<usize> = Leg::ALL.iter().enumerate().filter(|(_, m)| m.is_fore() == leg.is_fore()).map(|(i, _)| i).collect();
+        q[l][0] = t.stance_hip;
+        for k in 1..3 {
+            q[l][k] = mates.iter().map(|&m| s[m][k].q).sum::<f32>() / mates.len() as f32;
+        }
+    }
+    let z = -foot_bottom(model, &q);
+    RobotPose { trunk: Pose::from_translation(Vector::new(0.0, 0.0, z)), q }
+}

@@ -1,0 +1,21 @@
+//! tgpo's actor: the simulated Aliengo and the two-phase jumping task of the paper.
+//!
+//! # Layout
+//! - [`config`]: the environment's TOML schema, defaults from SPEC.md, the `paper` preset.
+//! - [`robot`]: the URDF description, loaded and checked.
+//! - [`sim`]: the rapier3d world, joint state, torques and contact forces.
+//! - [`actuator`]: eq. (1) with torque clipping and the DC-motor envelope.
+//! - [`spaces`]: the observation (17) and action (12) layouts.
+//! - [`reward`]: one function per reward term of the paper, eq. (11)–(17), (23), (24).
+//! - [`env`]: the phase state machine of Algorithm 1, transitions and episode summaries.
+//! - [`bench`]: the `actor bench` figures.
+
+pub mod actuator;
+pub mod bench;
+pub mod config;
+pub mod env;
+pub mod error;
+pub mod reward;
+pub mod robot;
+pub mod sim;
+pub mod spaces;

@@ -1,0 +1,283 @@
+//! The rapier3d world: flat ground, gravity and the robot on impulse joints (SPEC §1).
+//!
+//! Joints are impulse joints between one rigid body per moving link: ~5× faster than rapier's
+//! multibody joints on this robot (`shared/reference/rapier-aliengo-notes.md`), at the price of a
+//! few millimetres of anchor drift under impacts, which `Sim::max_anchor_error` measures.
+//! Joint angles and rates are read from the bodies' relative poses; joint torques are applied as
+//! equal and opposite torques on the two bodies, so the same code would drive multibody joints.
+
+use rapier3d::math::{Pose, Real, Rotation, Vector};
+use rapier3d::prelude::*;
+
+use crate::config::SimConfig;
+use crate::robot::{JointSpec, Leg, RobotModel};
+
+/// Collision group of the ground; robot colliders only meet the ground (no self-contacts).
+const GROUND_GROUP: Group = Group::GROUP_1;
+const ROBOT_GROUP: Group = Group::GROUP_2;
+
+/// Position and rate of one joint.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct JointState {
+    pub q: Real,
+    pub qd: Real,
+}
+
+/// Initial configuration: the trunk's pose and every joint's angle (`[leg][hip, thigh, calf]`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotPose {
+    pub trunk: Pose,
+    pub q: [[Real; 3]; 4],
+}
+
+#[derive(Debug, Clone)]
+struct LegHandles {
+    /// Bodies of trunk (parent of the hip), hip, thigh, calf.
+    bodies: [RigidBodyHandle; 4],
+    foot: ColliderHandle,
+}
+
+/// One simulated robot on flat ground.
+pub struct Sim {
+    world: PhysicsWorld,
+    ground: ColliderHandle,
+    trunk: RigidBodyHandle,
+    legs: [LegHandles; 4],
+    joints: [[JointSpec; 3]; 4],
+    joint_handles: Vec<(ImpulseJointHandle, RigidBodyHandle, RigidBodyHandle)>,
+    dt: Real,
+}
+
+impl Sim {
+    /// Builds a new world with the robot placed at `pose`, at rest.
+    pub fn new(model: &RobotModel, cfg: &SimConfig, pose: &RobotPose) -> Self {
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::new(0.0, 0.0, -cfg.gravity);
+        world.integration_parameters.dt = cfg.dt;
+        world.integration_parameters.num_solver_iterations = cfg.solver_iterations;
+
+        let ground = world.colliders.insert(
+            ColliderBuilder::cuboid(50.0, 50.0, 0.5)
+                .translation(Vector::new(0.0, 0.0, -0.5))
+                .friction(cfg.friction)
+                .restitution(0.0)
+                .collision_groups(InteractionGroups::new(GROUND_GROUP, ROBOT_GROUP, InteractionTestMode::And)),
+        );
+
+        let mut robot = model.template.clone();
+        place_links(model, &mut robot, pose);
+        for link in &mut robot.links {
+            for c in &mut link.colliders {
+                c.collider.set_friction(cfg.friction);
+                c.collider.set_restitution(0.0);
+                c.collider
+                    .set_collision_groups(InteractionGroups::new(ROBOT_GROUP, GROUND_GROUP, InteractionTestMode::And));
+            }
+        }
+        let handles =
+            robot.insert_using_impulse_joints(&mut world.bodies, &mut world.colliders, &mut world.impulse_joints);
+        let trunk = handles.links[model.trunk_link].body;
+        let legs = model.legs.clone().map(|leg| LegHandles {
+            bodies: [
+                trunk,
+                handles.links[leg.links[0]].body,
+                handles.links[leg.links[1]].body,
+                handles.links[leg.links[2]].body,
+            ],
+            foot: handles.links[leg.links[2]].colliders[leg.foot_collider].handle,
+        });
+        let joint_handles = handles.joints.iter().map(|j| (j.joint, j.link1, j.link2)).collect();
+        Self {
+            world,
+            ground,
+            trunk,
+            legs,
+            joints: model.legs.clone().map(|l| l.joints),
+            joint_handles,
+            dt: cfg.dt,
+        }
+    }
+
+    pub fn dt(&self) -> Real {
+        self.dt
+    }
+
+    /// Total mass of all bodies in the world, kg, as the physics engine sees it (rapier fills
+    /// in mass properties at the first step).
+    pub fn total_mass(&self) -> Real {
+        self.world.bodies.iter().map(|(_, b)| b.mass()).sum()
+    }
+
+    /// Angle and rate of every joint, `[leg][hip, thigh, calf]`.
+    pub fn joint_states(&self) -> [[JointState; 3]; 4] {
+        std::array::from_fn(|l| {
+            std::array::from_fn(|k| {
+                let parent = &self.world.bodies[self.legs[l].bodies[k]];
+                let child = &self.world.bodies[self.legs[l].bodies[k + 1]];
+                let spec = &self.joints[l][k];
+                let rel = parent.rotation().inverse() * *child.rotation();
+                // Twist of the relative rotation about the joint axis.
+                let s = Vector::new(rel.x, rel.y, rel.z).dot(spec.axis);
+                let q = spec.wrap(2.0 * s.atan2(rel.w));
+                let axis_world = *parent.rotation() * spec.axis;
+                let qd = (child.angvel() - parent.angvel()).dot(axis_world);
+                JointState { q, qd }
+            })
+        })
+    }
+
+    /// Sets the joint torques for the next physics step, `[leg][hip, thigh, calf]`, N·m.
+    pub fn set_joint_torques(&mut self, tau: &[[Real; 3]; 4]) {
+        for (_, body) in self.world.bodies.iter_mut() {
+            body.reset_torques(false);
+        }
+        for l in 0..4 {
+            for k in 0..3 {
+                let parent_h = self.legs[l].bodies[k];
+                let axis_world = *self.world.bodies[parent_h].rotation() * self.joints[l][k].axis;
+                let torque = axis_world * tau[l][k];
+                self.world.bodies[self.legs[l].bodies[k + 1]].add_torque(torque, false);
+                self.world.bodies[parent_h].add_torque(-torque, false);
+            }
+        }
+    }
+
+    /// One physics step of `dt`.
+    pub fn step(&mut self) {
+        self.world.step();
+    }
+
+    /// World position of the trunk's centre of mass.
+    pub fn trunk_com(&self) -> Vector {
+        self.world.bodies[self.trunk].center_of_mass()
+    }
+
+    /// Linear velocity of the trunk's centre of mass.
+    pub fn trunk_velocity(&self) -> Vector {
+        self.world.bodies[self.trunk].linvel()
+    }
+
+    pub fn trunk_pose(&self) -> Pose {
+        *self.world.bodies[self.trunk].position()
+    }
+
+    /// Trunk pitch, rad, positive nose up: the elevation of the trunk's forward axis.
+    pub fn pitch(&self) -> Real {
+        let f = *self.world.bodies[self.trunk].rotation() * Vector::X;
+        f.z.atan2((f.x * f.x + f.y * f.y).sqrt())
+    }
+
+    /// Whole-robot centre of mass.
+    pub fn robot_com(&self) -> Vector {
+        let mut acc = Vector::ZERO;
+        for (_, b) in self.world.bodies.iter() {
+            acc += b.center_of_mass() * b.mass();
+        }
+        acc / self.total_mass()
+    }
+
+    /// Ground reaction force on each foot, N, world frame (normal plus friction), from the
+    /// contact impulses of the last step divided by dt.
+    pub fn foot_forces(&self) -> [Vector; 4] {
+        std::array::from_fn(|l| {
+            let foot = self.legs[l].foot;
+            let Some(pair) = self.world.narrow_phase.contact_pair(self.ground, foot) else {
+                return Vector::ZERO;
+            };
+            let mut impulse = Vector::ZERO;
+            for m in pair.manifolds() {
+                for p in &m.points {
+                    impulse += m.data.normal * p.data.impulse + p.data.warmstart_tangent_world;
+                }
+            }
+            // Impulses are those applied to collider2's body along the normal from 1 to 2.
+            let sign = if pair.collider2 == foot { 1.0 } else { -1.0 };
+            impulse * (sign / self.dt)
+        })
+    }
+
+    /// Whether anything but the four feet touches the ground.
+    pub fn non_foot_ground_contact(&self) -> bool {
+        let feet = self.legs.each_ref().map(|l| l.foot);
+        self.world.narrow_phase.contact_pairs_with(self.ground).any(|pair| {
+            let other = if pair.collider1 == self.ground { pair.collider2 } else { pair.collider1 };
+            !feet.contains(&other) && pair.has_any_active_contact()
+        })
+    }
+
+    /// World position of a leg's joint (`k`: 0 hip, 1 thigh, 2 calf/knee).
+    pub fn joint_position(&self, leg: Leg, k: usize) -> Vector {
+        let l = leg_index(leg);
+        let parent = &self.world.bodies[self.legs[l].bodies[k]];
+        parent.position().transform_point(self.joints[l][k].origin)
+    }
+
+    /// World position of each foot sphere's centre.
+    pub fn foot_positions(&self) -> [Vector; 4] {
+        std::array::from_fn(|l| self.world.colliders[self.legs[l].foot].position().translation)
+    }
+
+    /// Largest distance between the two bodies' copies of a joint anchor, m: the impulse
+    /// joints' constraint error.
+    pub fn max_anchor_error(&self) -> Real {
+        self.joint_handles
+            .iter()
+            .map(|(h, b1, b2)| {
+                let j = &self.world.impulse_joints.get(*h).expect("joint handles are kept").data;
+                let a1 = self.world.bodies[*b1].position().transform_point(j.local_frame1.translation);
+                let a2 = self.world.bodies[*b2].position().transform_point(j.local_frame2.translation);
+                (a1 - a2).length()
+            })
+            .fold(0.0, Real::max)
+    }
+
+    /// Applies an external force to the trunk's centre of mass for the next steps (tests).
+    pub fn set_trunk_force(&mut self, force: Vector) {
+        let b = &mut self.world.bodies[self.trunk];
+        b.reset_forces(false);
+        b.add_force(force, true);
+    }
+}
+
+pub fn leg_index(leg: Leg) -> usize {
+    Leg::ALL.iter().position(|l| *l == leg).expect("Leg::ALL lists every leg")
+}
+
+/// Link poses from the trunk pose and the joint angles (forward kinematics).
+pub fn link_poses(model: &RobotModel, pose: &RobotPose) -> [[Pose; 3]; 4] {
+    std::array::from_fn(|l| {
+        let spec = &model.legs[l];
+        let mut parent = pose.trunk;
+        std::array::from_fn(|k| {
+            let j = &spec.joints[k];
+            let child = parent
+                * Pose::from_translation(j.origin)
+                * Pose::from_rotation(Rotation::from_axis_angle(j.axis, pose.q[l][k]));
+            parent = child;
+            child
+        })
+    })
+}
+
+/// Lowest point of the feet, relative to the trunk frame origin's height, for a level trunk at
+/// z = 0 with joint angles `q`: the trunk height that puts the feet on the ground is minus this.
+pub fn foot_bottom(model: &RobotModel, q: &[[Real; 3]; 4]) -> Real {
+    let pose = RobotPose { trunk: Pose::IDENTITY, q: *q };
+    let links = link_poses(model, &pose);
+    (0..4)
+        .map(|l| {
+            let leg = &model.legs[l];
+            links[l][2].transform_point(leg.foot_offset).z - leg.foot_radius
+        })
+        .fold(Real::INFINITY, Real::min)
+}
+
+fn place_links(model: &RobotModel, robot: &mut rapier3d_urdf::UrdfRobot, pose: &RobotPose) {
+    let links = link_poses(model, pose);
+    robot.links[model.trunk_link].body.set_position(pose.trunk, false);
+    for (l, leg) in model.legs.iter().enumerate() {
+        for k in 0..3 {
+            robot.links[leg.links[k]].body.set_position(links[l][k], false);
+        }
+    }
+}

@@ -1,0 +1,23 @@
+//! Helpers shared by the environment's integration tests.
+#![allow(dead_code)]
+
+use std::sync::Arc;
+
+use tgpo_actor::config::EnvConfig;
+use tgpo_actor::env::JumpEnv;
+use tgpo_actor::robot::RobotModel;
+
+pub fn model(cfg: &EnvConfig) -> Arc<RobotModel> {
+    Arc::new(RobotModel::load(&cfg.urdf_path()).expect("the shipped URDF loads"))
+}
+
+/// An environment of the default config without reset randomization.
+pub fn quiet_env(eval: bool) -> JumpEnv {
+    let mut cfg = EnvConfig::default();
+    cfg.task.reset_joint_noise = 0.0;
+    cfg.task.reset_height_noise = 0.0;
+    JumpEnv::new(&cfg, model(&cfg), eval)
+}
+
+/// The zero action: hold the stance (default mapping).
+pub const HOLD: [f32; 12] = [0.0; 12];
