@@ -12,7 +12,7 @@ use crate::actuator::{Actuator, JointCommand};
 use crate::config::{EnvConfig, JumpMeasure, LiftOffRule, TakeOffDeadline, TrajScale};
 use crate::reward::{self, Point, TrajErrors, TrajNorm};
 use crate::robot::{Leg, RobotModel};
-use crate::sim::{foot_bottom, RobotPose, Sim};
+use crate::sim::{foot_bottom, JointState, RobotPose, Sim};
 use crate::spaces::{Action, ActionMap, JointGroup, Observation};
 
 /// The two phases of §4.1, each with its own SAC agent.
@@ -161,8 +161,12 @@ pub struct JumpEnv {
     amap: ActionMap,
     norm: TrajNorm,
     v_d: Point,
-    /// Per-group joint limits for the reset pose: the pose at rest under the stance command.
+    /// The reset pose: where the stance command comes to rest under the robot's weight.
     rest: RobotPose,
+    /// Torques applied in the last physics step, `[leg][hip, thigh, calf]`, and the joint
+    /// states they were computed from.
+    last_torques: [[f32; 3]; 4],
+    last_states: [[JointState; 3]; 4],
     eval: bool,
     seed: u64,
     stage: Stage,
@@ -206,6 +210,8 @@ impl JumpEnv {
             norm,
             v_d,
             rest,
+            last_torques: [[0.0; 3]; 4],
+            last_states: [[JointState::default(); 3]; 4],
             eval,
             seed: 0,
             stage: Stage::Done,
@@ -261,6 +267,12 @@ impl JumpEnv {
             Stage::FlightLanding | Stage::Settle => Some(Phase::FlightLanding),
             Stage::Done => None,
         }
+    }
+
+    /// Torques of the last physics step, `[leg][hip, thigh, calf]`, N·m, and the joint states
+    /// the actuator computed them from.
+    pub fn last_torques(&self) -> ([[f32; 3]; 4], [[JointState; 3]; 4]) {
+        (self.last_torques, self.last_states)
     }
 
     pub fn observation(&self) -> Observation {
@@ -479,6 +491,8 @@ impl JumpEnv {
             }
             self.sim.set_joint_torques(&tau);
             self.sim.step();
+            self.last_torques = tau;
+            self.last_states = states;
             let com = self.sim.trunk_com();
             self.max_height = self.max_height.max(com.z - t.z_s);
             self.max_forward = self.max_forward.max(com.x - self.x0);

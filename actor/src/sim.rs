@@ -15,6 +15,8 @@ use crate::robot::{JointSpec, Leg, RobotModel};
 /// Collision group of the ground; robot colliders only meet the ground (no self-contacts).
 const GROUND_GROUP: Group = Group::GROUP_1;
 const ROBOT_GROUP: Group = Group::GROUP_2;
+/// A non-foot collider closer to the ground than this counts as touching it, m.
+pub const TOUCH_DISTANCE: Real = 1e-3;
 
 /// Position and rate of one joint.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -167,6 +169,11 @@ impl Sim {
         f.z.atan2((f.x * f.x + f.y * f.y).sqrt())
     }
 
+    /// Forward linear momentum of the whole robot, kg·m/s.
+    pub fn robot_momentum_x(&self) -> Real {
+        self.world.bodies.iter().map(|(_, b)| b.mass() * b.linvel().x).sum()
+    }
+
     /// Whole-robot centre of mass.
     pub fn robot_com(&self) -> Vector {
         let mut acc = Vector::ZERO;
@@ -176,32 +183,43 @@ impl Sim {
         acc / self.total_mass()
     }
 
-    /// Ground reaction force on each foot, N, world frame (normal plus friction), from the
-    /// contact impulses of the last step divided by dt.
+    /// Ground reaction force on each foot, N, world frame: normal plus friction.
+    ///
+    /// rapier splits a step into `num_solver_iterations` substeps. The normal impulse it stores
+    /// is summed over them (force = impulse / dt); the friction impulse it stores is the last
+    /// substep's (force = impulse / (dt / substeps)), and is applied with the opposite sign
+    /// convention. `tests/physics.rs` checks both against gravity and a known push.
     pub fn foot_forces(&self) -> [Vector; 4] {
+        let substep_dt = self.dt / self.world.integration_parameters.num_solver_iterations as Real;
         std::array::from_fn(|l| {
             let foot = self.legs[l].foot;
             let Some(pair) = self.world.narrow_phase.contact_pair(self.ground, foot) else {
                 return Vector::ZERO;
             };
-            let mut impulse = Vector::ZERO;
+            let (mut normal, mut friction) = (Vector::ZERO, Vector::ZERO);
             for m in pair.manifolds() {
                 for p in &m.points {
-                    impulse += m.data.normal * p.data.impulse + p.data.warmstart_tangent_world;
+                    normal += m.data.normal * p.data.impulse;
+                    friction += p.data.warmstart_tangent_world;
                 }
             }
-            // Impulses are those applied to collider2's body along the normal from 1 to 2.
+            // The normal points from collider1 to collider2.
             let sign = if pair.collider2 == foot { 1.0 } else { -1.0 };
-            impulse * (sign / self.dt)
+            normal * (sign / self.dt) - friction * (sign / substep_dt)
         })
     }
 
-    /// Whether anything but the four feet touches the ground.
+    /// Whether anything but the four feet touches the ground: a contact point closer than
+    /// [`TOUCH_DISTANCE`] or carrying load (speculative contacts further away do not count).
     pub fn non_foot_ground_contact(&self) -> bool {
         let feet = self.legs.each_ref().map(|l| l.foot);
         self.world.narrow_phase.contact_pairs_with(self.ground).any(|pair| {
             let other = if pair.collider1 == self.ground { pair.collider2 } else { pair.collider1 };
-            !feet.contains(&other) && pair.has_any_active_contact()
+            !feet.contains(&other)
+                && pair
+                    .manifolds()
+                    .iter()
+                    .any(|m| m.points.iter().any(|p| p.dist <= TOUCH_DISTANCE || p.data.impulse > 0.0))
         })
     }
 
