@@ -147,3 +147,96 @@ pub fn mu_factor(p_d: Point, p_i: Point, mu: f32, delta: f32, mode: LambdaMode) 
         1.0
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const EPS: f32 = 1e-5;
+    const P_D: Point = [0.4, 0.4];
+
+    #[test]
+    fn r_pos_is_the_weighted_l1_distance_to_the_target() {
+        // p_i = (0.1, 0.3): 1.5·0.3 + 1·0.1 = 0.55.
+        assert!((r_pos([0.1, 0.3], P_D, 1.5, 1.0) + 0.55).abs() < EPS);
+        assert_eq!(r_pos(P_D, P_D, 1.5, 1.0), 0.0);
+        // No jump at all: −(1.5·0.4 + 0.4) = −1.0, i.e. −50 with ω_pos = 50.
+        assert!((50.0 * r_pos([0.0, 0.0], P_D, 1.5, 1.0) + 50.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn ballistic_targets_reach_the_target() {
+        let [vx, vz] = ballistic_velocity(0.4, 0.4, 9.81);
+        assert!((vz - 2.8014).abs() < 1e-3, "v_zd {vz}");
+        assert!((vx - 0.7004).abs() < 1e-3, "v_xd {vx}");
+        // Apex height v_z²/2g = z_d; flight time 2 v_z / g covers x_d.
+        assert!((vz * vz / (2.0 * 9.81) - 0.4).abs() < 1e-4);
+        assert!((vx * 2.0 * vz / 9.81 - 0.4).abs() < 1e-4);
+        assert!((r_vel([0.5, 2.0], [vx, vz], 1.0, 1.0) + (0.2004 + 0.8014)).abs() < 1e-3);
+    }
+
+    #[test]
+    fn r_traj_sums_weighted_errors_with_and_without_normalization() {
+        let e = TrajErrors { q: [0.1, 0.2, 0.0, 0.0], qd: [1.0, 0.0, 0.0, 2.0], tau: [10.0, 0.0, 5.0, 0.0] };
+        // Raw: 2·0.3 + 1·3 + 0.5·15 = 11.1.
+        assert!((r_traj(&e, 2.0, 1.0, 0.5, None) + 11.1).abs() < 1e-4);
+        let n = TrajNorm { range: [2.0; 4], qd_max: [10.0; 4], tau_max: [50.0; 4] };
+        // Normalized: 2·0.15 + 0.3 + 0.5·0.3 = 0.75.
+        assert!((r_traj(&e, 2.0, 1.0, 0.5, Some(&n)) + 0.75).abs() < 1e-5);
+        assert_eq!(r_traj(&TrajErrors::default(), 2.0, 1.0, 0.5, None), 0.0);
+    }
+
+    #[test]
+    fn pitch_terms_penalize_the_distance_outside_their_intervals() {
+        let d = |x: f32| x.to_radians();
+        assert_eq!(r_phi_tf(d(30.0), AngleUnit::Deg), 0.0);
+        assert!((r_phi_tf(d(-14.0), AngleUnit::Deg) + 34.0).abs() < 1e-3, "SPEC §6A: −14° costs −34");
+        assert!((r_phi_tf(d(60.0), AngleUnit::Deg) + 10.0).abs() < 1e-3);
+        assert!((r_phi_tf(d(60.0), AngleUnit::Rad) + d(10.0)).abs() < 1e-5);
+        assert_eq!(r_phi_fl(d(0.0), AngleUnit::Deg), 0.0);
+        assert!((r_phi_fl(d(-25.0), AngleUnit::Deg) + 15.0).abs() < 1e-3);
+        assert!((r_phi_fl(d(25.0), AngleUnit::Deg) + 5.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn landing_terms() {
+        // Legs' joints span x̄_r = −0.25 .. x̄_f = 0.25: the COM may lie in −0.15..0.15.
+        assert_eq!(r_comx(0.0, -0.25, 0.25, 1.0), 0.0);
+        assert!((r_comx(0.2, -0.25, 0.25, 1.0) + 0.05).abs() < EPS);
+        assert!((r_comx(-0.3, -0.25, 0.25, 1.0) + 0.15).abs() < EPS);
+        // Crossed legs: the interval is empty.
+        assert_eq!(r_comx(0.0, 0.05, 0.1, 1.0), -1.0);
+        assert!((r_comz(0.30, 0.35) + 0.05).abs() < EPS);
+        assert!((r_comz(0.40, 0.35) + 0.05).abs() < EPS);
+        assert_eq!(r_c(30.0, 90.0, 100.0), 100.0);
+        assert_eq!(r_c(-1.0, 0.5, 100.0), 0.0);
+        assert_eq!(r_c(1.0, 2.0, 100.0), 3.0);
+    }
+
+    #[test]
+    fn lambda_edge_cases() {
+        // First episode: no history.
+        assert_eq!(lambda_guide(P_D, [0.1, 0.1], None), 1.0);
+        // Zero vectors: this or the previous jump hit the target exactly.
+        assert_eq!(lambda_guide(P_D, P_D, Some([0.1, 0.1])), 1.0);
+        assert_eq!(lambda_guide(P_D, [0.1, 0.1], Some(P_D)), 1.0);
+        // Aligned: p_i on the line from p_{i−1} to p_d (progress straight at it, or repeating).
+        assert!(lambda_guide(P_D, [0.2, 0.2], Some([0.1, 0.1])).abs() < 1e-3);
+        assert!(lambda_guide(P_D, [0.1, 0.1], Some([0.1, 0.1])).abs() < 1e-3);
+        // Opposed: p_i overshoots to the far side of the target.
+        assert!((lambda_guide(P_D, [0.6, 0.6], Some([0.2, 0.2])) - 1.0).abs() < 1e-3);
+        // Perpendicular: one half.
+        assert!((lambda_guide(P_D, [0.4, 0.2], Some([0.2, 0.4])) - 0.5).abs() < 1e-4);
+    }
+
+    #[test]
+    fn lambda_modes_and_mu() {
+        assert_eq!(lambda_effective(0.0, LambdaMode::Paper, 0.5), 0.0);
+        assert_eq!(lambda_effective(0.0, LambdaMode::Floored, 0.5), 0.5);
+        assert_eq!(lambda_effective(1.0, LambdaMode::Floored, 0.5), 1.0);
+        assert_eq!(lambda_effective(0.2, LambdaMode::Off, 0.5), 1.0);
+        assert_eq!(mu_factor(P_D, [0.3, 0.3], 0.2, 0.15, LambdaMode::Paper), 0.2);
+        assert_eq!(mu_factor(P_D, [0.2, 0.2], 0.2, 0.15, LambdaMode::Paper), 1.0);
+        assert_eq!(mu_factor(P_D, [0.3, 0.3], 0.2, 0.15, LambdaMode::Off), 1.0);
+    }
+}

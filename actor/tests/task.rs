@@ -1,0 +1,203 @@
+//! The task of Algorithm 1: phases, their switching rules, step limit, rewards fixed at the end.
+
+mod common;
+
+use common::*;
+use tgpo_actor::config::EnvConfig;
+use tgpo_actor::env::{Episode, JumpEnv, Phase};
+use tgpo_actor::reward;
+
+/// Crouch for 10 control steps, then extend both knees at full speed and torque with a
+/// forward thigh torque; once airborne, return to the stance command for landing.
+const CROUCH: [f32; 12] = [0.5, -1.0, 0.5, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+const EXTEND: [f32; 12] = [0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.3, 1.0, 0.3, 1.0];
+
+struct Trace {
+    phases: Vec<Phase>,
+    contacts: Vec<[bool; 4]>,
+    z: Vec<f32>,
+    v_z: Vec<f32>,
+    episode: Episode,
+}
+
+fn scripted_jump(env: &mut JumpEnv) -> Trace {
+    let (mut phases, mut contacts, mut z, mut v_z) = (vec![], vec![], vec![], vec![]);
+    let mut i = 0;
+    loop {
+        let a = match env.phase() {
+            Some(Phase::TakeOff) if i < 10 => CROUCH,
+            Some(Phase::TakeOff) => EXTEND,
+            _ => HOLD,
+        };
+        let r = env.step(&a);
+        i += 1;
+        phases.push(r.phase);
+        contacts.push(env.contacts());
+        z.push(r.obs.z);
+        v_z.push(r.obs.v_z);
+        if r.done {
+            break;
+        }
+        assert!(i < 1000, "the episode must end");
+    }
+    let episode = env.take_episode().expect("a finished episode");
+    Trace { phases, contacts, z, v_z, episode }
+}
+
+#[test]
+fn a_scripted_jump_lifts_off_switches_phase_and_ends_at_touch_down() {
+    let mut env = quiet_env(false);
+    let z_s = env.config().task.z_s;
+    let g = env.config().sim.gravity;
+    let t = scripted_jump(&mut env);
+    let s = &t.episode.summary;
+    let lo = s.lift_off.expect("the scripted jump lifts off");
+    let td = s.touch_down.expect("and lands");
+    println!(
+        "scripted jump: x_i {:.3} m, z_i {:.3} m above stance, lift-off at step {} (v_x {:.2}, v_z {:.2} m/s, pitch {:.1}°), touch-down at step {} (pitch {:.1}°)",
+        s.jump[0], s.jump[1], lo.step, lo.v_x, lo.v_z, lo.pitch.to_degrees(), td.step, td.pitch.to_degrees()
+    );
+    // Lift-off is the first step with all four feet unloaded while above z_s and rising.
+    let k = lo.step - 1;
+    let first_airborne = (0..t.contacts.len())
+        .find(|&i| t.contacts[i].iter().all(|c| !c) && t.z[i] > z_s && t.v_z[i] > 0.0)
+        .expect("an airborne step");
+    assert_eq!(k, first_airborne);
+    assert!(t.phases[..=k].iter().all(|p| *p == Phase::TakeOff));
+    assert!(t.phases[k + 1..].iter().all(|p| *p == Phase::FlightLanding));
+    // Touch-down: the episode ends on the first step with all four feet loaded after lift-off.
+    let last = t.phases.len() - 1;
+    assert_eq!(td.step, last + 1);
+    assert!(t.contacts[last].iter().all(|c| *c));
+    assert!(t.contacts[k + 1..last].iter().all(|c| !c.iter().all(|x| *x)));
+    // Transitions: one per step, each phase's last one terminal.
+    assert_eq!(t.episode.take_off.len(), k + 1);
+    assert_eq!(t.episode.flight_landing.len(), last - k);
+    assert!(t.episode.take_off.last().is_some_and(|tr| tr.terminal && !tr.truncated));
+    assert!(t.episode.flight_landing.last().is_some_and(|tr| tr.terminal));
+    assert!(t.episode.take_off.iter().rev().skip(1).all(|tr| !tr.terminal && !tr.truncated));
+    // Proof that Aliengo can jump under the Table 1 limits, near the paper's best (0.30, 0.36).
+    assert!(s.jump[1] > 0.25 && s.jump[0] > 0.2, "jump {:?}", s.jump);
+    // The flight is ballistic: the apex is where v_z²/2g from lift-off puts it (±2 cm; the
+    // legs' swing shifts the trunk against the whole-body COM a little).
+    let apex = z_s + s.jump[1];
+    let lo_z = t.z[k];
+    let predicted = lo_z + lo.v_z * lo.v_z / (2.0 * g);
+    assert!((apex - predicted).abs() < 0.02, "apex {apex} vs ballistic {predicted}");
+}
+
+#[test]
+fn take_off_rewards_are_fixed_with_p_i_lambda_and_mu_at_episode_end() {
+    let mut env = quiet_env(false);
+    let cfg = env.config().clone();
+    let w = &cfg.reward;
+    let p_d = [cfg.task.x_d, cfg.task.z_d];
+    let first = scripted_jump(&mut env).episode;
+    let s1 = &first.summary;
+    assert_eq!(s1.lambda, 1.0, "first episode: no history, λ = 1");
+    let last = first.take_off.last().expect("take-off transitions");
+    let r_pos = w.w_pos * reward::r_pos(s1.jump, p_d, w.sigma_x, w.sigma_z);
+    assert!((last.terms.pos - r_pos).abs() < 1e-5, "r_pos on the take-off step");
+    assert!(first.take_off[..first.take_off.len() - 1].iter().all(|tr| tr.terms.pos == 0.0));
+    assert!(last.terms.vel < 0.0 && last.terms.vel > -5.0, "r_vel at lift-off: {}", last.terms.vel);
+    for tr in &first.take_off {
+        assert!((tr.reward - s1.take_off_factor * tr.terms.sum()).abs() < 1e-5);
+    }
+    let ret: f32 = first.take_off.iter().map(|tr| tr.reward).sum();
+    assert!((ret - s1.return_take_off).abs() < 1e-3);
+    let ret_fl: f32 = first.flight_landing.iter().map(|tr| tr.reward).sum();
+    assert!((ret_fl - s1.return_flight_landing).abs() < 1e-4);
+    let last_fl = first.flight_landing.last().expect("flight transitions");
+    assert!(last_fl.terms.comz != 0.0 || last_fl.terms.comx != 0.0 || last_fl.terms.phi_fl != 0.0 || last_fl.terms.sum() < 0.0);
+
+    // Second episode of the same instance: λ from this and the previous jump (eq. 23).
+    env.reset(1);
+    let second = scripted_jump(&mut env).episode;
+    let s2 = &second.summary;
+    let lambda = reward::lambda_guide(p_d, s2.jump, Some(s1.jump));
+    assert!((s2.lambda - lambda).abs() < 1e-6);
+    let factor = reward::lambda_effective(lambda, w.lambda, w.lambda_min)
+        * reward::mu_factor(p_d, s2.jump, w.mu, w.delta, w.lambda);
+    assert!((s2.take_off_factor - factor).abs() < 1e-6);
+    assert!(s2.take_off_factor >= w.lambda_min * w.mu, "floored λ");
+}
+
+#[test]
+fn a_leg_retraction_is_not_a_lift_off_unless_read_literally() {
+    // Fold all legs as fast as possible: the feet unload while the trunk falls.
+    let retract = [1.0f32, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0];
+    let unloaded_step = |env: &mut JumpEnv| -> Option<(usize, Phase)> {
+        for i in 0..30 {
+            let r = env.step(&retract);
+            if env.contacts().iter().all(|c| !c) {
+                return Some((i, env.phase().unwrap_or(r.phase)));
+            }
+            if r.done {
+                break;
+            }
+        }
+        None
+    };
+    let mut env = quiet_env(false);
+    let (i, phase) = unloaded_step(&mut env).expect("a fast retraction unloads all feet");
+    assert!(env.observation().v_z < 0.0, "falling when unloaded");
+    assert_eq!(phase, Phase::TakeOff, "default reading: still take-off at step {i}");
+
+    let mut cfg = EnvConfig::paper();
+    cfg.task.reset_joint_noise = 0.0;
+    cfg.task.reset_height_noise = 0.0;
+    // The paper mapping puts q_d = -1 at the bottom of each joint's range.
+    let mut env = JumpEnv::new(&cfg, model(&cfg), false);
+    let (_, phase) = unloaded_step(&mut env).expect("a fast retraction unloads all feet");
+    assert_eq!(phase, Phase::FlightLanding, "paper reading: unloaded feet end the take-off");
+}
+
+#[test]
+fn running_out_of_take_off_steps_is_a_charged_failure() {
+    let mut env = quiet_env(false);
+    let n = env.config().task.max_steps;
+    let mut steps = 0;
+    while !env.step(&HOLD).done {
+        steps += 1;
+        assert!(steps <= n);
+    }
+    assert_eq!(steps + 1, n, "the step limit N ends the episode");
+    let ep = env.take_episode().expect("episode");
+    assert!(ep.flight_landing.is_empty());
+    assert_eq!(ep.take_off.len(), n);
+    let last = ep.take_off.last().expect("transitions");
+    assert!(last.terminal && !last.truncated, "default: the deadline is terminal");
+    assert_eq!(ep.summary.jump, [0.0, 0.0], "no lift-off, no jump");
+    assert!((last.terms.pos + 50.0).abs() < 1e-3, "r_pos of no jump: −50, got {}", last.terms.pos);
+    assert!(ep.summary.lift_off.is_none() && ep.summary.touch_down.is_none());
+
+    // The literal reading truncates instead (bootstrap) and measures the episode's maxima.
+    let mut cfg = EnvConfig::default();
+    cfg.task.take_off_deadline = tgpo_actor::config::TakeOffDeadline::Truncate;
+    let mut env = JumpEnv::new(&cfg, model(&cfg), false);
+    while !env.step(&HOLD).done {}
+    let ep = env.take_episode().expect("episode");
+    let last = ep.take_off.last().expect("transitions");
+    assert!(last.truncated && !last.terminal);
+    // A step after the end changes nothing.
+    let o = env.observation();
+    assert!(env.step(&HOLD).done);
+    assert_eq!(env.observation(), o);
+}
+
+#[test]
+fn evaluation_judges_the_landing_through_the_settle_window() {
+    let mut env = quiet_env(true);
+    let t = scripted_jump(&mut env);
+    let s = &t.episode.summary;
+    let settle = (env.config().task.settle_s / env.config().sim.control_dt).round() as usize;
+    assert_eq!(t.phases.len(), s.steps + settle, "π_fl keeps acting through the settle window");
+    assert_eq!(t.phases.len() - s.steps, settle);
+    let success = s.success.expect("evaluation judges success");
+    println!("scripted jump lands and stands: {success}");
+    assert!(success, "the stance command lands the scripted jump on its feet");
+
+    // In training mode there is no settle window and no judgement.
+    let mut env = quiet_env(false);
+    assert!(scripted_jump(&mut env).episode.summary.success.is_none());
+}
