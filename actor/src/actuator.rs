@@ -1,8 +1,9 @@
 //! The actuator law, eq. (1), with Table 1's torque limits and a DC-motor envelope (SPEC §2).
 
 use crate::config::ActuatorConfig;
-use crate::robot::JointSpec;
+use crate::robot::{JointSpec, RobotModel};
 use crate::sim::JointState;
+use crate::spaces::{Action, JointGroup};
 
 /// One joint's command: eq. (1)'s q_d, q̇_d and τ_ff.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -13,7 +14,14 @@ pub struct JointCommand {
 }
 
 /// Eq. (1): τ = τ_ff + K_p (q_d − q) + K_d (q̇_d − q̇), then [`motor_limit`].
-pub fn pd_torque(kp: f32, kd: f32, cmd: JointCommand, s: JointState, joint: &JointSpec, tau_sat_ratio: f32) -> f32 {
+pub fn pd_torque(
+    kp: f32,
+    kd: f32,
+    cmd: JointCommand,
+    s: JointState,
+    joint: &JointSpec,
+    tau_sat_ratio: f32,
+) -> f32 {
     let tau = cmd.tau_ff + kp * (cmd.q_d - s.q) + kd * (cmd.qd_d - s.qd);
     motor_limit(tau, s.qd, joint, tau_sat_ratio)
 }
@@ -59,5 +67,27 @@ impl Actuator {
     pub fn hip(&self, q_hip: f32, s: JointState, joint: &JointSpec) -> f32 {
         let cmd = JointCommand { q_d: q_hip, qd_d: 0.0, tau_ff: 0.0 };
         pd_torque(self.cfg.kp_hip, self.cfg.kd_hip, cmd, s, joint, self.cfg.tau_sat_ratio)
+    }
+
+    /// Every joint's torque, `[leg][hip, thigh, calf]`: eq. (1) with the group command for the
+    /// thighs and calves (planar control: both legs of a pair get the same), PD for the hips.
+    pub fn torques(
+        &self,
+        model: &RobotModel,
+        states: &[[JointState; 3]; 4],
+        cmd: &Action,
+        q_hip: f32,
+    ) -> [[f32; 3]; 4] {
+        std::array::from_fn(|l| {
+            let leg = &model.legs[l];
+            std::array::from_fn(|k| match JointGroup::of(leg.leg, k) {
+                None => self.hip(q_hip, states[l][k], &leg.joints[k]),
+                Some(g) => {
+                    let g = g.index();
+                    let c = JointCommand { q_d: cmd.q_d[g], qd_d: cmd.qd_d[g], tau_ff: cmd.tau_ff[g] };
+                    self.joint(c, states[l][k], &leg.joints[k])
+                }
+            })
+        })
     }
 }

@@ -8,7 +8,7 @@ use rand_chacha::ChaCha8Rng;
 use rapier3d::math::{Pose, Vector};
 use serde::{Deserialize, Serialize};
 
-use crate::actuator::{Actuator, JointCommand};
+use crate::actuator::Actuator;
 use crate::config::{EnvConfig, JumpMeasure, LiftOffRule, TakeOffDeadline, TrajScale};
 use crate::reward::{self, Point, TrajErrors, TrajNorm};
 use crate::robot::{Leg, RobotModel};
@@ -297,7 +297,8 @@ impl JumpEnv {
                 }
             }
         }
-        let lift = if t.reset_height_noise > 0.0 { rng.random_range(0.0..=t.reset_height_noise) } else { 0.0 };
+        let lift =
+            if t.reset_height_noise > 0.0 { rng.random_range(0.0..=t.reset_height_noise) } else { 0.0 };
         let z = -foot_bottom(&self.model, &q) + lift;
         let pose = RobotPose { trunk: Pose::from_translation(Vector::new(0.0, 0.0, z)), q };
         self.sim = Sim::new(&self.model, &self.cfg.sim, &pose);
@@ -341,13 +342,14 @@ impl JumpEnv {
         let (mut terminal, mut truncated) = (false, false);
         match self.stage {
             Stage::TakeOff => {
-                terms.traj = w.w_traj_tf * self.per_step(reward::r_traj(
-                    &errors,
-                    w.eps_q_tf,
-                    w.eps_qd_tf,
-                    w.eps_tau_tf,
-                    self.traj_norm(),
-                ));
+                terms.traj = w.w_traj_tf
+                    * self.per_step(reward::r_traj(
+                        &errors,
+                        w.eps_q_tf,
+                        w.eps_qd_tf,
+                        w.eps_tau_tf,
+                        self.traj_norm(),
+                    ));
                 let airborne = contacts.iter().all(|c| !c);
                 let lifted = airborne
                     && match t.lift_off {
@@ -362,8 +364,12 @@ impl JumpEnv {
                 }
                 if lifted {
                     terminal = true;
-                    self.lift_off =
-                        Some(LiftOff { step: self.step, v_x: self.obs.v_x, v_z: self.obs.v_z, pitch: self.obs.pitch });
+                    self.lift_off = Some(LiftOff {
+                        step: self.step,
+                        v_x: self.obs.v_x,
+                        v_z: self.obs.v_z,
+                        pitch: self.obs.pitch,
+                    });
                     self.lift_off_x = com.x;
                     if t.jump_measure == JumpMeasure::FromLiftOff {
                         self.jump = [0.0, com.z - t.z_s];
@@ -376,16 +382,24 @@ impl JumpEnv {
                     }
                     self.stage = Stage::Done;
                 }
-                self.take_off.push(self.transition(Phase::TakeOff, obs_before, a, terms, terminal, truncated));
+                self.take_off.push(self.transition(
+                    Phase::TakeOff,
+                    obs_before,
+                    a,
+                    terms,
+                    terminal,
+                    truncated,
+                ));
             }
             Stage::FlightLanding => {
-                terms.traj = w.w_traj_fl * self.per_step(reward::r_traj(
-                    &errors,
-                    w.eps_q_fl,
-                    w.eps_qd_fl,
-                    w.eps_tau_fl,
-                    self.traj_norm(),
-                ));
+                terms.traj = w.w_traj_fl
+                    * self.per_step(reward::r_traj(
+                        &errors,
+                        w.eps_q_fl,
+                        w.eps_qd_fl,
+                        w.eps_tau_fl,
+                        self.traj_norm(),
+                    ));
                 let landed = contacts.iter().all(|c| *c);
                 if landed || last_step {
                     let x_f = self.mean_joint_x(true);
@@ -396,8 +410,12 @@ impl JumpEnv {
                 }
                 if landed {
                     terminal = true;
-                    self.touch_down =
-                        Some(TouchDown { step: self.step, x: self.obs.x, z: self.obs.z, pitch: self.obs.pitch });
+                    self.touch_down = Some(TouchDown {
+                        step: self.step,
+                        x: self.obs.x,
+                        z: self.obs.z,
+                        pitch: self.obs.pitch,
+                    });
                     if self.eval && t.settle_s > 0.0 {
                         self.stage = Stage::Settle;
                         self.settle_left = (t.settle_s / self.cfg.sim.control_dt).round() as usize;
@@ -409,8 +427,14 @@ impl JumpEnv {
                     truncated = true;
                     self.stage = Stage::Done;
                 }
-                self.flight_landing
-                    .push(self.transition(Phase::FlightLanding, obs_before, a, terms, terminal, truncated));
+                self.flight_landing.push(self.transition(
+                    Phase::FlightLanding,
+                    obs_before,
+                    a,
+                    terms,
+                    terminal,
+                    truncated,
+                ));
             }
             Stage::Settle => {
                 self.step -= 1; // the settle window is not part of the episode's N steps
@@ -479,14 +503,11 @@ impl JumpEnv {
         };
         for _ in 0..n {
             let states = self.sim.joint_states();
-            let mut tau = [[0.0f32; 3]; 4];
-            for (l, leg) in self.model.legs.iter().enumerate() {
-                tau[l][0] = self.actuator.hip(t.stance_hip, states[l][0], &leg.joints[0]);
-                for k in 1..3 {
+            let tau = self.actuator.torques(&self.model, &states, cmd, t.stance_hip);
+            for (leg, leg_tau) in self.model.legs.iter().zip(&tau) {
+                for (k, v) in leg_tau.iter().enumerate().skip(1) {
                     let g = JointGroup::of(leg.leg, k).expect("thigh and calf belong to a group").index();
-                    let c = JointCommand { q_d: cmd.q_d[g], qd_d: cmd.qd_d[g], tau_ff: cmd.tau_ff[g] };
-                    tau[l][k] = self.actuator.joint(c, states[l][k], &leg.joints[k]);
-                    tau_abs[g] += 0.5 * tau[l][k].abs();
+                    tau_abs[g] += 0.5 * v.abs();
                 }
             }
             self.sim.set_joint_torques(&tau);
@@ -497,7 +518,8 @@ impl JumpEnv {
             self.max_height = self.max_height.max(com.z - t.z_s);
             self.max_forward = self.max_forward.max(com.x - self.x0);
             if track_jump && self.stage != Stage::Settle {
-                let x_ref = if t.jump_measure == JumpMeasure::FromLiftOff { self.lift_off_x } else { self.x0 };
+                let x_ref =
+                    if t.jump_measure == JumpMeasure::FromLiftOff { self.lift_off_x } else { self.x0 };
                 self.jump[0] = self.jump[0].max(com.x - x_ref);
                 self.jump[1] = self.jump[1].max(com.z - t.z_s);
             }
@@ -526,10 +548,10 @@ impl JumpEnv {
                 o.rear_fx += f[l].x;
                 o.rear_fz += f[l].z;
             }
-            for k in 1..3 {
+            for (k, s) in states[l].iter().enumerate().skip(1) {
                 let g = JointGroup::of(*leg, k).expect("thigh and calf belong to a group").index();
-                o.q[g] += 0.5 * states[l][k].q;
-                o.qd[g] += 0.5 * states[l][k].qd;
+                o.q[g] += 0.5 * s.q;
+                o.qd[g] += 0.5 * s.qd;
             }
         }
         o
@@ -638,18 +660,9 @@ fn rest_pose(cfg: &EnvConfig, model: &RobotModel) -> RobotPose {
     let mut sim = Sim::new(model, &cfg.sim, &stance);
     let actuator = Actuator::new(&cfg.actuator);
     let t = &cfg.task;
-    let n = (1.0 / cfg.sim.dt).round() as usize;
-    for _ in 0..n {
-        let states = sim.joint_states();
-        let mut tau = [[0.0f32; 3]; 4];
-        for (l, leg) in model.legs.iter().enumerate() {
-            tau[l][0] = actuator.hip(t.stance_hip, states[l][0], &leg.joints[0]);
-            for k in 1..3 {
-                let q_d = if k == 1 { t.stance_thigh } else { t.stance_calf };
-                let c = JointCommand { q_d, qd_d: 0.0, tau_ff: 0.0 };
-                tau[l][k] = actuator.joint(c, states[l][k], &leg.joints[k]);
-            }
-        }
+    let hold = Action { q_d: ActionMap::new(t, model).stance, ..Action::default() };
+    for _ in 0..(1.0 / cfg.sim.dt).round() as usize {
+        let tau = actuator.torques(model, &sim.joint_states(), &hold, t.stance_hip);
         sim.set_joint_torques(&tau);
         sim.step();
     }
@@ -658,7 +671,12 @@ fn rest_pose(cfg: &EnvConfig, model: &RobotModel) -> RobotPose {
     let s = sim.joint_states();
     let mut q = [[0.0f32; 3]; 4];
     for (l, leg) in Leg::ALL.iter().enumerate() {
-        let mates: Vec<usize> = Leg::ALL.iter().enumerate().filter(|(_, m)| m.is_fore() == leg.is_fore()).map(|(i, _)| i).collect();
+        let mates: Vec<usize> = Leg::ALL
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| m.is_fore() == leg.is_fore())
+            .map(|(i, _)| i)
+            .collect();
         q[l][0] = t.stance_hip;
         for k in 1..3 {
             q[l][k] = mates.iter().map(|&m| s[m][k].q).sum::<f32>() / mates.len() as f32;

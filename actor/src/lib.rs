@@ -8,6 +8,7 @@
 //! - [`spaces`]: the observation (17) and action (12) layouts.
 //! - [`reward`]: one function per reward term of the paper, eq. (11)–(17), (23), (24).
 //! - [`env`]: the phase state machine of Algorithm 1, transitions and episode summaries.
+//! - [`scripted`]: a hand-written open-loop jump.
 //! - [`bench`]: the `actor bench` figures.
 
 pub mod actuator;
@@ -17,5 +18,6 @@ pub mod env;
 pub mod error;
 pub mod reward;
 pub mod robot;
+pub mod scripted;
 pub mod sim;
 pub mod spaces;

@@ -29,6 +29,14 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// One evaluation episode of the hand-written open-loop jump: its summary as JSON.
+    Scripted {
+        /// Environment config (TOML); the built-in defaults when omitted.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
 }
 
 fn load_config(path: Option<&PathBuf>) -> anyhow::Result<EnvConfig> {
@@ -46,6 +54,14 @@ fn main() -> anyhow::Result<()> {
             let model = Arc::new(RobotModel::load(&cfg.urdf_path())?);
             let report = tgpo_actor::bench::run(&cfg, model, seconds, seed);
             println!("{}", serde_json::to_string(&report).context("serializing the report")?);
+        }
+        Command::Scripted { config, seed } => {
+            let cfg = load_config(config.as_ref())?;
+            let model = Arc::new(RobotModel::load(&cfg.urdf_path())?);
+            let mut env = tgpo_actor::env::JumpEnv::new(&cfg, model, true);
+            env.reset(seed);
+            let episode = tgpo_actor::scripted::run(&mut env, |_, _| {});
+            println!("{}", serde_json::to_string(&episode.summary).context("serializing the summary")?);
         }
     }
     Ok(())

@@ -127,8 +127,7 @@ impl RobotModel {
             element,
             message: message.to_string(),
         };
-        let robot: urdf_rs::Robot =
-            urdf_rs::read_from_string(text).map_err(|e| malformed(e.to_string()))?;
+        let robot: urdf_rs::Robot = urdf_rs::read_from_string(text).map_err(|e| malformed(e.to_string()))?;
         let options = UrdfLoaderOptions {
             // Every link carries its own mass properties (fixed links are merged in the file).
             apply_imported_mass_props: true,
@@ -187,10 +186,7 @@ impl RobotModel {
                     ));
                 }
                 if joint.origin.rpy.iter().any(|r| *r != 0.0) {
-                    return Err(element(
-                        format!("joint `{joint_name}` <origin rpy>"),
-                        "must be 0 0 0",
-                    ));
+                    return Err(element(format!("joint `{joint_name}` <origin rpy>"), "must be 0 0 0"));
                 }
                 let l = &joint.limit;
                 if !(l.lower < l.upper && l.effort > 0.0 && l.velocity > 0.0) {
@@ -199,7 +195,11 @@ impl RobotModel {
                         "needs lower < upper and positive effort and velocity",
                     ));
                 }
-                let axis = Vector::new(joint.axis.xyz[0] as Real, joint.axis.xyz[1] as Real, joint.axis.xyz[2] as Real);
+                let axis = Vector::new(
+                    joint.axis.xyz[0] as Real,
+                    joint.axis.xyz[1] as Real,
+                    joint.axis.xyz[2] as Real,
+                );
                 if (axis.length() - 1.0).abs() > 1e-3 {
                     return Err(element(format!("joint `{joint_name}` <axis>"), "must be a unit vector"));
                 }

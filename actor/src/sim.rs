@@ -63,7 +63,11 @@ impl Sim {
                 .translation(Vector::new(0.0, 0.0, -0.5))
                 .friction(cfg.friction)
                 .restitution(0.0)
-                .collision_groups(InteractionGroups::new(GROUND_GROUP, ROBOT_GROUP, InteractionTestMode::And)),
+                .collision_groups(InteractionGroups::new(
+                    GROUND_GROUP,
+                    ROBOT_GROUP,
+                    InteractionTestMode::And,
+                )),
         );
 
         let mut robot = model.template.clone();
@@ -72,12 +76,18 @@ impl Sim {
             for c in &mut link.colliders {
                 c.collider.set_friction(cfg.friction);
                 c.collider.set_restitution(0.0);
-                c.collider
-                    .set_collision_groups(InteractionGroups::new(ROBOT_GROUP, GROUND_GROUP, InteractionTestMode::And));
+                c.collider.set_collision_groups(InteractionGroups::new(
+                    ROBOT_GROUP,
+                    GROUND_GROUP,
+                    InteractionTestMode::And,
+                ));
             }
         }
-        let handles =
-            robot.insert_using_impulse_joints(&mut world.bodies, &mut world.colliders, &mut world.impulse_joints);
+        let handles = robot.insert_using_impulse_joints(
+            &mut world.bodies,
+            &mut world.colliders,
+            &mut world.impulse_joints,
+        );
         let trunk = handles.links[model.trunk_link].body;
         let legs = model.legs.clone().map(|leg| LegHandles {
             bodies: [
@@ -133,13 +143,12 @@ impl Sim {
         for (_, body) in self.world.bodies.iter_mut() {
             body.reset_torques(false);
         }
-        for l in 0..4 {
-            for k in 0..3 {
-                let parent_h = self.legs[l].bodies[k];
-                let axis_world = *self.world.bodies[parent_h].rotation() * self.joints[l][k].axis;
-                let torque = axis_world * tau[l][k];
-                self.world.bodies[self.legs[l].bodies[k + 1]].add_torque(torque, false);
-                self.world.bodies[parent_h].add_torque(-torque, false);
+        for ((leg, joints), leg_tau) in self.legs.iter().zip(&self.joints).zip(tau) {
+            for (k, (joint, t)) in joints.iter().zip(leg_tau).enumerate() {
+                let (parent, child) = (leg.bodies[k], leg.bodies[k + 1]);
+                let torque = (*self.world.bodies[parent].rotation() * joint.axis) * *t;
+                self.world.bodies[child].add_torque(torque, false);
+                self.world.bodies[parent].add_torque(-torque, false);
             }
         }
     }
@@ -293,9 +302,9 @@ pub fn foot_bottom(model: &RobotModel, q: &[[Real; 3]; 4]) -> Real {
 fn place_links(model: &RobotModel, robot: &mut rapier3d_urdf::UrdfRobot, pose: &RobotPose) {
     let links = link_poses(model, pose);
     robot.links[model.trunk_link].body.set_position(pose.trunk, false);
-    for (l, leg) in model.legs.iter().enumerate() {
-        for k in 0..3 {
-            robot.links[leg.links[k]].body.set_position(links[l][k], false);
+    for (leg, poses) in model.legs.iter().zip(links) {
+        for (link, pose) in leg.links.iter().zip(poses) {
+            robot.links[*link].body.set_position(pose, false);
         }
     }
 }

@@ -89,8 +89,23 @@ impl Observation {
     pub fn to_array(&self) -> [f32; Self::DIM] {
         let (q, qd) = (self.q, self.qd);
         [
-            self.x, self.z, self.v_x, self.v_z, self.pitch, self.fore_fx, self.fore_fz, self.rear_fx,
-            self.rear_fz, q[0], q[1], q[2], q[3], qd[0], qd[1], qd[2], qd[3],
+            self.x,
+            self.z,
+            self.v_x,
+            self.v_z,
+            self.pitch,
+            self.fore_fx,
+            self.fore_fz,
+            self.rear_fx,
+            self.rear_fz,
+            q[0],
+            q[1],
+            q[2],
+            q[3],
+            qd[0],
+            qd[1],
+            qd[2],
+            qd[3],
         ]
     }
 
@@ -151,7 +166,8 @@ impl ActionMap {
             leg.joints[g.joint()].clone()
         };
         let per = |f: &dyn Fn(&crate::robot::JointSpec) -> f32| JointGroup::ALL.map(|g| f(&spec(g)));
-        let stance = JointGroup::ALL.map(|g| if g.joint() == 1 { task.stance_thigh } else { task.stance_calf });
+        let stance =
+            JointGroup::ALL.map(|g| if g.joint() == 1 { task.stance_thigh } else { task.stance_calf });
         Self {
             mapping: task.action_mapping,
             lower: per(&|j| j.lower),

@@ -32,7 +32,13 @@ fn standing_balances_the_weight_at_stance_height() {
     let o = env.observation();
     let m_g = env.sim().total_mass() * cfg.sim.gravity;
     let mean_fz: f32 = fz[190..].iter().sum::<f32>() / 10.0;
-    println!("after 2 s: z {:.4} m, pitch {:.3}°, ΣF_z {:.1} N, m·g {:.1} N", o.z, o.pitch.to_degrees(), mean_fz, m_g);
+    println!(
+        "after 2 s: z {:.4} m, pitch {:.3}°, ΣF_z {:.1} N, m·g {:.1} N",
+        o.z,
+        o.pitch.to_degrees(),
+        mean_fz,
+        m_g
+    );
     assert!((o.z - cfg.task.z_s).abs() < 0.01, "trunk COM at {} m, z_s {}", o.z, cfg.task.z_s);
     assert!((mean_fz - m_g).abs() < 0.02 * m_g, "ΣF_z {mean_fz} N vs m·g {m_g} N");
     assert!(o.pitch.to_degrees().abs() < 1.0, "pitch {}°", o.pitch.to_degrees());
@@ -65,7 +71,10 @@ fn friction_balances_a_horizontal_push() {
     let from_momentum = (env.sim().robot_momentum_x() - v0) / 2.0 - push;
     println!("push {push} N forward: ground friction ΣF_x {mean_fx:.2} N; momentum balance says {from_momentum:.2} N");
     assert!((mean_fx + push).abs() < 0.02 * push, "friction {mean_fx} N must balance the push {push} N");
-    assert!((mean_fx - from_momentum).abs() < 0.02 * push, "friction {mean_fx} N vs momentum {from_momentum} N");
+    assert!(
+        (mean_fx - from_momentum).abs() < 0.02 * push,
+        "friction {mean_fx} N vs momentum {from_momentum} N"
+    );
     assert!(env.observation().v_x.abs() < 0.01, "the robot slides: v_x {}", env.observation().v_x);
 }
 
@@ -97,10 +106,19 @@ fn free_fall_follows_gravity_and_mass_matches_the_description() {
         assert!(sim.foot_forces().iter().all(|f| f.length() == 0.0), "no contact in the air");
     }
     let t = steps as f32 * cfg.sim.dt;
-    println!("fell {:.4} m in {t} s; worst relative error over 0.2..0.3 s {:.4}", z0 - sim.trunk_com().z, worst);
+    println!(
+        "fell {:.4} m in {t} s; worst relative error over 0.2..0.3 s {:.4}",
+        z0 - sim.trunk_com().z,
+        worst
+    );
     assert!(worst < 0.005, "relative error {worst}");
     assert!((sim.trunk_velocity().z + g * t).abs() < 0.01 * g * t, "v_z {}", sim.trunk_velocity().z);
-    assert!((sim.total_mass() - model.total_mass).abs() < 1e-3, "{} vs {}", sim.total_mass(), model.total_mass);
+    assert!(
+        (sim.total_mass() - model.total_mass).abs() < 1e-3,
+        "{} vs {}",
+        sim.total_mass(),
+        model.total_mass
+    );
     assert!((model.total_mass - 24.937).abs() < 1e-3, "PARAMETERS.md: 24.937 kg, got {}", model.total_mass);
 }
 
@@ -156,7 +174,9 @@ fn push_calf_speed(cfg: &EnvConfig) -> f32 {
     let mut peak = 0.0f32;
     while env.phase() == Some(tgpo_actor::env::Phase::TakeOff) {
         let r = env.step(&push);
-        peak = peak.max(r.obs.qd[JointGroup::ForeCalf.index()].abs()).max(r.obs.qd[JointGroup::RearCalf.index()].abs());
+        peak = peak
+            .max(r.obs.qd[JointGroup::ForeCalf.index()].abs())
+            .max(r.obs.qd[JointGroup::RearCalf.index()].abs());
     }
     peak
 }

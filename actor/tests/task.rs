@@ -5,12 +5,7 @@ mod common;
 use common::*;
 use tgpo_actor::config::EnvConfig;
 use tgpo_actor::env::{Episode, JumpEnv, Phase};
-use tgpo_actor::reward;
-
-/// Crouch for 10 control steps, then extend both knees at full speed and torque with a
-/// forward thigh torque; once airborne, return to the stance command for landing.
-const CROUCH: [f32; 12] = [0.5, -1.0, 0.5, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-const EXTEND: [f32; 12] = [0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.3, 1.0, 0.3, 1.0];
+use tgpo_actor::{reward, scripted};
 
 struct Trace {
     phases: Vec<Phase>,
@@ -22,25 +17,12 @@ struct Trace {
 
 fn scripted_jump(env: &mut JumpEnv) -> Trace {
     let (mut phases, mut contacts, mut z, mut v_z) = (vec![], vec![], vec![], vec![]);
-    let mut i = 0;
-    loop {
-        let a = match env.phase() {
-            Some(Phase::TakeOff) if i < 10 => CROUCH,
-            Some(Phase::TakeOff) => EXTEND,
-            _ => HOLD,
-        };
-        let r = env.step(&a);
-        i += 1;
+    let episode = scripted::run(env, |r, c| {
         phases.push(r.phase);
-        contacts.push(env.contacts());
+        contacts.push(c);
         z.push(r.obs.z);
         v_z.push(r.obs.v_z);
-        if r.done {
-            break;
-        }
-        assert!(i < 1000, "the episode must end");
-    }
-    let episode = env.take_episode().expect("a finished episode");
+    });
     Trace { phases, contacts, z, v_z, episode }
 }
 
@@ -108,7 +90,12 @@ fn take_off_rewards_are_fixed_with_p_i_lambda_and_mu_at_episode_end() {
     let ret_fl: f32 = first.flight_landing.iter().map(|tr| tr.reward).sum();
     assert!((ret_fl - s1.return_flight_landing).abs() < 1e-4);
     let last_fl = first.flight_landing.last().expect("flight transitions");
-    assert!(last_fl.terms.comz != 0.0 || last_fl.terms.comx != 0.0 || last_fl.terms.phi_fl != 0.0 || last_fl.terms.sum() < 0.0);
+    assert!(
+        last_fl.terms.comz != 0.0
+            || last_fl.terms.comx != 0.0
+            || last_fl.terms.phi_fl != 0.0
+            || last_fl.terms.sum() < 0.0
+    );
 
     // Second episode of the same instance: λ from this and the previous jump (eq. 23).
     env.reset(1);
