@@ -222,3 +222,17 @@ fn same_seed_and_actions_give_bit_identical_observations() {
     let mut env = JumpEnv::new(&cfg, model(&cfg), false);
     assert_ne!(env.reset(3).to_array(), env.reset(4).to_array());
 }
+
+#[test]
+fn impulse_joints_hold_together_through_a_jump_and_landing() {
+    let mut env = quiet_env(false);
+    let mut worst = env.sim().max_anchor_error();
+    let mut step = 0;
+    while env.phase().is_some() {
+        env.step(&tgpo_actor::scripted::action(step, env.phase()));
+        worst = worst.max(env.sim().max_anchor_error());
+        step += 1;
+    }
+    println!("largest joint anchor separation over a scripted jump: {:.2} mm", worst * 1e3);
+    assert!(worst < 0.005, "anchors drifted {worst} m apart");
+}
