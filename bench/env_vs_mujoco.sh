@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Our environment's speed as a ratio against MuJoCo, measured in the same run:
+# `actor bench` and bench/mujoco_env_baseline.py alternately, 5 times each, S seconds a run.
+# Usage: bench/env_vs_mujoco.sh [S]   (S default 4). Prints one JSON line of medians.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+S="${1:-4}"
+ACTOR=target/release/actor
+if [[ ! -x "$ACTOR" ]]; then
+    echo "error: $ACTOR not found; build with \`cargo build --release\`" >&2
+    exit 1
+fi
+
+rapier=() mujoco=()
+for _ in 1 2 3 4 5; do
+    rapier+=("$("$ACTOR" bench --seconds "$S")")
+    mujoco+=("$(python3 bench/mujoco_env_baseline.py --seconds "$S")")
+done
+
+# Each array element is one JSON line; medians and ratio in python3.
+python3 - "$S" "${rapier[@]}" "${mujoco[@]}" <<'EOF'
+import json, statistics, sys
+s, runs = float(sys.argv[1]), [json.loads(a) for a in sys.argv[2:]]
+rapier = statistics.median(r["physics_steps_per_s"] for r in runs[:5])
+mujoco = statistics.median(r["physics_steps_per_s"] for r in runs[5:])
+print(json.dumps({"seconds_per_run": s, "runs_each": 5,
+                  "rapier_physics_steps_per_s": rapier, "mujoco_physics_steps_per_s": mujoco,
+                  "mujoco_version": runs[5]["version"], "ratio_rapier_over_mujoco": rapier / mujoco}))
+EOF

@@ -1,0 +1,56 @@
+//! Adam (Kingma & Ba), as PyTorch implements it, over a set of candle `Var`s; its moments are
+//! plain tensors so that checkpoints can save them.
+
+use candle_core::backprop::GradStore;
+use candle_core::{Tensor, Var};
+
+use crate::error::Result;
+use crate::nn::Param;
+
+#[derive(Debug, Clone)]
+pub struct Adam {
+    pub lr: f64,
+    pub beta1: f64,
+    pub beta2: f64,
+    pub eps: f64,
+    /// Steps taken.
+    pub t: u64,
+    pub params: Vec<Param>,
+    /// First and second moments, one per parameter.
+    pub m: Vec<Tensor>,
+    pub v: Vec<Tensor>,
+}
+
+impl Adam {
+    pub fn new(params: Vec<Param>, lr: f64) -> Result<Self> {
+        let zeros = |p: &Param| p.var.as_tensor().zeros_like();
+        let m = params.iter().map(zeros).collect::<candle_core::Result<Vec<_>>>()?;
+        let v = params.iter().map(zeros).collect::<candle_core::Result<Vec<_>>>()?;
+        Ok(Self { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, t: 0, params, m, v })
+    }
+
+    /// One step with the gradients in `grads`; parameters without a gradient are left alone.
+    pub fn step(&mut self, grads: &GradStore) -> Result<()> {
+        self.t += 1;
+        let t = self.t as i32;
+        let (b1, b2) = (self.beta1, self.beta2);
+        let bc1 = 1.0 - b1.powi(t);
+        let bc2 = 1.0 - b2.powi(t);
+        for (i, p) in self.params.iter().enumerate() {
+            let Some(g) = grads.get(p.var.as_tensor()) else { continue };
+            let m = ((&self.m[i] * b1)? + (g * (1.0 - b1))?)?;
+            let v = ((&self.v[i] * b2)? + (g.sqr()? * (1.0 - b2))?)?;
+            // w ← w − lr · m̂ / (√v̂ + ε), m̂ = m / (1 − β1ᵗ), v̂ = v / (1 − β2ᵗ).
+            let denom = ((&v * (1.0 / bc2))?.sqrt()? + self.eps)?;
+            let update = ((&m * (self.lr / bc1))? / denom)?;
+            p.var.set(&(p.var.as_tensor() - update)?)?;
+            self.m[i] = m;
+            self.v[i] = v;
+        }
+        Ok(())
+    }
+
+    pub fn vars(&self) -> Vec<&Var> {
+        self.params.iter().map(|p| &p.var).collect()
+    }
+}

@@ -1,0 +1,96 @@
+//! Both phases' SAC agents and the ICM, updated together: one "update" is a take-off SAC
+//! update (with r_c added to its rewards), a flight-landing SAC update and an ICM update.
+
+use candle_core::{Device, Tensor};
+use serde::Serialize;
+
+use crate::config::LearnerConfig;
+use crate::error::Result;
+use crate::icm::{Icm, IcmMetrics};
+use crate::sac::{Batch, Sac, SacMetrics};
+
+/// Which policy a transition belongs to (§4.1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Phase {
+    TakeOff,
+    FlightLanding,
+}
+
+/// Metrics of one combined update, with stable keys.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct UpdateMetrics {
+    pub take_off: SacMetrics,
+    pub flight_landing: SacMetrics,
+    pub icm: IcmMetrics,
+}
+
+pub struct Agent {
+    pub cfg: LearnerConfig,
+    pub take_off: Sac,
+    pub flight_landing: Sac,
+    /// `None` with the ICM off (ablation).
+    pub icm: Option<Icm>,
+    pub updates: u64,
+    pub dev: Device,
+}
+
+impl Agent {
+    /// A fresh agent; every network's initialization and noise stream derive from `seed`.
+    pub fn new(obs_dim: usize, act_dim: usize, cfg: &LearnerConfig, seed: u64) -> Result<Self> {
+        let dev = Device::Cpu;
+        let take_off =
+            Sac::new("take_off", obs_dim, act_dim, &cfg.sac, seed.wrapping_mul(3).wrapping_add(1), &dev)?;
+        let flight_landing = Sac::new(
+            "flight_landing",
+            obs_dim,
+            act_dim,
+            &cfg.sac,
+            seed.wrapping_mul(3).wrapping_add(2),
+            &dev,
+        )?;
+        let icm = if cfg.icm.enabled {
+            Some(Icm::new(obs_dim, act_dim, &cfg.icm, seed.wrapping_mul(3).wrapping_add(3), &dev)?)
+        } else {
+            None
+        };
+        Ok(Self { cfg: cfg.clone(), take_off, flight_landing, icm, updates: 0, dev })
+    }
+
+    pub fn sac(&mut self, phase: Phase) -> &mut Sac {
+        match phase {
+            Phase::TakeOff => &mut self.take_off,
+            Phase::FlightLanding => &mut self.flight_landing,
+        }
+    }
+
+    /// The take-off rewards with curiosity: r + ω_c · scale · r_c (eq. 8, 22), r_c from the
+    /// current ICM (**[reading]**, SPEC §6: it fades as the ICM learns).
+    pub fn with_curiosity(&self, b: &Batch) -> Result<Batch> {
+        let Some(icm) = &self.icm else { return Ok(b.clone()) };
+        let r_c = icm.curiosity_reward(&b.obs, &b.action, &b.next_obs)?;
+        let bonus = (r_c * (self.cfg.icm.w_c * self.cfg.icm.reward_scale))?;
+        Ok(Batch { reward: (&b.reward + bonus)?, ..b.clone() })
+    }
+
+    /// One combined update on a take-off batch and a flight-landing batch.
+    pub fn update(&mut self, take_off: &Batch, flight_landing: &Batch) -> Result<UpdateMetrics> {
+        let tf_batch = self.with_curiosity(take_off)?;
+        let tf = self.take_off.update(&tf_batch)?;
+        let fl = self.flight_landing.update(flight_landing)?;
+        let icm = match &mut self.icm {
+            Some(icm) => icm.update(&take_off.obs, &take_off.action, &take_off.next_obs)?,
+            None => IcmMetrics::default(),
+        };
+        self.updates += 1;
+        Ok(UpdateMetrics { take_off: tf, flight_landing: fl, icm })
+    }
+
+    /// The deterministic action of a phase's policy for a batch of scaled observations.
+    pub fn mean_action(&self, phase: Phase, obs: &Tensor) -> Result<Tensor> {
+        let sac = match phase {
+            Phase::TakeOff => &self.take_off,
+            Phase::FlightLanding => &self.flight_landing,
+        };
+        sac.actor.mean_action(obs)
+    }
+}

@@ -1,0 +1,78 @@
+//! `learner bench`: combined updates per second (both phases' SAC updates plus the ICM update,
+//! each on its own batch) for a config, on random data, as one JSON line.
+
+use std::time::Instant;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::agent::Agent;
+use crate::config::LearnerConfig;
+use crate::error::Result;
+use crate::sac::Batch;
+
+/// Observation and action sizes of the jumping task (SPEC §3, §4).
+pub const OBS_DIM: usize = 17;
+pub const ACT_DIM: usize = 12;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    pub updates_per_s: f64,
+    pub seconds_per_update: f64,
+    pub updates: u64,
+    pub hidden: Vec<usize>,
+    pub batch_size: usize,
+    pub icm: bool,
+    pub threads: usize,
+    pub peak_rss_bytes: u64,
+}
+
+/// A random batch of the task's shapes.
+pub fn random_batch(rng: &mut ChaCha8Rng, n: usize) -> Result<Batch> {
+    let mut v = |len: usize| -> Vec<f32> { (0..len).map(|_| rng.random_range(-1.0..1.0)).collect() };
+    let (obs, action, reward, next_obs) = (v(n * OBS_DIM), v(n * ACT_DIM), v(n), v(n * OBS_DIM));
+    let terminal: Vec<bool> = (0..n).map(|i| i % 50 == 0).collect();
+    Batch::from_slices(&obs, &action, &reward, &next_obs, &terminal, &candle_core::Device::Cpu)
+}
+
+/// Runs `warmup` updates, then updates for about `seconds`.
+pub fn run(cfg: &LearnerConfig, seconds: f64, warmup: usize) -> Result<BenchReport> {
+    let mut agent = Agent::new(OBS_DIM, ACT_DIM, cfg, 0)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let b = cfg.sac.batch_size;
+    let batches = [random_batch(&mut rng, b)?, random_batch(&mut rng, b)?, random_batch(&mut rng, b)?];
+    for i in 0..warmup {
+        agent.update(&batches[i % 3], &batches[(i + 1) % 3])?;
+    }
+    let start = Instant::now();
+    let mut n = 0u64;
+    while n == 0 || start.elapsed().as_secs_f64() < seconds {
+        let i = n as usize;
+        agent.update(&batches[i % 3], &batches[(i + 1) % 3])?;
+        n += 1;
+    }
+    let secs = start.elapsed().as_secs_f64();
+    Ok(BenchReport {
+        updates_per_s: n as f64 / secs,
+        seconds_per_update: secs / n as f64,
+        updates: n,
+        hidden: cfg.sac.hidden.clone(),
+        batch_size: b,
+        icm: cfg.icm.enabled,
+        threads: candle_core::utils::get_num_threads(),
+        peak_rss_bytes: peak_rss_bytes(),
+    })
+}
+
+/// Peak resident set size of this process (VmHWM), bytes; 0 where /proc is unavailable.
+pub fn peak_rss_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok())
+        })
+        .map_or(0, |kb| kb * 1024)
+}

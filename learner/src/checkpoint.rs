@@ -1,0 +1,249 @@
+//! Checkpoints (safetensors): every network, target network, temperature, Adam moment, step
+//! counter and noise-generator state, so that a restored agent continues bit for bit. And the
+//! actors' weights blob: the two policies and nothing else, versioned.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use candle_core::{DType, Device, Tensor, Var};
+use rand_chacha::ChaCha8Rng;
+
+use crate::adam::Adam;
+use crate::agent::Agent;
+use crate::error::{LearnerError, Result};
+use crate::nn::{GaussianPolicy, Mlp, Param};
+use crate::sac::Sac;
+
+/// Format tag of the weights blob's metadata.
+pub const POLICY_FORMAT: &str = "tgpo-policy-v1";
+
+fn bytes_tensor(bytes: &[u8], dev: &Device) -> Result<Tensor> {
+    Ok(Tensor::from_slice(bytes, bytes.len(), dev)?)
+}
+
+fn rng_bytes(rng: &ChaCha8Rng) -> Vec<u8> {
+    let mut b = rng.get_seed().to_vec();
+    b.extend(rng.get_stream().to_le_bytes());
+    b.extend(rng.get_word_pos().to_le_bytes());
+    b
+}
+
+fn rng_from_bytes(b: &[u8]) -> Option<ChaCha8Rng> {
+    use rand::SeedableRng;
+    let seed: [u8; 32] = b.get(..32)?.try_into().ok()?;
+    let stream = u64::from_le_bytes(b.get(32..40)?.try_into().ok()?);
+    let word_pos = u128::from_le_bytes(b.get(40..56)?.try_into().ok()?);
+    let mut rng = ChaCha8Rng::from_seed(seed);
+    rng.set_stream(stream);
+    rng.set_word_pos(word_pos);
+    Some(rng)
+}
+
+/// Every parameter of the agent, with its checkpoint name.
+fn params(agent: &Agent) -> Vec<Param> {
+    let mut out = Vec::new();
+    for sac in [&agent.take_off, &agent.flight_landing] {
+        for net in [&sac.actor.net, &sac.q1.net, &sac.q2.net, &sac.q1_target.net, &sac.q2_target.net] {
+            out.extend(net.params().into_iter().cloned());
+        }
+        out.push(Param { name: format!("{}/log_alpha", sac.name), var: sac.log_alpha.clone() });
+    }
+    if let Some(icm) = &agent.icm {
+        out.extend(icm.forward_model.params().into_iter().cloned());
+        out.extend(icm.inverse_model.params().into_iter().cloned());
+    }
+    out
+}
+
+fn optimizers(agent: &mut Agent) -> Vec<(String, &mut Adam)> {
+    let mut out: Vec<(String, &mut Adam)> = Vec::new();
+    let Agent { take_off, flight_landing, icm, .. } = agent;
+    for sac in [take_off, flight_landing] {
+        let Sac { name, opt_actor, opt_critic, opt_alpha, .. } = sac;
+        out.push((format!("{name}/opt_actor"), opt_actor));
+        out.push((format!("{name}/opt_critic"), opt_critic));
+        out.push((format!("{name}/opt_alpha"), opt_alpha));
+    }
+    if let Some(icm) = icm {
+        out.push(("icm/opt".to_string(), &mut icm.opt));
+    }
+    out
+}
+
+/// Writes the whole training state to `path` atomically (a temporary file, then rename).
+pub fn save(agent: &mut Agent, path: &Path) -> Result<()> {
+    let dev = agent.dev.clone();
+    let mut map: HashMap<String, Tensor> = HashMap::new();
+    for p in params(agent) {
+        map.insert(p.name.clone(), p.var.as_detached_tensor());
+    }
+    let counters = [("updates", agent.updates), ("take_off/updates", agent.take_off.updates)];
+    for (name, v) in counters.into_iter().chain([("flight_landing/updates", agent.flight_landing.updates)]) {
+        map.insert(format!("counter/{name}"), bytes_tensor(&v.to_le_bytes(), &dev)?);
+    }
+    for sac in [&agent.take_off, &agent.flight_landing] {
+        map.insert(format!("rng/{}", sac.name), bytes_tensor(&rng_bytes(&sac.rng), &dev)?);
+    }
+    for (name, opt) in optimizers(agent) {
+        map.insert(format!("{name}/t"), bytes_tensor(&opt.t.to_le_bytes(), &dev)?);
+        for (i, p) in opt.params.iter().enumerate() {
+            map.insert(format!("{name}/m/{}", p.name), opt.m[i].clone());
+            map.insert(format!("{name}/v/{}", p.name), opt.v[i].clone());
+        }
+    }
+    let tmp = path.with_extension("safetensors.tmp");
+    let err = |e: String| LearnerError::Checkpoint { file: path.to_path_buf(), message: e };
+    candle_core::safetensors::save(&map, &tmp).map_err(|e| err(e.to_string()))?;
+    std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))?;
+    Ok(())
+}
+
+/// Restores a checkpoint into an agent of the same shapes. A missing tensor or one of another
+/// shape is an error naming the tensor (and both shapes); nothing is changed then.
+pub fn load(agent: &mut Agent, path: &Path) -> Result<()> {
+    let file = path.to_path_buf();
+    let map = candle_core::safetensors::load(path, &agent.dev)
+        .map_err(|e| LearnerError::Checkpoint { file: file.clone(), message: e.to_string() })?;
+    let get = |name: &str, expected: &[usize]| -> Result<Tensor> {
+        let t =
+            map.get(name).ok_or_else(|| LearnerError::Missing { file: file.clone(), tensor: name.into() })?;
+        if t.dims() != expected {
+            return Err(LearnerError::Shape {
+                file: file.clone(),
+                tensor: name.into(),
+                expected: expected.to_vec(),
+                found: t.dims().to_vec(),
+            });
+        }
+        Ok(t.clone())
+    };
+    let get_u64 = |name: &str| -> Result<u64> {
+        let b = get(name, &[8])?.to_vec1::<u8>()?;
+        Ok(u64::from_le_bytes(
+            b.try_into().map_err(|_| LearnerError::Missing { file: file.clone(), tensor: name.into() })?,
+        ))
+    };
+    // Check everything before changing anything.
+    let params = params(agent);
+    let mut values = Vec::with_capacity(params.len());
+    for p in &params {
+        values.push(get(&p.name, p.var.dims())?);
+    }
+    let mut rngs = Vec::new();
+    for sac in [&agent.take_off, &agent.flight_landing] {
+        let name = format!("rng/{}", sac.name);
+        let b = get(&name, &[56])?.to_vec1::<u8>()?;
+        rngs.push(
+            rng_from_bytes(&b).ok_or_else(|| LearnerError::Missing { file: file.clone(), tensor: name })?,
+        );
+    }
+    let counters = [
+        get_u64("counter/updates")?,
+        get_u64("counter/take_off/updates")?,
+        get_u64("counter/flight_landing/updates")?,
+    ];
+    let mut moments = Vec::new();
+    for (name, opt) in optimizers(agent) {
+        let t = get_u64(&format!("{name}/t"))?;
+        let mut mv = Vec::new();
+        for p in &opt.params {
+            mv.push((
+                get(&format!("{name}/m/{}", p.name), p.var.dims())?,
+                get(&format!("{name}/v/{}", p.name), p.var.dims())?,
+            ));
+        }
+        moments.push((t, mv));
+    }
+    for (p, v) in params.iter().zip(values) {
+        p.var.set(&v.to_dtype(DType::F32)?)?;
+    }
+    for ((_, opt), (t, mv)) in optimizers(agent).into_iter().zip(moments) {
+        opt.t = t;
+        for (i, (m, v)) in mv.into_iter().enumerate() {
+            opt.m[i] = m;
+            opt.v[i] = v;
+        }
+    }
+    let mut rngs = rngs.into_iter();
+    agent.take_off.rng = rngs.next().expect("two generators were read");
+    agent.flight_landing.rng = rngs.next().expect("two generators were read");
+    [agent.updates, agent.take_off.updates, agent.flight_landing.updates] = counters;
+    Ok(())
+}
+
+/// Both phases' policies, as actors receive them.
+#[derive(Debug, Clone)]
+pub struct PolicySet {
+    pub version: u64,
+    pub take_off: GaussianPolicy,
+    pub flight_landing: GaussianPolicy,
+}
+
+/// The actors' weights blob: safetensors bytes of the two policies, with the version and
+/// format in its metadata.
+pub fn policy_blob(agent: &Agent, version: u64) -> Result<Vec<u8>> {
+    let mut tensors: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::new();
+    for sac in [&agent.take_off, &agent.flight_landing] {
+        for p in sac.actor.net.params() {
+            let t = p.var.as_detached_tensor();
+            let v = t.flatten_all()?.to_vec1::<f32>()?;
+            let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+            tensors.push((p.name.clone(), bytes, t.dims().to_vec()));
+        }
+    }
+    let views: Vec<(String, safetensors::tensor::TensorView)> = tensors
+        .iter()
+        .map(|(n, b, s)| {
+            let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, s.clone(), b)
+                .map_err(|e| LearnerError::Weights(e.to_string()))?;
+            Ok((n.clone(), view))
+        })
+        .collect::<Result<_>>()?;
+    let meta = HashMap::from([
+        ("format".to_string(), POLICY_FORMAT.to_string()),
+        ("version".to_string(), version.to_string()),
+    ]);
+    safetensors::serialize(views, Some(meta)).map_err(|e| LearnerError::Weights(e.to_string()))
+}
+
+impl PolicySet {
+    /// Reads a weights blob; malformed bytes, another format or incomplete layers are errors.
+    pub fn from_blob(bytes: &[u8], dev: &Device) -> Result<Self> {
+        let werr = |m: String| LearnerError::Weights(m);
+        let (_, meta) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| werr(e.to_string()))?;
+        let meta = meta.metadata().clone().unwrap_or_default();
+        if meta.get("format").map(String::as_str) != Some(POLICY_FORMAT) {
+            return Err(werr(format!("format {:?}, expected {POLICY_FORMAT}", meta.get("format"))));
+        }
+        let version =
+            meta.get("version").and_then(|v| v.parse().ok()).ok_or_else(|| werr("no version".into()))?;
+        let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| werr(e.to_string()))?;
+        let policy = |prefix: &str| -> Result<GaussianPolicy> {
+            let mut layers = Vec::new();
+            for i in 0.. {
+                let (wn, bn) = (format!("{prefix}/l{i}/weight"), format!("{prefix}/l{i}/bias"));
+                let Ok(w) = st.tensor(&wn) else { break };
+                let b = st.tensor(&bn).map_err(|_| werr(format!("`{bn}` missing")))?;
+                let to_var = |v: safetensors::tensor::TensorView, name: String| -> Result<Param> {
+                    if v.dtype() != safetensors::Dtype::F32 {
+                        return Err(werr(format!("`{name}` is not f32")));
+                    }
+                    let data: Vec<f32> = v
+                        .data()
+                        .chunks_exact(4)
+                        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                        .collect();
+                    Ok(Param { name, var: Var::from_vec(data, v.shape().to_vec(), dev)? })
+                };
+                layers.push((to_var(w, wn)?, to_var(b, bn)?));
+            }
+            let net = Mlp::from_layers(layers).map_err(|m| werr(format!("{prefix}: {m}")))?;
+            Ok(GaussianPolicy::from_net(net))
+        };
+        Ok(Self {
+            version,
+            take_off: policy("take_off/actor")?,
+            flight_landing: policy("flight_landing/actor")?,
+        })
+    }
+}

@@ -1,0 +1,153 @@
+//! The learner's TOML schema: network shapes, SAC and ICM hyperparameters (SPEC §7).
+//!
+//! `LearnerConfig::paper()` is the paper's values; `LearnerConfig::default()` is a smaller,
+//! faster configuration (2 × 256 networks, batch 256), to be confirmed by the jump issue's
+//! measurements. Unknown keys and out-of-range values are errors naming the file and key.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::LearnerError;
+
+/// Shapes, optimizers and switches of the learner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct LearnerConfig {
+    pub sac: SacConfig,
+    pub icm: IcmConfig,
+}
+
+/// One phase's soft actor-critic, eq. (3)–(7). Both phases use the same values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SacConfig {
+    /// Hidden layer widths of the actor and of each critic (ReLU). Paper: [512, 512, 512].
+    pub hidden: Vec<usize>,
+    /// Transitions per update, 1..=65536. Paper: 1024.
+    pub batch_size: usize,
+    /// Adam learning rate of the actor, 0..=1. Paper: 5e-4.
+    pub lr_actor: f64,
+    /// Adam learning rate of the critics. Paper: 1e-3.
+    pub lr_critic: f64,
+    /// Adam learning rate of the temperature α. Paper: 5e-4 ("the same as the actor").
+    pub lr_alpha: f64,
+    /// Discount γ, 0..=1 (**[reading]**, SPEC §7). Default 0.99.
+    pub gamma: f64,
+    /// Polyak factor τ of the target critics, 0..=1 (**[reading]**). Default 0.005.
+    pub tau: f64,
+    /// Target entropy of the temperature loss (**[reading]**): −12 = −dim(action).
+    pub target_entropy: f64,
+    /// Initial temperature α, > 0. Default 1.0 (CleanRL and SB3 start at 1).
+    pub init_alpha: f64,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        Self {
+            hidden: vec![256, 256],
+            batch_size: 256,
+            lr_actor: 5e-4,
+            lr_critic: 1e-3,
+            lr_alpha: 5e-4,
+            gamma: 0.99,
+            tau: 0.005,
+            target_entropy: -12.0,
+            init_alpha: 1.0,
+        }
+    }
+}
+
+/// The intrinsic curiosity module, eq. (18)–(22), on take-off transitions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IcmConfig {
+    /// Off: r_c ≡ 0 and no ICM update (ablation "without ICM", Fig. 11).
+    pub enabled: bool,
+    /// Hidden widths of the forward and of the inverse model. Paper: [256, 256].
+    pub hidden: Vec<usize>,
+    /// Adam learning rate of both models. Paper: 1e-3.
+    pub lr: f64,
+    /// r_cmax of eq. (22). Table 2: 100.
+    pub r_cmax: f64,
+    /// ω_c of eq. (8). Table 2: 1.
+    pub w_c: f64,
+    /// Scale of the per-step r_c, like every per-step term (**[reading]**, SPEC §6A.5): the
+    /// control period, 0.01 s. 1 reads the paper literally.
+    pub reward_scale: f64,
+}
+
+impl Default for IcmConfig {
+    fn default() -> Self {
+        Self { enabled: true, hidden: vec![256, 256], lr: 1e-3, r_cmax: 100.0, w_c: 1.0, reward_scale: 0.01 }
+    }
+}
+
+impl LearnerConfig {
+    /// The paper's sizes and rates (SPEC §7).
+    pub fn paper() -> Self {
+        Self {
+            sac: SacConfig { hidden: vec![512, 512, 512], batch_size: 1024, ..SacConfig::default() },
+            icm: IcmConfig { reward_scale: 1.0, ..IcmConfig::default() },
+        }
+    }
+
+    /// Reads and validates the `[sac]` and `[icm]` tables of a TOML file; other tables are
+    /// left to their owners.
+    pub fn load(path: &Path) -> Result<Self, LearnerError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| LearnerError::Config { file: path.to_path_buf(), message: e.to_string() })?;
+        Self::from_toml(&text, path)
+    }
+
+    pub fn from_toml(text: &str, file: &Path) -> Result<Self, LearnerError> {
+        #[derive(Deserialize)]
+        struct Sections {
+            #[serde(default)]
+            sac: Option<toml::Value>,
+            #[serde(default)]
+            icm: Option<toml::Value>,
+        }
+        let err = |message: String| LearnerError::Config { file: PathBuf::from(file), message };
+        let sections: Sections = toml::from_str(text).map_err(|e| err(e.to_string()))?;
+        let mut cfg = Self::default();
+        if let Some(v) = sections.sac {
+            cfg.sac = v.try_into().map_err(|e: toml::de::Error| err(format!("[sac]: {e}")))?;
+        }
+        if let Some(v) = sections.icm {
+            cfg.icm = v.try_into().map_err(|e: toml::de::Error| err(format!("[icm]: {e}")))?;
+        }
+        cfg.validate().map_err(|(key, range)| err(format!("`{key}` is out of range (allowed: {range})")))?;
+        Ok(cfg)
+    }
+
+    /// Checks every value: `Err((key, allowed range))`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let (s, i) = (&self.sac, &self.icm);
+        let checks = [
+            ("sac.lr_actor", s.lr_actor, 0.0, 1.0),
+            ("sac.lr_critic", s.lr_critic, 0.0, 1.0),
+            ("sac.lr_alpha", s.lr_alpha, 0.0, 1.0),
+            ("sac.gamma", s.gamma, 0.0, 1.0),
+            ("sac.tau", s.tau, 0.0, 1.0),
+            ("sac.target_entropy", s.target_entropy, -1e3, 1e3),
+            ("sac.init_alpha", s.init_alpha, 1e-8, 1e3),
+            ("sac.batch_size", s.batch_size as f64, 1.0, 65536.0),
+            ("icm.lr", i.lr, 0.0, 1.0),
+            ("icm.r_cmax", i.r_cmax, 0.0, 1e6),
+            ("icm.w_c", i.w_c, 0.0, 1e4),
+            ("icm.reward_scale", i.reward_scale, 0.0, 1.0),
+        ];
+        for (key, v, lo, hi) in checks {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                return Err((key.into(), format!("{lo}..={hi}")));
+            }
+        }
+        for (key, h) in [("sac.hidden", &s.hidden), ("icm.hidden", &i.hidden)] {
+            if h.is_empty() || h.iter().any(|w| *w == 0 || *w > 8192) {
+                return Err((key.into(), "1 to n layers of 1..=8192 units".into()));
+            }
+        }
+        Ok(())
+    }
+}

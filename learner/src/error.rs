@@ -1,0 +1,22 @@
+//! Errors the learner expects: bad configs and checkpoints that do not fit.
+
+use std::path::PathBuf;
+
+#[derive(Debug, thiserror::Error)]
+pub enum LearnerError {
+    #[error("invalid config {file}: {message}")]
+    Config { file: PathBuf, message: String },
+    /// A checkpoint tensor whose shape differs from the network's.
+    #[error("checkpoint {file}: tensor `{tensor}` has shape {found:?}, the network needs {expected:?}")]
+    Shape { file: PathBuf, tensor: String, expected: Vec<usize>, found: Vec<usize> },
+    #[error("checkpoint {file}: tensor `{tensor}` is missing")]
+    Missing { file: PathBuf, tensor: String },
+    #[error("checkpoint {file}: {message}")]
+    Checkpoint { file: PathBuf, message: String },
+    #[error("weights blob: {0}")]
+    Weights(String),
+    #[error(transparent)]
+    Candle(#[from] candle_core::Error),
+}
+
+pub type Result<T> = std::result::Result<T, LearnerError>;

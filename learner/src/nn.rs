@@ -1,0 +1,225 @@
+//! The networks, defined once: ReLU MLPs on candle-nn `Linear` layers, the tanh-squashed
+//! Gaussian policy and the Q-network built from them (SPEC §7).
+
+use candle_core::{DType, Device, Tensor, Var, D};
+use candle_nn::{Linear, Module};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::Result;
+
+/// log σ is squashed into [LOG_STD_MIN, LOG_STD_MAX] (CleanRL's bounds for SAC).
+pub const LOG_STD_MIN: f64 = -5.0;
+pub const LOG_STD_MAX: f64 = 2.0;
+
+/// A named trainable tensor.
+#[derive(Debug, Clone)]
+pub struct Param {
+    pub name: String,
+    pub var: Var,
+}
+
+/// A multilayer perceptron: Linear layers with ReLU between them, none after the last.
+#[derive(Debug, Clone)]
+pub struct Mlp {
+    /// `(weight [out, in], bias [out])` per layer.
+    layers: Vec<(Param, Param)>,
+}
+
+impl Mlp {
+    /// Dimensions `[in, hidden..., out]`; PyTorch's default init, U(±1/√fan_in), from `rng`.
+    pub fn new(name: &str, dims: &[usize], rng: &mut ChaCha8Rng, dev: &Device) -> Result<Self> {
+        let mut layers = Vec::with_capacity(dims.len() - 1);
+        for (i, w) in dims.windows(2).enumerate() {
+            let (fan_in, fan_out) = (w[0], w[1]);
+            let bound = 1.0 / (fan_in as f32).sqrt();
+            let mut uniform =
+                |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-bound..bound)).collect() };
+            let weight = Var::from_vec(uniform(fan_in * fan_out), (fan_out, fan_in), dev)?;
+            let bias = Var::from_vec(uniform(fan_out), fan_out, dev)?;
+            layers.push((
+                Param { name: format!("{name}/l{i}/weight"), var: weight },
+                Param { name: format!("{name}/l{i}/bias"), var: bias },
+            ));
+        }
+        Ok(Self { layers })
+    }
+
+    /// An MLP from existing `(weight [out, in], bias [out])` layers; shapes must chain.
+    pub fn from_layers(layers: Vec<(Param, Param)>) -> std::result::Result<Self, String> {
+        if layers.is_empty() {
+            return Err("no layers".into());
+        }
+        for (i, (w, b)) in layers.iter().enumerate() {
+            let (wd, bd) = (w.var.dims(), b.var.dims());
+            if wd.len() != 2 || bd != [wd[0]] {
+                return Err(format!("layer {i}: weight {wd:?} and bias {bd:?} do not fit"));
+            }
+            if i > 0 && layers[i - 1].0.var.dims()[0] != wd[1] {
+                return Err(format!(
+                    "layer {i}: input {} does not follow {}",
+                    wd[1],
+                    layers[i - 1].0.var.dims()[0]
+                ));
+            }
+        }
+        Ok(Self { layers })
+    }
+
+    /// Layer dimensions `[in, hidden..., out]`.
+    pub fn dims(&self) -> Vec<usize> {
+        let mut d = vec![self.layers[0].0.var.dims()[1]];
+        d.extend(self.layers.iter().map(|(w, _)| w.var.dims()[0]));
+        d
+    }
+
+    pub fn params(&self) -> Vec<&Param> {
+        self.layers.iter().flat_map(|(w, b)| [w, b]).collect()
+    }
+
+    /// Forward pass; gradients flow to the weights.
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        self.run(x, false)
+    }
+
+    /// Forward pass with the weights detached: gradients flow to `x` only (the actor loss's
+    /// pass through the critics, which must not compute critic weight gradients).
+    pub fn forward_detached(&self, x: &Tensor) -> Result<Tensor> {
+        self.run(x, true)
+    }
+
+    fn run(&self, x: &Tensor, detached: bool) -> Result<Tensor> {
+        let t = |p: &Param| if detached { p.var.as_detached_tensor() } else { p.var.as_tensor().clone() };
+        let mut h = x.clone();
+        let last = self.layers.len() - 1;
+        for (i, (w, b)) in self.layers.iter().enumerate() {
+            h = Linear::new(t(w), Some(t(b))).forward(&h)?;
+            if i < last {
+                h = h.relu()?;
+            }
+        }
+        Ok(h)
+    }
+
+    /// Copies another network's weights (same shapes) into this one.
+    pub fn copy_from(&self, other: &Mlp) -> Result<()> {
+        for (a, b) in self.params().iter().zip(other.params()) {
+            a.var.set(&b.var.as_detached_tensor().copy()?)?;
+        }
+        Ok(())
+    }
+}
+
+/// What a policy sample returns: squashed action, its log-probability, and the mean action.
+pub struct PolicySample {
+    /// a = tanh(u), u ~ N(μ, σ): [batch, act].
+    pub action: Tensor,
+    /// log π(a | o) with the tanh Jacobian: [batch, 1].
+    pub log_prob: Tensor,
+}
+
+/// The tanh-squashed Gaussian policy: one MLP with outputs [μ (act), log σ (act)].
+#[derive(Debug, Clone)]
+pub struct GaussianPolicy {
+    pub net: Mlp,
+    pub act_dim: usize,
+}
+
+impl GaussianPolicy {
+    pub fn new(
+        name: &str,
+        obs_dim: usize,
+        hidden: &[usize],
+        act_dim: usize,
+        rng: &mut ChaCha8Rng,
+        dev: &Device,
+    ) -> Result<Self> {
+        let mut dims = vec![obs_dim];
+        dims.extend_from_slice(hidden);
+        dims.push(2 * act_dim);
+        Ok(Self { net: Mlp::new(name, &dims, rng, dev)?, act_dim })
+    }
+
+    pub fn from_net(net: Mlp) -> Self {
+        let act_dim = net.dims().last().copied().unwrap_or(0) / 2;
+        Self { net, act_dim }
+    }
+
+    /// μ and log σ (squashed into its bounds), each [batch, act].
+    pub fn mean_log_std(&self, obs: &Tensor) -> Result<(Tensor, Tensor)> {
+        let out = self.net.forward(obs)?;
+        let mean = out.narrow(D::Minus1, 0, self.act_dim)?;
+        let raw = out.narrow(D::Minus1, self.act_dim, self.act_dim)?;
+        let log_std = ((raw.tanh()? + 1.0)? * (0.5 * (LOG_STD_MAX - LOG_STD_MIN)))? + LOG_STD_MIN;
+        Ok((mean, log_std?))
+    }
+
+    /// Reparameterized sample with standard-normal noise `eps` [batch, act].
+    pub fn sample(&self, obs: &Tensor, eps: &Tensor) -> Result<PolicySample> {
+        let (mean, log_std) = self.mean_log_std(obs)?;
+        let u = (&mean + (log_std.exp()? * eps)?)?;
+        let action = u.tanh()?;
+        let log_prob = tanh_gaussian_log_prob(&u, eps, &log_std)?;
+        Ok(PolicySample { action, log_prob })
+    }
+
+    /// The deterministic action tanh(μ), for evaluation.
+    pub fn mean_action(&self, obs: &Tensor) -> Result<Tensor> {
+        Ok(self.mean_log_std(obs)?.0.tanh()?)
+    }
+}
+
+/// log π of a = tanh(u), u = μ + σ ε: Σ_i [−ε_i²/2 − log σ_i − log(2π)/2 − log(1 − tanh²(u_i))],
+/// with log(1 − tanh² u) = 2 (log 2 − u − softplus(−2u)) for stability. Returns [batch, 1].
+pub fn tanh_gaussian_log_prob(u: &Tensor, eps: &Tensor, log_std: &Tensor) -> Result<Tensor> {
+    let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
+    let gauss = ((eps.sqr()? * -0.5)? - log_std)?.affine(1.0, -half_log_2pi)?;
+    let log_jac = ((u.affine(-1.0, std::f64::consts::LN_2)? - softplus(&u.affine(-2.0, 0.0)?)?)? * 2.0)?;
+    Ok((gauss - log_jac)?.sum_keepdim(D::Minus1)?)
+}
+
+/// softplus(x) = max(x, 0) + log(1 + exp(−|x|)).
+pub fn softplus(x: &Tensor) -> Result<Tensor> {
+    Ok((x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?)?)
+}
+
+/// Q(o, a): an MLP on the concatenation [o, a] with one output.
+#[derive(Debug, Clone)]
+pub struct QNetwork {
+    pub net: Mlp,
+}
+
+impl QNetwork {
+    pub fn new(
+        name: &str,
+        obs_dim: usize,
+        act_dim: usize,
+        hidden: &[usize],
+        rng: &mut ChaCha8Rng,
+        dev: &Device,
+    ) -> Result<Self> {
+        let mut dims = vec![obs_dim + act_dim];
+        dims.extend_from_slice(hidden);
+        dims.push(1);
+        Ok(Self { net: Mlp::new(name, &dims, rng, dev)? })
+    }
+
+    pub fn forward(&self, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
+        self.net.forward(&Tensor::cat(&[obs, act], D::Minus1)?)
+    }
+
+    pub fn forward_detached(&self, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
+        self.net.forward_detached(&Tensor::cat(&[obs, act], D::Minus1)?)
+    }
+}
+
+/// A [rows, cols] f32 tensor of standard-normal samples from `rng`.
+pub fn normal(rng: &mut ChaCha8Rng, rows: usize, cols: usize, dev: &Device) -> Result<Tensor> {
+    let v: Vec<f32> = (0..rows * cols).map(|_| rng.sample(rand_distr::StandardNormal)).collect();
+    Ok(Tensor::from_vec(v, (rows, cols), dev)?)
+}
+
+/// A scalar f32 tensor's value.
+pub fn scalar(t: &Tensor) -> Result<f32> {
+    Ok(t.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?[0])
+}

@@ -1,0 +1,126 @@
+//! Checkpoints resume bit for bit; other shapes and malformed blobs are clear errors.
+
+use candle_core::Device;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use tgpo_learner::agent::{Agent, Phase};
+use tgpo_learner::bench::{random_batch, ACT_DIM, OBS_DIM};
+use tgpo_learner::checkpoint::{self, PolicySet};
+use tgpo_learner::config::{IcmConfig, LearnerConfig, SacConfig};
+use tgpo_learner::error::LearnerError;
+
+fn small(hidden: Vec<usize>) -> LearnerConfig {
+    LearnerConfig {
+        sac: SacConfig { hidden, batch_size: 32, ..SacConfig::default() },
+        icm: IcmConfig { hidden: vec![16], ..IcmConfig::default() },
+    }
+}
+
+fn train(agent: &mut Agent, rng: &mut ChaCha8Rng, n: usize) {
+    for _ in 0..n {
+        let (a, b) = (random_batch(rng, 32).unwrap(), random_batch(rng, 32).unwrap());
+        agent.update(&a, &b).unwrap();
+    }
+}
+
+fn all_values(agent: &mut Agent, dir: &std::path::Path) -> Vec<(String, Vec<u32>)> {
+    // The checkpoint itself lists everything the agent holds.
+    let path = dir.join("dump.safetensors");
+    checkpoint::save(agent, &path).unwrap();
+    let mut map: Vec<_> = candle_core::safetensors::load(&path, &Device::Cpu)
+        .unwrap()
+        .into_iter()
+        .map(|(k, t)| {
+            let bits = match t.dtype() {
+                candle_core::DType::U8 => t.to_vec1::<u8>().unwrap().into_iter().map(u32::from).collect(),
+                _ => {
+                    t.flatten_all().unwrap().to_vec1::<f32>().unwrap().into_iter().map(f32::to_bits).collect()
+                }
+            };
+            (k, bits)
+        })
+        .collect();
+    map.sort();
+    map
+}
+
+#[test]
+fn resume_continues_bit_for_bit() {
+    let dir = tempdir();
+    let cfg = small(vec![32, 32]);
+    // N + M in one go.
+    let mut one = Agent::new(OBS_DIM, ACT_DIM, &cfg, 9).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    train(&mut one, &mut rng, 5);
+    let data_rng = rng.clone();
+    train(&mut one, &mut rng, 7);
+    // N, save, load into a fresh agent of another seed, M more.
+    let mut first = Agent::new(OBS_DIM, ACT_DIM, &cfg, 9).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    train(&mut first, &mut rng, 5);
+    let path = dir.join("ckpt.safetensors");
+    checkpoint::save(&mut first, &path).unwrap();
+    let mut resumed = Agent::new(OBS_DIM, ACT_DIM, &cfg, 12345).unwrap();
+    checkpoint::load(&mut resumed, &path).unwrap();
+    assert_eq!(resumed.updates, 5);
+    let mut rng = data_rng;
+    train(&mut resumed, &mut rng, 7);
+    let (a, b) = (all_values(&mut one, &dir), all_values(&mut resumed, &dir));
+    assert_eq!(a.len(), b.len());
+    for ((ka, va), (kb, vb)) in a.iter().zip(&b) {
+        assert_eq!(ka, kb);
+        assert!(va == vb, "tensor `{ka}` differs after resume");
+    }
+}
+
+#[test]
+fn a_checkpoint_of_another_shape_names_the_tensor_and_both_shapes() {
+    let dir = tempdir();
+    let path = dir.join("small.safetensors");
+    let mut a = Agent::new(OBS_DIM, ACT_DIM, &small(vec![32, 32]), 1).unwrap();
+    checkpoint::save(&mut a, &path).unwrap();
+    let mut b = Agent::new(OBS_DIM, ACT_DIM, &small(vec![48, 32]), 1).unwrap();
+    let before = b.take_off.actor.net.params()[0].var.as_tensor().to_vec2::<f32>().unwrap();
+    let err = checkpoint::load(&mut b, &path).unwrap_err();
+    let msg = err.to_string();
+    assert!(matches!(err, LearnerError::Shape { .. }), "{msg}");
+    assert!(
+        msg.contains("take_off/actor/l0/weight") && msg.contains("[48, 17]") && msg.contains("[32, 17]"),
+        "{msg}"
+    );
+    let after = b.take_off.actor.net.params()[0].var.as_tensor().to_vec2::<f32>().unwrap();
+    assert_eq!(before, after, "a refused checkpoint changes nothing");
+    let err = checkpoint::load(&mut b, &dir.join("missing.safetensors")).unwrap_err();
+    assert!(err.to_string().contains("missing.safetensors"), "{err}");
+}
+
+#[test]
+fn the_weights_blob_carries_both_policies_and_nothing_else() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut agent = Agent::new(OBS_DIM, ACT_DIM, &small(vec![32, 32]), 2).unwrap();
+    train(&mut agent, &mut rng, 2);
+    let blob = checkpoint::policy_blob(&agent, 42).unwrap();
+    let set = PolicySet::from_blob(&blob, &Device::Cpu).unwrap();
+    assert_eq!(set.version, 42);
+    let obs = random_batch(&mut rng, 8).unwrap().obs;
+    for (phase, policy) in [(Phase::TakeOff, &set.take_off), (Phase::FlightLanding, &set.flight_landing)] {
+        let want = agent.mean_action(phase, &obs).unwrap().to_vec2::<f32>().unwrap();
+        let got = policy.mean_action(&obs).unwrap().to_vec2::<f32>().unwrap();
+        assert_eq!(want, got);
+    }
+    // Actor weights only: 2 × (17·32 + 32 + 32·32 + 32 + 32·24 + 24) floats, plus the header.
+    let floats = 2 * (17 * 32 + 32 + 32 * 32 + 32 + 32 * 24 + 24);
+    assert!(blob.len() < floats * 4 + 2048, "blob {} bytes for {floats} floats", blob.len());
+    assert!(PolicySet::from_blob(&blob[..blob.len() / 2], &Device::Cpu).is_err());
+    assert!(PolicySet::from_blob(b"not a blob", &Device::Cpu).is_err());
+}
+
+fn tempdir() -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!(
+        "tgpo-learner-test-{}-{}",
+        std::process::id(),
+        rand::random::<u64>()
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}

@@ -1,0 +1,91 @@
+//! The learner's mathematics against values computed by hand in float64.
+
+use candle_core::{Device, Tensor, Var};
+use tgpo_learner::adam::Adam;
+use tgpo_learner::config::SacConfig;
+use tgpo_learner::nn::{normal, tanh_gaussian_log_prob, Param};
+use tgpo_learner::sac::{polyak_update, Batch, Sac};
+
+fn v2(t: &Tensor) -> Vec<Vec<f32>> {
+    t.to_vec2::<f32>().expect("a 2-d f32 tensor")
+}
+
+#[test]
+fn tanh_gaussian_log_prob_includes_the_jacobian() {
+    let dev = Device::Cpu;
+    let u = [0.3f64, -1.2, 2.5];
+    let eps = [0.5f64, -0.7, 1.1];
+    let log_std = [-0.2f64, 0.4, -1.0];
+    let f =
+        |x: &[f64]| Tensor::from_vec(x.iter().map(|v| *v as f32).collect::<Vec<_>>(), (1, 3), &dev).unwrap();
+    let got = v2(&tanh_gaussian_log_prob(&f(&u), &f(&eps), &f(&log_std)).unwrap())[0][0] as f64;
+    let mut want = 0.0;
+    for i in 0..3 {
+        let gauss = -0.5 * eps[i] * eps[i] - log_std[i] - 0.5 * (2.0 * std::f64::consts::PI).ln();
+        want += gauss - (1.0 - u[i].tanh().powi(2)).ln();
+    }
+    assert!((got - want).abs() < 1e-4, "log π {got} vs {want}");
+}
+
+#[test]
+fn adam_matches_the_update_rule() {
+    let dev = Device::Cpu;
+    let var = Var::from_vec(vec![1.0f32, -2.0], 2, &dev).unwrap();
+    let mut opt = Adam::new(vec![Param { name: "w".into(), var: var.clone() }], 0.1).unwrap();
+    // Gradients of L = Σ c_i w_i are c.
+    let (mut w, mut m, mut v) = ([1.0f64, -2.0], [0.0f64; 2], [0.0f64; 2]);
+    for (t, c) in [[0.5f64, -3.0], [2.0, 1.0], [-1.0, 0.25]].iter().enumerate() {
+        let ct = Tensor::from_vec(c.iter().map(|x| *x as f32).collect::<Vec<_>>(), 2, &dev).unwrap();
+        let loss = (var.as_tensor() * ct).unwrap().sum_all().unwrap();
+        opt.step(&loss.backward().unwrap()).unwrap();
+        let t = (t + 1) as i32;
+        for i in 0..2 {
+            m[i] = 0.9 * m[i] + 0.1 * c[i];
+            v[i] = 0.999 * v[i] + 0.001 * c[i] * c[i];
+            let (mh, vh) = (m[i] / (1.0 - 0.9f64.powi(t)), v[i] / (1.0 - 0.999f64.powi(t)));
+            w[i] -= 0.1 * mh / (vh.sqrt() + 1e-8);
+        }
+    }
+    let got = var.as_tensor().to_vec1::<f32>().unwrap();
+    for i in 0..2 {
+        assert!((got[i] as f64 - w[i]).abs() < 1e-5, "w[{i}] {} vs {}", got[i], w[i]);
+    }
+    assert_eq!(opt.t, 3);
+}
+
+#[test]
+fn polyak_mixes_online_into_target() {
+    let dev = Device::Cpu;
+    let p = |name: &str, x: Vec<f32>| Param { name: name.into(), var: Var::from_vec(x, 3, &dev).unwrap() };
+    let online = p("o", vec![1.0, 2.0, 3.0]);
+    let target = p("t", vec![0.0, -2.0, 10.0]);
+    polyak_update(&[&online], &[&target], 0.1).unwrap();
+    let got = target.var.as_tensor().to_vec1::<f32>().unwrap();
+    let want = [0.1, 0.2 - 1.8, 0.3 + 9.0];
+    for i in 0..3 {
+        assert!((got[i] - want[i]).abs() < 1e-6, "{got:?} vs {want:?}");
+    }
+}
+
+#[test]
+fn the_soft_bellman_target_is_eq_6() {
+    let dev = Device::Cpu;
+    let cfg = SacConfig { hidden: vec![8, 8], ..SacConfig::default() };
+    let mut sac = Sac::new("t", 3, 2, &cfg, 5, &dev).unwrap();
+    let obs = vec![0.1f32, 0.2, 0.3, -0.4, 0.5, 0.6];
+    let next = vec![0.3f32, -0.1, 0.2, 0.0, 0.9, -0.6];
+    let b =
+        Batch::from_slices(&obs, &[0.1, 0.2, 0.3, 0.4], &[1.5, -2.0], &next, &[false, true], &dev).unwrap();
+    // The same noise the agent will draw.
+    let mut rng = sac.rng.clone();
+    let eps = normal(&mut rng, 2, 2, &dev).unwrap();
+    let y = v2(&sac.target_value(&b).unwrap());
+    let s = sac.actor.sample(&b.next_obs, &eps).unwrap();
+    let q1 = v2(&sac.q1_target.forward(&b.next_obs, &s.action).unwrap());
+    let q2 = v2(&sac.q2_target.forward(&b.next_obs, &s.action).unwrap());
+    let logp = v2(&s.log_prob);
+    let alpha = sac.alpha().unwrap() as f64;
+    let want0 = 1.5 + 0.99 * (q1[0][0].min(q2[0][0]) as f64 - alpha * logp[0][0] as f64);
+    assert!((y[0][0] as f64 - want0).abs() < 1e-4, "y {} vs {want0}", y[0][0]);
+    assert_eq!(y[1][0], -2.0, "a terminal transition does not bootstrap");
+}
