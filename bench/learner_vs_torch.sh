@@ -27,6 +27,8 @@ fi
 threads="$("${ours[@]}" --seconds 0 --warmup 0 | python3 -c 'import json,sys; print(json.load(sys.stdin)["threads"])')"
 ours+=(--seconds "$S"); theirs+=(--threads "$threads" --seconds "$S")
 
+# Load before we start (another build or bench skews the ratio, PyTorch's OpenMP the most).
+load0="$(cut -d' ' -f1-3 /proc/loadavg)"
 candle=() torch=()
 for _ in 1 2 3 4 5; do
     candle+=("$("${ours[@]}")")
@@ -34,7 +36,7 @@ for _ in 1 2 3 4 5; do
 done
 
 # Each array element is one JSON line; medians and ratio in python3.
-python3 - "$CFG" "$S" "$(cut -d' ' -f1-3 /proc/loadavg)" "${candle[@]}" "${torch[@]}" <<'PY'
+python3 - "$CFG" "$S" "$load0" "${candle[@]}" "${torch[@]}" <<'PY'
 import json, statistics, sys
 cfg, s, load, runs = sys.argv[1], float(sys.argv[2]), sys.argv[3], [json.loads(a) for a in sys.argv[4:]]
 c = statistics.median(r["updates_per_s"] for r in runs[:5])
@@ -47,5 +49,5 @@ print(json.dumps({"config": cfg, "hidden": runs[0]["hidden"], "batch_size": runs
                   "pytorch_version": runs[5]["version"],
                   "candle_peak_rss_bytes": runs[0]["peak_rss_bytes"],
                   "pytorch_peak_rss_bytes": runs[5]["peak_rss_bytes"],
-                  "loadavg_at_end": load, "ratio_candle_over_pytorch": c / t}))
+                  "loadavg_at_start": load, "ratio_candle_over_pytorch": c / t}))
 PY

@@ -29,15 +29,21 @@ impl Adam {
         Ok(Self { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, t: 0, params, m, v })
     }
 
-    /// One step with the gradients in `grads`; parameters without a gradient are left alone.
+    /// One step with the gradients in `grads` (autograd); parameters without one are left alone.
     pub fn step(&mut self, grads: &GradStore) -> Result<()> {
+        let g: Vec<Option<Tensor>> = self.params.iter().map(|p| grads.get(p.var.as_tensor()).cloned()).collect();
+        self.step_grads(&g)
+    }
+
+    /// One step with one gradient per parameter, in `params` order.
+    pub fn step_grads(&mut self, grads: &[Option<Tensor>]) -> Result<()> {
         self.t += 1;
         let t = self.t as i32;
         let (b1, b2) = (self.beta1, self.beta2);
         let bc1 = 1.0 - b1.powi(t);
         let bc2 = 1.0 - b2.powi(t);
         for (i, p) in self.params.iter().enumerate() {
-            let Some(g) = grads.get(p.var.as_tensor()) else { continue };
+            let Some(g) = &grads[i] else { continue };
             let m = ((&self.m[i] * b1)? + (g * (1.0 - b1))?)?;
             let v = ((&self.v[i] * b2)? + (g.sqr()? * (1.0 - b2))?)?;
             // w ← w − lr · m̂ / (√v̂ + ε), m̂ = m / (1 − β1ᵗ), v̂ = v / (1 − β2ᵗ).

@@ -74,15 +74,24 @@ impl Agent {
 
     /// One combined update on a take-off batch and a flight-landing batch.
     pub fn update(&mut self, take_off: &Batch, flight_landing: &Batch) -> Result<UpdateMetrics> {
-        let tf_batch = self.with_curiosity(take_off)?;
-        let tf = self.take_off.update(&tf_batch)?;
-        let fl = self.flight_landing.update(flight_landing)?;
-        let icm = match &mut self.icm {
-            Some(icm) => icm.update(&take_off.obs, &take_off.action, &take_off.next_obs)?,
-            None => IcmMetrics::default(),
-        };
+        self.update_phases(Some(take_off), Some(flight_landing))
+    }
+
+    /// An update of the phases that have a batch (early in training the flight-landing table
+    /// may still be empty: no jump has lifted off yet). The ICM trains on take-off batches.
+    pub fn update_phases(&mut self, take_off: Option<&Batch>, flight_landing: Option<&Batch>) -> Result<UpdateMetrics> {
+        let mut m = UpdateMetrics::default();
+        if let Some(b) = take_off {
+            m.take_off = self.take_off.update(&self.with_curiosity(b)?)?;
+            if let Some(icm) = &mut self.icm {
+                m.icm = icm.update(&b.obs, &b.action, &b.next_obs)?;
+            }
+        }
+        if let Some(b) = flight_landing {
+            m.flight_landing = self.flight_landing.update(b)?;
+        }
         self.updates += 1;
-        Ok(UpdateMetrics { take_off: tf, flight_landing: fl, icm })
+        Ok(m)
     }
 
     /// The deterministic action of a phase's policy for a batch of scaled observations.

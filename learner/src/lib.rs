@@ -3,6 +3,7 @@
 //! # Layout
 //! - [`config`]: network shapes and hyperparameters, `paper` and default presets.
 //! - [`nn`]: the networks, defined once (MLP, tanh-Gaussian policy, Q-network).
+//! - [`kernels`]: fused element-wise kernels of the hand-written backward pass.
 //! - [`adam`]: Adam with checkpointable moments.
 //! - [`sac`]: one phase's SAC update, eq. (3)–(7).
 //! - [`icm`]: the curiosity module, eq. (18)–(22).
@@ -17,5 +18,6 @@ pub mod checkpoint;
 pub mod config;
 pub mod error;
 pub mod icm;
+pub mod kernels;
 pub mod nn;
 pub mod sac;

@@ -7,6 +7,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::Result;
+use crate::kernels;
 
 /// log σ is squashed into [LOG_STD_MIN, LOG_STD_MAX] (CleanRL's bounds for SAC).
 pub const LOG_STD_MIN: f64 = -5.0;
@@ -101,6 +102,56 @@ impl Mlp {
         Ok(h)
     }
 
+    /// Forward pass without autograd, recording what [`Mlp::backward`] needs: each layer's input
+    /// and each hidden layer's (post-ReLU) output. The same function as [`Mlp::forward`].
+    pub fn forward_tape(&self, x: &Tensor) -> Result<(Tensor, Tape)> {
+        let last = self.layers.len() - 1;
+        let mut inputs = Vec::with_capacity(self.layers.len());
+        let mut h = x.detach();
+        for (i, (w, b)) in self.layers.iter().enumerate() {
+            let z = h.matmul(&w.var.as_detached_tensor().t()?)?;
+            let out = kernels::bias_act(&z, &b.var.as_detached_tensor(), i < last)?;
+            inputs.push(h);
+            h = out;
+        }
+        Ok((h, Tape { inputs }))
+    }
+
+    /// Forward pass without autograd and without a tape.
+    pub fn forward_fast(&self, x: &Tensor) -> Result<Tensor> {
+        Ok(self.forward_tape(x)?.0)
+    }
+
+    /// Hand-written backward pass: from dL/d(output) [B, out], the gradient of every parameter
+    /// (in [`Mlp::params`] order) if `need_params`, and dL/d(input) if `need_input`. Per layer:
+    /// dW = gᵀ x, db = Σ_rows g, dx = g W, then through the ReLU below.
+    pub fn backward(
+        &self,
+        tape: &Tape,
+        grad_out: &Tensor,
+        need_params: bool,
+        need_input: bool,
+    ) -> Result<(Option<Vec<Tensor>>, Option<Tensor>)> {
+        let n = self.layers.len();
+        let mut grads = Vec::with_capacity(if need_params { 2 * n } else { 0 });
+        let mut g = grad_out.clone();
+        for i in (0..n).rev() {
+            let (w, _) = &self.layers[i];
+            let x = &tape.inputs[i];
+            if need_params {
+                grads.push(kernels::col_sum(&g)?);
+                grads.push(g.t()?.matmul(x)?);
+            }
+            if i > 0 || need_input {
+                let dx = g.matmul(&w.var.as_detached_tensor())?;
+                // The input of layer i is the ReLU output of layer i − 1.
+                g = if i > 0 { kernels::relu_mask(&dx, x)? } else { dx };
+            }
+        }
+        grads.reverse();
+        Ok((need_params.then_some(grads), need_input.then_some(g)))
+    }
+
     /// Copies another network's weights (same shapes) into this one.
     pub fn copy_from(&self, other: &Mlp) -> Result<()> {
         for (a, b) in self.params().iter().zip(other.params()) {
@@ -110,12 +161,30 @@ impl Mlp {
     }
 }
 
+/// What [`Mlp::forward_tape`] records for the backward pass.
+#[derive(Debug, Clone)]
+pub struct Tape {
+    /// The input of each layer (for hidden layers: the previous layer's ReLU output).
+    pub inputs: Vec<Tensor>,
+}
+
 /// What a policy sample returns: squashed action, its log-probability, and the mean action.
 pub struct PolicySample {
     /// a = tanh(u), u ~ N(μ, σ): [batch, act].
     pub action: Tensor,
     /// log π(a | o) with the tanh Jacobian: [batch, 1].
     pub log_prob: Tensor,
+}
+
+/// What [`GaussianPolicy::sample_tape`] keeps for the backward pass.
+#[derive(Debug, Clone)]
+pub struct PolicyTape {
+    pub net: Tape,
+    /// tanh of the raw log-σ output, σ, the noise and the squashed action.
+    pub th: Tensor,
+    pub std: Tensor,
+    pub eps: Tensor,
+    pub action: Tensor,
 }
 
 /// The tanh-squashed Gaussian policy: one MLP with outputs [μ (act), log σ (act)].
@@ -161,6 +230,39 @@ impl GaussianPolicy {
         let action = u.tanh()?;
         let log_prob = tanh_gaussian_log_prob(&u, eps, &log_std)?;
         Ok(PolicySample { action, log_prob })
+    }
+
+    /// The same sample without autograd, keeping what [`GaussianPolicy::backward`] needs.
+    pub fn sample_tape(&self, obs: &Tensor, eps: &Tensor) -> Result<(PolicySample, PolicyTape)> {
+        let (out, tape) = self.net.forward_tape(obs)?;
+        let mean = out.narrow(D::Minus1, 0, self.act_dim)?;
+        let th = out.narrow(D::Minus1, self.act_dim, self.act_dim)?.tanh()?;
+        let log_std = ((&th + 1.0)? * (0.5 * (LOG_STD_MAX - LOG_STD_MIN)))?.affine(1.0, LOG_STD_MIN)?;
+        let std = log_std.exp()?;
+        let u = (&mean + (&std * eps)?)?;
+        let action = u.tanh()?;
+        let log_prob = tanh_gaussian_log_prob(&u, eps, &log_std)?;
+        let ptape = PolicyTape { net: tape, th, std, eps: eps.clone(), action: action.clone() };
+        Ok((PolicySample { action, log_prob }, ptape))
+    }
+
+    /// Hand-written backward of a reparameterized sample: from dL/da and dL/d(log π) (both
+    /// [B, act] / [B, 1]) to the gradients of the policy's parameters.
+    ///
+    /// With u = μ + σ ε, a = tanh u, log σ = lo + (hi − lo)(tanh r + 1)/2 and
+    /// log π = Σ(−ε²/2 − log σ − log(2π)/2) − Σ log(1 − tanh² u):
+    /// dL/du = dL/da (1 − a²) + dL/dlogπ · 2a, dL/dμ = dL/du,
+    /// dL/dlogσ = dL/du σ ε − dL/dlogπ, dL/dr = dL/dlogσ (hi − lo)(1 − tanh² r)/2.
+    pub fn backward(&self, tape: &PolicyTape, grad_action: &Tensor, grad_log_prob: &Tensor) -> Result<Vec<Tensor>> {
+        let a = &tape.action;
+        let one_minus_a2 = (a.sqr()?.neg()? + 1.0)?;
+        let g_u = ((grad_action * one_minus_a2)? + (a * 2.0)?.broadcast_mul(grad_log_prob)?)?;
+        let g_log_std = ((&g_u * &tape.std)? * &tape.eps)?.broadcast_sub(grad_log_prob)?;
+        let dls_dr = (tape.th.sqr()?.neg()? + 1.0)? * (0.5 * (LOG_STD_MAX - LOG_STD_MIN));
+        let g_raw = (g_log_std * dls_dr?)?;
+        let grad_out = Tensor::cat(&[&g_u, &g_raw], D::Minus1)?;
+        let (grads, _) = self.net.backward(&tape.net, &grad_out, true, false)?;
+        Ok(grads.expect("parameter gradients were requested"))
     }
 
     /// The deterministic action tanh(μ), for evaluation.

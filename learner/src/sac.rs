@@ -1,7 +1,7 @@
 //! Soft actor-critic for one phase, eq. (3)–(7): twin critics with polyak targets, a
 //! tanh-Gaussian actor and a learned temperature. Both phases are instances of [`Sac`].
 
-use candle_core::{Device, Tensor, Var};
+use candle_core::{DType, Device, Tensor, Var, D};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -135,24 +135,83 @@ impl Sac {
     }
 
     pub fn alpha(&self) -> Result<f32> {
-        Ok(scalar(&self.log_alpha.as_tensor().exp()?)?)
+        scalar(&self.log_alpha.as_tensor().exp()?)
     }
 
     /// Eq. (6): y = r + γ (1 − d) (min_j Q̄_j(o', a') − α log π(a' | o')), a' ~ π(· | o').
     pub fn target_value(&mut self, b: &Batch) -> Result<Tensor> {
         let eps = normal(&mut self.rng, b.len(), self.actor.act_dim, &self.dev)?;
-        let next = self.actor.sample(&b.next_obs.detach(), &eps)?;
-        let (a2, logp2) = (next.action.detach(), next.log_prob.detach());
-        let q1 = self.q1_target.forward_detached(&b.next_obs, &a2)?;
-        let q2 = self.q2_target.forward_detached(&b.next_obs, &a2)?;
+        let (next, _) = self.actor.sample_tape(&b.next_obs, &eps)?;
+        let x = Tensor::cat(&[&b.next_obs, &next.action], D::Minus1)?;
+        let q1 = self.q1_target.net.forward_fast(&x)?;
+        let q2 = self.q2_target.net.forward_fast(&x)?;
         let alpha = self.log_alpha.as_detached_tensor().exp()?;
-        let soft = (q1.minimum(&q2)? - logp2.broadcast_mul(&alpha)?)?;
-        Ok((&b.reward + (soft * &b.not_done)?.affine(self.cfg.gamma, 0.0)?)?.detach())
+        let soft = (q1.minimum(&q2)? - next.log_prob.broadcast_mul(&alpha)?)?;
+        Ok((&b.reward + (soft * &b.not_done)?.affine(self.cfg.gamma, 0.0)?)?)
     }
 
     /// One update: critics (eq. 5–6), actor (eq. 7), temperature, then the targets' polyak step.
+    /// Gradients are hand-written ([`crate::nn::Mlp::backward`]); [`Sac::update_reference`]
+    /// computes the same update with candle's autograd, and the tests hold them together.
     pub fn update(&mut self, b: &Batch) -> Result<SacMetrics> {
-        // Critics: J_Q = E[½ (Q_j(o, a) − y)²] for both j (CleanRL's sum of MSEs).
+        let n = b.len() as f64;
+        // Critics: J_Q = mean (Q_1 − y)² + mean (Q_2 − y)² (CleanRL's sum of MSEs).
+        let y = self.target_value(b)?;
+        let x = Tensor::cat(&[&b.obs, &b.action], D::Minus1)?;
+        let (q1, t1) = self.q1.net.forward_tape(&x)?;
+        let (q2, t2) = self.q2.net.forward_tape(&x)?;
+        let (e1, e2) = ((&q1 - &y)?, (&q2 - &y)?);
+        let critic_loss = (e1.sqr()?.mean_all()? + e2.sqr()?.mean_all()?)?;
+        let (g1, _) = self.q1.net.backward(&t1, &(&e1 * (2.0 / n))?, true, false)?;
+        let (g2, _) = self.q2.net.backward(&t2, &(&e2 * (2.0 / n))?, true, false)?;
+        let grads: Vec<Option<Tensor>> = g1.into_iter().flatten().chain(g2.into_iter().flatten()).map(Some).collect();
+        self.opt_critic.step_grads(&grads)?;
+
+        // Actor: J_π = mean(α log π(ã | o) − min_j Q_j(o, ã)); gradients reach ã through the
+        // critics (input gradients only), then the policy's parameters.
+        let eps = normal(&mut self.rng, b.len(), self.actor.act_dim, &self.dev)?;
+        let (pi, ptape) = self.actor.sample_tape(&b.obs, &eps)?;
+        let alpha = self.log_alpha.as_detached_tensor().exp()?;
+        let xa = Tensor::cat(&[&b.obs, &pi.action], D::Minus1)?;
+        let (qa1, ta1) = self.q1.net.forward_tape(&xa)?;
+        let (qa2, ta2) = self.q2.net.forward_tape(&xa)?;
+        let qmin = qa1.minimum(&qa2)?;
+        let actor_loss = (pi.log_prob.broadcast_mul(&alpha)? - &qmin)?.mean_all()?;
+        // d min(q1, q2): to q1 where q1 ≤ q2, else to q2.
+        let first = qa1.le(&qa2)?.to_dtype(DType::F32)?;
+        let g_q1 = (&first * (-1.0 / n))?;
+        let g_q2 = ((first.neg()? + 1.0)? * (-1.0 / n))?;
+        let (_, dx1) = self.q1.net.backward(&ta1, &g_q1, false, true)?;
+        let (_, dx2) = self.q2.net.backward(&ta2, &g_q2, false, true)?;
+        let obs_dim = b.obs.dims()[1];
+        let act_dim = self.actor.act_dim;
+        let dx = (dx1.expect("input gradient requested") + dx2.expect("input gradient requested"))?;
+        let g_action = dx.narrow(D::Minus1, obs_dim, act_dim)?;
+        let g_log_prob = (alpha.broadcast_as((b.len(), 1))? * (1.0 / n))?;
+        let grads = self.actor.backward(&ptape, &g_action, &g_log_prob)?;
+        self.opt_actor.step_grads(&grads.into_iter().map(Some).collect::<Vec<_>>())?;
+
+        // Temperature: J(α) = mean(−log α (log π + H̄)); dJ/dlog α = −mean(log π + H̄).
+        let logp_plus = pi.log_prob.affine(1.0, self.cfg.target_entropy)?;
+        let alpha_loss = (logp_plus.mean_all()? * self.log_alpha.as_detached_tensor().squeeze(0)?)?.neg()?;
+        let g_alpha = logp_plus.mean_all()?.neg()?.reshape(1)?;
+        self.opt_alpha.step_grads(&[Some(g_alpha)])?;
+
+        self.polyak()?;
+        self.updates += 1;
+        Ok(SacMetrics {
+            critic_loss: scalar(&critic_loss)?,
+            actor_loss: scalar(&actor_loss)?,
+            alpha_loss: scalar(&alpha_loss)?,
+            alpha: self.alpha()?,
+            q_mean: scalar(&q1.mean_all()?)?,
+            entropy: -scalar(&pi.log_prob.mean_all()?)?,
+        })
+    }
+
+    /// The same update through candle's autograd: the reference the hand-written gradients
+    /// of [`Sac::update`] are tested against (slower; not used in training).
+    pub fn update_reference(&mut self, b: &Batch) -> Result<SacMetrics> {
         let y = self.target_value(b)?;
         let q1 = self.q1.forward(&b.obs, &b.action)?;
         let q2 = self.q2.forward(&b.obs, &b.action)?;
@@ -160,24 +219,17 @@ impl Sac {
         let grads = critic_loss.backward()?;
         self.opt_critic.step(&grads)?;
 
-        // Actor: J_π = E[α log π(ã | o) − min_j Q_j(o, ã)], gradients through the critics to ã
-        // only (critic weights detached).
         let eps = normal(&mut self.rng, b.len(), self.actor.act_dim, &self.dev)?;
         let pi = self.actor.sample(&b.obs, &eps)?;
         let alpha = self.log_alpha.as_detached_tensor().exp()?;
-        let qa = self
-            .q1
-            .forward_detached(&b.obs, &pi.action)?
-            .minimum(&self.q2.forward_detached(&b.obs, &pi.action)?)?;
+        let qa = self.q1.forward_detached(&b.obs, &pi.action)?.minimum(&self.q2.forward_detached(&b.obs, &pi.action)?)?;
         let actor_loss = (pi.log_prob.broadcast_mul(&alpha)? - &qa)?.mean_all()?;
         let grads = actor_loss.backward()?;
         self.opt_actor.step(&grads)?;
 
-        // Temperature: J(α) = E[−log α (log π + H̄)].
         let logp = pi.log_prob.detach();
-        let alpha_loss =
-            (logp.affine(1.0, self.cfg.target_entropy)?.broadcast_mul(self.log_alpha.as_tensor())?.neg()?)
-                .mean_all()?;
+        let alpha_loss = (logp.affine(1.0, self.cfg.target_entropy)?.broadcast_mul(self.log_alpha.as_tensor())?.neg()?)
+            .mean_all()?;
         let grads = alpha_loss.backward()?;
         self.opt_alpha.step(&grads)?;
 

@@ -89,3 +89,54 @@ fn the_soft_bellman_target_is_eq_6() {
     assert!((y[0][0] as f64 - want0).abs() < 1e-4, "y {} vs {want0}", y[0][0]);
     assert_eq!(y[1][0], -2.0, "a terminal transition does not bootstrap");
 }
+
+fn max_rel_diff(a: &[&Param], b: &[&Param]) -> f32 {
+    let mut worst = 0.0f32;
+    for (x, y) in a.iter().zip(b) {
+        let (x, y) = (x.var.as_tensor().flatten_all().unwrap(), y.var.as_tensor().flatten_all().unwrap());
+        let (x, y) = (x.to_vec1::<f32>().unwrap(), y.to_vec1::<f32>().unwrap());
+        let scale = x.iter().map(|v| v.abs()).fold(0.0, f32::max).max(1e-6);
+        worst = worst.max(x.iter().zip(&y).map(|(p, q)| (p - q).abs()).fold(0.0, f32::max) / scale);
+    }
+    worst
+}
+
+#[test]
+fn hand_written_gradients_match_autograd() {
+    use rand::SeedableRng;
+    let dev = Device::Cpu;
+    let cfg = SacConfig { hidden: vec![64, 48], ..SacConfig::default() };
+    let mut fast = Sac::new("s", 17, 12, &cfg, 3, &dev).unwrap();
+    let mut reference = Sac::new("s", 17, 12, &cfg, 3, &dev).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+    for _ in 0..5 {
+        let b = tgpo_learner::bench::random_batch(&mut rng, 256).unwrap();
+        let mf = fast.update(&b).unwrap();
+        let mr = reference.update_reference(&b).unwrap();
+        assert!((mf.critic_loss - mr.critic_loss).abs() < 1e-4 * mr.critic_loss.abs().max(1.0), "{mf:?} vs {mr:?}");
+        assert!((mf.actor_loss - mr.actor_loss).abs() < 1e-4 * mr.actor_loss.abs().max(1.0), "{mf:?} vs {mr:?}");
+        assert!((mf.alpha - mr.alpha).abs() < 1e-6, "{mf:?} vs {mr:?}");
+    }
+    for (name, a, b) in [
+        ("actor", fast.actor.net.params(), reference.actor.net.params()),
+        ("q1", fast.q1.net.params(), reference.q1.net.params()),
+        ("q2", fast.q2.net.params(), reference.q2.net.params()),
+        ("q1_target", fast.q1_target.net.params(), reference.q1_target.net.params()),
+    ] {
+        let d = max_rel_diff(&a, &b);
+        assert!(d < 1e-4, "{name}: hand-written and autograd updates differ by {d}");
+    }
+
+    let icm_cfg = tgpo_learner::config::IcmConfig { hidden: vec![32, 32], ..Default::default() };
+    let mut fast = tgpo_learner::icm::Icm::new(17, 12, &icm_cfg, 1, &dev).unwrap();
+    let mut reference = tgpo_learner::icm::Icm::new(17, 12, &icm_cfg, 1, &dev).unwrap();
+    for _ in 0..5 {
+        let b = tgpo_learner::bench::random_batch(&mut rng, 128).unwrap();
+        let mf = fast.update(&b.obs, &b.action, &b.next_obs).unwrap();
+        let mr = reference.update_reference(&b.obs, &b.action, &b.next_obs).unwrap();
+        assert!((mf.loss_o - mr.loss_o).abs() < 1e-4 && (mf.r_c - mr.r_c).abs() < 1e-4, "{mf:?} vs {mr:?}");
+    }
+    let d = max_rel_diff(&fast.forward_model.params(), &reference.forward_model.params());
+    let d2 = max_rel_diff(&fast.inverse_model.params(), &reference.inverse_model.params());
+    assert!(d < 1e-4 && d2 < 1e-4, "ICM updates differ by {d}, {d2}");
+}
