@@ -51,6 +51,9 @@ struct Args {
     every: usize,
 }
 
+/// (z_i, x_i, lifted off, landed, take-off return) of one episode.
+type BlockRow = (f32, f32, bool, bool, f32);
+
 /// A FIFO ring of one phase's transitions, observations scaled for the networks.
 struct Table {
     rows: Vec<Transition>,
@@ -108,10 +111,12 @@ fn main() -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)?;
     let mut csv = std::io::BufWriter::new(std::fs::File::create(args.out.join("episodes.csv"))?);
     writeln!(csv, "episode,steps,x_i,z_i,lifted,landed,return_take_off,return_flight_landing,lambda,factor,updates,seconds")?;
-    println!("episodes | mean z_i | max z_i | mean x_i | lift-off % | landed % | take-off return | updates | s");
+    println!(
+        "episodes | mean z_i | max z_i | mean x_i | lift-off % | landed % | take-off return | updates | s"
+    );
     let start = Instant::now();
     let mut credit = 0.0;
-    let mut block: Vec<(f32, f32, bool, bool, f32)> = Vec::new();
+    let mut block: Vec<BlockRow> = Vec::new();
     for episode in 0..args.episodes {
         let mut obs = env.reset(args.seed * 1_000_003 + episode as u64);
         while let Some(phase) = env.phase() {
@@ -163,7 +168,7 @@ fn main() -> anyhow::Result<()> {
         block.push((s.jump[1], s.jump[0], s.lift_off.is_some(), s.touch_down.is_some(), s.return_take_off));
         if block.len() == args.every {
             let n = block.len() as f32;
-            let mean = |f: &dyn Fn(&(f32, f32, bool, bool, f32)) -> f32| block.iter().map(f).sum::<f32>() / n;
+            let mean = |f: &dyn Fn(&BlockRow) -> f32| block.iter().map(f).sum::<f32>() / n;
             println!(
                 "{:>8} | {:>8.3} | {:>7.3} | {:>8.3} | {:>10.0} | {:>8.0} | {:>15.2} | {:>7} | {:.0}",
                 episode + 1,

@@ -31,7 +31,8 @@ impl Adam {
 
     /// One step with the gradients in `grads` (autograd); parameters without one are left alone.
     pub fn step(&mut self, grads: &GradStore) -> Result<()> {
-        let g: Vec<Option<Tensor>> = self.params.iter().map(|p| grads.get(p.var.as_tensor()).cloned()).collect();
+        let g: Vec<Option<Tensor>> =
+            self.params.iter().map(|p| grads.get(p.var.as_tensor()).cloned()).collect();
         self.step_grads(&g)
     }
 

@@ -79,7 +79,11 @@ impl Agent {
 
     /// An update of the phases that have a batch (early in training the flight-landing table
     /// may still be empty: no jump has lifted off yet). The ICM trains on take-off batches.
-    pub fn update_phases(&mut self, take_off: Option<&Batch>, flight_landing: Option<&Batch>) -> Result<UpdateMetrics> {
+    pub fn update_phases(
+        &mut self,
+        take_off: Option<&Batch>,
+        flight_landing: Option<&Batch>,
+    ) -> Result<UpdateMetrics> {
         let mut m = UpdateMetrics::default();
         if let Some(b) = take_off {
             m.take_off = self.take_off.update(&self.with_curiosity(b)?)?;

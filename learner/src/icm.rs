@@ -62,20 +62,27 @@ impl Icm {
     pub fn update(&mut self, obs: &Tensor, action: &Tensor, next_obs: &Tensor) -> Result<IcmMetrics> {
         let n = obs.dims()[0] as f64;
         let (pred_next, tf) = self.forward_model.forward_tape(&Tensor::cat(&[obs, action], D::Minus1)?)?;
-        let (pred_action, ti) = self.inverse_model.forward_tape(&Tensor::cat(&[obs, next_obs], D::Minus1)?)?;
+        let (pred_action, ti) =
+            self.inverse_model.forward_tape(&Tensor::cat(&[obs, next_obs], D::Minus1)?)?;
         let (e_o, e_a) = ((pred_next - next_obs)?, (pred_action - action)?);
         let l_o = (e_o.sqr()?.sum_keepdim(D::Minus1)? * 0.5)?;
         let l_a = (e_a.sqr()?.sum_keepdim(D::Minus1)? * 0.5)?;
         let r_c = scalar(&(&l_o + &l_a)?.clamp(0.0, self.cfg.r_cmax)?.mean_all()?)?;
         let (gf, _) = self.forward_model.backward(&tf, &(e_o * (1.0 / n))?, true, false)?;
         let (gi, _) = self.inverse_model.backward(&ti, &(e_a * (1.0 / n))?, true, false)?;
-        let grads: Vec<Option<Tensor>> = gf.into_iter().flatten().chain(gi.into_iter().flatten()).map(Some).collect();
+        let grads: Vec<Option<Tensor>> =
+            gf.into_iter().flatten().chain(gi.into_iter().flatten()).map(Some).collect();
         self.opt.step_grads(&grads)?;
         Ok(IcmMetrics { loss_o: scalar(&l_o.mean_all()?)?, loss_a: scalar(&l_a.mean_all()?)?, r_c })
     }
 
     /// The same update through candle's autograd (the tests' reference).
-    pub fn update_reference(&mut self, obs: &Tensor, action: &Tensor, next_obs: &Tensor) -> Result<IcmMetrics> {
+    pub fn update_reference(
+        &mut self,
+        obs: &Tensor,
+        action: &Tensor,
+        next_obs: &Tensor,
+    ) -> Result<IcmMetrics> {
         let (l_o, l_a) = self.losses(obs, action, next_obs)?;
         let r_c = scalar(&(&l_o + &l_a)?.clamp(0.0, self.cfg.r_cmax)?.mean_all()?)?;
         let (loss_o, loss_a) = (l_o.mean_all()?, l_a.mean_all()?);

@@ -1,6 +1,9 @@
-//! Fused element-wise kernels for the hand-written MLP backward pass ([`crate::nn::Mlp::backward`]).
+//! Kernels of the hand-written MLP passes ([`crate::nn::Mlp::forward_tape`], [`crate::nn::Mlp::backward`]).
 //! candle's broadcast bias add and batch-dimension sums run at ~0.5 G elements/s here, as slow
-//! as a 512 × 512 matrix product; these single loops over contiguous memory are 10× faster.
+//! as a 512 × 512 matrix product, and its matmul zero-fills every output first. Here: products
+//! straight through gemm (AVX-512 kernels) with the bias fused in as the initial value, and
+//! single loops over contiguous memory for ReLU masks and bias gradients (splitting those over
+//! rayon's pool measured slower: the allocation dominates).
 
 use candle_core::{CpuStorage, Storage, Tensor};
 
@@ -10,36 +13,22 @@ use crate::error::{LearnerError, Result};
 pub fn with_slice<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
     let t = if t.is_contiguous() { t.clone() } else { t.contiguous()? };
     let (storage, layout) = t.storage_and_layout();
-    let (start, end) = layout.contiguous_offsets().ok_or_else(|| LearnerError::Weights("non-contiguous".into()))?;
+    let (start, end) =
+        layout.contiguous_offsets().ok_or_else(|| LearnerError::Weights("non-contiguous".into()))?;
     match &*storage {
         Storage::Cpu(CpuStorage::F32(v)) => Ok(f(&v[start..end])),
         _ => Err(LearnerError::Weights("kernels need f32 CPU tensors".into())),
     }
 }
 
-/// y = z + b (row-broadcast bias), then ReLU if `relu`: z [B, n], b [n].
-pub fn bias_act(z: &Tensor, b: &Tensor, relu: bool) -> Result<Tensor> {
-    let (rows, n) = z.dims2()?;
-    let bias = with_slice(b, |s| s.to_vec())?;
-    let out = with_slice(z, |zs| {
-        let mut out = Vec::with_capacity(rows * n);
-        for row in zs.chunks_exact(n) {
-            if relu {
-                out.extend(row.iter().zip(&bias).map(|(x, c)| (x + c).max(0.0)));
-            } else {
-                out.extend(row.iter().zip(&bias).map(|(x, c)| x + c));
-            }
-        }
-        out
-    })?;
-    Ok(Tensor::from_vec(out, (rows, n), z.device())?)
-}
-
 /// g ⊙ [y > 0]: the gradient through a ReLU whose output was y.
 pub fn relu_mask(g: &Tensor, y: &Tensor) -> Result<Tensor> {
     let shape = g.shape().clone();
-    let ys = with_slice(y, |s| s.to_vec())?;
-    let out = with_slice(g, |gs| gs.iter().zip(&ys).map(|(g, y)| if *y > 0.0 { *g } else { 0.0 }).collect::<Vec<_>>())?;
+    let out = with_slice(y, |ys| {
+        with_slice(g, |gs| {
+            gs.iter().zip(ys).map(|(g, y)| if *y > 0.0 { *g } else { 0.0 }).collect::<Vec<_>>()
+        })
+    })??;
     Ok(Tensor::from_vec(out, shape, g.device())?)
 }
 
@@ -56,4 +45,115 @@ pub fn col_sum(g: &Tensor) -> Result<Tensor> {
         acc
     })?;
     Ok(Tensor::from_vec(out, n, g.device())?)
+}
+
+/// A row-major matrix operand for [`gemm`]: data and the strides of a row step and a column step.
+struct Operand<'a> {
+    data: &'a [f32],
+    row_stride: usize,
+    col_stride: usize,
+}
+
+impl Operand<'_> {
+    /// Elements a [rows, cols] matrix with these strides reaches.
+    fn span(&self, rows: usize, cols: usize) -> usize {
+        if rows == 0 || cols == 0 {
+            0
+        } else {
+            (rows - 1) * self.row_stride + (cols - 1) * self.col_stride + 1
+        }
+    }
+}
+
+/// dst [m, n] = lhs [m, k] · rhs [k, n], plus `init` already in dst when given (bias rows).
+/// Calls gemm directly: candle's matmul zero-fills its output first, which costs a pass and
+/// fresh pages on every product.
+fn gemm(m: usize, n: usize, k: usize, lhs: Operand, rhs: Operand, init: Option<&[f32]>) -> Vec<f32> {
+    let mut dst: Vec<f32> = Vec::with_capacity(m * n);
+    if let Some(row) = init {
+        for _ in 0..m {
+            dst.extend_from_slice(row);
+        }
+    }
+    let threads = candle_core::utils::get_num_threads();
+    let parallelism = if threads > 1 { gemm::Parallelism::Rayon(threads) } else { gemm::Parallelism::None };
+    assert!(lhs.data.len() >= lhs.span(m, k), "lhs too short");
+    assert!(rhs.data.len() >= rhs.span(k, n), "rhs too short");
+    // SAFETY: the operands are in bounds (asserted above); dst has capacity m·n and gemm writes
+    // every element (read_dst = false) or reads the initialized rows (read_dst = true) before
+    // the length is set.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            init.is_some(),
+            lhs.data.as_ptr(),
+            lhs.col_stride as isize,
+            lhs.row_stride as isize,
+            rhs.data.as_ptr(),
+            rhs.col_stride as isize,
+            rhs.row_stride as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism,
+        );
+        dst.set_len(m * n);
+    }
+    dst
+}
+
+/// A layer's forward product: x [B, in] · Wᵀ + b, W [out, in], then ReLU if `relu`.
+pub fn linear(x: &Tensor, w: &Tensor, b: &Tensor, relu: bool) -> Result<Tensor> {
+    let (rows, fan_in) = x.dims2()?;
+    let (fan_out, _) = w.dims2()?;
+    let mut out = with_slice(b, |bias| {
+        with_slice(x, |xs| {
+            with_slice(w, |ws| {
+                let lhs = Operand { data: xs, row_stride: fan_in, col_stride: 1 };
+                // Wᵀ [in, out]: element (k, j) = W[j, k].
+                let rhs = Operand { data: ws, row_stride: 1, col_stride: fan_in };
+                gemm(rows, fan_out, fan_in, lhs, rhs, Some(bias))
+            })
+        })
+    })???;
+    if relu {
+        out.iter_mut().for_each(|v| *v = v.max(0.0));
+    }
+    Ok(Tensor::from_vec(out, (rows, fan_out), x.device())?)
+}
+
+/// dx = g [B, out] · W [out, in].
+pub fn input_grad(g: &Tensor, w: &Tensor) -> Result<Tensor> {
+    let (rows, fan_out) = g.dims2()?;
+    let (_, fan_in) = w.dims2()?;
+    let out = with_slice(g, |gs| {
+        with_slice(w, |ws| {
+            let lhs = Operand { data: gs, row_stride: fan_out, col_stride: 1 };
+            let rhs = Operand { data: ws, row_stride: fan_in, col_stride: 1 };
+            gemm(rows, fan_in, fan_out, lhs, rhs, None)
+        })
+    })??;
+    Ok(Tensor::from_vec(out, (rows, fan_in), g.device())?)
+}
+
+/// dW = gᵀ [out, B] · x [B, in].
+pub fn weight_grad(g: &Tensor, x: &Tensor) -> Result<Tensor> {
+    let (rows, fan_out) = g.dims2()?;
+    let (_, fan_in) = x.dims2()?;
+    let out = with_slice(g, |gs| {
+        with_slice(x, |xs| {
+            // gᵀ: element (i, k) = g[k, i].
+            let lhs = Operand { data: gs, row_stride: 1, col_stride: fan_out };
+            let rhs = Operand { data: xs, row_stride: fan_in, col_stride: 1 };
+            gemm(fan_out, fan_in, rows, lhs, rhs, None)
+        })
+    })??;
+    Ok(Tensor::from_vec(out, (fan_out, fan_in), g.device())?)
 }

@@ -35,7 +35,17 @@ enum Command {
     },
 }
 
+/// candle's element-wise thread pool spin-waits between ops; with the heavy element-wise work
+/// in our own kernels (on rayon's pool) one thread is fastest (measured: README). A value the
+/// user set is kept.
+fn default_threads() {
+    if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
+        std::env::set_var("CANDLE_NUM_THREADS", "1");
+    }
+}
+
 fn main() -> anyhow::Result<()> {
+    default_threads();
     match Cli::parse().command {
         Command::Bench { config, paper, seconds, warmup } => {
             let cfg = match (config, paper) {

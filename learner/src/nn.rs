@@ -109,8 +109,7 @@ impl Mlp {
         let mut inputs = Vec::with_capacity(self.layers.len());
         let mut h = x.detach();
         for (i, (w, b)) in self.layers.iter().enumerate() {
-            let z = h.matmul(&w.var.as_detached_tensor().t()?)?;
-            let out = kernels::bias_act(&z, &b.var.as_detached_tensor(), i < last)?;
+            let out = kernels::linear(&h, w.var.as_tensor(), b.var.as_tensor(), i < last)?;
             inputs.push(h);
             h = out;
         }
@@ -140,10 +139,10 @@ impl Mlp {
             let x = &tape.inputs[i];
             if need_params {
                 grads.push(kernels::col_sum(&g)?);
-                grads.push(g.t()?.matmul(x)?);
+                grads.push(kernels::weight_grad(&g, x)?);
             }
             if i > 0 || need_input {
-                let dx = g.matmul(&w.var.as_detached_tensor())?;
+                let dx = kernels::input_grad(&g, w.var.as_tensor())?;
                 // The input of layer i is the ReLU output of layer i − 1.
                 g = if i > 0 { kernels::relu_mask(&dx, x)? } else { dx };
             }
@@ -253,7 +252,12 @@ impl GaussianPolicy {
     /// log π = Σ(−ε²/2 − log σ − log(2π)/2) − Σ log(1 − tanh² u):
     /// dL/du = dL/da (1 − a²) + dL/dlogπ · 2a, dL/dμ = dL/du,
     /// dL/dlogσ = dL/du σ ε − dL/dlogπ, dL/dr = dL/dlogσ (hi − lo)(1 − tanh² r)/2.
-    pub fn backward(&self, tape: &PolicyTape, grad_action: &Tensor, grad_log_prob: &Tensor) -> Result<Vec<Tensor>> {
+    pub fn backward(
+        &self,
+        tape: &PolicyTape,
+        grad_action: &Tensor,
+        grad_log_prob: &Tensor,
+    ) -> Result<Vec<Tensor>> {
         let a = &tape.action;
         let one_minus_a2 = (a.sqr()?.neg()? + 1.0)?;
         let g_u = ((grad_action * one_minus_a2)? + (a * 2.0)?.broadcast_mul(grad_log_prob)?)?;

@@ -164,7 +164,8 @@ impl Sac {
         let critic_loss = (e1.sqr()?.mean_all()? + e2.sqr()?.mean_all()?)?;
         let (g1, _) = self.q1.net.backward(&t1, &(&e1 * (2.0 / n))?, true, false)?;
         let (g2, _) = self.q2.net.backward(&t2, &(&e2 * (2.0 / n))?, true, false)?;
-        let grads: Vec<Option<Tensor>> = g1.into_iter().flatten().chain(g2.into_iter().flatten()).map(Some).collect();
+        let grads: Vec<Option<Tensor>> =
+            g1.into_iter().flatten().chain(g2.into_iter().flatten()).map(Some).collect();
         self.opt_critic.step_grads(&grads)?;
 
         // Actor: J_π = mean(α log π(ã | o) − min_j Q_j(o, ã)); gradients reach ã through the
@@ -222,14 +223,18 @@ impl Sac {
         let eps = normal(&mut self.rng, b.len(), self.actor.act_dim, &self.dev)?;
         let pi = self.actor.sample(&b.obs, &eps)?;
         let alpha = self.log_alpha.as_detached_tensor().exp()?;
-        let qa = self.q1.forward_detached(&b.obs, &pi.action)?.minimum(&self.q2.forward_detached(&b.obs, &pi.action)?)?;
+        let qa = self
+            .q1
+            .forward_detached(&b.obs, &pi.action)?
+            .minimum(&self.q2.forward_detached(&b.obs, &pi.action)?)?;
         let actor_loss = (pi.log_prob.broadcast_mul(&alpha)? - &qa)?.mean_all()?;
         let grads = actor_loss.backward()?;
         self.opt_actor.step(&grads)?;
 
         let logp = pi.log_prob.detach();
-        let alpha_loss = (logp.affine(1.0, self.cfg.target_entropy)?.broadcast_mul(self.log_alpha.as_tensor())?.neg()?)
-            .mean_all()?;
+        let alpha_loss =
+            (logp.affine(1.0, self.cfg.target_entropy)?.broadcast_mul(self.log_alpha.as_tensor())?.neg()?)
+                .mean_all()?;
         let grads = alpha_loss.backward()?;
         self.opt_alpha.step(&grads)?;
 

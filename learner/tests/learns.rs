@@ -7,6 +7,9 @@ use tgpo_learner::config::SacConfig;
 use tgpo_learner::nn::normal;
 use tgpo_learner::sac::{Batch, Sac};
 
+/// (state, action, reward, next state).
+type Sample = ([f32; 4], [f32; 2], f32, [f32; 4]);
+
 const DT: f32 = 0.1;
 const HORIZON: usize = 40;
 
@@ -45,7 +48,7 @@ fn sac_drives_a_point_mass_to_its_goal() {
     let mut sac = Sac::new("pm", 4, 2, &cfg, 1, &dev).unwrap();
     let before = final_distance(&sac, 1000..1020, &dev);
     let mut rng = ChaCha8Rng::seed_from_u64(2);
-    let mut buf: Vec<([f32; 4], [f32; 2], f32, [f32; 4])> = Vec::new();
+    let mut buf: Vec<Sample> = Vec::new();
     let mut s = start(&mut rng);
     let total_steps = 6000;
     for t in 0..total_steps {

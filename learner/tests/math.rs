@@ -113,8 +113,14 @@ fn hand_written_gradients_match_autograd() {
         let b = tgpo_learner::bench::random_batch(&mut rng, 256).unwrap();
         let mf = fast.update(&b).unwrap();
         let mr = reference.update_reference(&b).unwrap();
-        assert!((mf.critic_loss - mr.critic_loss).abs() < 1e-4 * mr.critic_loss.abs().max(1.0), "{mf:?} vs {mr:?}");
-        assert!((mf.actor_loss - mr.actor_loss).abs() < 1e-4 * mr.actor_loss.abs().max(1.0), "{mf:?} vs {mr:?}");
+        assert!(
+            (mf.critic_loss - mr.critic_loss).abs() < 1e-4 * mr.critic_loss.abs().max(1.0),
+            "{mf:?} vs {mr:?}"
+        );
+        assert!(
+            (mf.actor_loss - mr.actor_loss).abs() < 1e-4 * mr.actor_loss.abs().max(1.0),
+            "{mf:?} vs {mr:?}"
+        );
         assert!((mf.alpha - mr.alpha).abs() < 1e-6, "{mf:?} vs {mr:?}");
     }
     for (name, a, b) in [
