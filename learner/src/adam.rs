@@ -5,6 +5,7 @@ use candle_core::backprop::GradStore;
 use candle_core::{Tensor, Var};
 
 use crate::error::Result;
+use crate::kernels::with_slice;
 use crate::nn::Param;
 
 #[derive(Debug, Clone)]
@@ -45,14 +46,32 @@ impl Adam {
         let bc2 = 1.0 - b2.powi(t);
         for (i, p) in self.params.iter().enumerate() {
             let Some(g) = &grads[i] else { continue };
-            let m = ((&self.m[i] * b1)? + (g * (1.0 - b1))?)?;
-            let v = ((&self.v[i] * b2)? + (g.sqr()? * (1.0 - b2))?)?;
+            let shape = p.var.shape().clone();
+            let dev = p.var.device().clone();
+            let (lr_t, eps) = ((self.lr / bc1) as f32, self.eps as f32);
+            let (b1, b2, inv_bc2) = (b1 as f32, b2 as f32, (1.0 / bc2) as f32);
+            // One fused pass: m ← β1 m + (1 − β1) g; v ← β2 v + (1 − β2) g²;
             // w ← w − lr · m̂ / (√v̂ + ε), m̂ = m / (1 − β1ᵗ), v̂ = v / (1 − β2ᵗ).
-            let denom = ((&v * (1.0 / bc2))?.sqrt()? + self.eps)?;
-            let update = ((&m * (self.lr / bc1))? / denom)?;
-            p.var.set(&(p.var.as_tensor() - update)?)?;
-            self.m[i] = m;
-            self.v[i] = v;
+            let n = shape.elem_count();
+            let (mut w_new, mut m_new, mut v_new) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+            with_slice(p.var.as_tensor(), |ws| {
+                with_slice(g, |gs| {
+                    with_slice(&self.m[i], |ms| {
+                        with_slice(&self.v[i], |vs| {
+                            for k in 0..n {
+                                let m = b1 * ms[k] + (1.0 - b1) * gs[k];
+                                let v = b2 * vs[k] + (1.0 - b2) * gs[k] * gs[k];
+                                w_new.push(ws[k] - lr_t * m / ((v * inv_bc2).sqrt() + eps));
+                                m_new.push(m);
+                                v_new.push(v);
+                            }
+                        })
+                    })
+                })
+            })????;
+            p.var.set(&Tensor::from_vec(w_new, shape.clone(), &dev)?)?;
+            self.m[i] = Tensor::from_vec(m_new, shape.clone(), &dev)?;
+            self.v[i] = Tensor::from_vec(v_new, shape, &dev)?;
         }
         Ok(())
     }

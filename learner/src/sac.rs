@@ -9,6 +9,7 @@ use serde::Serialize;
 use crate::adam::Adam;
 use crate::config::SacConfig;
 use crate::error::Result;
+use crate::kernels::with_slice;
 use crate::nn::{normal, scalar, GaussianPolicy, Param, QNetwork};
 
 /// A batch of one phase's transitions, observations already scaled for the networks.
@@ -260,11 +261,14 @@ impl Sac {
     }
 }
 
-/// θ̄ ← τ θ + (1 − τ) θ̄, parameter by parameter.
+/// θ̄ ← τ θ + (1 − τ) θ̄, parameter by parameter, in one pass each.
 pub fn polyak_update(online: &[&Param], target: &[&Param], tau: f64) -> Result<()> {
+    let tau = tau as f32;
     for (o, t) in online.iter().zip(target) {
-        let mixed = ((o.var.as_detached_tensor() * tau)? + (t.var.as_detached_tensor() * (1.0 - tau))?)?;
-        t.var.set(&mixed)?;
+        let mixed = with_slice(o.var.as_tensor(), |os| {
+            with_slice(t.var.as_tensor(), |ts| os.iter().zip(ts).map(|(a, b)| tau * a + (1.0 - tau) * b).collect::<Vec<_>>())
+        })??;
+        t.var.set(&Tensor::from_vec(mixed, t.var.shape().clone(), t.var.device())?)?;
     }
     Ok(())
 }
