@@ -53,7 +53,8 @@ impl Adam {
             // One fused pass: m ← β1 m + (1 − β1) g; v ← β2 v + (1 − β2) g²;
             // w ← w − lr · m̂ / (√v̂ + ε), m̂ = m / (1 − β1ᵗ), v̂ = v / (1 − β2ᵗ).
             let n = shape.elem_count();
-            let (mut w_new, mut m_new, mut v_new) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+            let (mut w_new, mut m_new, mut v_new) =
+                (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
             with_slice(p.var.as_tensor(), |ws| {
                 with_slice(g, |gs| {
                     with_slice(&self.m[i], |ms| {

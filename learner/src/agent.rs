@@ -63,13 +63,9 @@ impl Agent {
         }
     }
 
-    /// The take-off rewards with curiosity: r + ω_c · scale · r_c (eq. 8, 22), r_c from the
-    /// current ICM (**[reading]**, SPEC §6: it fades as the ICM learns).
+    /// The take-off rewards with curiosity: r + ω_c · scale · r_c (eq. 8, 22).
     pub fn with_curiosity(&self, b: &Batch) -> Result<Batch> {
-        let Some(icm) = &self.icm else { return Ok(b.clone()) };
-        let r_c = icm.curiosity_reward(&b.obs, &b.action, &b.next_obs)?;
-        let bonus = (r_c * (self.cfg.icm.w_c * self.cfg.icm.reward_scale))?;
-        Ok(Batch { reward: (&b.reward + bonus)?, ..b.clone() })
+        with_curiosity(&self.cfg, self.icm.as_ref(), b)
     }
 
     /// One combined update on a take-off batch and a flight-landing batch.
@@ -79,23 +75,48 @@ impl Agent {
 
     /// An update of the phases that have a batch (early in training the flight-landing table
     /// may still be empty: no jump has lifted off yet). The ICM trains on take-off batches.
+    ///
+    /// The phases' agents are independent, so with two batches and two or more threads they
+    /// update side by side, each on one thread with single-threaded products: on two cores this
+    /// beats splitting every product across both cores (`learner bench`, README).
     pub fn update_phases(
         &mut self,
         take_off: Option<&Batch>,
         flight_landing: Option<&Batch>,
     ) -> Result<UpdateMetrics> {
-        let mut m = UpdateMetrics::default();
-        if let Some(b) = take_off {
-            m.take_off = self.take_off.update(&self.with_curiosity(b)?)?;
-            if let Some(icm) = &mut self.icm {
-                m.icm = icm.update(&b.obs, &b.action, &b.next_obs)?;
+        let parallel =
+            take_off.is_some() && flight_landing.is_some() && candle_core::utils::get_num_threads() > 1;
+        let Agent { cfg, take_off: tf_sac, flight_landing: fl_sac, icm, .. } = self;
+        let mut take_off_side = |serial: bool| -> Result<(SacMetrics, IcmMetrics)> {
+            let _guard = serial.then(crate::kernels::SerialProducts::enter);
+            let Some(b) = take_off else { return Ok(Default::default()) };
+            let b_c = with_curiosity(cfg, icm.as_ref(), b)?;
+            let tf = tf_sac.update(&b_c)?;
+            let m_icm = match icm.as_mut() {
+                Some(icm) => icm.update(&b.obs, &b.action, &b.next_obs)?,
+                None => IcmMetrics::default(),
+            };
+            Ok((tf, m_icm))
+        };
+        let mut flight_side = |serial: bool| -> Result<SacMetrics> {
+            let _guard = serial.then(crate::kernels::SerialProducts::enter);
+            match flight_landing {
+                Some(b) => fl_sac.update(b),
+                None => Ok(SacMetrics::default()),
             }
-        }
-        if let Some(b) = flight_landing {
-            m.flight_landing = self.flight_landing.update(b)?;
-        }
+        };
+        let ((tf, m_icm), fl) = if parallel {
+            std::thread::scope(|s| {
+                let other = s.spawn(|| flight_side(true));
+                let mine = take_off_side(true);
+                let theirs = other.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+                Ok::<_, crate::error::LearnerError>((mine?, theirs?))
+            })?
+        } else {
+            (take_off_side(false)?, flight_side(false)?)
+        };
         self.updates += 1;
-        Ok(m)
+        Ok(UpdateMetrics { take_off: tf, flight_landing: fl, icm: m_icm })
     }
 
     /// The deterministic action of a phase's policy for a batch of scaled observations.
@@ -106,4 +127,13 @@ impl Agent {
         };
         sac.actor.mean_action(obs)
     }
+}
+
+/// r + ω_c · scale · r_c (eq. 8, 22), r_c from the current ICM (**[reading]**, SPEC §6: it
+/// fades as the ICM learns); the batch unchanged with the ICM off.
+fn with_curiosity(cfg: &LearnerConfig, icm: Option<&Icm>, b: &Batch) -> Result<Batch> {
+    let Some(icm) = icm else { return Ok(b.clone()) };
+    let r_c = icm.curiosity_reward(&b.obs, &b.action, &b.next_obs)?;
+    let bonus = (r_c * (cfg.icm.w_c * cfg.icm.reward_scale))?;
+    Ok(Batch { reward: (&b.reward + bonus)?, ..b.clone() })
 }

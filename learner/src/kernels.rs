@@ -47,6 +47,30 @@ pub fn col_sum(g: &Tensor) -> Result<Tensor> {
     Ok(Tensor::from_vec(out, n, g.device())?)
 }
 
+/// Products smaller than this many multiply-adds run on one thread: splitting them costs more
+/// than it saves (measured: a 2 × 256 network at batch 256 updates 1.8× faster on one thread).
+pub const PARALLEL_MIN_MACS: usize = 1 << 26;
+
+thread_local! {
+    static SERIAL: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// While alive, products on this thread run single-threaded (another thread has the other core).
+pub struct SerialProducts(());
+
+impl SerialProducts {
+    pub fn enter() -> Self {
+        SERIAL.with(|s| s.set(true));
+        SerialProducts(())
+    }
+}
+
+impl Drop for SerialProducts {
+    fn drop(&mut self) {
+        SERIAL.with(|s| s.set(false));
+    }
+}
+
 /// A row-major matrix operand for [`gemm`]: data and the strides of a row step and a column step.
 struct Operand<'a> {
     data: &'a [f32],
@@ -76,7 +100,8 @@ fn gemm(m: usize, n: usize, k: usize, lhs: Operand, rhs: Operand, init: Option<&
         }
     }
     let threads = candle_core::utils::get_num_threads();
-    let parallelism = if threads > 1 { gemm::Parallelism::Rayon(threads) } else { gemm::Parallelism::None };
+    let parallel = threads > 1 && m * n * k >= PARALLEL_MIN_MACS && !SERIAL.with(|s| s.get());
+    let parallelism = if parallel { gemm::Parallelism::Rayon(threads) } else { gemm::Parallelism::None };
     assert!(lhs.data.len() >= lhs.span(m, k), "lhs too short");
     assert!(rhs.data.len() >= rhs.span(k, n), "rhs too short");
     // SAFETY: the operands are in bounds (asserted above); dst has capacity m·n and gemm writes

@@ -266,7 +266,9 @@ pub fn polyak_update(online: &[&Param], target: &[&Param], tau: f64) -> Result<(
     let tau = tau as f32;
     for (o, t) in online.iter().zip(target) {
         let mixed = with_slice(o.var.as_tensor(), |os| {
-            with_slice(t.var.as_tensor(), |ts| os.iter().zip(ts).map(|(a, b)| tau * a + (1.0 - tau) * b).collect::<Vec<_>>())
+            with_slice(t.var.as_tensor(), |ts| {
+                os.iter().zip(ts).map(|(a, b)| tau * a + (1.0 - tau) * b).collect::<Vec<_>>()
+            })
         })??;
         t.var.set(&Tensor::from_vec(mixed, t.var.shape().clone(), t.var.device())?)?;
     }
