@@ -11,6 +11,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::ConfigError;
 
+/// The top-level tables of a tgpo config file that this schema reads.
+pub const ENV_SECTIONS: [&str; 4] = ["sim", "actuator", "task", "reward"];
+/// The tables the learner reads from the same file (`tgpo_learner::config`).
+pub const LEARNER_SECTIONS: [&str; 2] = ["sac", "icm"];
+
 /// The whole environment configuration, one TOML table per section.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -343,10 +348,30 @@ impl EnvConfig {
         Self::from_toml(&text, path)
     }
 
-    /// Parses and validates TOML text; `file` names the source in errors.
+    /// Parses and validates TOML text; `file` names the source in errors. The tables of
+    /// [`LEARNER_SECTIONS`] belong to the learner and are left to it.
     pub fn from_toml(text: &str, file: &Path) -> Result<Self, ConfigError> {
-        let cfg: Self = toml::from_str(text)
+        /// The file: our tables, checked strictly, and the learner's, left alone.
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct File {
+            #[serde(default)]
+            sim: SimConfig,
+            #[serde(default)]
+            actuator: ActuatorConfig,
+            #[serde(default)]
+            task: TaskConfig,
+            #[serde(default)]
+            reward: RewardConfig,
+            // LEARNER_SECTIONS:
+            #[serde(default, rename = "sac")]
+            _sac: Option<toml::Value>,
+            #[serde(default, rename = "icm")]
+            _icm: Option<toml::Value>,
+        }
+        let f: File = toml::from_str(text)
             .map_err(|e| ConfigError::Parse { file: file.to_path_buf(), message: e.to_string() })?;
+        let cfg = Self { sim: f.sim, actuator: f.actuator, task: f.task, reward: f.reward };
         cfg.validate().map_err(|(key, value, range)| ConfigError::OutOfRange {
             file: file.to_path_buf(),
             key,

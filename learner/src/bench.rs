@@ -11,10 +11,11 @@ use crate::agent::Agent;
 use crate::config::LearnerConfig;
 use crate::error::Result;
 use crate::sac::Batch;
+use tgpo_actor::bench::peak_rss_bytes;
 
 /// Observation and action sizes of the jumping task (SPEC §3, §4).
-pub const OBS_DIM: usize = 17;
-pub const ACT_DIM: usize = 12;
+pub const OBS_DIM: usize = tgpo_actor::spaces::Observation::DIM;
+pub const ACT_DIM: usize = tgpo_actor::spaces::Action::DIM;
 
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
@@ -63,16 +64,4 @@ pub fn run(cfg: &LearnerConfig, seconds: f64, warmup: usize) -> Result<BenchRepo
         threads: candle_core::utils::get_num_threads(),
         peak_rss_bytes: peak_rss_bytes(),
     })
-}
-
-/// Peak resident set size of this process (VmHWM), bytes; 0 where /proc is unavailable.
-pub fn peak_rss_bytes() -> u64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok())
-        })
-        .map_or(0, |kb| kb * 1024)
 }

@@ -8,6 +8,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use tgpo_actor::config::{ENV_SECTIONS, LEARNER_SECTIONS};
+
 use crate::error::LearnerError;
 
 /// Shapes, optimizers and switches of the learner.
@@ -101,21 +103,26 @@ impl LearnerConfig {
     }
 
     pub fn from_toml(text: &str, file: &Path) -> Result<Self, LearnerError> {
-        #[derive(Deserialize)]
-        struct Sections {
-            #[serde(default)]
-            sac: Option<toml::Value>,
-            #[serde(default)]
-            icm: Option<toml::Value>,
-        }
         let err = |message: String| LearnerError::Config { file: PathBuf::from(file), message };
-        let sections: Sections = toml::from_str(text).map_err(|e| err(e.to_string()))?;
+        let doc: toml::Table = toml::from_str(text).map_err(|e: toml::de::Error| err(e.to_string()))?;
         let mut cfg = Self::default();
-        if let Some(v) = sections.sac {
-            cfg.sac = v.try_into().map_err(|e: toml::de::Error| err(format!("[sac]: {e}")))?;
-        }
-        if let Some(v) = sections.icm {
-            cfg.icm = v.try_into().map_err(|e: toml::de::Error| err(format!("[icm]: {e}")))?;
+        for (key, value) in doc {
+            match key.as_str() {
+                // The tables of tgpo_actor::config::LEARNER_SECTIONS.
+                "sac" => {
+                    cfg.sac = value.try_into().map_err(|e: toml::de::Error| err(format!("[sac]: {e}")))?
+                }
+                "icm" => {
+                    cfg.icm = value.try_into().map_err(|e: toml::de::Error| err(format!("[icm]: {e}")))?
+                }
+                other if ENV_SECTIONS.contains(&other) => {}
+                other => {
+                    return Err(err(format!(
+                        "unknown table `{other}`; expected one of {:?}",
+                        ENV_SECTIONS.iter().chain(&LEARNER_SECTIONS).collect::<Vec<_>>()
+                    )))
+                }
+            }
         }
         cfg.validate().map_err(|(key, range)| err(format!("`{key}` is out of range (allowed: {range})")))?;
         Ok(cfg)
