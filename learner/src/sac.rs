@@ -199,16 +199,7 @@ impl Sac {
         let g_alpha = logp_plus.mean_all()?.neg()?.reshape(1)?;
         self.opt_alpha.step_grads(&[Some(g_alpha)])?;
 
-        self.polyak()?;
-        self.updates += 1;
-        Ok(SacMetrics {
-            critic_loss: scalar(&critic_loss)?,
-            actor_loss: scalar(&actor_loss)?,
-            alpha_loss: scalar(&alpha_loss)?,
-            alpha: self.alpha()?,
-            q_mean: scalar(&q1.mean_all()?)?,
-            entropy: -scalar(&pi.log_prob.mean_all()?)?,
-        })
+        self.finish_update([&critic_loss, &actor_loss, &alpha_loss], &q1, &pi.log_prob)
     }
 
     /// The same update through candle's autograd: the reference the hand-written gradients
@@ -239,15 +230,20 @@ impl Sac {
         let grads = alpha_loss.backward()?;
         self.opt_alpha.step(&grads)?;
 
+        self.finish_update([&critic_loss, &actor_loss, &alpha_loss], &q1, &logp)
+    }
+
+    /// The end of every update: the targets' polyak step, the counter, the metrics.
+    fn finish_update(&mut self, losses: [&Tensor; 3], q1: &Tensor, log_prob: &Tensor) -> Result<SacMetrics> {
         self.polyak()?;
         self.updates += 1;
         Ok(SacMetrics {
-            critic_loss: scalar(&critic_loss)?,
-            actor_loss: scalar(&actor_loss)?,
-            alpha_loss: scalar(&alpha_loss)?,
+            critic_loss: scalar(losses[0])?,
+            actor_loss: scalar(losses[1])?,
+            alpha_loss: scalar(losses[2])?,
             alpha: self.alpha()?,
             q_mean: scalar(&q1.mean_all()?)?,
-            entropy: -scalar(&logp.mean_all()?)?,
+            entropy: -scalar(&log_prob.mean_all()?)?,
         })
     }
 
