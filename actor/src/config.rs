@@ -143,6 +143,12 @@ pub struct TaskConfig {
     pub z_d: f32,
     /// Episode step limit N in control steps, both phases together, 1..=10000. Default 150.
     pub max_steps: usize,
+    /// The take-off phase's deadline: control steps without lift-off before the phase fails,
+    /// 1..=10000, capped by `max_steps` (**[reading]**, SPEC §6A.5). Default 50: the scripted
+    /// jump lifts off at step 37, and a failure charged at step 150 is discounted by
+    /// γ¹⁵⁰ ≈ 0.22, so that standing still beat every jump but a near-perfect one (measured: the
+    /// lift-off rate fell from 70 % to 15 % in 700 episodes). The paper reading: 150 (= N).
+    pub take_off_max_steps: usize,
     /// Evaluation only: settle window after touch-down, seconds, 0..=10. Default 1.0.
     pub settle_s: f32,
     /// Stance thigh angle, rad (the PD target of a zero action, and the reset pose's source).
@@ -184,6 +190,7 @@ impl Default for TaskConfig {
             x_d: 0.4,
             z_d: 0.4,
             max_steps: 150,
+            take_off_max_steps: 50,
             settle_s: 1.0,
             stance_thigh: 0.80,
             stance_calf: -1.60,
@@ -335,6 +342,7 @@ impl EnvConfig {
         c.task.lift_off = LiftOffRule::Paper;
         c.task.jump_measure = JumpMeasure::Paper;
         c.task.take_off_deadline = TakeOffDeadline::Truncate;
+        c.task.take_off_max_steps = c.task.max_steps;
         c.reward.lambda = LambdaMode::Paper;
         c.reward.traj_scale = TrajScale::Paper;
         c.reward.pitch_unit = AngleUnit::Deg;
@@ -400,6 +408,7 @@ impl EnvConfig {
             ("task.x_d", f(t.x_d), 0.0, 2.0),
             ("task.z_d", f(t.z_d), 0.01, 2.0),
             ("task.max_steps", t.max_steps as f64, 1.0, 10000.0),
+            ("task.take_off_max_steps", t.take_off_max_steps as f64, 1.0, 10000.0),
             ("task.settle_s", f(t.settle_s), 0.0, 10.0),
             ("task.stance_thigh", f(t.stance_thigh), -2.0943951, 4.1887902),
             ("task.stance_calf", f(t.stance_calf), -2.7750735, -0.6457718),

@@ -336,6 +336,8 @@ impl JumpEnv {
         let t = self.cfg.task.clone();
         let w = self.cfg.reward.clone();
         let last_step = self.step + 1 >= t.max_steps;
+        // The take-off phase's own deadline (SPEC §6A.5), never later than N.
+        let take_off_due = last_step || self.step + 1 >= t.take_off_max_steps;
         self.step += 1;
 
         let mut terms = RewardTerms::default();
@@ -356,7 +358,7 @@ impl JumpEnv {
                         LiftOffRule::Paper => true,
                         LiftOffRule::Rising => com.z > t.z_s && self.obs.v_z > 0.0,
                     };
-                if lifted || last_step {
+                if lifted || take_off_due {
                     // Once-per-phase terms at lift-off (or at the cut); r_pos waits for p_i.
                     let v = [self.obs.v_x, self.obs.v_z];
                     terms.vel = w.w_vel * reward::r_vel(v, self.v_d, w.rho_x, w.rho_z);
@@ -375,7 +377,7 @@ impl JumpEnv {
                         self.jump = [0.0, com.z - t.z_s];
                     }
                     self.stage = Stage::FlightLanding;
-                } else if last_step {
+                } else if take_off_due {
                     match t.take_off_deadline {
                         TakeOffDeadline::Terminal => terminal = true,
                         TakeOffDeadline::Truncate => truncated = true,

@@ -15,6 +15,7 @@ fn long_env(cfg: &mut EnvConfig) -> JumpEnv {
     cfg.task.reset_joint_noise = 0.0;
     cfg.task.reset_height_noise = 0.0;
     cfg.task.max_steps = 10_000;
+    cfg.task.take_off_max_steps = 10_000;
     JumpEnv::new(cfg, model(cfg), false)
 }
 

@@ -142,13 +142,14 @@ fn a_leg_retraction_is_not_a_lift_off_unless_read_literally() {
 #[test]
 fn running_out_of_take_off_steps_is_a_charged_failure() {
     let mut env = quiet_env(false);
-    let n = env.config().task.max_steps;
+    let n = env.config().task.take_off_max_steps;
+    assert!(n < env.config().task.max_steps, "the default take-off deadline comes before N");
     let mut steps = 0;
     while !env.step(&HOLD).done {
         steps += 1;
         assert!(steps <= n);
     }
-    assert_eq!(steps + 1, n, "the step limit N ends the episode");
+    assert_eq!(steps + 1, n, "the take-off deadline ends the episode");
     let ep = env.take_episode().expect("episode");
     assert!(ep.flight_landing.is_empty());
     assert_eq!(ep.take_off.len(), n);
@@ -158,11 +159,16 @@ fn running_out_of_take_off_steps_is_a_charged_failure() {
     assert!((last.terms.pos + 50.0).abs() < 1e-3, "r_pos of no jump: −50, got {}", last.terms.pos);
     assert!(ep.summary.lift_off.is_none() && ep.summary.touch_down.is_none());
 
-    // The literal reading truncates instead (bootstrap) and measures the episode's maxima.
+    // The literal reading: no deadline but N, where the phase is truncated (bootstrap).
     let mut cfg = EnvConfig::default();
     cfg.task.take_off_deadline = tgpo_actor::config::TakeOffDeadline::Truncate;
+    cfg.task.take_off_max_steps = cfg.task.max_steps;
     let mut env = JumpEnv::new(&cfg, model(&cfg), false);
-    while !env.step(&HOLD).done {}
+    let mut steps = 0;
+    while !env.step(&HOLD).done {
+        steps += 1;
+    }
+    assert_eq!(steps + 1, cfg.task.max_steps);
     let ep = env.take_episode().expect("episode");
     let last = ep.take_off.last().expect("transitions");
     assert!(last.truncated && !last.terminal);
