@@ -221,6 +221,17 @@ pub enum LambdaMode {
     Off,
 }
 
+/// What r_pos of eq. (11) is measured against (SPEC §6A: every term ≤ 0 makes waiting cheap).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PosBaseline {
+    /// Literal: r_pos as eq. (11) writes it, ≤ 0.
+    None,
+    /// r_pos(p_i) − r_pos(no jump): 0 for no jump, > 0 for any jump closer to p_d, so that a
+    /// discounted learner gains by jumping early rather than by waiting for the deadline.
+    NoJump,
+}
+
 /// How the per-step trajectory penalty r_traj is scaled (SPEC §6A item 1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -298,6 +309,8 @@ pub struct RewardConfig {
     pub traj_scale: TrajScale,
     /// **[reading]** SPEC §6A.5: units of the pitch terms. Default `rad`.
     pub pitch_unit: AngleUnit,
+    /// **[reading]**: r_pos against no jump (`no_jump`) or as written (`none`). Default `none`.
+    pub pos_baseline: PosBaseline,
 }
 
 impl Default for RewardConfig {
@@ -330,6 +343,7 @@ impl Default for RewardConfig {
             lambda_min: 0.5,
             traj_scale: TrajScale::NormalizedDt,
             pitch_unit: AngleUnit::Rad,
+            pos_baseline: PosBaseline::None,
         }
     }
 }

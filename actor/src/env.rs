@@ -9,7 +9,7 @@ use rapier3d::math::{Pose, Vector};
 use serde::{Deserialize, Serialize};
 
 use crate::actuator::Actuator;
-use crate::config::{EnvConfig, JumpMeasure, LiftOffRule, TakeOffDeadline, TrajScale};
+use crate::config::{EnvConfig, JumpMeasure, LiftOffRule, PosBaseline, TakeOffDeadline, TrajScale};
 use crate::reward::{self, Point, TrajErrors, TrajNorm};
 use crate::robot::{Leg, RobotModel};
 use crate::sim::{foot_bottom, JointState, RobotPose, Sim};
@@ -606,7 +606,12 @@ impl JumpEnv {
         let factor = reward::lambda_effective(lambda, w.lambda, w.lambda_min)
             * reward::mu_factor(p_d, p_i, w.mu, w.delta, w.lambda);
         if let Some(last) = self.take_off.last_mut() {
-            last.terms.pos = w.w_pos * reward::r_pos(p_i, p_d, w.sigma_x, w.sigma_z);
+            let r_pos = reward::r_pos(p_i, p_d, w.sigma_x, w.sigma_z);
+            let baseline = match w.pos_baseline {
+                PosBaseline::None => 0.0,
+                PosBaseline::NoJump => reward::r_pos([0.0, 0.0], p_d, w.sigma_x, w.sigma_z),
+            };
+            last.terms.pos = w.w_pos * (r_pos - baseline);
         }
         let mut terms_tf = RewardTerms::default();
         let mut ret_tf = 0.0;

@@ -194,3 +194,23 @@ fn evaluation_judges_the_landing_through_the_settle_window() {
     let mut env = quiet_env(false);
     assert!(scripted_jump(&mut env).episode.summary.success.is_none());
 }
+
+#[test]
+fn r_pos_against_no_jump_is_zero_for_no_jump_and_positive_for_a_jump() {
+    let mut cfg = EnvConfig::default();
+    cfg.task.reset_joint_noise = 0.0;
+    cfg.task.reset_height_noise = 0.0;
+    cfg.reward.pos_baseline = tgpo_actor::config::PosBaseline::NoJump;
+    let mut env = JumpEnv::new(&cfg, model(&cfg), false);
+    while !env.step(&HOLD).done {}
+    let stand = env.take_episode().expect("episode");
+    assert_eq!(stand.take_off.last().expect("transitions").terms.pos, 0.0);
+    env.reset(0);
+    let jump = scripted_jump(&mut env).episode;
+    let pos = jump.take_off.last().expect("transitions").terms.pos;
+    let w = &cfg.reward;
+    let want = w.w_pos
+        * (reward::r_pos(jump.summary.jump, [0.4, 0.4], w.sigma_x, w.sigma_z)
+            - reward::r_pos([0.0, 0.0], [0.4, 0.4], w.sigma_x, w.sigma_z));
+    assert!(pos > 0.0 && (pos - want).abs() < 1e-4, "r_pos {pos}, expected {want}");
+}
