@@ -1,1 +1,1 @@
-//! placeholder
+//! tgpo replay service: phase tables, rate limiting, ingest, checkpoints (to come with its issue).
