@@ -37,7 +37,7 @@ pub struct SimConfig {
     pub dt: f32,
     /// Control period in seconds, a whole multiple of `dt`, ..=0.1. Default 0.01 (**[reading]**).
     pub control_dt: f32,
-    /// Gravity, m/s², 0..=20. Default 9.81.
+    /// Gravity, m/s², 0.1..=20. Default 9.81.
     pub gravity: f32,
     /// Coulomb friction coefficient of ground and robot, 0..=3. Default 0.8 (**[reading]**: the
     /// paper is silent; rapier averages the two colliders' values, so both get this one).
@@ -276,10 +276,6 @@ pub struct RewardConfig {
     pub eps_qd_tf: f32,
     /// ε_τ of the take-off r_traj. Default 1.
     pub eps_tau_tf: f32,
-    /// r_cmax, clip of the curiosity reward (eq. 22). Default 100.
-    pub r_cmax: f32,
-    /// ω_c, weight of r_c (eq. 8). Default 1.
-    pub w_c: f32,
     /// μ, the factor on r_tf0 when ‖p_d − p_i‖ ≤ δ (eq. 24). Default 0.2.
     pub mu: f32,
     /// δ of eq. (24), m. Default 0.15.
@@ -327,8 +323,6 @@ impl Default for RewardConfig {
             eps_q_tf: 1.0,
             eps_qd_tf: 1.0,
             eps_tau_tf: 1.0,
-            r_cmax: 100.0,
-            w_c: 1.0,
             mu: 0.2,
             delta: 0.15,
             w_traj_fl: 2.0,
@@ -410,7 +404,7 @@ impl EnvConfig {
         let checks: Vec<(&str, f64, f64, f64)> = vec![
             ("sim.dt", f(s.dt), 1e-4, 0.01),
             ("sim.control_dt", f(s.control_dt), f(s.dt), 0.1),
-            ("sim.gravity", f(s.gravity), 0.0, 20.0),
+            ("sim.gravity", f(s.gravity), 0.1, 20.0),
             ("sim.friction", f(s.friction), 0.0, 3.0),
             ("sim.solver_iterations", s.solver_iterations as f64, 1.0, 50.0),
             ("actuator.kp", f(a.kp), 0.0, 1000.0),
@@ -435,7 +429,6 @@ impl EnvConfig {
             ("task.s_tau", f(t.s_tau), 0.0, 1.0),
             ("reward.mu", f(r.mu), 0.0, 1.0),
             ("reward.delta", f(r.delta), 0.0, 2.0),
-            ("reward.r_cmax", f(r.r_cmax), 0.0, 1e6),
             ("reward.comx_empty_penalty", f(r.comx_empty_penalty), 0.0, 100.0),
             ("reward.lambda_min", f(r.lambda_min), 0.0, 1.0),
         ];
@@ -451,7 +444,6 @@ impl EnvConfig {
             ("reward.eps_q_tf", r.eps_q_tf),
             ("reward.eps_qd_tf", r.eps_qd_tf),
             ("reward.eps_tau_tf", r.eps_tau_tf),
-            ("reward.w_c", r.w_c),
             ("reward.w_traj_fl", r.w_traj_fl),
             ("reward.w_comx", r.w_comx),
             ("reward.w_comz", r.w_comz),
@@ -471,6 +463,14 @@ impl EnvConfig {
                 "actuator.tau_sat_ratio".into(),
                 format!("{}", a.tau_sat_ratio),
                 "0 (off) or 1..=10".into(),
+            ));
+        }
+        if r.pos_baseline == PosBaseline::NoJump && r.lambda != LambdaMode::Off {
+            // λ·μ of eq. (8) assume r_tf0 ≤ 0: on a positive reward they would punish progress.
+            return Err((
+                "reward.pos_baseline".into(),
+                "\"no_jump\"".into(),
+                "\"none\", or \"no_jump\" with reward.lambda = \"off\"".into(),
             ));
         }
         let ratio = s.control_dt / s.dt;

@@ -360,9 +360,16 @@ impl JumpEnv {
                     };
                 if lifted || take_off_due {
                     // Once-per-phase terms at lift-off (or at the cut); r_pos waits for p_i.
-                    let v = [self.obs.v_x, self.obs.v_z];
+                    // A missed deadline is charged the no-jump values (at rest, level), so that
+                    // rearing up or moving at the deadline cannot shrink the charge (SPEC §6A.5).
+                    let failed = !lifted && t.take_off_deadline == TakeOffDeadline::Terminal;
+                    let (v, pitch) = if failed {
+                        ([0.0, 0.0], 0.0)
+                    } else {
+                        ([self.obs.v_x, self.obs.v_z], self.obs.pitch)
+                    };
                     terms.vel = w.w_vel * reward::r_vel(v, self.v_d, w.rho_x, w.rho_z);
-                    terms.phi_tf = w.w_phi_tf * reward::r_phi_tf(self.obs.pitch, w.pitch_unit);
+                    terms.phi_tf = w.w_phi_tf * reward::r_phi_tf(pitch, w.pitch_unit);
                 }
                 if lifted {
                     terminal = true;
@@ -376,7 +383,8 @@ impl JumpEnv {
                     if t.jump_measure == JumpMeasure::FromLiftOff {
                         self.jump = [0.0, com.z - t.z_s];
                     }
-                    self.stage = Stage::FlightLanding;
+                    // A lift-off on the episode's last step leaves no step for the flight.
+                    self.stage = if last_step { Stage::Done } else { Stage::FlightLanding };
                 } else if take_off_due {
                     match t.take_off_deadline {
                         TakeOffDeadline::Terminal => terminal = true,

@@ -150,7 +150,7 @@ impl RobotModel {
         };
         let trunk_link = link_index("trunk")?;
         for link in &robot.links {
-            if link.inertial.mass.value <= 0.0 {
+            if !(link.inertial.mass.value > 0.0 && link.inertial.mass.value.is_finite()) {
                 return Err(element(
                     format!("link `{}` <inertial><mass>", link.name),
                     "every link needs a positive mass (a massless body freezes the robot)",
@@ -189,7 +189,12 @@ impl RobotModel {
                     return Err(element(format!("joint `{joint_name}` <origin rpy>"), "must be 0 0 0"));
                 }
                 let l = &joint.limit;
-                if !(l.lower < l.upper && l.effort > 0.0 && l.velocity > 0.0) {
+                if !(l.lower < l.upper
+                    && l.effort > 0.0
+                    && l.velocity > 0.0
+                    && l.effort.is_finite()
+                    && l.velocity.is_finite())
+                {
                     return Err(element(
                         format!("joint `{joint_name}` <limit>"),
                         "needs lower < upper and positive effort and velocity",
@@ -200,7 +205,7 @@ impl RobotModel {
                     joint.axis.xyz[1] as Real,
                     joint.axis.xyz[2] as Real,
                 );
-                if (axis.length() - 1.0).abs() > 1e-3 {
+                if !axis.is_finite() || (axis.length() - 1.0).abs() > 1e-3 {
                     return Err(element(format!("joint `{joint_name}` <axis>"), "must be a unit vector"));
                 }
                 let o = &joint.origin.xyz;

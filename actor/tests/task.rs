@@ -157,6 +157,13 @@ fn running_out_of_take_off_steps_is_a_charged_failure() {
     assert!(last.terminal && !last.truncated, "default: the deadline is terminal");
     assert_eq!(ep.summary.jump, [0.0, 0.0], "no lift-off, no jump");
     assert!((last.terms.pos + 50.0).abs() < 1e-3, "r_pos of no jump: −50, got {}", last.terms.pos);
+    // r_vel and r_φtf of no jump: at rest and level, whatever the robot did at the deadline.
+    assert!((last.terms.vel + (0.7004 + 2.8014)).abs() < 1e-3, "r_vel of no jump, got {}", last.terms.vel);
+    assert!(
+        (last.terms.phi_tf + 20f32.to_radians()).abs() < 1e-5,
+        "r_φtf of a level trunk, got {}",
+        last.terms.phi_tf
+    );
     assert!(ep.summary.lift_off.is_none() && ep.summary.touch_down.is_none());
 
     // The literal reading: no deadline but N, where the phase is truncated (bootstrap).
@@ -201,6 +208,7 @@ fn r_pos_against_no_jump_is_zero_for_no_jump_and_positive_for_a_jump() {
     cfg.task.reset_joint_noise = 0.0;
     cfg.task.reset_height_noise = 0.0;
     cfg.reward.pos_baseline = tgpo_actor::config::PosBaseline::NoJump;
+    cfg.reward.lambda = tgpo_actor::config::LambdaMode::Off;
     let mut env = JumpEnv::new(&cfg, model(&cfg), false);
     while !env.step(&HOLD).done {}
     let stand = env.take_episode().expect("episode");

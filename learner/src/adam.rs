@@ -40,10 +40,10 @@ impl Adam {
     /// One step with one gradient per parameter, in `params` order.
     pub fn step_grads(&mut self, grads: &[Option<Tensor>]) -> Result<()> {
         self.t += 1;
-        let t = self.t as i32;
+        let t = self.t as f64;
         let (b1, b2) = (self.beta1, self.beta2);
-        let bc1 = 1.0 - b1.powi(t);
-        let bc2 = 1.0 - b2.powi(t);
+        let bc1 = 1.0 - b1.powf(t);
+        let bc2 = 1.0 - b2.powf(t);
         for (i, p) in self.params.iter().enumerate() {
             let Some(g) = &grads[i] else { continue };
             let shape = p.var.shape().clone();

@@ -160,8 +160,8 @@ pub fn load(agent: &mut Agent, path: &Path) -> Result<()> {
     for ((_, opt), (t, mv)) in optimizers(agent).into_iter().zip(moments) {
         opt.t = t;
         for (i, (m, v)) in mv.into_iter().enumerate() {
-            opt.m[i] = m;
-            opt.v[i] = v;
+            opt.m[i] = m.to_dtype(DType::F32)?;
+            opt.v[i] = v.to_dtype(DType::F32)?;
         }
     }
     let mut rngs = rngs.into_iter();
@@ -238,6 +238,11 @@ impl PolicySet {
                 layers.push((to_var(w, wn)?, to_var(b, bn)?));
             }
             let net = Mlp::from_layers(layers).map_err(|m| werr(format!("{prefix}: {m}")))?;
+            let dims = net.dims();
+            let out = dims.last().copied().unwrap_or(0);
+            if out == 0 || out % 2 != 0 {
+                return Err(werr(format!("{prefix}: output width {out} is not [μ, log σ] of an action")));
+            }
             Ok(GaussianPolicy::from_net(net))
         };
         Ok(Self {

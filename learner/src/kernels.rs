@@ -95,6 +95,7 @@ impl Operand<'_> {
 fn gemm(m: usize, n: usize, k: usize, lhs: Operand, rhs: Operand, init: Option<&[f32]>) -> Vec<f32> {
     let mut dst: Vec<f32> = Vec::with_capacity(m * n);
     if let Some(row) = init {
+        assert_eq!(row.len(), n, "bias length");
         for _ in 0..m {
             dst.extend_from_slice(row);
         }
@@ -137,7 +138,15 @@ fn gemm(m: usize, n: usize, k: usize, lhs: Operand, rhs: Operand, init: Option<&
 /// A layer's forward product: x [B, in] · Wᵀ + b, W [out, in], then ReLU if `relu`.
 pub fn linear(x: &Tensor, w: &Tensor, b: &Tensor, relu: bool) -> Result<Tensor> {
     let (rows, fan_in) = x.dims2()?;
-    let (fan_out, _) = w.dims2()?;
+    let (fan_out, w_in) = w.dims2()?;
+    if w_in != fan_in || b.dims() != [fan_out] {
+        return Err(LearnerError::Weights(format!(
+            "linear: input {:?}, weight {:?} and bias {:?} do not fit",
+            x.dims(),
+            w.dims(),
+            b.dims()
+        )));
+    }
     let mut out = with_slice(b, |bias| {
         with_slice(x, |xs| {
             with_slice(w, |ws| {
@@ -157,7 +166,10 @@ pub fn linear(x: &Tensor, w: &Tensor, b: &Tensor, relu: bool) -> Result<Tensor> 
 /// dx = g [B, out] · W [out, in].
 pub fn input_grad(g: &Tensor, w: &Tensor) -> Result<Tensor> {
     let (rows, fan_out) = g.dims2()?;
-    let (_, fan_in) = w.dims2()?;
+    let (w_out, fan_in) = w.dims2()?;
+    if w_out != fan_out {
+        return Err(LearnerError::Weights(format!("input_grad: {:?} · {:?}", g.dims(), w.dims())));
+    }
     let out = with_slice(g, |gs| {
         with_slice(w, |ws| {
             let lhs = Operand { data: gs, row_stride: fan_out, col_stride: 1 };
@@ -171,7 +183,10 @@ pub fn input_grad(g: &Tensor, w: &Tensor) -> Result<Tensor> {
 /// dW = gᵀ [out, B] · x [B, in].
 pub fn weight_grad(g: &Tensor, x: &Tensor) -> Result<Tensor> {
     let (rows, fan_out) = g.dims2()?;
-    let (_, fan_in) = x.dims2()?;
+    let (x_rows, fan_in) = x.dims2()?;
+    if x_rows != rows {
+        return Err(LearnerError::Weights(format!("weight_grad: {:?}ᵀ · {:?}", g.dims(), x.dims())));
+    }
     let out = with_slice(g, |gs| {
         with_slice(x, |xs| {
             // gᵀ: element (i, k) = g[k, i].
