@@ -316,7 +316,7 @@ impl JumpEnv {
         self.take_off.clear();
         self.flight_landing.clear();
         self.finished = None;
-        self.obs = self.observe();
+        self.obs = self.observe(&self.sim.foot_forces());
         self.obs
     }
 
@@ -329,12 +329,12 @@ impl JumpEnv {
         let obs_before = self.obs;
         let cmd = self.amap.from_unit(a);
         let tau_mean = self.run_physics(&cmd);
-        self.obs = self.observe();
-        let contacts = self.contacts();
+        let forces = self.sim.foot_forces();
+        self.obs = self.observe(&forces);
+        let contacts = self.contact_flags(&forces);
         let com = self.sim.trunk_com();
         let errors = self.traj_errors(&cmd, &tau_mean);
-        let t = self.cfg.task.clone();
-        let w = self.cfg.reward.clone();
+        let (t, w) = (&self.cfg.task, &self.cfg.reward);
         let last_step = self.step + 1 >= t.max_steps;
         // The take-off phase's own deadline (SPEC §6A.5), never later than N.
         let take_off_due = last_step || self.step + 1 >= t.take_off_max_steps;
@@ -537,10 +537,10 @@ impl JumpEnv {
         tau_abs.map(|v| v / n as f32)
     }
 
-    fn observe(&self) -> Observation {
+    /// The observation, given this step's foot forces.
+    fn observe(&self, f: &[Vector; 4]) -> Observation {
         let com = self.sim.trunk_com();
         let v = self.sim.trunk_velocity();
-        let f = self.sim.foot_forces();
         let states = self.sim.joint_states();
         let mut o = Observation {
             x: com.x - self.x0,
@@ -569,8 +569,11 @@ impl JumpEnv {
 
     /// Per-foot contact: normal force above the threshold.
     pub fn contacts(&self) -> [bool; 4] {
-        let thr = self.cfg.task.contact_threshold;
-        self.sim.foot_forces().map(|f| f.z > thr)
+        self.contact_flags(&self.sim.foot_forces())
+    }
+
+    fn contact_flags(&self, forces: &[Vector; 4]) -> [bool; 4] {
+        forces.map(|f| f.z > self.cfg.task.contact_threshold)
     }
 
     fn traj_errors(&self, cmd: &Action, tau_mean: &[f32; 4]) -> TrajErrors {
