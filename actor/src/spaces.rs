@@ -203,3 +203,6 @@ impl ActionMap {
         out
     }
 }
+
+// The wire layout (tgpo-proto) carries these lengths in fixed-size records.
+const _: () = assert!(Observation::DIM == tgpo_proto::OBS_DIM && Action::DIM == tgpo_proto::ACT_DIM);

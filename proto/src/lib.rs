@@ -1,1 +1,36 @@
-//! tgpo wire contract: the gRPC protos and the shared-memory payload (to come with the replay issue).
+//! tgpo's wire contract: the gRPC messages and services (`proto/tgpo/v1/*.proto`) and the
+//! fixed-size record that travels over shared memory. No other crate redefines a message.
+//!
+//! Layout:
+//! - [`pb`]: prost/tonic code generated from the `.proto` files, and [`FILE_DESCRIPTOR_SET`]
+//!   for server reflection.
+//! - [`shm`]: [`shm::ShmTransition`], the `#[repr(C)]` iceoryx2 payload (the same field names as
+//!   `tgpo.v1.Transition`), and the header every shared-memory sample carries.
+//! - [`convert`]: checked conversions between the two, naming the field that is wrong.
+
+pub mod convert;
+pub mod shm;
+
+/// Generated code of package `tgpo.v1`.
+pub mod pb {
+    tonic::include_proto!("tgpo.v1");
+}
+
+/// The encoded `FileDescriptorSet` of every tgpo `.proto` file (for gRPC server reflection).
+pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/tgpo_descriptor.bin"));
+
+/// Version of the transition layout: bump it whenever [`shm::ShmTransition`] or the meaning of a
+/// `Transition` field changes, so that old actors are refused rather than misread.
+pub const LAYOUT_VERSION: u32 = 1;
+/// Observation length. The layout itself is defined once, in `tgpo_actor::spaces::Observation`,
+/// which asserts at compile time that its `DIM` equals this.
+pub const OBS_DIM: usize = 17;
+/// Action length (`tgpo_actor::spaces::Action::DIM`, asserted equal there).
+pub const ACT_DIM: usize = 12;
+/// Reward terms carried per transition (`tgpo.v1.RewardTerms`, in field order).
+pub const N_TERMS: usize = 7;
+
+/// This build's layout, as sent on the wire.
+pub fn layout() -> pb::Layout {
+    pb::Layout { version: LAYOUT_VERSION, obs_dim: OBS_DIM as u32, act_dim: ACT_DIM as u32 }
+}
