@@ -62,15 +62,4 @@ pub fn run(cfg: &EnvConfig, model: Arc<RobotModel>, seconds: f64, seed: u64) -> 
     }
 }
 
-/// Peak resident set size of this process (VmHWM), bytes; 0 where /proc is unavailable.
-pub fn peak_rss_bytes() -> u64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1))
-                .and_then(|kb| kb.parse::<u64>().ok())
-        })
-        .map_or(0, |kb| kb * 1024)
-}
+pub use tgpo_proto::peak_rss_bytes;

@@ -34,3 +34,17 @@ pub const N_TERMS: usize = 7;
 pub fn layout() -> pb::Layout {
     pb::Layout { version: LAYOUT_VERSION, obs_dim: OBS_DIM as u32, act_dim: ACT_DIM as u32 }
 }
+
+/// This process's peak resident memory (VmHWM), bytes; 0 where /proc is not available. Every
+/// `bench` line and status message reports it.
+pub fn peak_rss_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<u64>().ok())
+        })
+        .map_or(0, |kb| kb * 1024)
+}

@@ -1,0 +1,210 @@
+//! Tables to disk and back. The file is written to `PATH.tmp`, synced, then renamed over
+//! `PATH`, so a crash leaves the old checkpoint or the new one, never half of one. A file that
+//! is truncated, corrupt (CRC-32 over everything) or of another layout is an error naming the
+//! file and what is wrong; nothing is restored from it.
+//!
+//! Format (little-endian): `TGPOREPL`, format u32, layout version u32, obs_dim u32, act_dim
+//! u32, row bytes u32, table count u32; per table: name length u32, name, rows u64, inserted,
+//! sampled, evicted, inserts_blocked, samples_blocked (u64 each), then the rows oldest first as
+//! raw 256-byte records; last, the CRC-32 of all bytes before it.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use tgpo_proto::shm::ShmTransition;
+use tgpo_proto::{ACT_DIM, LAYOUT_VERSION, OBS_DIM};
+
+use crate::error::{ReplayError, Result};
+use crate::replay::Replay;
+use crate::table::TableCounts;
+
+const MAGIC: &[u8; 8] = b"TGPOREPL";
+const FORMAT: u32 = 1;
+const ROW: usize = std::mem::size_of::<ShmTransition>();
+
+/// What a save wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckpointInfo {
+    pub path: PathBuf,
+    pub bytes: u64,
+    /// CRC-32 of the file: equal table contents and counters give equal digests.
+    pub digest: u32,
+    pub seconds: f64,
+}
+
+/// One table as read from a file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TableSnapshot {
+    pub name: String,
+    pub rows: Vec<ShmTransition>,
+    pub counts: TableCounts,
+}
+
+fn cerr(path: &Path, message: impl Into<String>) -> ReplayError {
+    ReplayError::Checkpoint { path: path.to_path_buf(), message: message.into() }
+}
+
+/// A writer that hashes what passes through.
+struct Crc<W: Write> {
+    inner: W,
+    hasher: crc32fast::Hasher,
+    bytes: u64,
+}
+
+impl<W: Write> Write for Crc<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.hasher.update(&buf[..n]);
+        self.bytes += n as u64;
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+/// Writes both tables of `replay` to `path` atomically.
+pub fn save(replay: &Replay, path: &Path) -> Result<CheckpointInfo> {
+    let t0 = Instant::now();
+    let tmp = path.with_extension("tmp");
+    let io = |e: std::io::Error| cerr(path, e.to_string());
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io)?;
+    }
+    let file = std::fs::File::create(&tmp).map_err(|e| cerr(&tmp, e.to_string()))?;
+    let mut w =
+        Crc { inner: std::io::BufWriter::with_capacity(1 << 20, file), hasher: Default::default(), bytes: 0 };
+    w.write_all(MAGIC).map_err(io)?;
+    for v in
+        [FORMAT, LAYOUT_VERSION, OBS_DIM as u32, ACT_DIM as u32, ROW as u32, replay.tables().len() as u32]
+    {
+        w.write_all(&v.to_le_bytes()).map_err(io)?;
+    }
+    for table in replay.tables() {
+        // Copied out under the table's read lock; the disk write happens without it.
+        let (rows, c) = table.snapshot();
+        let name = table.name().as_bytes();
+        w.write_all(&(name.len() as u32).to_le_bytes()).map_err(io)?;
+        w.write_all(name).map_err(io)?;
+        for v in [rows.len() as u64, c.inserted, c.sampled, c.evicted, c.inserts_blocked, c.samples_blocked] {
+            w.write_all(&v.to_le_bytes()).map_err(io)?;
+        }
+        w.write_all(bytemuck::cast_slice(&rows)).map_err(io)?;
+    }
+    let digest = w.hasher.clone().finalize();
+    let mut bytes = w.bytes;
+    let mut buf = w.inner.into_inner().map_err(|e| io(e.into_error()))?;
+    buf.write_all(&digest.to_le_bytes()).map_err(io)?;
+    bytes += 4;
+    buf.sync_all().map_err(io)?;
+    drop(buf);
+    std::fs::rename(&tmp, path).map_err(io)?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        // Make the rename itself durable.
+        if let Ok(d) = std::fs::File::open(dir) {
+            let _ = d.sync_all();
+        }
+    }
+    Ok(CheckpointInfo { path: path.to_path_buf(), bytes, digest, seconds: t0.elapsed().as_secs_f64() })
+}
+
+/// Reads a checkpoint: both tables, or an error naming what is wrong with the file.
+pub fn load(path: &Path) -> Result<(Vec<TableSnapshot>, u32)> {
+    let data = std::fs::read(path).map_err(|e| cerr(path, e.to_string()))?;
+    if data.len() < MAGIC.len() + 4 || &data[..MAGIC.len()] != MAGIC {
+        return Err(cerr(path, "not a tgpo replay checkpoint (bad magic)"));
+    }
+    let (body, trailer) = data.split_at(data.len() - 4);
+    let stored = u32::from_le_bytes(trailer.try_into().expect("4 bytes"));
+    let digest = crc32fast::hash(body);
+    if stored != digest {
+        return Err(cerr(
+            path,
+            format!("checksum mismatch (file says {stored:08x}, contents give {digest:08x}): corrupt or truncated"),
+        ));
+    }
+    let mut r = Reader { data: body, at: MAGIC.len(), path };
+    let header = [
+        ("format", r.u32()?, FORMAT),
+        ("layout version", r.u32()?, LAYOUT_VERSION),
+        ("obs_dim", r.u32()?, OBS_DIM as u32),
+        ("act_dim", r.u32()?, ACT_DIM as u32),
+        ("row bytes", r.u32()?, ROW as u32),
+    ];
+    for (what, got, want) in header {
+        if got != want {
+            return Err(cerr(path, format!("{what} is {got}, this build has {want}")));
+        }
+    }
+    let n_tables = r.u32()?;
+    let mut tables = Vec::new();
+    for _ in 0..n_tables {
+        let len = r.u32()? as usize;
+        let name =
+            String::from_utf8(r.take(len)?.to_vec()).map_err(|_| cerr(path, "table name is not UTF-8"))?;
+        let [rows, inserted, sampled, evicted, inserts_blocked, samples_blocked] =
+            [r.u64()?, r.u64()?, r.u64()?, r.u64()?, r.u64()?, r.u64()?];
+        let raw =
+            r.take((rows as usize).checked_mul(ROW).ok_or_else(|| cerr(path, "row count overflows"))?)?;
+        let rows: Vec<ShmTransition> = bytemuck::pod_collect_to_vec(raw);
+        let counts = TableCounts {
+            size: rows.len(),
+            inserted,
+            sampled,
+            evicted,
+            inserts_blocked,
+            samples_blocked,
+            diff: 0.0,
+        };
+        tables.push(TableSnapshot { name, rows, counts });
+    }
+    if r.at != body.len() {
+        return Err(cerr(path, format!("{} bytes after the last table", body.len() - r.at)));
+    }
+    Ok((tables, digest))
+}
+
+/// Loads `path` into `replay`'s tables (matched by name; a table missing from the file or
+/// unknown to this build is an error, and then nothing is restored).
+pub fn restore(replay: &Replay, path: &Path) -> Result<u32> {
+    let (snaps, digest) = load(path)?;
+    for t in replay.tables() {
+        if !snaps.iter().any(|s| s.name == t.name()) {
+            return Err(cerr(path, format!("has no table `{}`", t.name())));
+        }
+    }
+    for s in &snaps {
+        if !replay.tables().iter().any(|t| t.name() == s.name) {
+            return Err(cerr(path, format!("has a table `{}` this build does not know", s.name)));
+        }
+    }
+    for s in snaps {
+        let t = replay.tables().iter().find(|t| t.name() == s.name).expect("checked above");
+        t.restore(&s.rows, &s.counts);
+    }
+    Ok(digest)
+}
+
+struct Reader<'a> {
+    data: &'a [u8],
+    at: usize,
+    path: &'a Path,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8]> {
+        let end = self.at.checked_add(n).filter(|e| *e <= self.data.len());
+        let end =
+            end.ok_or_else(|| cerr(self.path, format!("truncated at byte {} (wanted {n} more)", self.at)))?;
+        let s = &self.data[self.at..end];
+        self.at = end;
+        Ok(s)
+    }
+    fn u32(&mut self) -> Result<u32> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
+    }
+    fn u64(&mut self) -> Result<u64> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+    }
+}

@@ -1,0 +1,67 @@
+//! A gRPC writer for remote actors: one `Insert` stream, batches out, acknowledgements back.
+
+use tgpo_proto::pb::{self, replay_client::ReplayClient};
+use tgpo_proto::shm::ShmTransition;
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::transport::Channel;
+use tonic::{Status, Streaming};
+
+pub struct GrpcWriter {
+    tx: mpsc::Sender<pb::InsertRequest>,
+    acks: Streaming<pb::InsertAck>,
+    seq: u64,
+}
+
+impl GrpcWriter {
+    /// Opens an `Insert` stream on `url` (e.g. `http://127.0.0.1:50052`).
+    pub async fn connect(url: &str, max_message_bytes: usize) -> anyhow::Result<Self> {
+        let channel = Channel::from_shared(url.to_string())?
+            .initial_stream_window_size(crate::grpc::STREAM_WINDOW)
+            .initial_connection_window_size(crate::grpc::CONNECTION_WINDOW)
+            .tcp_nodelay(true)
+            .connect()
+            .await?;
+        Self::on(channel, max_message_bytes).await
+    }
+
+    pub async fn on(channel: Channel, max_message_bytes: usize) -> anyhow::Result<Self> {
+        let mut client = ReplayClient::new(channel)
+            .max_encoding_message_size(max_message_bytes)
+            .max_decoding_message_size(max_message_bytes);
+        let (tx, rx) = mpsc::channel(16);
+        let acks = client.insert(ReceiverStream::new(rx)).await?.into_inner();
+        Ok(Self { tx, acks, seq: 0 })
+    }
+
+    /// Queues one batch of already-built transitions; returns its sequence number. The first
+    /// batch carries the layout.
+    pub async fn send_pb(&mut self, transitions: Vec<pb::Transition>) -> Result<u64, Status> {
+        let seq = self.seq;
+        let layout = (seq == 0).then(tgpo_proto::layout);
+        self.tx
+            .send(pb::InsertRequest { layout, seq, transitions })
+            .await
+            .map_err(|_| Status::unavailable("insert stream closed"))?;
+        self.seq += 1;
+        Ok(seq)
+    }
+
+    pub async fn send(&mut self, rows: &[ShmTransition]) -> Result<u64, Status> {
+        self.send_pb(rows.iter().map(ShmTransition::to_pb).collect()).await
+    }
+
+    /// The next acknowledgement (in send order); the stream's error status if it ended.
+    pub async fn ack(&mut self) -> Result<pb::InsertAck, Status> {
+        match self.acks.message().await? {
+            Some(a) => Ok(a),
+            None => Err(Status::unavailable("insert stream ended")),
+        }
+    }
+
+    /// Ends the stream (the server sees end-of-stream after the queued batches).
+    pub fn finish(self) -> Streaming<pb::InsertAck> {
+        drop(self.tx);
+        self.acks
+    }
+}

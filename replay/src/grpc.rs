@@ -1,0 +1,255 @@
+//! The replay's gRPC face: the `tgpo.v1.Replay` service, grpc.health.v1 and server reflection
+//! (so `grpcurl -plaintext HOST:PORT list` works), served until a shutdown future resolves.
+
+use std::future::Future;
+use std::sync::Arc;
+use std::time::Duration;
+
+use tgpo_proto::convert::{check_layout, Reason};
+use tgpo_proto::pb::replay_server::{Replay as ReplayApi, ReplayServer};
+use tgpo_proto::pb::{self, Phase};
+use tgpo_proto::shm::ShmTransition;
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::{ReceiverStream, TcpListenerStream};
+use tonic::{Request, Response, Status, Streaming};
+
+use crate::checkpoint;
+use crate::error::ReplayError;
+use crate::replay::{Replay, Transport};
+
+/// HTTP/2 flow-control windows. The 64 KiB default holds a quarter of a 1024-transition batch
+/// and costs a round trip per window: one stream then stalls at ~110k transitions/s (measured).
+pub const STREAM_WINDOW: u32 = 4 << 20;
+pub const CONNECTION_WINDOW: u32 = 16 << 20;
+
+/// google.rpc.Code INVALID_ARGUMENT, as carried in `Refusal.code`.
+const INVALID_ARGUMENT: i32 = 3;
+
+/// The service implementation: a handle on the shared state.
+#[derive(Clone)]
+pub struct ReplayGrpc {
+    replay: Arc<Replay>,
+}
+
+impl ReplayGrpc {
+    pub fn new(replay: Arc<Replay>) -> Self {
+        Self { replay }
+    }
+
+    /// The tonic service, with the configured message size limit both ways.
+    pub fn into_server(self) -> ReplayServer<Self> {
+        let max = self.replay.config().max_message_bytes;
+        ReplayServer::new(self).max_decoding_message_size(max).max_encoding_message_size(max)
+    }
+}
+
+fn status_of(e: ReplayError) -> Status {
+    match e {
+        ReplayError::SampleTimeout { .. } | ReplayError::InsertTimeout { .. } => {
+            Status::deadline_exceeded(e.to_string())
+        }
+        ReplayError::BatchTooLarge { .. } => Status::invalid_argument(e.to_string()),
+        ReplayError::Closed { .. } => Status::unavailable(e.to_string()),
+        _ => Status::internal(e.to_string()),
+    }
+}
+
+/// Checks a request (layout, then each transition) and stores what is valid. `layout_seen`
+/// carries a stream's state: its first request must name the layout.
+async fn handle_insert(
+    replay: &Arc<Replay>,
+    req: pb::InsertRequest,
+    layout_seen: &mut bool,
+) -> Result<pb::InsertAck, Status> {
+    let n = req.transitions.len() as u64;
+    match &req.layout {
+        Some(l) => check_layout(l).map_err(|e| {
+            replay.count_refused(Some(Reason::WrongLayout), n);
+            Status::invalid_argument(e.to_string())
+        })?,
+        None if !*layout_seen => {
+            replay.count_refused(Some(Reason::WrongLayout), n);
+            return Err(Status::invalid_argument("layout: required on the first InsertRequest of a stream"));
+        }
+        None => {}
+    }
+    *layout_seen = true;
+    let mut rows = Vec::with_capacity(req.transitions.len());
+    let mut refusals = Vec::new();
+    for (i, t) in req.transitions.iter().enumerate() {
+        match ShmTransition::from_pb(t) {
+            Ok(r) => rows.push(r),
+            Err(e) => {
+                replay.count_refused(Some(e.reason), 1);
+                refusals.push(pb::Refusal {
+                    index: i as u32,
+                    field: format!("transitions[{i}].{}", e.field),
+                    reason: format!("{} ({})", e.reason.as_str(), e.detail),
+                    code: INVALID_ARGUMENT,
+                });
+            }
+        }
+    }
+    let accepted = rows.len() as u32;
+    if !rows.is_empty() {
+        // Waiting for the rate limiter blocks a thread, not the runtime.
+        let r = replay.clone();
+        tokio::task::spawn_blocking(move || r.insert(&rows, Transport::Grpc, None))
+            .await
+            .map_err(|e| Status::internal(format!("insert task: {e}")))?
+            .map_err(status_of)?;
+    }
+    Ok(pb::InsertAck { seq: req.seq, accepted, refused: refusals.len() as u32, refusals })
+}
+
+/// A stream error from the transport (undecodable or oversized message) as the client sees it.
+fn malformed(status: &Status) -> Status {
+    let msg = format!("malformed InsertRequest: {}", status.message());
+    match status.code() {
+        tonic::Code::OutOfRange | tonic::Code::ResourceExhausted => Status::new(status.code(), msg),
+        _ => Status::invalid_argument(msg),
+    }
+}
+
+#[tonic::async_trait]
+impl ReplayApi for ReplayGrpc {
+    type InsertStream = ReceiverStream<Result<pb::InsertAck, Status>>;
+
+    async fn insert(
+        &self,
+        request: Request<Streaming<pb::InsertRequest>>,
+    ) -> Result<Response<Self::InsertStream>, Status> {
+        let mut inbound = request.into_inner();
+        let (tx, rx) = mpsc::channel(16);
+        let replay = self.replay.clone();
+        tokio::spawn(async move {
+            let mut layout_seen = false;
+            loop {
+                let req = match inbound.message().await {
+                    Ok(Some(req)) => req,
+                    Ok(None) => break,
+                    Err(status) => {
+                        replay.count_refused(None, 1);
+                        let _ = tx.send(Err(malformed(&status))).await;
+                        break;
+                    }
+                };
+                match handle_insert(&replay, req, &mut layout_seen).await {
+                    Ok(ack) => {
+                        if tx.send(Ok(ack)).await.is_err() {
+                            break;
+                        }
+                    }
+                    Err(status) => {
+                        let _ = tx.send(Err(status)).await;
+                        break;
+                    }
+                }
+            }
+        });
+        Ok(Response::new(ReceiverStream::new(rx)))
+    }
+
+    async fn insert_batch(
+        &self,
+        request: Request<pb::InsertRequest>,
+    ) -> Result<Response<pb::InsertAck>, Status> {
+        let ack = handle_insert(&self.replay, request.into_inner(), &mut false).await?;
+        if let Some(first) = ack.refusals.first() {
+            return Err(Status::invalid_argument(format!(
+                "{}: {}; {} transitions stored, {} refused",
+                first.field, first.reason, ack.accepted, ack.refused
+            )));
+        }
+        Ok(Response::new(ack))
+    }
+
+    async fn sample(&self, request: Request<pb::SampleRequest>) -> Result<Response<pb::SampleReply>, Status> {
+        let req = request.into_inner();
+        let phase = Phase::try_from(req.phase).unwrap_or(Phase::Unspecified);
+        if self.replay.table(phase).is_none() {
+            return Err(Status::invalid_argument(format!("phase: unknown value {}", req.phase)));
+        }
+        if req.batch_size == 0 {
+            return Err(Status::invalid_argument("batch_size: must be at least 1"));
+        }
+        let timeout = Duration::from_millis(if req.timeout_ms == 0 { 1000 } else { req.timeout_ms as u64 });
+        let replay = self.replay.clone();
+        let rows = tokio::task::spawn_blocking(move || {
+            let mut rows = Vec::new();
+            let table = replay.table(phase).expect("checked above");
+            table.sample(req.batch_size as usize, Some(timeout), &mut rand::rng(), &mut rows).map(|()| rows)
+        })
+        .await
+        .map_err(|e| Status::internal(format!("sample task: {e}")))?
+        .map_err(status_of)?;
+        Ok(Response::new(sample_reply(&rows)))
+    }
+
+    async fn status(&self, _: Request<pb::StatusRequest>) -> Result<Response<pb::ReplayStatus>, Status> {
+        Ok(Response::new(self.replay.status()))
+    }
+
+    async fn checkpoint(
+        &self,
+        _: Request<pb::CheckpointRequest>,
+    ) -> Result<Response<pb::CheckpointReply>, Status> {
+        let Some(path) = self.replay.config().checkpoint.clone() else {
+            return Err(Status::failed_precondition("no checkpoint file configured ([replay] checkpoint)"));
+        };
+        let replay = self.replay.clone();
+        let info = tokio::task::spawn_blocking(move || checkpoint::save(&replay, &path))
+            .await
+            .map_err(|e| Status::internal(format!("checkpoint task: {e}")))?
+            .map_err(|e| Status::internal(e.to_string()))?;
+        Ok(Response::new(pb::CheckpointReply {
+            path: info.path.display().to_string(),
+            bytes: info.bytes,
+            digest: info.digest,
+            seconds: info.seconds,
+        }))
+    }
+}
+
+/// Rows as the column-wise reply.
+pub fn sample_reply(rows: &[ShmTransition]) -> pb::SampleReply {
+    pb::SampleReply {
+        batch_size: rows.len() as u32,
+        obs: rows.iter().flat_map(|r| r.obs).collect(),
+        action: rows.iter().flat_map(|r| r.action).collect(),
+        reward: rows.iter().map(|r| r.reward).collect(),
+        next_obs: rows.iter().flat_map(|r| r.next_obs).collect(),
+        terminal: rows.iter().map(|r| r.terminal != 0).collect(),
+        truncated: rows.iter().map(|r| r.truncated != 0).collect(),
+        policy_version: rows.iter().map(|r| r.policy_version).collect(),
+    }
+}
+
+/// Serves the replay service, health and reflection on `listener` until `shutdown` resolves.
+pub async fn serve(
+    replay: Arc<Replay>,
+    listener: tokio::net::TcpListener,
+    shutdown: impl Future<Output = ()> + Send,
+) -> anyhow::Result<()> {
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health.set_serving::<ReplayServer<ReplayGrpc>>().await;
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(tgpo_proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()?;
+    let reflection_alpha = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(tgpo_proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1alpha()?;
+    tonic::transport::Server::builder()
+        .initial_stream_window_size(STREAM_WINDOW)
+        .initial_connection_window_size(CONNECTION_WINDOW)
+        .tcp_nodelay(true)
+        .add_service(health_service)
+        .add_service(reflection)
+        .add_service(reflection_alpha)
+        .add_service(ReplayGrpc::new(replay).into_server())
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+        .await?;
+    Ok(())
+}

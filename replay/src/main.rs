@@ -1,0 +1,153 @@
+//! `replay`: the standalone replay server, and its benchmark.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use tgpo_replay::bench::BenchOptions;
+use tgpo_replay::shm::ShmIngest;
+use tgpo_replay::{checkpoint, grpc, Replay, ReplayConfig};
+use tracing::{info, warn};
+
+#[derive(Parser)]
+#[command(version, about = "tgpo replay server: phase tables fed over shared memory and gRPC")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Serve the tables until SIGINT/SIGTERM (then checkpoint, if a file is configured).
+    Serve {
+        /// A tgpo config file; its `[replay]` table is read (defaults without one).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// gRPC address (overrides `replay.addr`); port 0 picks a free port.
+        #[arg(long)]
+        addr: Option<String>,
+        /// iceoryx2 service name (overrides `replay.shm_service`).
+        #[arg(long)]
+        shm_service: Option<String>,
+        /// Checkpoint file (overrides `replay.checkpoint`).
+        #[arg(long)]
+        checkpoint: Option<PathBuf>,
+        /// Do not subscribe over shared memory (gRPC only).
+        #[arg(long)]
+        no_shm: bool,
+    },
+    /// Print one JSON line: ingest rates (iceoryx2, gRPC; 1 and 8 publishers), sampling, memory.
+    Bench {
+        #[arg(long, default_value_t = 5)]
+        runs: usize,
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+        #[arg(long, default_value_t = 1024)]
+        batch: usize,
+    },
+}
+
+fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    match Cli::parse().command {
+        Command::Bench { runs, seconds, batch } => {
+            anyhow::ensure!(
+                runs > 0 && seconds > 0.0 && batch > 0,
+                "runs, seconds and batch must be positive"
+            );
+            let line = tgpo_replay::bench::run(&BenchOptions { runs, seconds, batch })?;
+            println!("{line}");
+            Ok(())
+        }
+        Command::Serve { config, addr, shm_service, checkpoint, no_shm } => {
+            let mut cfg = match &config {
+                Some(p) => ReplayConfig::load(p)?,
+                None => ReplayConfig::default(),
+            };
+            if let Some(a) = addr {
+                cfg.addr = a;
+            }
+            if let Some(s) = shm_service {
+                cfg.shm_service = s;
+            }
+            if checkpoint.is_some() {
+                cfg.checkpoint = checkpoint;
+            }
+            cfg.validate().map_err(|m| anyhow::anyhow!("replay config: {m}"))?;
+            serve(cfg, !no_shm)
+        }
+    }
+}
+
+fn serve(cfg: ReplayConfig, shm: bool) -> anyhow::Result<()> {
+    let replay = Arc::new(Replay::new(cfg.clone())?);
+    if let Some(path) = cfg.checkpoint.as_ref().filter(|p| p.exists()) {
+        let digest = checkpoint::restore(&replay, path)?;
+        let [a, b] = replay.counts();
+        info!(path = %path.display(), digest = format!("{digest:08x}"), take_off = a.size, flight_landing = b.size, "restored");
+    }
+    let ingest = if shm { Some(ShmIngest::spawn(replay.clone(), &cfg.shm_service)?) } else { None };
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    rt.block_on(async {
+        let listener = tokio::net::TcpListener::bind(&cfg.addr)
+            .await
+            .with_context(|| format!("binding {}", cfg.addr))?;
+        let addr = listener.local_addr()?;
+        // One line on stdout for scripts and tests: where to connect.
+        println!(
+            "replay listening on {addr} (shm service {:?})",
+            if shm { cfg.shm_service.as_str() } else { "off" }
+        );
+        info!(%addr, shm, capacity = cfg.capacity, "serving");
+        if let (Some(path), true) = (cfg.checkpoint.clone(), cfg.checkpoint_every_s > 0.0) {
+            let (replay, every) = (replay.clone(), Duration::from_secs_f64(cfg.checkpoint_every_s));
+            tokio::spawn(async move {
+                let mut tick = tokio::time::interval(every);
+                tick.tick().await;
+                loop {
+                    tick.tick().await;
+                    let (r, p) = (replay.clone(), path.clone());
+                    match tokio::task::spawn_blocking(move || checkpoint::save(&r, &p)).await {
+                        Ok(Ok(i)) => info!(bytes = i.bytes, seconds = i.seconds, "checkpoint"),
+                        Ok(Err(e)) => warn!("checkpoint failed: {e}"),
+                        Err(e) => warn!("checkpoint task: {e}"),
+                    }
+                }
+            });
+        }
+        grpc::serve(replay.clone(), listener, shutdown_signal()).await
+    })?;
+    info!("shutting down");
+    replay.close();
+    if let Some(i) = ingest {
+        i.stop()?;
+    }
+    if let Some(path) = &cfg.checkpoint {
+        let i = checkpoint::save(&replay, path)?;
+        info!(path = %path.display(), bytes = i.bytes, "final checkpoint");
+    }
+    Ok(())
+}
+
+async fn shutdown_signal() {
+    let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+        Ok(s) => s,
+        Err(e) => {
+            warn!("no SIGTERM handler: {e}");
+            let _ = tokio::signal::ctrl_c().await;
+            return;
+        }
+    };
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        _ = term.recv() => {}
+    }
+}
