@@ -9,7 +9,7 @@
 //! - [`checkpoint`]: atomic save and checked restore of the tables.
 //! - [`shm`]: iceoryx2 ingest (same host) and the writer actors use.
 //! - [`grpc`]: the tonic service, health and reflection; [`client`]: the gRPC writer.
-//! - [`bench`]: `replay bench`.
+//! - [`bench`]: `replay bench`; [`publish`]: `replay publish`, a load generator.
 
 pub mod bench;
 pub mod checkpoint;
@@ -17,6 +17,7 @@ pub mod client;
 pub mod config;
 pub mod error;
 pub mod grpc;
+pub mod publish;
 pub mod rate_limiter;
 pub mod replay;
 pub mod shm;

@@ -7,6 +7,7 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use tgpo_replay::bench::BenchOptions;
+use tgpo_replay::publish::{publish_grpc, publish_shm, PublishOptions};
 use tgpo_replay::shm::ShmIngest;
 use tgpo_replay::{checkpoint, grpc, Replay, ReplayConfig};
 use tracing::{info, warn};
@@ -38,6 +39,24 @@ enum Command {
         #[arg(long)]
         no_shm: bool,
     },
+    /// Send synthetic transitions to a replay server; prints one JSON line of what was sent.
+    Publish {
+        /// `shm` (iceoryx2, same host) or `grpc`.
+        #[arg(long, default_value = "grpc")]
+        transport: String,
+        /// gRPC URL (e.g. http://127.0.0.1:50052) or iceoryx2 service name.
+        #[arg(long)]
+        target: String,
+        #[arg(long, default_value_t = 0)]
+        actor_id: u32,
+        #[arg(long, default_value_t = 10)]
+        batches: usize,
+        #[arg(long, default_value_t = 1024)]
+        batch: usize,
+        /// Make every Nth row invalid (0: none).
+        #[arg(long, default_value_t = 0)]
+        bad_every: usize,
+    },
     /// Print one JSON line: ingest rates (iceoryx2, gRPC; 1 and 8 publishers), sampling, memory.
     Bench {
         #[arg(long, default_value_t = 5)]
@@ -65,6 +84,19 @@ fn main() -> anyhow::Result<()> {
             );
             let line = tgpo_replay::bench::run(&BenchOptions { runs, seconds, batch })?;
             println!("{line}");
+            Ok(())
+        }
+        Command::Publish { transport, target, actor_id, batches, batch, bad_every } => {
+            let o = PublishOptions { actor_id, batches, batch, bad_every };
+            let rep = match transport.as_str() {
+                "shm" => publish_shm(&target, &o)?,
+                "grpc" => tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()?
+                    .block_on(publish_grpc(&target, &o))?,
+                other => anyhow::bail!("--transport {other:?}: expected shm or grpc"),
+            };
+            println!("{}", serde_json::to_string(&rep)?);
             Ok(())
         }
         Command::Serve { config, addr, shm_service, checkpoint, no_shm } => {
