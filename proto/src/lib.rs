@@ -6,8 +6,10 @@
 //!   for server reflection.
 //! - [`shm`]: [`shm::ShmTransition`], the `#[repr(C)]` iceoryx2 payload (the same field names as
 //!   `tgpo.v1.Transition`), and the header every shared-memory sample carries.
+//! - [`codec`]: prost's codec, refusing undecodable messages with INVALID_ARGUMENT and counting them.
 //! - [`convert`]: checked conversions between the two, naming the field that is wrong.
 
+pub mod codec;
 pub mod convert;
 pub mod shm;
 

@@ -60,3 +60,42 @@ impl Default for ShmHeader {
         Self::new(0, 0)
     }
 }
+
+/// The replay's answer to one shared-memory batch: what was stored and, if anything was
+/// refused, the first refusal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+pub struct ShmAck {
+    /// The batch's `ShmHeader::seq`.
+    pub seq: u64,
+    /// Rows stored in the tables.
+    pub accepted: u32,
+    /// Rows refused (nothing of them stored).
+    pub refused: u32,
+    /// Index of the first refused row (meaningless when `refused` is 0).
+    pub first_refused: u32,
+    /// Its field, NUL-padded UTF-8 (e.g. "obs[5]").
+    pub first_field: [u8; 28],
+}
+
+impl ShmAck {
+    pub fn new(seq: u64, accepted: u32, refused: u32, first: Option<(u32, &str)>) -> Self {
+        let mut first_field = [0u8; 28];
+        let (first_refused, name) = first.unwrap_or((0, ""));
+        let n = name.len().min(first_field.len());
+        first_field[..n].copy_from_slice(&name.as_bytes()[..n]);
+        Self { seq, accepted, refused, first_refused, first_field }
+    }
+
+    /// The first refused field's name.
+    pub fn first_field(&self) -> &str {
+        let end = self.first_field.iter().position(|b| *b == 0).unwrap_or(self.first_field.len());
+        std::str::from_utf8(&self.first_field[..end]).unwrap_or("?")
+    }
+}
+
+impl Default for ShmAck {
+    fn default() -> Self {
+        Self::new(0, 0, 0, None)
+    }
+}

@@ -67,8 +67,9 @@ pub fn shm_rate(publishers: usize, opts: &BenchOptions, run: usize) -> anyhow::R
                 let end = Instant::now() + Duration::from_secs_f64(opts.seconds);
                 while Instant::now() < end {
                     w.send(&rows)?;
-                    sent.fetch_add(rows.len() as u64, Ordering::Relaxed);
                 }
+                // Counted when answered: the rate is of rows in the tables, not rows sent.
+                sent.fetch_add(w.flush()?.accepted, Ordering::Relaxed);
                 Ok(())
             })
         })
@@ -78,12 +79,9 @@ pub fn shm_rate(publishers: usize, opts: &BenchOptions, run: usize) -> anyhow::R
     for t in threads {
         t.join().map_err(|_| anyhow::anyhow!("publisher panicked"))??;
     }
-    // Until everything sent is stored: the rate counts rows in the tables, not rows sent.
     let total = sent.load(Ordering::Relaxed);
-    while replay.inserted_by(Transport::Shm) < total {
-        std::thread::yield_now();
-    }
     let rate = total as f64 / t0.elapsed().as_secs_f64();
+    anyhow::ensure!(replay.inserted_by(Transport::Shm) == total, "answered rows must all be stored");
     ingest.stop()?;
     Ok(rate)
 }

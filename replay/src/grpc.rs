@@ -102,15 +102,6 @@ async fn handle_insert(
     Ok(pb::InsertAck { seq: req.seq, accepted, refused: refusals.len() as u32, refusals })
 }
 
-/// A stream error from the transport (undecodable or oversized message) as the client sees it.
-fn malformed(status: &Status) -> Status {
-    let msg = format!("malformed InsertRequest: {}", status.message());
-    match status.code() {
-        tonic::Code::OutOfRange | tonic::Code::ResourceExhausted => Status::new(status.code(), msg),
-        _ => Status::invalid_argument(msg),
-    }
-}
-
 #[tonic::async_trait]
 impl ReplayApi for ReplayGrpc {
     type InsertStream = ReceiverStream<Result<pb::InsertAck, Status>>;
@@ -129,8 +120,12 @@ impl ReplayApi for ReplayGrpc {
                     Ok(Some(req)) => req,
                     Ok(None) => break,
                     Err(status) => {
-                        replay.count_refused(None, 1);
-                        let _ = tx.send(Err(malformed(&status))).await;
+                        // Undecodable (INVALID_ARGUMENT, counted by the codec) or oversized
+                        // (OUT_OF_RANGE, counted here); the stream ends, the server goes on.
+                        if status.code() == tonic::Code::OutOfRange {
+                            replay.count_refused(None, 1);
+                        }
+                        let _ = tx.send(Err(status)).await;
                         break;
                     }
                 };

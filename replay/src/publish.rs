@@ -15,12 +15,11 @@ pub struct PublishOptions {
     pub batches: usize,
     pub batch: usize,
     /// Every `bad_every`-th row is made invalid (0: none), cycling through a NaN observation, an
-    /// unknown phase and a bad flag.
+    /// unknown phase and an infinite reward (faults both transports can carry).
     pub bad_every: usize,
 }
 
-/// What was sent; `refused` is what the server acknowledged as refused (gRPC only: shared memory
-/// has no acknowledgements, the server counts refusals).
+/// What was sent, and what the server answered it stored and refused.
 #[derive(Debug, Default, Clone, Serialize)]
 pub struct PublishReport {
     pub sent: u64,
@@ -41,7 +40,7 @@ pub fn batch_rows(o: &PublishOptions, b: usize) -> (Vec<ShmTransition>, u64) {
             match (k / o.bad_every) % 3 {
                 0 => r.obs[5] = f32::NAN,
                 1 => r.phase = 7,
-                _ => r.terminal = 2,
+                _ => r.reward = f32::INFINITY,
             }
             bad += 1;
         }
@@ -58,6 +57,9 @@ pub fn publish_shm(service: &str, o: &PublishOptions) -> anyhow::Result<PublishR
         rep.sent += rows.len() as u64;
         rep.bad_sent += bad;
     }
+    let acked = w.flush()?;
+    rep.accepted = acked.accepted;
+    rep.refused = acked.refused;
     Ok(rep)
 }
 

@@ -83,7 +83,7 @@ impl Refused {
             not_finite: l(&self.not_finite),
             unknown_phase: l(&self.unknown_phase),
             wrong_layout: l(&self.wrong_layout),
-            malformed: l(&self.malformed),
+            malformed: l(&self.malformed) + tgpo_proto::codec::malformed_count(),
             bad_flag: l(&self.bad_flag),
         }
     }
@@ -142,8 +142,9 @@ impl Replay {
         &self.tables
     }
 
-    /// Counts a refusal that happened before rows could be read (a wrong layout, a malformed
-    /// message): `rows` transitions, or one request when unknown.
+    /// Counts a refusal that happened before rows could be read: a wrong layout (`rows`
+    /// transitions), or a message the transport refused (`None`: one request; undecodable ones
+    /// are counted by the codec).
     pub fn count_refused(&self, reason: Option<Reason>, rows: u64) {
         match reason {
             Some(r) => self.refused.count(r, rows),

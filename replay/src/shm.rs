@@ -1,24 +1,29 @@
 //! Shared-memory ingest over iceoryx2 for actors on the replay's host.
 //!
-//! One publish-subscribe service carries slices of [`ShmTransition`] (up to
-//! [`MAX_ROWS_PER_SAMPLE`] per sample) with a [`ShmHeader`]; an event service of the same name
-//! wakes the replay's subscriber thread. Publishers use `RetryUntilDelivered`: when the
-//! subscriber's buffer is full (the tables are waiting for the rate limiter) a send waits rather
-//! than dropping data. iceoryx2 checks the payload type's name, size and alignment when a port
-//! opens the service, so a process built for another layout cannot connect.
+//! One request-response service: a request is a slice of up to [`MAX_ROWS_PER_SAMPLE`]
+//! [`ShmTransition`]s with a [`ShmHeader`], answered by a [`ShmAck`] once the rows are in the
+//! tables. An event service of the same name wakes the replay's server thread. The writer keeps
+//! at most [`WINDOW`] batches in flight and [`ShmWriter::flush`] waits for every answer, so an
+//! actor knows what was stored and can exit without losing a batch still in its shared memory.
+//! While the tables wait for the rate limiter the answers wait too: that is the backpressure.
+//! iceoryx2 checks payload type names, sizes and alignments when a port opens the service, so
+//! a process built for another layout cannot connect.
 
+use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use iceoryx2::pending_response::PendingResponse;
+use iceoryx2::port::client::Client;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::{event, publish_subscribe};
+use iceoryx2::service::port_factory::{event, request_response};
 use tgpo_proto::convert::Reason;
-use tgpo_proto::shm::{ShmHeader, ShmTransition};
+use tgpo_proto::shm::{ShmAck, ShmHeader, ShmTransition};
 use tgpo_proto::LAYOUT_VERSION;
 
 use crate::error::{ReplayError, Result};
@@ -26,16 +31,17 @@ use crate::replay::{Replay, Transport};
 
 type Svc = ipc::Service;
 /// The transitions service's port factory.
-type Transitions = publish_subscribe::PortFactory<Svc, [ShmTransition], ShmHeader>;
+type Transitions = request_response::PortFactory<Svc, [ShmTransition], ShmHeader, ShmAck, ()>;
+type Pending = PendingResponse<Svc, [ShmTransition], ShmHeader, ShmAck, ()>;
 
-/// Rows in one shared-memory sample (1 MiB).
+/// Rows in one shared-memory request (1 MiB).
 pub const MAX_ROWS_PER_SAMPLE: usize = 4096;
-/// Samples the subscriber can hold before publishers wait.
-const SUBSCRIBER_BUFFER: usize = 16;
-const MAX_PUBLISHERS: usize = 64;
+/// Requests a writer keeps in flight before it waits for the oldest answer.
+pub const WINDOW: usize = 8;
+const MAX_CLIENTS: usize = 64;
 const MAX_NODES: usize = 128;
-/// How long a send waits for a subscriber to take its sample.
-pub const DELIVERY_TIMEOUT: Duration = Duration::from_secs(10);
+/// How long a writer waits for the replay to take or answer a request.
+pub const DELIVERY_TIMEOUT: Duration = Duration::from_secs(30);
 
 fn shm_err(service: &str, e: impl std::fmt::Debug) -> ReplayError {
     ReplayError::Shm { service: service.into(), message: format!("{e:?}") }
@@ -51,35 +57,45 @@ fn node(service: &str) -> Result<Node<Svc>> {
 /// Both services, opened (or created) with the same settings by every side.
 fn open(node: &Node<Svc>, service: &str) -> Result<(Transitions, event::PortFactory<Svc>)> {
     let name = ServiceName::new(service).map_err(|e| shm_err(service, e))?;
-    let pubsub = node
+    let rr = node
         .service_builder(&name)
-        .publish_subscribe::<[ShmTransition]>()
-        .user_header::<ShmHeader>()
-        .max_publishers(MAX_PUBLISHERS)
-        .max_subscribers(4)
+        .request_response::<[ShmTransition], ShmAck>()
+        .request_user_header::<ShmHeader>()
+        .max_clients(MAX_CLIENTS)
+        .max_servers(2)
         .max_nodes(MAX_NODES)
-        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
-        .history_size(0)
-        .enable_safe_overflow(false)
+        .max_active_requests_per_client(WINDOW)
+        .max_response_buffer_size(2)
+        .enable_fire_and_forget_requests(false)
         .open_or_create()
         .map_err(|e| shm_err(service, e))?;
     let events = node
         .service_builder(&name)
         .event()
-        .max_notifiers(MAX_PUBLISHERS)
+        .max_notifiers(MAX_CLIENTS)
         .max_listeners(4)
         .max_nodes(MAX_NODES)
         .open_or_create()
         .map_err(|e| shm_err(service, e))?;
-    Ok((pubsub, events))
+    Ok((rr, events))
 }
 
-/// An actor's side: sends rows to the replay on this host.
+/// Stored and refused rows, as answered.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct Acked {
+    pub batches: u64,
+    pub accepted: u64,
+    pub refused: u64,
+}
+
+/// An actor's side: sends rows to the replay on this host and collects its answers.
 pub struct ShmWriter {
     service: String,
     actor_id: u32,
     seq: u64,
-    publisher: Publisher<Svc, [ShmTransition], ShmHeader>,
+    in_flight: VecDeque<(u64, Pending)>,
+    acked: Acked,
+    client: Client<Svc, [ShmTransition], ShmHeader, ShmAck, ()>,
     notifier: Notifier<Svc>,
     _node: Node<Svc>,
 }
@@ -87,39 +103,56 @@ pub struct ShmWriter {
 impl ShmWriter {
     pub fn connect(service: &str, actor_id: u32) -> Result<Self> {
         let node = node(service)?;
-        let (pubsub, events) = open(&node, service)?;
-        let publisher = pubsub
-            .publisher_builder()
+        let (rr, events) = open(&node, service)?;
+        let client = rr
+            .client_builder()
             .initial_max_slice_len(MAX_ROWS_PER_SAMPLE)
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
             .create()
             .map_err(|e| shm_err(service, e))?;
         let notifier = events.notifier_builder().create().map_err(|e| shm_err(service, e))?;
-        Ok(Self { service: service.into(), actor_id, seq: 0, publisher, notifier, _node: node })
+        Ok(Self {
+            service: service.into(),
+            actor_id,
+            seq: 0,
+            in_flight: VecDeque::new(),
+            acked: Acked::default(),
+            client,
+            notifier,
+            _node: node,
+        })
     }
 
-    /// Sends `rows` (checked by the replay on arrival). Waits while the replay's buffer is full;
-    /// fails when no replay subscriber takes a sample within [`DELIVERY_TIMEOUT`], so nothing
-    /// goes nowhere silently.
+    /// What the replay has answered so far.
+    pub fn acked(&self) -> Acked {
+        self.acked
+    }
+
+    /// Sends `rows` (checked by the replay on arrival), waiting for answers while [`WINDOW`]
+    /// requests are in flight. Fails when no replay server takes a request within
+    /// [`DELIVERY_TIMEOUT`], so nothing goes nowhere silently.
     pub fn send(&mut self, rows: &[ShmTransition]) -> Result<()> {
         for chunk in rows.chunks(MAX_ROWS_PER_SAMPLE) {
+            while self.in_flight.len() >= WINDOW {
+                self.wait_oldest()?;
+            }
             let deadline = Instant::now() + DELIVERY_TIMEOUT;
             loop {
-                let mut sample =
-                    self.publisher.loan_slice_uninit(chunk.len()).map_err(|e| shm_err(&self.service, e))?;
-                *sample.user_header_mut() = ShmHeader::new(self.actor_id, self.seq);
-                let delivered =
-                    sample.write_from_slice(chunk).send().map_err(|e| shm_err(&self.service, e))?;
+                let mut req =
+                    self.client.loan_slice_uninit(chunk.len()).map_err(|e| shm_err(&self.service, e))?;
+                *req.user_header_mut() = ShmHeader::new(self.actor_id, self.seq);
+                let pending = req.write_from_slice(chunk).send().map_err(|e| shm_err(&self.service, e))?;
                 self.notifier.notify().map_err(|e| shm_err(&self.service, e))?;
-                if delivered > 0 {
+                if pending.number_of_server_connections() > 0 {
+                    self.in_flight.push_back((self.seq, pending));
                     break;
                 }
-                // No subscriber, or one that has not mapped this publisher yet and whose buffer
-                // is full (iceoryx2 then skips it): it connects on its next receive.
+                // No server, or one that has not mapped this client yet and whose buffer is full
+                // (iceoryx2 then skips it): it connects on its next receive.
                 if Instant::now() >= deadline {
                     return Err(shm_err(
                         &self.service,
-                        "no replay server took the data (is one subscribed on this host?)",
+                        "no replay server took the data (is one running on this host?)",
                     ));
                 }
                 std::thread::yield_now();
@@ -128,16 +161,70 @@ impl ShmWriter {
         }
         Ok(())
     }
+
+    /// Waits until every request sent has been answered.
+    pub fn flush(&mut self) -> Result<Acked> {
+        while !self.in_flight.is_empty() {
+            self.wait_oldest()?;
+        }
+        Ok(self.acked)
+    }
+
+    fn wait_oldest(&mut self) -> Result<()> {
+        let Some((seq, pending)) = self.in_flight.front() else { return Ok(()) };
+        let t0 = Instant::now();
+        let mut spins = 0u32;
+        let ack = loop {
+            // Read the connection state first: the server answers, then lets go of the request,
+            // so an answer may arrive between a failed receive and a disconnected check.
+            let connected = pending.is_connected();
+            if let Some(r) = pending.receive().map_err(|e| shm_err(&self.service, e))? {
+                break *r.payload();
+            }
+            if !connected || t0.elapsed() > DELIVERY_TIMEOUT {
+                return Err(shm_err(
+                    &self.service,
+                    format!("no answer for batch {seq}: the replay server went away"),
+                ));
+            }
+            // Answers usually take microseconds; back off to a 50 µs poll for long waits
+            // (the rate limiter holding inserts).
+            spins += 1;
+            if spins < 200 {
+                std::thread::yield_now();
+            } else {
+                std::thread::sleep(Duration::from_micros(50));
+            }
+        };
+        if ack.seq != *seq {
+            return Err(shm_err(
+                &self.service,
+                format!("answer for batch {} while waiting for {seq}", ack.seq),
+            ));
+        }
+        self.in_flight.pop_front();
+        self.acked.batches += 1;
+        self.acked.accepted += ack.accepted as u64;
+        self.acked.refused += ack.refused as u64;
+        Ok(())
+    }
 }
 
-/// The replay's side: a thread that drains the service into the tables.
+impl Drop for ShmWriter {
+    fn drop(&mut self) {
+        // A batch still in flight lives in this process's shared memory: wait for its answer.
+        let _ = self.flush();
+    }
+}
+
+/// The replay's side: a thread that answers requests by storing their rows.
 pub struct ShmIngest {
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<Result<()>>>,
 }
 
 impl ShmIngest {
-    /// Starts the subscriber thread; returns once it is subscribed.
+    /// Starts the server thread; returns once it is serving.
     pub fn spawn(replay: Arc<Replay>, service: &str) -> Result<Self> {
         let stop = Arc::new(AtomicBool::new(false));
         let (ready_tx, ready_rx) = mpsc::channel();
@@ -147,16 +234,12 @@ impl ShmIngest {
             .spawn(move || {
                 let ports = (|| {
                     let node = node(&service)?;
-                    let (pubsub, events) = open(&node, &service)?;
-                    let sub = pubsub
-                        .subscriber_builder()
-                        .buffer_size(SUBSCRIBER_BUFFER)
-                        .create()
-                        .map_err(|e| shm_err(&service, e))?;
+                    let (rr, events) = open(&node, &service)?;
+                    let server = rr.server_builder().create().map_err(|e| shm_err(&service, e))?;
                     let listener = events.listener_builder().create().map_err(|e| shm_err(&service, e))?;
-                    Ok((node, sub, listener))
+                    Ok((node, server, listener))
                 })();
-                let (_node, sub, listener) = match ports {
+                let (_node, server, listener) = match ports {
                     Ok(p) => {
                         let _ = ready_tx.send(Ok(()));
                         p
@@ -166,22 +249,22 @@ impl ShmIngest {
                         return Ok(());
                     }
                 };
-                drain_loop(&replay, &service, &sub, &listener, &flag)
+                serve_loop(&replay, &service, &server, &listener, &flag)
             })
             .map_err(|e| shm_err("replay-shm", e))?;
         match ready_rx.recv() {
             Ok(Ok(())) => Ok(Self { stop, thread: Some(thread) }),
             Ok(Err(e)) => Err(e),
-            Err(_) => Err(shm_err("replay-shm", "subscriber thread ended before it was ready")),
+            Err(_) => Err(shm_err("replay-shm", "server thread ended before it was ready")),
         }
     }
 
-    /// Stops the thread after it has drained what is queued.
+    /// Stops the thread after it has answered what is queued.
     pub fn stop(mut self) -> Result<()> {
         self.stop.store(true, Ordering::Release);
         match self.thread.take().map(|t| t.join()) {
             Some(Ok(r)) => r,
-            Some(Err(_)) => Err(shm_err("replay-shm", "subscriber thread panicked")),
+            Some(Err(_)) => Err(shm_err("replay-shm", "server thread panicked")),
             None => Ok(()),
         }
     }
@@ -196,31 +279,39 @@ impl Drop for ShmIngest {
     }
 }
 
-fn drain_loop(
+fn serve_loop(
     replay: &Replay,
     service: &str,
-    sub: &iceoryx2::port::subscriber::Subscriber<Svc, [ShmTransition], ShmHeader>,
+    server: &Server<Svc, [ShmTransition], ShmHeader, ShmAck, ()>,
     listener: &Listener<Svc>,
     stop: &AtomicBool,
 ) -> Result<()> {
     loop {
         let stopping = stop.load(Ordering::Acquire);
-        while let Some(sample) = sub.receive().map_err(|e| shm_err(service, e))? {
-            let rows = sample.payload();
-            if sample.user_header().layout_version != LAYOUT_VERSION {
+        while let Some(active) = server.receive().map_err(|e| shm_err(service, e))? {
+            let rows = active.payload();
+            let header = *active.user_header();
+            let ack = if header.layout_version != LAYOUT_VERSION {
                 replay.count_refused(Some(Reason::WrongLayout), rows.len() as u64);
-                continue;
-            }
-            match replay.insert(rows, Transport::Shm, None) {
-                Ok(_) => {}
-                Err(ReplayError::Closed { .. }) => return Ok(()),
-                Err(e) => return Err(e),
-            }
+                ShmAck::new(header.seq, 0, rows.len() as u32, Some((0, "layout_version")))
+            } else {
+                match replay.insert(rows, Transport::Shm, None) {
+                    Ok(out) => {
+                        let first = out.refused.first().map(|(i, e)| (*i as u32, e.field.as_str()));
+                        ShmAck::new(header.seq, out.accepted as u32, out.refused.len() as u32, first)
+                    }
+                    // Closed while waiting: no answer; the writer sees the server go away.
+                    Err(ReplayError::Closed { .. }) => return Ok(()),
+                    Err(e) => return Err(e),
+                }
+            };
+            // A writer that went away no longer needs its answer.
+            let _ = active.send_copy(ack);
         }
         if stopping {
             return Ok(());
         }
-        // Woken by a publisher's notification, or at the latest after 50 ms to check `stop`.
+        // Woken by a writer's notification, or at the latest after 50 ms to check `stop`.
         listener.timed_wait(|_| {}, Duration::from_millis(50)).map_err(|e| shm_err(service, e))?;
     }
 }

@@ -12,7 +12,8 @@ use tgpo_replay::rate_limiter::RateLimiter;
 use tgpo_replay::{Replay, ReplayConfig, ReplayError, Table, Transport};
 
 fn row(phase: Phase, k: u64) -> ShmTransition {
-    let mut r = ShmTransition { phase: phase as u32, episode_id: k, reward: k as f32 * 0.5, ..Default::default() };
+    let mut r =
+        ShmTransition { phase: phase as u32, episode_id: k, reward: k as f32 * 0.5, ..Default::default() };
     r.obs[0] = k as f32;
     r
 }
