@@ -155,7 +155,23 @@ fn serve(cfg: ReplayConfig, shm: bool) -> anyhow::Result<()> {
                 }
             });
         }
-        grpc::serve(replay.clone(), listener, shutdown_signal()).await
+        let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
+        let server = grpc::serve(replay.clone(), listener, async move {
+            let _ = stop_rx.changed().await;
+        });
+        tokio::select! {
+            r = server => r,
+            _ = async {
+                shutdown_signal().await;
+                let _ = stop_tx.send(true);
+                // Graceful: open calls may finish; a client that keeps its connection open
+                // does not keep the server (and its final checkpoint) waiting.
+                tokio::time::sleep(SHUTDOWN_GRACE).await;
+            } => {
+                warn!("connections still open {SHUTDOWN_GRACE:?} after the signal; stopping anyway");
+                Ok(())
+            }
+        }
     })?;
     info!("shutting down");
     replay.close();
@@ -168,6 +184,9 @@ fn serve(cfg: ReplayConfig, shm: bool) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// How long open connections may finish after SIGINT/SIGTERM.
+const SHUTDOWN_GRACE: Duration = Duration::from_secs(3);
 
 async fn shutdown_signal() {
     let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
