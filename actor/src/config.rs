@@ -13,8 +13,9 @@ use crate::error::ConfigError;
 
 /// The top-level tables of a tgpo config file that this schema reads.
 pub const ENV_SECTIONS: [&str; 4] = ["sim", "actuator", "task", "reward"];
-/// The tables the learner reads from the same file (`tgpo_learner::config`).
-pub const LEARNER_SECTIONS: [&str; 2] = ["sac", "icm"];
+/// The tables the learner process reads from the same file: `[sac]`, `[icm]`
+/// (`tgpo_learner::config`) and `[replay]` (`tgpo_replay::config`, embedded by the learner).
+pub const LEARNER_SECTIONS: [&str; 3] = ["sac", "icm", "replay"];
 
 /// The whole environment configuration, one TOML table per section.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -384,6 +385,8 @@ impl EnvConfig {
             _sac: Option<toml::Value>,
             #[serde(default, rename = "icm")]
             _icm: Option<toml::Value>,
+            #[serde(default, rename = "replay")]
+            _replay: Option<toml::Value>,
         }
         let f: File = toml::from_str(text)
             .map_err(|e| ConfigError::Parse { file: file.to_path_buf(), message: e.to_string() })?;

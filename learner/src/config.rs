@@ -115,6 +115,8 @@ impl LearnerConfig {
                 "icm" => {
                     cfg.icm = value.try_into().map_err(|e: toml::de::Error| err(format!("[icm]: {e}")))?
                 }
+                // Read by tgpo_replay::config.
+                "replay" => {}
                 other if ENV_SECTIONS.contains(&other) => {}
                 other => {
                     return Err(err(format!(

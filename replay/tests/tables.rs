@@ -251,3 +251,20 @@ fn config_errors_name_the_file_and_key() {
     // Other tables are the other crates' business.
     assert_eq!(ReplayConfig::from_toml("[sac]\nbatch_size = 3\n", f).unwrap(), ReplayConfig::default());
 }
+
+#[test]
+fn shipped_configs_have_valid_replay_tables() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/configs");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let cfg = ReplayConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            cfg.rate_limiter().unwrap();
+            n += 1;
+        }
+    }
+    assert!(n >= 3);
+    let d = ReplayConfig::load(&dir.join("default.toml")).unwrap();
+    assert_eq!(d, ReplayConfig::default(), "default.toml writes out the defaults");
+}
