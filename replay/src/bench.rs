@@ -111,12 +111,12 @@ pub fn grpc_rate(clients: usize, opts: &BenchOptions) -> anyhow::Result<f64> {
                 let batch: Vec<_> =
                     synthetic_rows(opts.batch, c as u32).iter().map(ShmTransition::to_pb).collect();
                 tokio::spawn(async move {
-                    // Four batches in flight per stream.
+                    // Sixteen batches in flight per stream.
                     let (mut stored, mut in_flight) = (0u64, 0);
                     while Instant::now() < end {
                         w.send_pb(batch.clone()).await?;
                         in_flight += 1;
-                        if in_flight == 4 {
+                        if in_flight == 16 {
                             stored += w.ack().await?.accepted as u64;
                             in_flight -= 1;
                         }
@@ -163,13 +163,50 @@ pub fn sample_rate(capacity: usize) -> anyhow::Result<(f64, f64)> {
     Ok((per_s, median(&mut times) * 1e6))
 }
 
+/// Baselines measured in the same run, one thread each: rows copied per second by a plain copy
+/// into a ring (what any ingest must at least do), and rows per second through protobuf encode,
+/// decode and conversion without a network (what gRPC ingest must at least do).
+pub fn baselines(batch: usize) -> (f64, f64) {
+    let rows = synthetic_rows(batch, 0);
+    let mut ring = vec![ShmTransition::default(); 1 << 20];
+    let t0 = Instant::now();
+    let (mut n, mut at) = (0u64, 0usize);
+    while t0.elapsed() < Duration::from_millis(500) {
+        for _ in 0..64 {
+            if at + rows.len() > ring.len() {
+                at = 0;
+            }
+            ring[at..at + rows.len()].copy_from_slice(std::hint::black_box(&rows));
+            at += rows.len();
+            n += rows.len() as u64;
+        }
+    }
+    let copy = n as f64 / t0.elapsed().as_secs_f64();
+    let req = tgpo_proto::pb::InsertRequest {
+        layout: Some(tgpo_proto::layout()),
+        seq: 0,
+        transitions: rows.iter().map(ShmTransition::to_pb).collect(),
+    };
+    let t0 = Instant::now();
+    let mut n = 0u64;
+    while t0.elapsed() < Duration::from_millis(500) {
+        let bytes = prost::Message::encode_to_vec(std::hint::black_box(&req));
+        let back: tgpo_proto::pb::InsertRequest = prost::Message::decode(bytes.as_slice()).expect("own encoding");
+        for t in &back.transitions {
+            std::hint::black_box(ShmTransition::from_pb(t).expect("valid rows"));
+        }
+        n += back.transitions.len() as u64;
+    }
+    (copy, n as f64 / t0.elapsed().as_secs_f64())
+}
+
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
 
 pub fn run(opts: &BenchOptions) -> anyhow::Result<serde_json::Value> {
-    let mut figs: [Vec<f64>; 6] = Default::default();
+    let mut figs: [Vec<f64>; 8] = Default::default();
     for run in 0..opts.runs {
         figs[0].push(shm_rate(1, opts, run)?);
         figs[1].push(shm_rate(8, opts, run)?);
@@ -178,8 +215,11 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<serde_json::Value> {
         let (per_s, us) = sample_rate(1_000_000)?;
         figs[4].push(per_s);
         figs[5].push(us);
+        let (copy, proto) = baselines(opts.batch);
+        figs[6].push(copy);
+        figs[7].push(proto);
     }
-    let [a, b, c, d, e, f] = figs.map(|mut v| median(&mut v));
+    let [a, b, c, d, e, f, g, h] = figs.map(|mut v| median(&mut v));
     Ok(json!({
         "bench": "replay",
         "runs": opts.runs,
@@ -191,6 +231,10 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<serde_json::Value> {
         "grpc_transitions_per_s_8": d.round(),
         "sample_1024_per_s": e.round(),
         "sample_1024_us_median": (f * 10.0).round() / 10.0,
+        "baseline_copy_transitions_per_s": g.round(),
+        "baseline_protobuf_transitions_per_s": h.round(),
+        "shm_1_vs_copy": (a / g * 1000.0).round() / 1000.0,
+        "grpc_1_vs_protobuf": (c / h * 1000.0).round() / 1000.0,
         "table_capacity": 1_000_000,
         "row_bytes": std::mem::size_of::<ShmTransition>(),
         "peak_rss_bytes": tgpo_proto::peak_rss_bytes(),
