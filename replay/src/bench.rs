@@ -191,7 +191,8 @@ pub fn baselines(batch: usize) -> (f64, f64) {
     let mut n = 0u64;
     while t0.elapsed() < Duration::from_millis(500) {
         let bytes = prost::Message::encode_to_vec(std::hint::black_box(&req));
-        let back: tgpo_proto::pb::InsertRequest = prost::Message::decode(bytes.as_slice()).expect("own encoding");
+        let back: tgpo_proto::pb::InsertRequest =
+            prost::Message::decode(bytes.as_slice()).expect("own encoding");
         for t in &back.transitions {
             std::hint::black_box(ShmTransition::from_pb(t).expect("valid rows"));
         }
