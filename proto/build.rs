@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use prost::Message;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let files = ["proto/tgpo/v1/replay.proto"];
+    let files = ["proto/tgpo/v1/replay.proto", "proto/tgpo/v1/learner.proto"];
     for f in files {
         println!("cargo:rerun-if-changed={f}");
     }

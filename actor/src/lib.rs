@@ -9,6 +9,7 @@
 //! - [`reward`]: one function per reward term of the paper, eq. (11)–(17), (23), (24).
 //! - [`env`]: the phase state machine of Algorithm 1, transitions and episode summaries.
 //! - [`scripted`]: a hand-written open-loop jump.
+//! - [`policy`]: the two phases' policies as actors run them, read from the weights blob.
 //! - [`bench`]: the `actor bench` figures.
 
 pub mod actuator;
@@ -16,8 +17,10 @@ pub mod bench;
 pub mod config;
 pub mod env;
 pub mod error;
+pub mod policy;
 pub mod reward;
 pub mod robot;
 pub mod scripted;
 pub mod sim;
 pub mod spaces;
+pub mod weights;

@@ -9,12 +9,8 @@ use crate::error::Result;
 use crate::icm::{Icm, IcmMetrics};
 use crate::sac::{Batch, Sac, SacMetrics};
 
-/// Which policy a transition belongs to (§4.1).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-pub enum Phase {
-    TakeOff,
-    FlightLanding,
-}
+/// Which policy a transition belongs to (§4.1): the environment's phases.
+pub use tgpo_actor::env::Phase;
 
 /// Metrics of one combined update, with stable keys.
 #[derive(Debug, Clone, Copy, Default, Serialize)]

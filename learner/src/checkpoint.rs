@@ -14,8 +14,8 @@ use crate::error::{LearnerError, Result};
 use crate::nn::{GaussianPolicy, Mlp, Param};
 use crate::sac::Sac;
 
-/// Format tag of the weights blob's metadata.
-pub const POLICY_FORMAT: &str = "tgpo-policy-v1";
+/// The blob's format is defined with its reader, `tgpo_actor::policy`.
+pub use tgpo_actor::policy::POLICY_FORMAT;
 
 fn bytes_tensor(bytes: &[u8], dev: &Device) -> Result<Tensor> {
     Ok(Tensor::from_slice(bytes, bytes.len(), dev)?)
@@ -171,16 +171,8 @@ pub fn load(agent: &mut Agent, path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Both phases' policies, as actors receive them.
-#[derive(Debug, Clone)]
-pub struct PolicySet {
-    pub version: u64,
-    pub take_off: GaussianPolicy,
-    pub flight_landing: GaussianPolicy,
-}
-
 /// The actors' weights blob: safetensors bytes of the two policies, with the version and
-/// format in its metadata.
+/// format in its metadata (read by `tgpo_actor::policy::PolicySet::from_blob`).
 pub fn policy_blob(agent: &Agent, version: u64) -> Result<Vec<u8>> {
     let mut tensors: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::new();
     for sac in [&agent.take_off, &agent.flight_landing] {
@@ -204,51 +196,4 @@ pub fn policy_blob(agent: &Agent, version: u64) -> Result<Vec<u8>> {
         ("version".to_string(), version.to_string()),
     ]);
     safetensors::serialize(views, Some(meta)).map_err(|e| LearnerError::Weights(e.to_string()))
-}
-
-impl PolicySet {
-    /// Reads a weights blob; malformed bytes, another format or incomplete layers are errors.
-    pub fn from_blob(bytes: &[u8], dev: &Device) -> Result<Self> {
-        let werr = |m: String| LearnerError::Weights(m);
-        let (_, meta) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| werr(e.to_string()))?;
-        let meta = meta.metadata().clone().unwrap_or_default();
-        if meta.get("format").map(String::as_str) != Some(POLICY_FORMAT) {
-            return Err(werr(format!("format {:?}, expected {POLICY_FORMAT}", meta.get("format"))));
-        }
-        let version =
-            meta.get("version").and_then(|v| v.parse().ok()).ok_or_else(|| werr("no version".into()))?;
-        let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| werr(e.to_string()))?;
-        let policy = |prefix: &str| -> Result<GaussianPolicy> {
-            let mut layers = Vec::new();
-            for i in 0.. {
-                let (wn, bn) = (format!("{prefix}/l{i}/weight"), format!("{prefix}/l{i}/bias"));
-                let Ok(w) = st.tensor(&wn) else { break };
-                let b = st.tensor(&bn).map_err(|_| werr(format!("`{bn}` missing")))?;
-                let to_var = |v: safetensors::tensor::TensorView, name: String| -> Result<Param> {
-                    if v.dtype() != safetensors::Dtype::F32 {
-                        return Err(werr(format!("`{name}` is not f32")));
-                    }
-                    let data: Vec<f32> = v
-                        .data()
-                        .chunks_exact(4)
-                        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                        .collect();
-                    Ok(Param { name, var: Var::from_vec(data, v.shape().to_vec(), dev)? })
-                };
-                layers.push((to_var(w, wn)?, to_var(b, bn)?));
-            }
-            let net = Mlp::from_layers(layers).map_err(|m| werr(format!("{prefix}: {m}")))?;
-            let dims = net.dims();
-            let out = dims.last().copied().unwrap_or(0);
-            if out == 0 || out % 2 != 0 {
-                return Err(werr(format!("{prefix}: output width {out} is not [μ, log σ] of an action")));
-            }
-            Ok(GaussianPolicy::from_net(net))
-        };
-        Ok(Self {
-            version,
-            take_off: policy("take_off/actor")?,
-            flight_landing: policy("flight_landing/actor")?,
-        })
-    }
 }

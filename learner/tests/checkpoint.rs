@@ -3,9 +3,10 @@
 use candle_core::Device;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use tgpo_actor::policy::PolicySet;
 use tgpo_learner::agent::{Agent, Phase};
 use tgpo_learner::bench::{random_batch, ACT_DIM, OBS_DIM};
-use tgpo_learner::checkpoint::{self, PolicySet};
+use tgpo_learner::checkpoint;
 use tgpo_learner::config::{IcmConfig, LearnerConfig, SacConfig};
 use tgpo_learner::error::LearnerError;
 
@@ -100,19 +101,37 @@ fn the_weights_blob_carries_both_policies_and_nothing_else() {
     let mut agent = Agent::new(OBS_DIM, ACT_DIM, &small(vec![32, 32]), 2).unwrap();
     train(&mut agent, &mut rng, 2);
     let blob = checkpoint::policy_blob(&agent, 42).unwrap();
-    let set = PolicySet::from_blob(&blob, &Device::Cpu).unwrap();
+    let set = PolicySet::from_blob(&blob).unwrap();
     assert_eq!(set.version, 42);
+    // The actors' evaluation (plain loops) and the learner's (candle) are the same function.
     let obs = random_batch(&mut rng, 8).unwrap().obs;
+    let eps = tgpo_learner::nn::normal(&mut rng, 8, ACT_DIM, &Device::Cpu).unwrap();
+    let rows = obs.to_vec2::<f32>().unwrap();
+    let eps_rows = eps.to_vec2::<f32>().unwrap();
     for (phase, policy) in [(Phase::TakeOff, &set.take_off), (Phase::FlightLanding, &set.flight_landing)] {
         let want = agent.mean_action(phase, &obs).unwrap().to_vec2::<f32>().unwrap();
-        let got = policy.mean_action(&obs).unwrap().to_vec2::<f32>().unwrap();
-        assert_eq!(want, got);
+        let sac = if phase == Phase::TakeOff { &agent.take_off } else { &agent.flight_landing };
+        let want_sample = sac.actor.sample(&obs, &eps).unwrap().action.to_vec2::<f32>().unwrap();
+        for i in 0..8 {
+            let o: [f32; OBS_DIM] = rows[i].clone().try_into().unwrap();
+            let e: [f32; ACT_DIM] = eps_rows[i].clone().try_into().unwrap();
+            for (a, b) in policy.mean_action(&o).iter().zip(&want[i]) {
+                assert!((a - b).abs() < 1e-5, "mean {a} vs {b}");
+            }
+            for (a, b) in policy.sample_with(&o, &e).iter().zip(&want_sample[i]) {
+                assert!((a - b).abs() < 1e-5, "sample {a} vs {b}");
+            }
+        }
     }
     // Actor weights only: 2 × (17·32 + 32 + 32·32 + 32 + 32·24 + 24) floats, plus the header.
     let floats = 2 * (17 * 32 + 32 + 32 * 32 + 32 + 32 * 24 + 24);
     assert!(blob.len() < floats * 4 + 2048, "blob {} bytes for {floats} floats", blob.len());
-    assert!(PolicySet::from_blob(&blob[..blob.len() / 2], &Device::Cpu).is_err());
-    assert!(PolicySet::from_blob(b"not a blob", &Device::Cpu).is_err());
+    assert!(PolicySet::from_blob(&blob[..blob.len() / 2]).is_err());
+    assert!(PolicySet::from_blob(b"not a blob").is_err());
+    // Networks of another observation layout are refused.
+    let other = Agent::new(OBS_DIM + 1, ACT_DIM, &small(vec![32, 32]), 2).unwrap();
+    let e = PolicySet::from_blob(&checkpoint::policy_blob(&other, 1).unwrap()).unwrap_err();
+    assert!(e.to_string().contains("takes 18 inputs"), "{e}");
 }
 
 fn tempdir() -> std::path::PathBuf {

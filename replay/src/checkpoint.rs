@@ -66,8 +66,11 @@ impl<W: Write> Write for Crc<W> {
 
 /// Writes both tables of `replay` to `path` atomically.
 pub fn save(replay: &Replay, path: &Path) -> Result<CheckpointInfo> {
+    let _one_at_a_time = replay.save_lock.lock().unwrap_or_else(|e| e.into_inner());
     let t0 = Instant::now();
-    let tmp = path.with_extension("tmp");
+    let mut tmp_name = path.file_name().unwrap_or_default().to_os_string();
+    tmp_name.push(".tmp");
+    let tmp = path.with_file_name(tmp_name);
     let io = |e: std::io::Error| cerr(path, e.to_string());
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io)?;
@@ -148,6 +151,16 @@ pub fn load(path: &Path) -> Result<(Vec<TableSnapshot>, u32)> {
         let raw =
             r.take((rows as usize).checked_mul(ROW).ok_or_else(|| cerr(path, "row count overflows"))?)?;
         let rows: Vec<ShmTransition> = bytemuck::pod_collect_to_vec(raw);
+        // A CRC catches accidents, not an edited file: the rows and counters must make sense.
+        if rows.len() as u64 > inserted {
+            return Err(cerr(
+                path,
+                format!("table `{name}` holds {} rows but counts {inserted} inserted", rows.len()),
+            ));
+        }
+        if let Some((i, e)) = rows.iter().enumerate().find_map(|(i, r)| r.check().err().map(|e| (i, e))) {
+            return Err(cerr(path, format!("table `{name}` row {i}: {e}")));
+        }
         let counts = TableCounts {
             size: rows.len(),
             inserted,

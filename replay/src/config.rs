@@ -90,8 +90,9 @@ impl ReplayConfig {
                 self.max_message_bytes
             ));
         }
-        if !(self.checkpoint_every_s.is_finite() && self.checkpoint_every_s >= 0.0) {
-            return Err(format!("`checkpoint_every_s` = {} must be ≥ 0", self.checkpoint_every_s));
+        let every = self.checkpoint_every_s;
+        if !(every == 0.0 || (1.0..=1e7).contains(&every)) {
+            return Err(format!("`checkpoint_every_s` = {every} is out of range (0 = off, or 1..=1e7)"));
         }
         if self.addr.parse::<std::net::SocketAddr>().is_err() {
             return Err(format!("`addr` = {:?} is not a socket address such as 127.0.0.1:50052", self.addr));

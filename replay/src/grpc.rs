@@ -22,6 +22,14 @@ use crate::replay::{Replay, Transport};
 pub const STREAM_WINDOW: u32 = 4 << 20;
 pub const CONNECTION_WINDOW: u32 = 16 << 20;
 
+/// How long one gRPC insert may wait for the rate limiter before it fails with
+/// DEADLINE_EXCEEDED (the rows stored by then are reported in the message).
+pub const INSERT_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// Bytes of one row in a `SampleReply`, an upper bound (obs, action, reward, next_obs, flags,
+/// version, with tags).
+const SAMPLE_ROW_BYTES: usize = 4 * (17 + 12 + 1 + 17) + 2 + 8 + 32;
+
 /// google.rpc.Code INVALID_ARGUMENT, as carried in `Refusal.code`.
 const INVALID_ARGUMENT: i32 = 3;
 
@@ -94,7 +102,7 @@ async fn handle_insert(
     if !rows.is_empty() {
         // Waiting for the rate limiter blocks a thread, not the runtime.
         let r = replay.clone();
-        tokio::task::spawn_blocking(move || r.insert(&rows, Transport::Grpc, None))
+        tokio::task::spawn_blocking(move || r.insert(&rows, Transport::Grpc, Some(INSERT_TIMEOUT)))
             .await
             .map_err(|e| Status::internal(format!("insert task: {e}")))?
             .map_err(status_of)?;
@@ -165,8 +173,13 @@ impl ReplayApi for ReplayGrpc {
         if self.replay.table(phase).is_none() {
             return Err(Status::invalid_argument(format!("phase: unknown value {}", req.phase)));
         }
-        if req.batch_size == 0 {
-            return Err(Status::invalid_argument("batch_size: must be at least 1"));
+        let max = self.replay.config().max_message_bytes / SAMPLE_ROW_BYTES;
+        if req.batch_size == 0 || req.batch_size as usize > max {
+            return Err(Status::invalid_argument(format!(
+                "batch_size: {} is out of range (1..={max} for max_message_bytes = {})",
+                req.batch_size,
+                self.replay.config().max_message_bytes
+            )));
         }
         let timeout = Duration::from_millis(if req.timeout_ms == 0 { 1000 } else { req.timeout_ms as u64 });
         let replay = self.replay.clone();

@@ -105,6 +105,8 @@ pub struct Replay {
     actors: Mutex<HashMap<u32, pb::ActorSeen>>,
     marks: Mutex<Vec<Mark>>,
     started: Instant,
+    /// One checkpoint save at a time (they share the temporary file).
+    pub(crate) save_lock: Mutex<()>,
 }
 
 /// Window over which status computes rates.
@@ -122,6 +124,7 @@ impl Replay {
             actors: Mutex::default(),
             marks: Mutex::default(),
             started: Instant::now(),
+            save_lock: Mutex::default(),
         })
     }
 
@@ -167,14 +170,19 @@ impl Replay {
         let mut out = InsertOutcome::default();
         for (i, row) in rows.iter().enumerate() {
             match row.check() {
-                Ok(()) => by_phase[(row.phase - 1) as usize].push(*row),
+                // Padding zeroed: equal contents give equal checkpoint digests.
+                Ok(()) => {
+                    by_phase[(row.phase - 1) as usize].push(ShmTransition { _pad0: [0; 2], _pad1: 0, ..*row })
+                }
                 Err(e) => {
                     self.refused.count(e.reason, 1);
                     out.refused.push((i, e));
                 }
             }
         }
-        self.note_actors(rows, transport);
+        for rows in &by_phase {
+            self.note_actors(rows, transport);
+        }
         for (table, rows) in self.tables.iter().zip(&by_phase) {
             if !rows.is_empty() {
                 let r = table.insert(rows, timeout);

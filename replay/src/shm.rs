@@ -40,14 +40,20 @@ pub const MAX_ROWS_PER_SAMPLE: usize = 4096;
 pub const WINDOW: usize = 8;
 const MAX_CLIENTS: usize = 64;
 const MAX_NODES: usize = 128;
-/// How long a writer waits for the replay to take or answer a request.
+/// How long a writer waits for a replay server to take a request.
 pub const DELIVERY_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long a writer waits for the answer of a connected server (the rate limiter may hold
+/// inserts while a slow learner catches up).
+pub const ANSWER_TIMEOUT: Duration = Duration::from_secs(600);
 
 fn shm_err(service: &str, e: impl std::fmt::Debug) -> ReplayError {
     ReplayError::Shm { service: service.into(), message: format!("{e:?}") }
 }
 
 fn node(service: &str) -> Result<Node<Svc>> {
+    // iceoryx2 warns on every start that it has no config file; its defaults are what we use.
+    static QUIET: std::sync::Once = std::sync::Once::new();
+    QUIET.call_once(|| set_log_level(LogLevel::Error));
     NodeBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Svc>()
@@ -62,7 +68,9 @@ fn open(node: &Node<Svc>, service: &str) -> Result<(Transitions, event::PortFact
         .request_response::<[ShmTransition], ShmAck>()
         .request_user_header::<ShmHeader>()
         .max_clients(MAX_CLIENTS)
-        .max_servers(2)
+        // One server: iceoryx2 delivers a request to every server, so a second replay on the
+        // same service would store every row twice; it fails at start instead.
+        .max_servers(1)
         .max_nodes(MAX_NODES)
         .max_active_requests_per_client(WINDOW)
         .max_response_buffer_size(2)
@@ -181,7 +189,7 @@ impl ShmWriter {
             if let Some(r) = pending.receive().map_err(|e| shm_err(&self.service, e))? {
                 break *r.payload();
             }
-            if !connected || t0.elapsed() > DELIVERY_TIMEOUT {
+            if !connected || t0.elapsed() > ANSWER_TIMEOUT {
                 return Err(shm_err(
                     &self.service,
                     format!("no answer for batch {seq}: the replay server went away"),

@@ -55,6 +55,9 @@ pub struct TableCounts {
     pub diff: f64,
 }
 
+/// The most rows one sample call may ask for, whatever the limiter allows.
+pub const MAX_SAMPLE_BATCH: usize = 1 << 20;
+
 pub struct Table {
     name: String,
     capacity: usize,
@@ -146,13 +149,15 @@ impl Table {
     pub fn insert(&self, rows: &[ShmTransition], timeout: Option<Duration>) -> Result<()> {
         let deadline = timeout.map(|t| Instant::now() + t);
         let mut stored = 0;
+        let mut blocked = false;
         for chunk in rows.chunks(self.limiter.max_insert_chunk()) {
             let n = chunk.len() as u64;
             {
                 let mut g = self.lock_counts();
                 let l = self.limiter;
-                if !g.closed && !l.can_insert(g.inserts + g.pending, g.samples, n) {
+                if !blocked && !g.closed && !l.can_insert(g.inserts + g.pending, g.samples, n) {
                     g.inserts_blocked += 1;
+                    blocked = true;
                 }
                 let (mut g, ok) = self.wait(g, &self.can_insert, deadline, |c| {
                     l.can_insert(c.inserts + c.pending, c.samples, n)
@@ -209,7 +214,7 @@ impl Table {
         rng: &mut impl Rng,
         out: &mut Vec<ShmTransition>,
     ) -> Result<()> {
-        let max = self.limiter.max_sample_batch();
+        let max = self.limiter.max_sample_batch().min(MAX_SAMPLE_BATCH);
         if n > max {
             return Err(ReplayError::BatchTooLarge { table: self.name.clone(), requested: n, max });
         }
@@ -226,6 +231,7 @@ impl Table {
                 return Err(ReplayError::Closed { table: self.name.clone(), stored: 0 });
             }
             if !ok {
+                drop(g); // lock order: never the ring while holding the counters
                 return Err(ReplayError::SampleTimeout { table: self.name.clone(), size: self.len() });
             }
             g.samples += n as u64;
@@ -233,6 +239,10 @@ impl Table {
         self.can_insert.notify_all();
         let ring = self.ring.read().unwrap_or_else(|e| e.into_inner());
         let len = ring.rows.len();
+        if len == 0 {
+            // Only after a restore of counters without rows (refused by `checkpoint::load`).
+            return Err(ReplayError::SampleTimeout { table: self.name.clone(), size: 0 });
+        }
         out.clear();
         out.extend((0..n).map(|_| ring.rows[rng.random_range(0..len)]));
         Ok(())
@@ -248,7 +258,18 @@ impl Table {
     /// The rows oldest first and the counters, consistent with each other (inserts wait).
     pub fn snapshot(&self) -> (Vec<ShmTransition>, TableCounts) {
         let ring = self.ring.read().unwrap_or_else(|e| e.into_inner());
-        let counts = self.counts();
+        // Counters read directly: `counts()` would take the ring's read lock a second time,
+        // which deadlocks when a writer queues in between.
+        let c = *self.lock_counts();
+        let counts = TableCounts {
+            size: ring.rows.len(),
+            inserted: c.inserts,
+            sampled: c.samples,
+            evicted: self.evicted.load(Ordering::Relaxed),
+            inserts_blocked: c.inserts_blocked,
+            samples_blocked: c.samples_blocked,
+            diff: self.limiter.diff(c.inserts, c.samples),
+        };
         let mut rows = Vec::with_capacity(ring.rows.len());
         if ring.rows.len() == self.capacity {
             rows.extend_from_slice(&ring.rows[ring.next..]);

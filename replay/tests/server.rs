@@ -103,7 +103,7 @@ fn checkpoint_kill_restart_gives_the_same_contents() {
     assert!(ok.success());
     assert!(b.wait().unwrap().success());
     assert!(std::fs::metadata(&ckpt).unwrap().modified().unwrap() >= t0);
-    assert!(!ckpt.with_extension("tmp").exists());
+    assert!(!ckpt.with_file_name("replay.ckpt.tmp").exists());
 }
 
 async fn list_services(channel: Channel) -> Vec<String> {

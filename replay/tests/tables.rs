@@ -187,7 +187,7 @@ fn checkpoint_restores_the_same_contents_and_counters() {
     let path = dir.path().join("replay.ckpt");
     let a = filled_replay(100);
     let info = checkpoint::save(&a, &path).unwrap();
-    assert!(!path.with_extension("tmp").exists(), "the temporary file is renamed");
+    assert!(!path.with_file_name("replay.ckpt.tmp").exists(), "the temporary file is renamed");
     let b = Replay::new(a.config().clone()).unwrap();
     let digest = checkpoint::restore(&b, &path).unwrap();
     assert_eq!(digest, info.digest);
@@ -267,4 +267,41 @@ fn shipped_configs_have_valid_replay_tables() {
     assert!(n >= 3);
     let d = ReplayConfig::load(&dir.join("default.toml")).unwrap();
     assert_eq!(d, ReplayConfig::default(), "default.toml writes out the defaults");
+}
+
+#[test]
+fn snapshots_samples_and_inserts_run_together() {
+    // Snapshots (checkpoints) and timed-out samples take both of a table's locks; with inserts
+    // and samples going on they must neither deadlock nor see rows and counters disagree.
+    let t = Arc::new(Table::new("t", 5_000, RateLimiter::sample_to_insert_ratio(1.0, 100, 2_000.0).unwrap()));
+    let writers: Vec<_> = (0..2)
+        .map(|w| {
+            let t = t.clone();
+            std::thread::spawn(move || {
+                for k in 0..400u64 {
+                    let base = (w * 1_000_000 + k * 10) as u64;
+                    let _ = t.insert(&rows(Phase::TakeOff, base..base + 10), Some(Duration::from_millis(1)));
+                }
+            })
+        })
+        .collect();
+    let sampler = {
+        let t = t.clone();
+        std::thread::spawn(move || {
+            let mut rng = ChaCha8Rng::seed_from_u64(9);
+            let mut out = Vec::new();
+            for _ in 0..2_000 {
+                let _ = t.sample(16, Some(Duration::from_micros(100)), &mut rng, &mut out);
+            }
+        })
+    };
+    for _ in 0..300 {
+        let (r, c) = t.snapshot();
+        assert_eq!(r.len(), c.size);
+        assert_eq!(c.inserted, r.len() as u64 + c.evicted, "rows and counters agree");
+    }
+    for w in writers {
+        w.join().unwrap();
+    }
+    sampler.join().unwrap();
 }

@@ -1,0 +1,175 @@
+//! The policies as actors run them: the two phases' tanh-Gaussian actors read from the
+//! learner's weights blob, evaluated without a tensor library (batch of one, a few hundred
+//! thousand multiply-adds at the paper's sizes).
+//!
+//! The blob format is defined here and written by `tgpo_learner::checkpoint::policy_blob`:
+//! safetensors with metadata `format` = [`POLICY_FORMAT`] and `version`, tensors
+//! `{take_off,flight_landing}/actor/l{i}/{weight [out, in], bias [out]}`, ReLU between layers,
+//! the last layer's output `[μ (act), raw log σ (act)]` with log σ squashed by
+//! [`squash_log_std`]. The learner's training networks compute the same function (a test in
+//! tgpo-learner checks that they agree).
+
+use std::collections::HashMap;
+
+use rand::Rng;
+use rand_distr::StandardNormal;
+use thiserror::Error;
+
+use crate::env::Phase;
+use crate::spaces::{Action, Observation};
+
+/// Format tag of the weights blob's metadata.
+pub const POLICY_FORMAT: &str = "tgpo-policy-v1";
+/// log σ is squashed into [LOG_STD_MIN, LOG_STD_MAX] (CleanRL's bounds for SAC).
+pub const LOG_STD_MIN: f32 = -5.0;
+pub const LOG_STD_MAX: f32 = 2.0;
+
+/// Tensor-name prefix of a phase's policy in the blob.
+pub fn blob_prefix(phase: Phase) -> &'static str {
+    match phase {
+        Phase::TakeOff => "take_off/actor",
+        Phase::FlightLanding => "flight_landing/actor",
+    }
+}
+
+/// log σ = lo + (hi − lo)(tanh r + 1)/2.
+pub fn squash_log_std(raw: f32) -> f32 {
+    LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (raw.tanh() + 1.0)
+}
+
+#[derive(Debug, Error, PartialEq)]
+pub enum PolicyError {
+    #[error("policy weights: {0}")]
+    Blob(String),
+}
+
+/// One Linear layer, row-major weight [out, in].
+#[derive(Debug, Clone, PartialEq)]
+struct Dense {
+    w: Vec<f32>,
+    b: Vec<f32>,
+    n_in: usize,
+}
+
+/// One phase's policy network.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicyNet {
+    layers: Vec<Dense>,
+}
+
+impl PolicyNet {
+    /// `[in, hidden..., out]`.
+    pub fn dims(&self) -> Vec<usize> {
+        let mut d = vec![self.layers[0].n_in];
+        d.extend(self.layers.iter().map(|l| l.b.len()));
+        d
+    }
+
+    /// The last layer's output `[μ, raw log σ]` for a scaled observation.
+    pub fn forward(&self, obs: &[f32]) -> Vec<f32> {
+        let mut x = obs.to_vec();
+        for (i, l) in self.layers.iter().enumerate() {
+            let mut y = l.b.clone();
+            for (o, yo) in y.iter_mut().enumerate() {
+                let row = &l.w[o * l.n_in..(o + 1) * l.n_in];
+                *yo += row.iter().zip(&x).map(|(w, v)| w * v).sum::<f32>();
+            }
+            if i + 1 < self.layers.len() {
+                y.iter_mut().for_each(|v| *v = v.max(0.0));
+            }
+            x = y;
+        }
+        x
+    }
+
+    /// The deterministic action tanh(μ) (evaluation).
+    pub fn mean_action(&self, obs: &[f32; Observation::DIM]) -> [f32; Action::DIM] {
+        let out = self.forward(obs);
+        std::array::from_fn(|i| out[i].tanh())
+    }
+
+    /// tanh(μ + σ ε) with standard-normal ε (acting while training).
+    pub fn sample_with(&self, obs: &[f32; Observation::DIM], eps: &[f32; Action::DIM]) -> [f32; Action::DIM] {
+        let out = self.forward(obs);
+        std::array::from_fn(|i| (out[i] + squash_log_std(out[Action::DIM + i]).exp() * eps[i]).tanh())
+    }
+
+    pub fn sample(&self, obs: &[f32; Observation::DIM], rng: &mut impl Rng) -> [f32; Action::DIM] {
+        let eps: [f32; Action::DIM] = std::array::from_fn(|_| rng.sample(StandardNormal));
+        self.sample_with(obs, &eps)
+    }
+}
+
+/// Both phases' policies and their version.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicySet {
+    pub version: u64,
+    pub take_off: PolicyNet,
+    pub flight_landing: PolicyNet,
+}
+
+impl PolicySet {
+    pub fn get(&self, phase: Phase) -> &PolicyNet {
+        match phase {
+            Phase::TakeOff => &self.take_off,
+            Phase::FlightLanding => &self.flight_landing,
+        }
+    }
+
+    /// Reads a weights blob. Malformed bytes, another format, a missing or mis-shaped layer, or
+    /// a network that does not map observations (17) to [μ, log σ] of actions (2 × 12) are
+    /// errors naming what is wrong.
+    pub fn from_blob(bytes: &[u8]) -> Result<Self, PolicyError> {
+        let err = |m: String| PolicyError::Blob(m);
+        let (_, meta) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| err(e.to_string()))?;
+        let meta: HashMap<String, String> = meta.metadata().clone().unwrap_or_default();
+        if meta.get("format").map(String::as_str) != Some(POLICY_FORMAT) {
+            return Err(err(format!("format {:?}, expected {POLICY_FORMAT:?}", meta.get("format"))));
+        }
+        let version = meta
+            .get("version")
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| err("metadata has no numeric `version`".into()))?;
+        let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| err(e.to_string()))?;
+        let read = |phase: Phase| -> Result<PolicyNet, PolicyError> {
+            let prefix = blob_prefix(phase);
+            let mut layers: Vec<Dense> = Vec::new();
+            for i in 0.. {
+                let (wn, bn) = (format!("{prefix}/l{i}/weight"), format!("{prefix}/l{i}/bias"));
+                let Ok(w) = st.tensor(&wn) else { break };
+                let b = st.tensor(&bn).map_err(|_| err(format!("`{bn}` missing")))?;
+                let f32s =
+                    |v: &safetensors::tensor::TensorView, name: &str| -> Result<Vec<f32>, PolicyError> {
+                        if v.dtype() != safetensors::Dtype::F32 {
+                            return Err(err(format!("`{name}` is {:?}, expected F32", v.dtype())));
+                        }
+                        Ok(v.data()
+                            .chunks_exact(4)
+                            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                            .collect())
+                    };
+                let (ws, bs) = (w.shape().to_vec(), b.shape().to_vec());
+                if ws.len() != 2 || bs != [ws[0]] {
+                    return Err(err(format!("`{wn}` {ws:?} and `{bn}` {bs:?} do not make a layer")));
+                }
+                let n_in = layers.last().map_or(Observation::DIM, |l| l.b.len());
+                if ws[1] != n_in {
+                    return Err(err(format!("`{wn}` takes {} inputs, the layer before gives {n_in}", ws[1])));
+                }
+                layers.push(Dense { w: f32s(&w, &wn)?, b: f32s(&b, &bn)?, n_in });
+            }
+            let out = layers.last().map(|l| l.b.len());
+            if out != Some(2 * Action::DIM) {
+                return Err(err(format!(
+                    "{prefix}: output width {out:?}, expected {} (μ and log σ)",
+                    2 * Action::DIM
+                )));
+            }
+            if let Some(v) = layers.iter().flat_map(|l| l.w.iter().chain(&l.b)).find(|v| !v.is_finite()) {
+                return Err(err(format!("{prefix}: a weight is {v}")));
+            }
+            Ok(PolicyNet { layers })
+        };
+        Ok(Self { version, take_off: read(Phase::TakeOff)?, flight_landing: read(Phase::FlightLanding)? })
+    }
+}
