@@ -279,7 +279,7 @@ fn snapshots_samples_and_inserts_run_together() {
             let t = t.clone();
             std::thread::spawn(move || {
                 for k in 0..400u64 {
-                    let base = (w * 1_000_000 + k * 10) as u64;
+                    let base = w * 1_000_000 + k * 10;
                     let _ = t.insert(&rows(Phase::TakeOff, base..base + 10), Some(Duration::from_millis(1)));
                 }
             })
