@@ -13,9 +13,9 @@ use crate::error::ConfigError;
 
 /// The top-level tables of a tgpo config file that this schema reads.
 pub const ENV_SECTIONS: [&str; 4] = ["sim", "actuator", "task", "reward"];
-/// The tables the learner process reads from the same file: `[sac]`, `[icm]`
+/// The tables the learner process reads from the same file: `[sac]`, `[icm]`, `[training]`
 /// (`tgpo_learner::config`) and `[replay]` (`tgpo_replay::config`, embedded by the learner).
-pub const LEARNER_SECTIONS: [&str; 3] = ["sac", "icm", "replay"];
+pub const LEARNER_SECTIONS: [&str; 4] = ["sac", "icm", "replay", "training"];
 
 /// The whole environment configuration, one TOML table per section.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -387,6 +387,8 @@ impl EnvConfig {
             _icm: Option<toml::Value>,
             #[serde(default, rename = "replay")]
             _replay: Option<toml::Value>,
+            #[serde(default, rename = "training")]
+            _training: Option<toml::Value>,
         }
         let f: File = toml::from_str(text)
             .map_err(|e| ConfigError::Parse { file: file.to_path_buf(), message: e.to_string() })?;

@@ -10,6 +10,7 @@
 //! - [`env`]: the phase state machine of Algorithm 1, transitions and episode summaries.
 //! - [`scripted`]: a hand-written open-loop jump.
 //! - [`policy`]: the two phases' policies as actors run them, read from the weights blob.
+//! - [`service`]: `actor --learner-addr`: episodes with the current policies, to the replay; [`weights`]: weights over iceoryx2.
 //! - [`bench`]: the `actor bench` figures.
 
 pub mod actuator;
@@ -21,6 +22,7 @@ pub mod policy;
 pub mod reward;
 pub mod robot;
 pub mod scripted;
+pub mod service;
 pub mod sim;
 pub mod spaces;
 pub mod weights;

@@ -8,12 +8,26 @@ use clap::{Parser, Subcommand};
 
 use tgpo_actor::config::EnvConfig;
 use tgpo_actor::robot::RobotModel;
+use tgpo_actor::service::{ActorOptions, TransportChoice};
 
 #[derive(Parser)]
 #[command(name = "actor", version, about = "tgpo actor: simulated Aliengo jump episodes")]
+#[command(args_conflicts_with_subcommands = true)]
 struct Cli {
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
+    /// The learner's gRPC address, e.g. http://127.0.0.1:50051: run episodes for it.
+    #[arg(long)]
+    learner_addr: Option<String>,
+    /// Environments this actor steps (in turn, on one core).
+    #[arg(long, default_value_t = 1)]
+    envs: usize,
+    /// How transitions reach the replay.
+    #[arg(long, value_enum, default_value_t = TransportChoice::Auto)]
+    transport: TransportChoice,
+    /// Stop after this many episodes (0: when the learner ends the run).
+    #[arg(long, default_value_t = 0)]
+    max_episodes: u64,
 }
 
 #[derive(Subcommand)]
@@ -48,7 +62,20 @@ fn load_config(path: Option<&PathBuf>) -> anyhow::Result<EnvConfig> {
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    match cli.command {
+    let Some(command) = cli.command else {
+        tracing_subscriber::fmt()
+            .with_env_filter(
+                tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+            )
+            .with_writer(std::io::stderr)
+            .init();
+        let Some(learner_addr) = cli.learner_addr else {
+            anyhow::bail!("give --learner-addr URL (run episodes for a learner) or a subcommand; see --help")
+        };
+        let opts = ActorOptions { learner_addr, envs: cli.envs, transport: cli.transport, max_episodes: cli.max_episodes };
+        return tgpo_actor::service::run(opts);
+    };
+    match command {
         Command::Bench { config, seconds, seed } => {
             let cfg = load_config(config.as_ref())?;
             let model = Arc::new(RobotModel::load(&cfg.urdf_path())?);

@@ -5,13 +5,13 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use candle_core::{DType, Device, Tensor, Var};
+use candle_core::{DType, Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 
 use crate::adam::Adam;
 use crate::agent::Agent;
 use crate::error::{LearnerError, Result};
-use crate::nn::{GaussianPolicy, Mlp, Param};
+use crate::nn::Param;
 use crate::sac::Sac;
 
 /// The blob's format is defined with its reader, `tgpo_actor::policy`.

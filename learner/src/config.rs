@@ -18,6 +18,49 @@ use crate::error::LearnerError;
 pub struct LearnerConfig {
     pub sac: SacConfig,
     pub icm: IcmConfig,
+    pub training: TrainingConfig,
+}
+
+/// The training service (`learner --config`): pacing, weights, checkpoints, addresses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainingConfig {
+    /// Seed of the networks, the update noise and the actors' episode seeds. Default 0.
+    pub seed: u64,
+    /// Publish the policies to actors every this many updates, 1..=1e6. Default 20.
+    pub weights_every: u64,
+    /// Seconds between checkpoints (and on SIGINT/SIGTERM), 0 = only at exit, else 1..=1e6.
+    /// Default 120.
+    pub checkpoint_every_s: f64,
+    /// End the run after this many updates (0: no limit). Default 0.
+    pub max_updates: u64,
+    /// End the run after this many episodes (0: no limit). Default 0.
+    pub max_episodes: u64,
+    /// The learner's gRPC address (actors, status, health, reflection). Default 127.0.0.1:50051.
+    pub addr: String,
+    /// Prometheus metrics over HTTP, e.g. 127.0.0.1:9091; "" = off. Default "127.0.0.1:9091".
+    pub metrics_addr: String,
+    /// A standalone replay server (`replay serve`), e.g. http://10.0.0.2:50052; "" = the
+    /// replay runs inside the learner (default).
+    pub replay_url: String,
+    /// Environments per local actor (`--local-actors`), 1..=64. Default 1.
+    pub envs_per_actor: usize,
+}
+
+impl Default for TrainingConfig {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            weights_every: 20,
+            checkpoint_every_s: 120.0,
+            max_updates: 0,
+            max_episodes: 0,
+            addr: "127.0.0.1:50051".into(),
+            metrics_addr: "127.0.0.1:9091".into(),
+            replay_url: String::new(),
+            envs_per_actor: 1,
+        }
+    }
 }
 
 /// One phase's soft actor-critic, eq. (3)–(7). Both phases use the same values.
@@ -91,11 +134,12 @@ impl LearnerConfig {
         Self {
             sac: SacConfig { hidden: vec![512, 512, 512], batch_size: 1024, ..SacConfig::default() },
             icm: IcmConfig { reward_scale: 1.0, ..IcmConfig::default() },
+            training: TrainingConfig::default(),
         }
     }
 
-    /// Reads and validates the `[sac]` and `[icm]` tables of a TOML file; other tables are
-    /// left to their owners.
+    /// Reads and validates the `[sac]`, `[icm]` and `[training]` tables of a TOML file; other
+    /// tables are left to their owners.
     pub fn load(path: &Path) -> Result<Self, LearnerError> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| LearnerError::Config { file: path.to_path_buf(), message: e.to_string() })?;
@@ -115,7 +159,11 @@ impl LearnerConfig {
                 "icm" => {
                     cfg.icm = value.try_into().map_err(|e: toml::de::Error| err(format!("[icm]: {e}")))?
                 }
-                // Read by tgpo_replay::config.
+                "training" => {
+                    cfg.training =
+                        value.try_into().map_err(|e: toml::de::Error| err(format!("[training]: {e}")))?
+                }
+                // Read by tgpo_replay::config (the replay the learner embeds or talks to).
                 "replay" => {}
                 other if ENV_SECTIONS.contains(&other) => {}
                 other => {
@@ -151,6 +199,25 @@ impl LearnerConfig {
             if !(v.is_finite() && v >= lo && v <= hi) {
                 return Err((key.into(), format!("{lo}..={hi}")));
             }
+        }
+        let t = &self.training;
+        if !(1..=1_000_000).contains(&t.weights_every) {
+            return Err(("training.weights_every".into(), "1..=1000000".into()));
+        }
+        if !(t.checkpoint_every_s == 0.0 || (1.0..=1e6).contains(&t.checkpoint_every_s)) {
+            return Err(("training.checkpoint_every_s".into(), "0, or 1..=1e6".into()));
+        }
+        if !(1..=64).contains(&t.envs_per_actor) {
+            return Err(("training.envs_per_actor".into(), "1..=64".into()));
+        }
+        if t.addr.parse::<std::net::SocketAddr>().is_err() {
+            return Err(("training.addr".into(), format!("a socket address such as 127.0.0.1:50051 (got {:?})", t.addr)));
+        }
+        if !t.metrics_addr.is_empty() && t.metrics_addr.parse::<std::net::SocketAddr>().is_err() {
+            return Err(("training.metrics_addr".into(), format!("\"\" or a socket address (got {:?})", t.metrics_addr)));
+        }
+        if !t.replay_url.is_empty() && !(t.replay_url.starts_with("http://") || t.replay_url.starts_with("https://")) {
+            return Err(("training.replay_url".into(), format!("\"\" or an http:// URL (got {:?})", t.replay_url)));
         }
         for (key, h) in [("sac.hidden", &s.hidden), ("icm.hidden", &i.hidden)] {
             if h.is_empty() || h.iter().any(|w| *w == 0 || *w > 8192) {
