@@ -72,7 +72,12 @@ fn main() -> anyhow::Result<()> {
         let Some(learner_addr) = cli.learner_addr else {
             anyhow::bail!("give --learner-addr URL (run episodes for a learner) or a subcommand; see --help")
         };
-        let opts = ActorOptions { learner_addr, envs: cli.envs, transport: cli.transport, max_episodes: cli.max_episodes };
+        let opts = ActorOptions {
+            learner_addr,
+            envs: cli.envs,
+            transport: cli.transport,
+            max_episodes: cli.max_episodes,
+        };
         return tgpo_actor::service::run(opts);
     };
     match command {

@@ -119,7 +119,7 @@ pub fn report(ep: &Episode, env_id: u32, episode_id: u64, policy_version: u64) -
 }
 
 enum Sink {
-    Shm(ShmWriter),
+    Shm(Box<ShmWriter>),
     Grpc(GrpcWriter),
 }
 
@@ -153,10 +153,12 @@ impl Delivery {
         if shm {
             match ShmWriter::connect(&self.hello.replay_shm_service, actor_id) {
                 Ok(w) => {
-                    self.sink = Some(Sink::Shm(w));
+                    self.sink = Some(Sink::Shm(Box::new(w)));
                     return Ok(());
                 }
-                Err(e) if self.want == TransportChoice::Auto => warn!("shared memory unavailable ({e}); using gRPC"),
+                Err(e) if self.want == TransportChoice::Auto => {
+                    warn!("shared memory unavailable ({e}); using gRPC")
+                }
                 Err(e) => return Err(e.into()),
             }
         }
@@ -179,13 +181,14 @@ impl Delivery {
         let r = match self.sink.as_mut() {
             None => Err(anyhow::anyhow!("not connected")),
             Some(Sink::Shm(w)) => w.send(rows).map_err(anyhow::Error::from),
-            Some(Sink::Grpc(w)) => rt.block_on(async {
-                w.send(rows).await?;
-                let ack = w.ack().await?;
-                Ok::<_, tonic::Status>(ack)
-            })
-            .map(|ack| self.grpc_acked += ack.accepted as u64)
-            .map_err(anyhow::Error::from),
+            Some(Sink::Grpc(w)) => rt
+                .block_on(async {
+                    w.send(rows).await?;
+                    let ack = w.ack().await?;
+                    Ok::<_, tonic::Status>(ack)
+                })
+                .map(|ack| self.grpc_acked += ack.accepted as u64)
+                .map_err(anyhow::Error::from),
         };
         if r.is_err() {
             self.lost_unacked += rows.len() as u64;
@@ -206,10 +209,13 @@ impl Delivery {
     }
 }
 
+/// The newest weights a background stream has received: (version, blob).
+type WeightsSlot = Arc<Mutex<Option<(u64, Vec<u8>)>>>;
+
 /// Where weights come from between episodes.
 enum Weights {
     Shm(WeightsSubscriber),
-    Grpc(Arc<Mutex<Option<(u64, Vec<u8>)>>>),
+    Grpc(WeightsSlot),
 }
 
 impl Weights {
@@ -285,7 +291,8 @@ pub fn run(opts: ActorOptions) -> anyhow::Result<()> {
     };
     info!(actor_id, transport, envs = opts.envs, version = policies.version, "actor running");
     let model = Arc::new(RobotModel::load(&cfg.urdf_path())?);
-    let mut envs: Vec<JumpEnv> = (0..opts.envs.max(1)).map(|_| JumpEnv::new(&cfg, model.clone(), false)).collect();
+    let mut envs: Vec<JumpEnv> =
+        (0..opts.envs.max(1)).map(|_| JumpEnv::new(&cfg, model.clone(), false)).collect();
     let mut rng = ChaCha8Rng::seed_from_u64(hello.seed);
     let (mut episode_id, mut steps, mut pending) = (0u64, 0u64, Vec::new());
     let mut last_report = Instant::now();
@@ -374,7 +381,7 @@ pub fn run(opts: ActorOptions) -> anyhow::Result<()> {
 }
 
 /// Keeps `slot` filled with the newest weights from the learner's stream, reconnecting.
-async fn watch_policy(url: String, actor_id: u32, mut have: u64, slot: Arc<Mutex<Option<(u64, Vec<u8>)>>>) {
+async fn watch_policy(url: String, actor_id: u32, mut have: u64, slot: WeightsSlot) {
     let mut wait = Duration::from_millis(100);
     loop {
         if let Ok(mut c) = connect(&url).await {

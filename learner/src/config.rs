@@ -211,13 +211,23 @@ impl LearnerConfig {
             return Err(("training.envs_per_actor".into(), "1..=64".into()));
         }
         if t.addr.parse::<std::net::SocketAddr>().is_err() {
-            return Err(("training.addr".into(), format!("a socket address such as 127.0.0.1:50051 (got {:?})", t.addr)));
+            return Err((
+                "training.addr".into(),
+                format!("a socket address such as 127.0.0.1:50051 (got {:?})", t.addr),
+            ));
         }
         if !t.metrics_addr.is_empty() && t.metrics_addr.parse::<std::net::SocketAddr>().is_err() {
-            return Err(("training.metrics_addr".into(), format!("\"\" or a socket address (got {:?})", t.metrics_addr)));
+            return Err((
+                "training.metrics_addr".into(),
+                format!("\"\" or a socket address (got {:?})", t.metrics_addr),
+            ));
         }
-        if !t.replay_url.is_empty() && !(t.replay_url.starts_with("http://") || t.replay_url.starts_with("https://")) {
-            return Err(("training.replay_url".into(), format!("\"\" or an http:// URL (got {:?})", t.replay_url)));
+        let url_ok = |u: &str| u.is_empty() || u.starts_with("http://") || u.starts_with("https://");
+        if !url_ok(&t.replay_url) {
+            return Err((
+                "training.replay_url".into(),
+                format!("\"\" or an http:// URL (got {:?})", t.replay_url),
+            ));
         }
         for (key, h) in [("sac.hidden", &s.hidden), ("icm.hidden", &i.hidden)] {
             if h.is_empty() || h.iter().any(|w| *w == 0 || *w > 8192) {

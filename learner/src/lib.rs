@@ -21,3 +21,4 @@ pub mod icm;
 pub mod kernels;
 pub mod nn;
 pub mod sac;
+pub mod service;

@@ -13,13 +13,46 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 #[derive(Parser)]
 #[command(name = "learner", version, about = "tgpo learner: two-phase SAC with curiosity")]
+#[command(args_conflicts_with_subcommands = true)]
 struct Cli {
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
+    /// The run's config file (TOML): environment, reward, networks, training, replay.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Start this many actor processes on this host (shared memory).
+    #[arg(long, default_value_t = 0)]
+    local_actors: usize,
+    /// Run folder: config copy, checkpoints, logs, curves.
+    #[arg(long, default_value = "runs/latest")]
+    run_dir: PathBuf,
+    /// Continue from the run folder's checkpoint (networks, replay, counters).
+    #[arg(long)]
+    resume: bool,
+    /// Override `[training] max_updates`.
+    #[arg(long)]
+    max_updates: Option<u64>,
+    /// Override `[training] max_episodes`.
+    #[arg(long)]
+    max_episodes: Option<u64>,
+    /// Override `[training] addr` (port 0 picks a free port).
+    #[arg(long)]
+    addr: Option<String>,
+    /// Transport of the local actors: auto, shm or grpc.
+    #[arg(long, default_value = "shm")]
+    actor_transport: String,
 }
 
 #[derive(Subcommand)]
 enum Command {
+    /// Print a running learner's status (gRPC `tgpo.v1.Learner/Status`).
+    Status {
+        #[arg(long, default_value = "http://127.0.0.1:50051")]
+        addr: String,
+        /// The raw status as JSON instead of a summary.
+        #[arg(long)]
+        json: bool,
+    },
     /// Combined updates per second (both SAC phases + ICM) on random data: one JSON line.
     Bench {
         /// Config (TOML; its [sac] and [icm] tables); the built-in default when omitted.
@@ -46,7 +79,48 @@ fn default_threads() {
 
 fn main() -> anyhow::Result<()> {
     default_threads();
-    match Cli::parse().command {
+    let cli = Cli::parse();
+    let Some(command) = cli.command else {
+        tracing_subscriber::fmt()
+            .with_env_filter(
+                tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+            )
+            .with_writer(std::io::stderr)
+            .init();
+        let Some(config) = cli.config else {
+            anyhow::bail!("give --config FILE (e.g. assets/configs/default.toml) or a subcommand; see --help")
+        };
+        anyhow::ensure!(
+            ["auto", "shm", "grpc"].contains(&cli.actor_transport.as_str()),
+            "--actor-transport {:?}: expected auto, shm or grpc",
+            cli.actor_transport
+        );
+        return tgpo_learner::service::run(tgpo_learner::service::RunOptions {
+            config,
+            local_actors: cli.local_actors,
+            run_dir: cli.run_dir,
+            resume: cli.resume,
+            max_updates: cli.max_updates,
+            max_episodes: cli.max_episodes,
+            addr: cli.addr,
+            actor_transport: cli.actor_transport,
+        });
+    };
+    match command {
+        Command::Status { addr, json } => {
+            let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+            let s = rt.block_on(async {
+                let mut c = tgpo_proto::pb::learner_client::LearnerClient::connect(addr.clone())
+                    .await
+                    .with_context(|| format!("connecting to {addr}"))?;
+                anyhow::Ok(c.status(tgpo_proto::pb::LearnerStatusRequest {}).await?.into_inner())
+            })?;
+            if json {
+                println!("{s:?}");
+            } else {
+                print!("{}", tgpo_learner::service::status_text(&s));
+            }
+        }
         Command::Bench { config, paper, seconds, warmup } => {
             let cfg = match (config, paper) {
                 (Some(p), _) => LearnerConfig::load(&p)?,

@@ -14,6 +14,7 @@ fn small(hidden: Vec<usize>) -> LearnerConfig {
     LearnerConfig {
         sac: SacConfig { hidden, batch_size: 32, ..SacConfig::default() },
         icm: IcmConfig { hidden: vec![16], ..IcmConfig::default() },
+        ..LearnerConfig::default()
     }
 }
 

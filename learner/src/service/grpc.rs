@@ -1,0 +1,171 @@
+//! The learner's gRPC face: `tgpo.v1.Learner` (actors' registration, weights, reports; status),
+//! plus grpc.health.v1 and server reflection on the same address.
+
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::Instant;
+
+use tgpo_proto::convert::check_layout;
+use tgpo_proto::pb::learner_server::{Learner as LearnerApi, LearnerServer};
+use tgpo_proto::pb::{self};
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::{Request, Response, Status};
+
+use super::state::{ActorEntry, Shared};
+
+/// Where status gets the replay's figures.
+pub type ReplayStatusFn = Arc<dyn Fn() -> Option<pb::ReplayStatus> + Send + Sync>;
+
+#[derive(Clone)]
+pub struct LearnerGrpc {
+    pub shared: Arc<Shared>,
+    pub replay_status: ReplayStatusFn,
+}
+
+/// Seeds of actor `id`'s episodes start here (distinct per actor and per run seed).
+fn actor_seed(run_seed: u64, id: u32) -> u64 {
+    run_seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add((id as u64) << 32)
+}
+
+pub fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::LearnerStatus {
+    let (ups, sps) = shared.rates();
+    let actors = shared.actor_statuses();
+    let lag = if actors.is_empty() {
+        0.0
+    } else {
+        actors.iter().map(|a| a.policy_lag_updates as f64).sum::<f64>() / actors.len() as f64
+    };
+    let u = *shared.last_update.lock().unwrap_or_else(|e| e.into_inner());
+    pb::LearnerStatus {
+        updates: shared.updates.load(Ordering::Relaxed),
+        updates_per_s: ups,
+        env_steps_per_s: sps,
+        env_steps: shared.env_steps.load(Ordering::Relaxed),
+        episodes: shared.episodes.load(Ordering::Relaxed),
+        policy_version: shared.policy_version(),
+        uptime_s: shared.started.elapsed().as_secs_f64(),
+        jumps: Some(shared.jump_stats()),
+        actors,
+        replay,
+        mean_policy_lag_updates: lag,
+        run_dir: shared.run_dir.clone(),
+        alpha_take_off: u.alpha_take_off as f64,
+        alpha_flight_landing: u.alpha_flight_landing as f64,
+        critic_loss_take_off: u.critic_loss_take_off as f64,
+        critic_loss_flight_landing: u.critic_loss_flight_landing as f64,
+        curiosity_reward: u.curiosity_reward as f64,
+    }
+}
+
+#[tonic::async_trait]
+impl LearnerApi for LearnerGrpc {
+    async fn hello(&self, request: Request<pb::HelloRequest>) -> Result<Response<pb::HelloReply>, Status> {
+        let req = request.into_inner();
+        let layout = req.layout.ok_or_else(|| Status::invalid_argument("layout: required"))?;
+        check_layout(&layout).map_err(|e| Status::invalid_argument(e.to_string()))?;
+        let s = &self.shared;
+        let actor_id = s.next_actor_id.fetch_add(1, Ordering::Relaxed);
+        s.actors.lock().unwrap_or_else(|e| e.into_inner()).insert(
+            actor_id,
+            ActorEntry {
+                hostname: req.hostname.clone(),
+                pid: req.pid,
+                last_heartbeat: Some(Instant::now()),
+                last_heartbeat_unix_ms: super::state::unix_ms(),
+                ..Default::default()
+            },
+        );
+        tracing::info!(actor_id, host = %req.hostname, pid = req.pid, "actor joined");
+        let policy = s.policy.borrow().clone();
+        Ok(Response::new(pb::HelloReply {
+            actor_id,
+            config_toml: s.config_text.clone(),
+            replay_grpc_url: s.replay_grpc_url.clone(),
+            replay_shm_service: s.replay_shm_service.clone(),
+            host_id: s.host_id.clone(),
+            policy_version: policy.0,
+            policy_blob: policy.1.clone(),
+            weights_shm_service: s.weights_shm_service.clone(),
+            seed: actor_seed(s.seed, actor_id),
+        }))
+    }
+
+    type WatchPolicyStream = ReceiverStream<Result<pb::PolicyUpdate, Status>>;
+
+    async fn watch_policy(
+        &self,
+        request: Request<pb::WatchPolicyRequest>,
+    ) -> Result<Response<Self::WatchPolicyStream>, Status> {
+        let have = request.into_inner().have_version;
+        let mut rx = self.shared.policy.subscribe();
+        let (tx, out) = tokio::sync::mpsc::channel(2);
+        tokio::spawn(async move {
+            let mut have = have;
+            loop {
+                let p = rx.borrow_and_update().clone();
+                if p.0 > have {
+                    have = p.0;
+                    let u = pb::PolicyUpdate { version: p.0, policy_blob: p.1.clone() };
+                    if tx.send(Ok(u)).await.is_err() {
+                        return;
+                    }
+                }
+                if rx.changed().await.is_err() {
+                    return;
+                }
+            }
+        });
+        Ok(Response::new(ReceiverStream::new(out)))
+    }
+
+    async fn report(&self, request: Request<pb::ReportRequest>) -> Result<Response<pb::ReportReply>, Status> {
+        let r = request.into_inner();
+        self.shared.report(&r);
+        Ok(Response::new(pb::ReportReply {
+            latest_version: self.shared.policy_version(),
+            stop: self.shared.stopping(),
+        }))
+    }
+
+    async fn status(
+        &self,
+        _: Request<pb::LearnerStatusRequest>,
+    ) -> Result<Response<pb::LearnerStatus>, Status> {
+        let replay = (self.replay_status)();
+        Ok(Response::new(status(&self.shared, replay)))
+    }
+}
+
+/// Serves the learner service, health and reflection — and the embedded replay's service, so
+/// remote actors reach both on one address — until `shutdown` resolves.
+pub async fn serve(
+    svc: LearnerGrpc,
+    replay: Option<tgpo_proto::pb::replay_server::ReplayServer<tgpo_replay::grpc::ReplayGrpc>>,
+    listener: tokio::net::TcpListener,
+    shutdown: impl std::future::Future<Output = ()> + Send,
+) -> anyhow::Result<()> {
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health.set_serving::<LearnerServer<LearnerGrpc>>().await;
+    let reflection = || {
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(tgpo_proto::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+    };
+    let (v1, v1alpha) = (reflection().build_v1()?, reflection().build_v1alpha()?);
+    if replay.is_some() {
+        health
+            .set_serving::<tgpo_proto::pb::replay_server::ReplayServer<tgpo_replay::grpc::ReplayGrpc>>()
+            .await;
+    }
+    tonic::transport::Server::builder()
+        .initial_stream_window_size(tgpo_replay::grpc::STREAM_WINDOW)
+        .initial_connection_window_size(tgpo_replay::grpc::CONNECTION_WINDOW)
+        .add_service(health_service)
+        .add_service(v1)
+        .add_service(v1alpha)
+        .add_service(LearnerServer::new(svc).max_encoding_message_size(1 << 30))
+        .add_optional_service(replay)
+        .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), shutdown)
+        .await?;
+    Ok(())
+}

@@ -1,0 +1,129 @@
+//! Prometheus text exposition of the learner's figures on `GET /metrics` (any path answers).
+//! Names follow Prometheus conventions: `tgpo_` prefix, base units, `_total` for counters.
+
+use std::fmt::Write;
+use std::sync::Arc;
+
+use http_body_util::Full;
+use hyper::body::Bytes;
+use hyper::{Request, Response};
+use hyper_util::rt::TokioIo;
+use tgpo_proto::pb;
+
+/// The text for one scrape.
+pub fn render(s: &pb::LearnerStatus) -> String {
+    let mut out = String::new();
+    let mut metric = |name: &str, kind: &str, help: &str, samples: &[(String, f64)]| {
+        let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} {kind}");
+        for (labels, v) in samples {
+            let _ = writeln!(out, "{name}{labels} {v}");
+        }
+    };
+    let one = |v: f64| [(String::new(), v)];
+    metric(
+        "tgpo_updates_total",
+        "counter",
+        "Combined updates (both SACs and the ICM).",
+        &one(s.updates as f64),
+    );
+    metric(
+        "tgpo_updates_per_second",
+        "gauge",
+        "Updates per second over the last 10 s.",
+        &one(s.updates_per_s),
+    );
+    metric("tgpo_env_steps_total", "counter", "Control steps reported by actors.", &one(s.env_steps as f64));
+    metric(
+        "tgpo_env_steps_per_second",
+        "gauge",
+        "Control steps per second over the last 10 s.",
+        &one(s.env_steps_per_s),
+    );
+    metric("tgpo_episodes_total", "counter", "Episodes reported by actors.", &one(s.episodes as f64));
+    metric(
+        "tgpo_policy_version",
+        "gauge",
+        "Version of the newest published weights.",
+        &one(s.policy_version as f64),
+    );
+    metric(
+        "tgpo_policy_lag_updates",
+        "gauge",
+        "Mean over actors of learner updates minus acting version.",
+        &one(s.mean_policy_lag_updates),
+    );
+    if let Some(j) = &s.jumps {
+        metric("tgpo_jump_height_meters", "gauge", "Mean z_i of the last 100 episodes.", &one(j.mean_z_i));
+        metric(
+            "tgpo_jump_displacement_meters",
+            "gauge",
+            "Mean x_i of the last 100 episodes.",
+            &one(j.mean_x_i),
+        );
+        metric(
+            "tgpo_lift_off_ratio",
+            "gauge",
+            "Share of the last 100 episodes that lifted off.",
+            &one(j.lift_off_rate),
+        );
+        metric(
+            "tgpo_return_take_off",
+            "gauge",
+            "Mean take-off return of the last 100 episodes.",
+            &one(j.mean_return_take_off),
+        );
+    }
+    metric(
+        "tgpo_alpha",
+        "gauge",
+        "SAC temperature per phase.",
+        &[
+            ("{phase=\"take_off\"}".into(), s.alpha_take_off),
+            ("{phase=\"flight_landing\"}".into(), s.alpha_flight_landing),
+        ],
+    );
+    metric(
+        "tgpo_curiosity_reward",
+        "gauge",
+        "Mean r_c of the last take-off batch (eq. 22).",
+        &one(s.curiosity_reward),
+    );
+    if let Some(r) = &s.replay {
+        let rows: Vec<(String, f64)> =
+            r.tables.iter().map(|t| (format!("{{table=\"{}\"}}", t.name), t.size as f64)).collect();
+        metric("tgpo_replay_rows", "gauge", "Rows held per replay table.", &rows);
+        let ins: Vec<(String, f64)> =
+            r.tables.iter().map(|t| (format!("{{table=\"{}\"}}", t.name), t.inserted as f64)).collect();
+        metric("tgpo_replay_inserted_total", "counter", "Rows inserted per replay table.", &ins);
+    }
+    let actors: Vec<(String, f64)> = s
+        .actors
+        .iter()
+        .map(|a| (format!("{{actor=\"{}\"}}", a.actor_id), a.seconds_since_heartbeat))
+        .collect();
+    metric("tgpo_actor_heartbeat_age_seconds", "gauge", "Seconds since each actor's last report.", &actors);
+    out
+}
+
+/// Serves the metrics on `listener` until the process ends.
+pub async fn serve(
+    listener: tokio::net::TcpListener,
+    status: Arc<dyn Fn() -> pb::LearnerStatus + Send + Sync>,
+) {
+    loop {
+        let Ok((stream, _)) = listener.accept().await else { continue };
+        let status = status.clone();
+        tokio::spawn(async move {
+            let svc = hyper::service::service_fn(move |_req: Request<hyper::body::Incoming>| {
+                let body = render(&status());
+                async move {
+                    Response::builder()
+                        .header("content-type", "text/plain; version=0.0.4")
+                        .body(Full::new(Bytes::from(body)))
+                }
+            });
+            let _ =
+                hyper::server::conn::http1::Builder::new().serve_connection(TokioIo::new(stream), svc).await;
+        });
+    }
+}

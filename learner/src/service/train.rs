@@ -1,0 +1,93 @@
+//! The training loop (SPEC §7): batches of both phases as the rate limiter allows, one combined
+//! update (both SACs and the ICM), weights to actors every `weights_every` updates, and
+//! checkpoints on schedule.
+
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use tgpo_actor::weights::WeightsPublisher;
+use tracing::warn;
+
+use super::run_dir::RunDir;
+use super::source::Source;
+use super::state::{LastUpdate, Shared};
+use crate::agent::{Agent, Phase};
+use crate::checkpoint;
+
+/// How long one sample call may wait for the rate limiter before the loop tries the other
+/// phase (waiting on one table while the other needs samples to admit inserts could stall both).
+const SAMPLE_WAIT: Duration = Duration::from_millis(5);
+
+pub struct Trainer {
+    pub agent: Agent,
+    pub source: Source,
+    pub shared: Arc<Shared>,
+    pub weights: Option<WeightsPublisher>,
+    pub run_dir: Arc<RunDir>,
+    pub max_updates: u64,
+    pub checkpoint_every: Option<Duration>,
+}
+
+impl Trainer {
+    /// Publishes the current policies (version = updates so far).
+    pub fn publish(&mut self) -> anyhow::Result<()> {
+        let version = self.agent.updates;
+        let blob = checkpoint::policy_blob(&self.agent, version)?;
+        if let Some(w) = &self.weights {
+            if let Err(e) = w.publish(version, &blob) {
+                warn!("weights over shared memory: {e}");
+            }
+        }
+        self.shared.policy.send_replace(Arc::new((version, blob)));
+        Ok(())
+    }
+
+    /// Trains until the shared stop flag is set (or `max_updates` is reached, which sets it).
+    /// Checkpoints on schedule; the caller checkpoints at the end.
+    pub fn run(&mut self, checkpoint: &dyn Fn(&mut Agent) -> anyhow::Result<()>) -> anyhow::Result<()> {
+        let batch = self.agent.cfg.sac.batch_size;
+        let every = self.shared.weights_every;
+        let dev = self.agent.dev.clone();
+        let mut last_ckpt = Instant::now();
+        while !self.shared.stopping() {
+            if self.max_updates > 0 && self.agent.updates >= self.max_updates {
+                self.shared.stop.store(true, Ordering::Relaxed);
+                break;
+            }
+            let tf = self.source.sample(Phase::TakeOff, batch, SAMPLE_WAIT, &dev)?;
+            let fl = self.source.sample(Phase::FlightLanding, batch, SAMPLE_WAIT, &dev)?;
+            if tf.is_none() && fl.is_none() {
+                continue;
+            }
+            let m = self.agent.update_phases(tf.as_ref(), fl.as_ref())?;
+            self.shared.updates.store(self.agent.updates, Ordering::Relaxed);
+            let last = LastUpdate {
+                alpha_take_off: m.take_off.alpha,
+                alpha_flight_landing: m.flight_landing.alpha,
+                critic_loss_take_off: m.take_off.critic_loss,
+                critic_loss_flight_landing: m.flight_landing.critic_loss,
+                actor_loss_take_off: m.take_off.actor_loss,
+                actor_loss_flight_landing: m.flight_landing.actor_loss,
+                curiosity_reward: m.icm.r_c,
+                icm_loss_o: m.icm.loss_o,
+            };
+            *self.shared.last_update.lock().unwrap_or_else(|e| e.into_inner()) = last;
+            if self.agent.updates.is_multiple_of(every) {
+                self.publish()?;
+            }
+            if self.agent.updates.is_multiple_of(50) {
+                self.run_dir.log_update(
+                    self.agent.updates,
+                    self.shared.started.elapsed().as_secs_f64(),
+                    &last,
+                );
+            }
+            if self.checkpoint_every.is_some_and(|e| last_ckpt.elapsed() >= e) {
+                checkpoint(&mut self.agent)?;
+                last_ckpt = Instant::now();
+            }
+        }
+        Ok(())
+    }
+}
