@@ -233,11 +233,13 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
     trainer.publish()?;
     let result = trainer.run(&checkpoint_all);
     shared.stop.store(true, Ordering::Relaxed);
-    checkpoint_all(&mut trainer.agent)?;
-    result?;
 
-    // Actors learn of the end from their next report; give them a moment, then stop them.
+    // Actors learn of the end from their next report (every ~0.5 s): wait until every actor
+    // heard from lately has been told, and local ones have exited, at most 10 s.
     let deadline = Instant::now() + Duration::from_secs(10);
+    while Instant::now() < deadline && shared.actors_not_told(5.0) > 0 {
+        std::thread::sleep(Duration::from_millis(20));
+    }
     for a in &mut actors {
         while Instant::now() < deadline && a.try_wait()?.is_none() {
             std::thread::sleep(Duration::from_millis(20));
@@ -247,19 +249,26 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
         }
         let _ = a.wait();
     }
-    let _ = logger.join();
+    // Then the final state: the weights as trained, the tables closed (an insert still in
+    // flight is refused, not half-stored), one checkpoint of all three.
+    trainer.publish()?;
     if let Some(r) = &replay {
         r.close();
     }
     if let Some(i) = ingest.take() {
         i.stop()?;
     }
+    checkpoint_all(&mut trainer.agent)?;
+    result?;
+    let _ = logger.join();
     let _ = stop_tx.send(true);
     let _ = rt.block_on(async { tokio::time::timeout(Duration::from_secs(3), server).await });
     let c = shared.counters();
+    let rows: Vec<usize> = replay.as_ref().map_or(vec![], |r| r.counts().iter().map(|t| t.size).collect());
     println!(
         "{}",
-        serde_json::json!({"updates": c.updates, "episodes": c.episodes, "env_steps": c.env_steps, "policy_version": c.policy_version, "seconds": shared.started.elapsed().as_secs_f64()})
+        serde_json::json!({"updates": c.updates, "episodes": c.episodes, "env_steps": c.env_steps,
+            "policy_version": c.policy_version, "replay_rows": rows, "seconds": shared.started.elapsed().as_secs_f64()})
     );
     Ok(())
 }

@@ -23,6 +23,8 @@ pub struct ActorEntry {
     pub env_steps: u64,
     pub last_heartbeat: Option<Instant>,
     pub last_heartbeat_unix_ms: u64,
+    /// Has been answered `stop` (the run is over).
+    pub told_stop: bool,
 }
 
 /// Numbers of the last update, for status and metrics.
@@ -150,6 +152,7 @@ impl Shared {
             a.transport = r.transport.clone();
             a.last_heartbeat = Some(Instant::now());
             a.last_heartbeat_unix_ms = unix_ms();
+            a.told_stop = self.stopping();
         }
         let mut recent = self.recent.lock().unwrap_or_else(|e| e.into_inner());
         for e in &r.episodes {
@@ -163,6 +166,15 @@ impl Shared {
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .extend(r.episodes.iter().map(|e| (r.actor_id, *e)));
+    }
+
+    /// Actors heard from in the last `recent` seconds that have not yet been told to stop.
+    pub fn actors_not_told(&self, recent: f64) -> usize {
+        let actors = self.actors.lock().unwrap_or_else(|e| e.into_inner());
+        actors
+            .values()
+            .filter(|a| !a.told_stop && a.last_heartbeat.is_some_and(|t| t.elapsed().as_secs_f64() < recent))
+            .count()
     }
 
     pub fn jump_stats(&self) -> pb::JumpStats {

@@ -1,0 +1,280 @@
+//! A learner and actor processes on loopback: both transports, weights reaching every actor,
+//! status, health, reflection and metrics, a killed actor and a new one, stop and resume.
+
+use std::io::{Read, Write};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use tgpo_proto::pb::{self, learner_client::LearnerClient};
+use tgpo_tests::{bin, start_learner, wait_until, Proc};
+use tonic::transport::Channel;
+
+fn write_config(dir: &Path, name: &str) -> std::path::PathBuf {
+    let cfg = dir.join("run.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            r#"
+[sac]
+hidden = [64, 64]
+batch_size = 64
+[icm]
+hidden = [64, 64]
+[replay]
+capacity = 200000
+min_size_to_sample = 400
+shm_service = "tgpo/test/{}/{name}"
+[training]
+weights_every = 10
+metrics_addr = "127.0.0.1:0"
+checkpoint_every_s = 0.0
+"#,
+            std::process::id()
+        ),
+    )
+    .unwrap();
+    cfg
+}
+
+fn actor(url: &str, transport: &str, log: &Path) -> Proc {
+    let f = std::fs::File::create(log).unwrap();
+    Proc::spawn(
+        "actor",
+        Command::new(bin("actor"))
+            .args(["--learner-addr", url, "--transport", transport])
+            .stdout(Stdio::null())
+            .stderr(f),
+    )
+}
+
+struct Client {
+    rt: tokio::runtime::Runtime,
+    learner: LearnerClient<Channel>,
+    channel: Channel,
+}
+
+impl Client {
+    fn connect(url: &str) -> Self {
+        let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
+        let channel = rt.block_on(Channel::from_shared(url.to_string()).unwrap().connect()).unwrap();
+        let learner = LearnerClient::new(channel.clone()).max_decoding_message_size(1 << 30);
+        Self { rt, learner, channel }
+    }
+
+    fn status(&mut self) -> pb::LearnerStatus {
+        self.rt.block_on(self.learner.status(pb::LearnerStatusRequest {})).unwrap().into_inner()
+    }
+
+    fn hello(&mut self) -> Result<pb::HelloReply, tonic::Status> {
+        let req = pb::HelloRequest {
+            layout: Some(tgpo_proto::layout()),
+            hostname: "test".into(),
+            ..Default::default()
+        };
+        self.rt.block_on(self.learner.hello(req)).map(|r| r.into_inner())
+    }
+}
+
+fn http_get(addr: &str) -> String {
+    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n").unwrap();
+    let mut out = String::new();
+    s.read_to_string(&mut out).unwrap();
+    out
+}
+
+#[test]
+fn learner_and_actors_train_survive_a_killed_actor_and_resume() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(dir.path(), "run");
+    let run = dir.path().join("run");
+    let args =
+        ["--config", cfg.to_str().unwrap(), "--run-dir", run.to_str().unwrap(), "--addr", "127.0.0.1:0"];
+    let (mut learner, url, metrics) = start_learner(&args, &dir.path().join("learner.log"));
+    let mut c = Client::connect(&url);
+    let mut actors: Vec<Proc> = ["shm", "shm", "grpc"]
+        .iter()
+        .enumerate()
+        .map(|(i, t)| actor(&url, t, &dir.path().join(format!("actor-{i}.log"))))
+        .collect();
+
+    // Training goes, transitions arrive over both transports, and every actor acts with
+    // weights the learner published (acting version > 0).
+    wait_until("training with three actors on new weights", Duration::from_secs(120), || {
+        let s = c.status();
+        let r = s.replay.clone().unwrap_or_default();
+        s.updates >= 100
+            && r.shm_inserted > 0
+            && r.grpc_inserted > 0
+            && s.actors.len() == 3
+            && s.actors.iter().all(|a| a.acting_version > 0)
+    });
+    let s = c.status();
+    assert!(s.episodes > 0 && s.env_steps > 0 && s.env_steps_per_s > 0.0, "{s:?}");
+    let mut transports: Vec<&str> = s.actors.iter().map(|a| a.transport.as_str()).collect();
+    transports.sort();
+    assert_eq!(transports, ["grpc", "shm", "shm"]);
+
+    // Health, reflection (what grpcurl uses) and Prometheus metrics.
+    c.rt.block_on(async {
+        let mut h = tonic_health::pb::health_client::HealthClient::new(c.channel.clone());
+        for svc in ["", "tgpo.v1.Learner", "tgpo.v1.Replay"] {
+            let r = h
+                .check(tonic_health::pb::HealthCheckRequest { service: svc.into() })
+                .await
+                .unwrap()
+                .into_inner();
+            assert_eq!(r.status, 1, "{svc:?} serving");
+        }
+    });
+    let services = list_services(&c);
+    for svc in ["tgpo.v1.Learner", "tgpo.v1.Replay", "grpc.health.v1.Health"] {
+        assert!(services.iter().any(|s| s == svc), "{svc} not in {services:?}");
+    }
+    let text = http_get(&metrics);
+    assert!(text.contains("200 OK") && text.contains("# TYPE tgpo_updates_total counter"), "{text}");
+    assert!(text.contains("tgpo_replay_rows{table=\"take_off\"}"), "{text}");
+    // `learner status` for people.
+    let out = Command::new(bin("learner")).args(["status", "--addr", &url]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && text.contains("updates") && text.contains("actor 2"), "{text}");
+
+    // An actor dies: the run goes on; a new one joins and gets the current weights.
+    actors[0].child.kill().unwrap(); // SIGKILL
+    actors[0].wait(Duration::from_secs(5));
+    let before = c.status().updates;
+    actors.push(actor(&url, "grpc", &dir.path().join("actor-3.log")));
+    wait_until("the run going on and the new actor acting", Duration::from_secs(120), || {
+        let s = c.status();
+        s.updates >= before + 50
+            && s.actors.iter().any(|a| a.actor_id == 3 && a.acting_version > 0 && a.episodes > 0)
+    });
+
+    // SIGTERM: the learner tells actors to stop, checkpoints and exits.
+    learner.signal("-TERM");
+    assert!(learner.wait(Duration::from_secs(60)).success());
+    for a in actors.iter_mut().skip(1) {
+        assert!(a.wait(Duration::from_secs(30)).success(), "actors end when the learner says so");
+    }
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoints/state.json")).unwrap()).unwrap();
+    let updates = state["updates"].as_u64().unwrap();
+    assert!(updates >= before + 50);
+    for f in [
+        "config.toml",
+        "episodes.csv",
+        "losses.csv",
+        "checkpoints/agent.safetensors",
+        "checkpoints/replay.ckpt",
+    ] {
+        assert!(run.join(f).exists(), "{f}");
+    }
+    let episodes_csv = std::fs::read_to_string(run.join("episodes.csv")).unwrap();
+    assert!(episodes_csv.lines().count() > 10);
+
+    // Resume: the step count, the weights and the replay contents are those of the checkpoint.
+    // With `--max-updates` at the saved count the resumed learner trains no further: it loads,
+    // serves, and saves again, so what it saves must be what it loaded.
+    let saved = saved_rows(&run.join("checkpoints/replay.ckpt"));
+    let old = dir.path().join("agent-before.safetensors");
+    std::fs::copy(run.join("checkpoints/agent.safetensors"), &old).unwrap();
+    let n = updates.to_string();
+    let mut args = args.to_vec();
+    args.extend(["--resume", "--max-updates", &n]);
+    let (mut learner, url, _) = start_learner(&args, &dir.path().join("learner-2.log"));
+    let mut c = Client::connect(&url);
+    if let Ok(hello) = c.hello() {
+        // Still up: actor ids go on from the saved counter.
+        assert!(hello.actor_id >= 4, "actor ids are not reused after a resume: {}", hello.actor_id);
+    }
+    assert!(learner.wait(Duration::from_secs(60)).success());
+    let summary: serde_json::Value =
+        serde_json::from_str(std::fs::read_to_string(dir.path().join("learner-2.out")).unwrap().trim())
+            .unwrap();
+    assert_eq!(summary["updates"].as_u64(), Some(updates), "step count kept");
+    assert_eq!(summary["policy_version"].as_u64(), Some(updates));
+    let rows: Vec<u64> =
+        summary["replay_rows"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    assert_eq!(rows, saved, "replay contents restored");
+    assert_eq!(saved_rows(&run.join("checkpoints/replay.ckpt")), saved);
+    let before = policy_from_checkpoint(&cfg, &old);
+    assert_eq!(before.version, updates);
+    assert_eq!(
+        policy_from_checkpoint(&cfg, &run.join("checkpoints/agent.safetensors")),
+        before,
+        "weights restored"
+    );
+}
+
+fn list_services(c: &Client) -> Vec<String> {
+    use tonic_reflection::pb::v1::server_reflection_client::ServerReflectionClient;
+    use tonic_reflection::pb::v1::server_reflection_request::MessageRequest;
+    use tonic_reflection::pb::v1::server_reflection_response::MessageResponse;
+    use tonic_reflection::pb::v1::ServerReflectionRequest;
+    c.rt.block_on(async {
+        let mut r = ServerReflectionClient::new(c.channel.clone());
+        let req = ServerReflectionRequest {
+            host: String::new(),
+            message_request: Some(MessageRequest::ListServices(String::new())),
+        };
+        let mut stream = r.server_reflection_info(tokio_stream::iter(vec![req])).await.unwrap().into_inner();
+        match stream.message().await.unwrap().unwrap().message_response {
+            Some(MessageResponse::ListServicesResponse(l)) => l.service.into_iter().map(|s| s.name).collect(),
+            other => panic!("{other:?}"),
+        }
+    })
+}
+
+/// Row counts of the tables in a replay checkpoint.
+fn saved_rows(path: &Path) -> Vec<u64> {
+    let (tables, _) = tgpo_replay::checkpoint::load(path).unwrap();
+    tables.iter().map(|t| t.rows.len() as u64).collect()
+}
+
+fn policy_from_checkpoint(cfg: &Path, path: &Path) -> tgpo_actor::policy::PolicySet {
+    let lcfg = tgpo_learner::config::LearnerConfig::load(cfg).unwrap();
+    let mut agent = tgpo_learner::agent::Agent::new(17, 12, &lcfg, 0).unwrap();
+    tgpo_learner::checkpoint::load(&mut agent, path).unwrap();
+    let blob = tgpo_learner::checkpoint::policy_blob(&agent, agent.updates).unwrap();
+    tgpo_actor::policy::PolicySet::from_blob(&blob).unwrap()
+}
+
+#[test]
+fn bad_configs_and_other_layouts_are_refused_at_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("bad.toml");
+    for (text, key) in [
+        ("[training]\nweights_evry = 3\n", "weights_evry"),
+        ("[sac]\nbatch_size = \"big\"\n", "batch_size"),
+        ("[training]\naddr = \"nowhere\"\n", "training.addr"),
+        ("[reward]\nlambda = \"sometimes\"\n", "lambda"),
+        ("[replay]\ncapacity = 0\n", "capacity"),
+    ] {
+        std::fs::write(&cfg, text).unwrap();
+        let out = Command::new(bin("learner"))
+            .args(["--config", cfg.to_str().unwrap()])
+            .env("RUST_BACKTRACE", "0")
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{text:?} must fail");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("bad.toml") && err.contains(key), "{text:?}: {err}");
+    }
+
+    // An actor of another observation layout is refused when it says hello.
+    let cfg = write_config(dir.path(), "layout");
+    let run = dir.path().join("run");
+    let args =
+        ["--config", cfg.to_str().unwrap(), "--run-dir", run.to_str().unwrap(), "--addr", "127.0.0.1:0"];
+    let (mut learner, url, _) = start_learner(&args, &dir.path().join("learner.log"));
+    let mut c = Client::connect(&url);
+    let mut layout = tgpo_proto::layout();
+    layout.obs_dim = 18;
+    let req = pb::HelloRequest { layout: Some(layout), ..Default::default() };
+    let e = c.rt.block_on(c.learner.hello(req)).unwrap_err();
+    assert_eq!(e.code(), tonic::Code::InvalidArgument);
+    assert!(e.message().contains("layout.obs_dim"), "{}", e.message());
+    learner.signal("-TERM");
+    assert!(learner.wait(Duration::from_secs(60)).success());
+}
