@@ -266,7 +266,10 @@ fn shipped_configs_have_valid_replay_tables() {
     }
     assert!(n >= 3);
     let d = ReplayConfig::load(&dir.join("default.toml")).unwrap();
-    assert_eq!(d, ReplayConfig::default(), "default.toml writes out the defaults");
+    // The library's default has no ratio (embedders choose); the service's default paces the
+    // learner at half an update per inserted row.
+    let paced = ReplayConfig { samples_per_insert: 128.0, error_buffer: 256_000.0, ..ReplayConfig::default() };
+    assert_eq!(d, paced, "default.toml writes out the defaults");
 }
 
 #[test]
