@@ -296,7 +296,27 @@ fn serve_loop(
 ) -> Result<()> {
     loop {
         let stopping = stop.load(Ordering::Acquire);
+        // Everything waiting, served round-robin over writers: iceoryx2 hands out requests in
+        // connection order, so a writer that always has one queued would starve the others
+        // while the rate limiter makes each insert wait (seen with two actors).
+        let mut queued = Vec::new();
         while let Some(active) = server.receive().map_err(|e| shm_err(service, e))? {
+            queued.push(active);
+        }
+        let mut turn: std::collections::HashMap<u32, usize> = std::collections::HashMap::new();
+        let mut order: Vec<(usize, usize)> = queued
+            .iter()
+            .enumerate()
+            .map(|(i, a)| {
+                let k = turn.entry(a.user_header().actor_id).or_insert(0);
+                *k += 1;
+                (*k, i)
+            })
+            .collect();
+        order.sort_unstable();
+        let mut queued: Vec<Option<_>> = queued.into_iter().map(Some).collect();
+        for (_, i) in order {
+            let Some(active) = queued[i].take() else { continue };
             let rows = active.payload();
             let header = *active.user_header();
             let ack = if header.layout_version != LAYOUT_VERSION {

@@ -268,7 +268,8 @@ fn shipped_configs_have_valid_replay_tables() {
     let d = ReplayConfig::load(&dir.join("default.toml")).unwrap();
     // The library's default has no ratio (embedders choose); the service's default paces the
     // learner at half an update per inserted row.
-    let paced = ReplayConfig { samples_per_insert: 128.0, error_buffer: 256_000.0, ..ReplayConfig::default() };
+    let paced =
+        ReplayConfig { samples_per_insert: 128.0, error_buffer: 256_000.0, ..ReplayConfig::default() };
     assert_eq!(d, paced, "default.toml writes out the defaults");
 }
 
