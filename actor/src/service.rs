@@ -148,7 +148,11 @@ impl Delivery {
         let shm = match self.want {
             TransportChoice::Shm => true,
             TransportChoice::Grpc => false,
-            TransportChoice::Auto => self.hello.host_id == host_id(),
+            // Same host, and a replay there that serves shared memory (a standalone replay
+            // reached over gRPC leaves the service name empty).
+            TransportChoice::Auto => {
+                self.hello.host_id == host_id() && !self.hello.replay_shm_service.is_empty()
+            }
         };
         if shm {
             match ShmWriter::connect(&self.hello.replay_shm_service, actor_id) {

@@ -119,6 +119,9 @@ impl ShmWriter {
             .create()
             .map_err(|e| shm_err(service, e))?;
         let notifier = events.notifier_builder().create().map_err(|e| shm_err(service, e))?;
+        if rr.dynamic_config().number_of_servers() == 0 {
+            return Err(shm_err(service, "no replay server is serving this service on this host"));
+        }
         Ok(Self {
             service: service.into(),
             actor_id,

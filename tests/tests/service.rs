@@ -278,3 +278,42 @@ fn bad_configs_and_other_layouts_are_refused_at_start() {
     learner.signal("-TERM");
     assert!(learner.wait(Duration::from_secs(60)).success());
 }
+
+#[test]
+fn a_learner_trains_from_a_standalone_replay_server() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = std::fs::File::create(dir.path().join("replay.log")).unwrap();
+    let mut replay = Proc::spawn(
+        "replay",
+        Command::new(bin("replay"))
+            .args(["serve", "--addr", "127.0.0.1:0", "--no-shm", "--checkpoint"])
+            .arg(dir.path().join("replay.ckpt"))
+            .stdout(Stdio::piped())
+            .stderr(log),
+    );
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(replay.child.stdout.take().unwrap()), &mut line)
+        .unwrap();
+    let replay_url = format!("http://{}", line.split_whitespace().nth(3).unwrap());
+    let cfg = write_config(dir.path(), "standalone");
+    let mut text = std::fs::read_to_string(&cfg).unwrap();
+    text = text.replace("[training]\n", &format!("[training]\nreplay_url = \"{replay_url}\"\n"));
+    std::fs::write(&cfg, text).unwrap();
+    let run = dir.path().join("run");
+    let args =
+        ["--config", cfg.to_str().unwrap(), "--run-dir", run.to_str().unwrap(), "--addr", "127.0.0.1:0"];
+    let (mut learner, url, _) = start_learner(&args, &dir.path().join("learner.log"));
+    let _actor = actor(&url, "auto", &dir.path().join("actor.log"));
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let mut rc = rt.block_on(pb::replay_client::ReplayClient::connect(replay_url.clone())).unwrap();
+    let mut c = Client::connect(&url);
+    wait_until("updates from the standalone replay", Duration::from_secs(120), || c.status().updates >= 50);
+    let st = rt.block_on(rc.status(pb::StatusRequest {})).unwrap().into_inner();
+    assert!(st.grpc_inserted > 0, "the actor wrote to the standalone server");
+    assert!(st.tables.iter().all(|t| t.sampled > 0 || t.size < 400), "the learner sampled from it: {st:?}");
+    assert_eq!(c.status().replay, None, "no embedded tables");
+    learner.signal("-TERM");
+    assert!(learner.wait(Duration::from_secs(60)).success());
+    replay.signal("-TERM");
+    assert!(replay.wait(Duration::from_secs(30)).success());
+}

@@ -155,7 +155,9 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
         rc.text.clone(),
         tgpo_actor::service::host_id(),
         replay_url,
-        rc.replay.shm_service.clone(),
+        // Shared memory only to the tables in this process; a standalone replay is told to
+        // actors by its gRPC address.
+        if embedded { rc.replay.shm_service.clone() } else { String::new() },
         weights_service,
         t.seed,
         t.weights_every,
