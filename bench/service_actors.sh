@@ -13,7 +13,7 @@ for n in 1 2 4; do
   ./target/release/learner --config "$out/cfg.toml" --local-actors "$n" --run-dir "$out/run$n" --addr 127.0.0.1:50199 >"$out/l$n.out" 2>"$out/l$n.err" &
   pid=$!
   sleep "$SECONDS_RUN"
-  ./target/release/learner status --addr http://127.0.0.1:50199 --json > "$out/s$n.txt" || true
+  ./target/release/learner status --addr http://127.0.0.1:50199 --raw > "$out/s$n.txt" || true
   ./target/release/learner status --addr http://127.0.0.1:50199 | head -1
   kill -TERM $pid; wait $pid || true
   python3 - "$out/s$n.txt" "$n" <<'PY'

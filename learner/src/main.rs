@@ -49,9 +49,9 @@ enum Command {
     Status {
         #[arg(long, default_value = "http://127.0.0.1:50051")]
         addr: String,
-        /// The raw status as JSON instead of a summary.
+        /// Every field of the status message (debug form) instead of a summary.
         #[arg(long)]
-        json: bool,
+        raw: bool,
     },
     /// Combined updates per second (both SAC phases + ICM) on random data: one JSON line.
     Bench {
@@ -107,7 +107,7 @@ fn main() -> anyhow::Result<()> {
         });
     };
     match command {
-        Command::Status { addr, json } => {
+        Command::Status { addr, raw } => {
             let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
             let s = rt.block_on(async {
                 let mut c = tgpo_proto::pb::learner_client::LearnerClient::connect(addr.clone())
@@ -115,7 +115,7 @@ fn main() -> anyhow::Result<()> {
                     .with_context(|| format!("connecting to {addr}"))?;
                 anyhow::Ok(c.status(tgpo_proto::pb::LearnerStatusRequest {}).await?.into_inner())
             })?;
-            if json {
+            if raw {
                 println!("{s:?}");
             } else {
                 print!("{}", tgpo_learner::service::status_text(&s));
