@@ -9,6 +9,7 @@
 //! - [`reward`]: one function per reward term of the paper, eq. (11)–(17), (23), (24).
 //! - [`env`]: the phase state machine of Algorithm 1, transitions and episode summaries.
 //! - [`scripted`]: a hand-written open-loop jump.
+//! - [`eval`]: `actor eval`: Table 3, Fig. 12–14 from test jumps.
 //! - [`policy`]: the two phases' policies as actors run them, read from the weights blob.
 //! - [`service`]: `actor --learner-addr`: episodes with the current policies, to the replay; [`weights`]: weights over iceoryx2.
 //! - [`bench`]: the `actor bench` figures.
@@ -18,6 +19,7 @@ pub mod bench;
 pub mod config;
 pub mod env;
 pub mod error;
+pub mod eval;
 pub mod policy;
 pub mod reward;
 pub mod robot;

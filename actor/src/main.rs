@@ -43,6 +43,22 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Test jumps of a trained policy (mean action, seeded resets): Table 3 as Markdown and
+    /// JSON, COM trajectories, pitch and frames as SVG in --out; the JSON summary on stdout.
+    Eval {
+        /// A weights file (e.g. runs/NAME/checkpoints/policy.safetensors).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Environment config; default: the run's config.toml next to checkpoints/, else built-in.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, default_value_t = 50)]
+        jumps: usize,
+        #[arg(long, default_value_t = 1_000_000)]
+        seed: u64,
+        #[arg(long, default_value = "runs/eval")]
+        out: PathBuf,
+    },
     /// One evaluation episode of the hand-written open-loop jump: its summary as JSON.
     Scripted {
         /// Environment config (TOML); the built-in defaults when omitted.
@@ -86,6 +102,16 @@ fn main() -> anyhow::Result<()> {
             let model = Arc::new(RobotModel::load(&cfg.urdf_path())?);
             let report = tgpo_actor::bench::run(&cfg, model, seconds, seed);
             println!("{}", serde_json::to_string(&report).context("serializing the report")?);
+        }
+        Command::Eval { checkpoint, config, jumps, seed, out } => {
+            let opts = tgpo_actor::eval::EvalOptions { checkpoint, config, jumps, seed, out: out.clone() };
+            let r = tgpo_actor::eval::run(&opts)?;
+            println!(
+                "{}",
+                serde_json::json!({"mean_displacement_m": r.mean_displacement_m, "mean_height_m": r.mean_height_m,
+                    "success_rate": r.success_rate, "jumps": r.jumps.len(), "policy_version": r.policy_version,
+                    "out": out.display().to_string()})
+            );
         }
         Command::Scripted { config, seed } => {
             let cfg = load_config(config.as_ref())?;

@@ -45,6 +45,17 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Write the policies of an agent checkpoint as a weights file for `actor eval`.
+    ExportPolicy {
+        /// checkpoints/agent.safetensors of a run.
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// The run's config (network shapes); default: config.toml next to checkpoints/.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Print a running learner's status (gRPC `tgpo.v1.Learner/Status`).
     Status {
         #[arg(long, default_value = "http://127.0.0.1:50051")]
@@ -107,6 +118,16 @@ fn main() -> anyhow::Result<()> {
         });
     };
     match command {
+        Command::ExportPolicy { checkpoint, config, out } => {
+            let config = config
+                .or_else(|| checkpoint.parent().and_then(|d| d.parent()).map(|d| d.join("config.toml")))
+                .context("give --config")?;
+            let cfg = LearnerConfig::load(&config)?;
+            let mut agent = tgpo_learner::agent::Agent::new(17, 12, &cfg, 0)?;
+            tgpo_learner::checkpoint::load(&mut agent, &checkpoint)?;
+            std::fs::write(&out, tgpo_learner::checkpoint::policy_blob(&agent, agent.updates)?)?;
+            println!("{} (version {})", out.display(), agent.updates);
+        }
         Command::Status { addr, raw } => {
             let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
             let s = rt.block_on(async {

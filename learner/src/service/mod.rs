@@ -50,6 +50,7 @@ pub struct RunOptions {
 
 const AGENT_FILE: &str = "agent.safetensors";
 const REPLAY_FILE: &str = "replay.ckpt";
+const POLICY_FILE: &str = "policy.safetensors";
 
 /// Everything the run needs from the config file, checked before anything starts.
 pub struct RunConfig {
@@ -213,6 +214,10 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
         move |agent: &mut Agent| -> anyhow::Result<()> {
             let t0 = Instant::now();
             checkpoint::save(agent, &ck.join(AGENT_FILE))?;
+            // The policies alone, for `actor eval --checkpoint`.
+            let tmp = ck.join(format!("{POLICY_FILE}.tmp"));
+            std::fs::write(&tmp, checkpoint::policy_blob(agent, agent.updates)?)?;
+            std::fs::rename(&tmp, ck.join(POLICY_FILE))?;
             if let Some(r) = &replay {
                 tgpo_replay::checkpoint::save(r, &ck.join(REPLAY_FILE))?;
             }

@@ -1,0 +1,269 @@
+//! `actor eval`: test jumps with the mean action from seeded resets, measured as the paper's
+//! Table 3 (displacement, height above stance, lift-off and landing pitch, success), written as
+//! Markdown and JSON, with COM trajectories (Fig. 13), pitch over control steps (Fig. 14) and
+//! frames of one jump as side-view stick figures (Fig. 12), as SVG.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::Context;
+use plotters::prelude::*;
+use serde::Serialize;
+
+use crate::config::EnvConfig;
+use crate::env::JumpEnv;
+use crate::policy::PolicySet;
+use crate::robot::{Leg, RobotModel};
+
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    /// A weights blob (`checkpoints/policy.safetensors`, `assets/policies/*.safetensors`).
+    pub checkpoint: PathBuf,
+    /// The environment config; default: `config.toml` of the run the checkpoint is in, else
+    /// the built-in defaults.
+    pub config: Option<PathBuf>,
+    pub jumps: usize,
+    pub seed: u64,
+    pub out: PathBuf,
+}
+
+/// One test jump (Table 3's columns) and its trajectory.
+#[derive(Debug, Clone, Serialize)]
+pub struct JumpRecord {
+    pub seed: u64,
+    /// x_i, m (SPEC §5's measure, as in training).
+    pub displacement_m: f32,
+    /// z_i: COM height above stance, m.
+    pub height_m: f32,
+    pub lift_off_pitch_deg: Option<f32>,
+    pub landing_pitch_deg: Option<f32>,
+    pub success: bool,
+    #[serde(skip)]
+    pub com: Vec<(f32, f32)>,
+    #[serde(skip)]
+    pub pitch_deg: Vec<f32>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    pub policy_version: u64,
+    pub mean_displacement_m: f32,
+    pub std_displacement_m: f32,
+    pub mean_height_m: f32,
+    pub std_height_m: f32,
+    pub success_rate: f32,
+    pub jumps: Vec<JumpRecord>,
+}
+
+/// Side-view segments of one moment: trunk and the two left legs, (x, z) pairs.
+type Frame = Vec<[(f32, f32); 2]>;
+
+fn mean_std(v: &[f32]) -> (f32, f32) {
+    let n = v.len().max(1) as f32;
+    let m = v.iter().sum::<f32>() / n;
+    (m, (v.iter().map(|x| (x - m).powi(2)).sum::<f32>() / n).sqrt())
+}
+
+fn frame(env: &JumpEnv) -> Frame {
+    let s = env.sim();
+    let xz = |v: rapier3d::math::Vector| (v.x, v.z);
+    let mut segs = vec![[xz(s.joint_position(Leg::RL, 0)), xz(s.joint_position(Leg::FL, 0))]];
+    let feet = s.foot_positions();
+    for leg in [Leg::FL, Leg::RL] {
+        let foot = feet[crate::sim::leg_index(leg)];
+        segs.push([xz(s.joint_position(leg, 1)), xz(s.joint_position(leg, 2))]);
+        segs.push([xz(s.joint_position(leg, 2)), xz(foot)]);
+    }
+    segs
+}
+
+/// Runs the test jumps; `frames` of the first jump are kept for the strip.
+pub fn evaluate(
+    policies: &PolicySet,
+    cfg: &EnvConfig,
+    jumps: usize,
+    seed: u64,
+) -> anyhow::Result<(EvalReport, Vec<Frame>)> {
+    let model = Arc::new(RobotModel::load(&cfg.urdf_path())?);
+    let mut env = JumpEnv::new(cfg, model, true);
+    let mut records = Vec::new();
+    let mut frames = Vec::new();
+    for j in 0..jumps {
+        let s = seed.wrapping_add(j as u64);
+        let mut obs = env.reset(s);
+        let start = env.sim().robot_com();
+        let (mut com, mut pitch) = (vec![(0.0, start.z)], vec![env.sim().pitch().to_degrees()]);
+        if j == 0 {
+            frames.push(frame(&env));
+        }
+        while let Some(phase) = env.phase() {
+            let a = policies.get(phase).mean_action(&obs.scaled());
+            obs = env.step(&a).obs;
+            let c = env.sim().robot_com();
+            com.push((c.x - start.x, c.z));
+            pitch.push(env.sim().pitch().to_degrees());
+            if j == 0 {
+                frames.push(frame(&env));
+            }
+        }
+        let ep = env.take_episode().context("a finished episode")?;
+        let sm = &ep.summary;
+        records.push(JumpRecord {
+            seed: s,
+            displacement_m: sm.jump[0],
+            height_m: sm.jump[1],
+            lift_off_pitch_deg: sm.lift_off.map(|l| l.pitch.to_degrees()),
+            landing_pitch_deg: sm.touch_down.map(|t| t.pitch.to_degrees()),
+            success: sm.success.unwrap_or(false),
+            com,
+            pitch_deg: pitch,
+        });
+    }
+    let (md, sd) = mean_std(&records.iter().map(|r| r.displacement_m).collect::<Vec<_>>());
+    let (mh, sh) = mean_std(&records.iter().map(|r| r.height_m).collect::<Vec<_>>());
+    let success_rate = records.iter().filter(|r| r.success).count() as f32 / records.len().max(1) as f32;
+    Ok((
+        EvalReport {
+            policy_version: policies.version,
+            mean_displacement_m: md,
+            std_displacement_m: sd,
+            mean_height_m: mh,
+            std_height_m: sh,
+            success_rate,
+            jumps: records,
+        },
+        frames,
+    ))
+}
+
+pub fn table_markdown(r: &EvalReport) -> String {
+    let deg = |v: Option<f32>| v.map_or("–".to_string(), |d| format!("{d:.1}°"));
+    let mut s = format!(
+        "Test jumps of policy version {} (mean action, seeded resets), as the paper's Table 3.\n\n\
+         | jump | seed | displacement x_i (m) | height z_i (m) | lift-off pitch | landing pitch | success |\n|---|---|---|---|---|---|---|\n",
+        r.policy_version
+    );
+    for (i, j) in r.jumps.iter().enumerate() {
+        s += &format!(
+            "| {} | {} | {:.3} | {:.3} | {} | {} | {} |\n",
+            i + 1,
+            j.seed,
+            j.displacement_m,
+            j.height_m,
+            deg(j.lift_off_pitch_deg),
+            deg(j.landing_pitch_deg),
+            if j.success { "yes" } else { "no" }
+        );
+    }
+    s += &format!(
+        "| **mean ± sd** | | **{:.3} ± {:.3}** | **{:.3} ± {:.3}** | | | **{:.0} %** |\n",
+        r.mean_displacement_m,
+        r.std_displacement_m,
+        r.mean_height_m,
+        r.std_height_m,
+        100.0 * r.success_rate
+    );
+    s
+}
+
+const COLORS: [RGBColor; 5] = [RED, BLUE, GREEN, MAGENTA, RGBColor(230, 140, 0)];
+
+fn plot_lines(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    series: &[Vec<(f32, f32)>],
+) -> anyhow::Result<()> {
+    let pts = series.iter().flatten();
+    let (x0, x1, y0, y1) = pts.fold((f32::MAX, f32::MIN, f32::MAX, f32::MIN), |(a, b, c, d), (x, y)| {
+        (a.min(*x), b.max(*x), c.min(*y), d.max(*y))
+    });
+    let (px, py) = (((x1 - x0) * 0.05).max(1e-3), ((y1 - y0) * 0.1).max(1e-3));
+    let root = SVGBackend::new(path, (800, 450)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(55)
+        .build_cartesian_2d((x0 - px)..(x1 + px), (y0 - py)..(y1 + py))?;
+    chart.configure_mesh().x_desc(x_desc).y_desc(y_desc).draw()?;
+    for (k, s) in series.iter().enumerate() {
+        chart.draw_series(LineSeries::new(s.iter().copied(), &COLORS[k % COLORS.len()]))?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// Writes table.md, table.json, com.svg (Fig. 13), pitch.svg (Fig. 14), frames.svg (Fig. 12).
+pub fn write(report: &EvalReport, frames: &[Frame], out: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out)?;
+    std::fs::write(out.join("table.md"), table_markdown(report))?;
+    std::fs::write(out.join("table.json"), serde_json::to_string_pretty(report)?)?;
+    let five: Vec<&JumpRecord> = report.jumps.iter().take(5).collect();
+    let com: Vec<_> = five.iter().map(|j| j.com.clone()).collect();
+    plot_lines(
+        &out.join("com.svg"),
+        "COM trajectories of 5 test jumps (Fig. 13)",
+        "x from start (m)",
+        "COM height (m)",
+        &com,
+    )?;
+    let pitch: Vec<_> =
+        five.iter().map(|j| j.pitch_deg.iter().enumerate().map(|(i, p)| (i as f32, *p)).collect()).collect();
+    plot_lines(
+        &out.join("pitch.svg"),
+        "Pitch over control steps (Fig. 14)",
+        "control step",
+        "pitch (deg)",
+        &pitch,
+    )?;
+    // Frames: every 8th control step, drawn where they happened, darker as time goes on.
+    let picked: Vec<&Frame> = frames.iter().step_by(8).collect();
+    let pts = picked.iter().flat_map(|f| f.iter().flat_map(|s| s.iter()));
+    let (x0, x1, z1) =
+        pts.fold((f32::MAX, f32::MIN, 0f32), |(a, b, c), (x, z)| (a.min(*x), b.max(*x), c.max(*z)));
+    let frames_path = out.join("frames.svg");
+    let root = SVGBackend::new(&frames_path, (1000, 350)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("Frames of one jump, side view, every 8 control steps (Fig. 12)", ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(45)
+        .build_cartesian_2d((x0 - 0.1)..(x1 + 0.1), 0f32..(z1 + 0.1))?;
+    chart.configure_mesh().x_desc("x (m)").y_desc("z (m)").draw()?;
+    for (k, f) in picked.iter().enumerate() {
+        let shade = (200.0 * (1.0 - k as f32 / picked.len().max(1) as f32)) as u8;
+        let color = RGBColor(shade, shade, 255);
+        for seg in f.iter() {
+            chart.draw_series(LineSeries::new(seg.iter().copied(), color.stroke_width(2)))?;
+        }
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// The environment config of an evaluation: given, or the run's `config.toml`
+/// (`RUN/checkpoints/policy.safetensors` → `RUN/config.toml`), or the defaults.
+pub fn config_for(opts: &EvalOptions) -> anyhow::Result<EnvConfig> {
+    if let Some(p) = &opts.config {
+        return Ok(EnvConfig::load(p)?);
+    }
+    let run_cfg = opts.checkpoint.parent().and_then(Path::parent).map(|d| d.join("config.toml"));
+    match run_cfg.filter(|p| p.exists()) {
+        Some(p) => Ok(EnvConfig::load(&p)?),
+        None => Ok(EnvConfig::default()),
+    }
+}
+
+pub fn run(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
+    let blob =
+        std::fs::read(&opts.checkpoint).with_context(|| format!("reading {}", opts.checkpoint.display()))?;
+    let policies = PolicySet::from_blob(&blob).with_context(|| opts.checkpoint.display().to_string())?;
+    let cfg = config_for(opts)?;
+    let (report, frames) = evaluate(&policies, &cfg, opts.jumps, opts.seed)?;
+    write(&report, &frames, &opts.out)?;
+    Ok(report)
+}
