@@ -40,7 +40,7 @@ impl RunDir {
             episodes: Mutex::new(open_append(&path.join("episodes.csv"), EPISODE_HEADER)?),
             losses: Mutex::new(open_append(
                 &path.join("losses.csv"),
-                "update,seconds,alpha_take_off,alpha_flight_landing,critic_loss_take_off,critic_loss_flight_landing,actor_loss_take_off,actor_loss_flight_landing,curiosity_reward,icm_loss_o",
+                "update,seconds,alpha_take_off,alpha_flight_landing,critic_loss_take_off,critic_loss_flight_landing,actor_loss_take_off,actor_loss_flight_landing,curiosity_reward,icm_loss_o,updates_take_off,updates_flight_landing",
             )?),
             history: Mutex::default(),
         })
@@ -82,7 +82,7 @@ impl RunDir {
         let mut w = self.losses.lock().unwrap_or_else(|e| e.into_inner());
         let _ = writeln!(
             w,
-            "{update},{seconds:.1},{},{},{},{},{},{},{},{}",
+            "{update},{seconds:.1},{},{},{},{},{},{},{},{},{},{}",
             u.alpha_take_off,
             u.alpha_flight_landing,
             u.critic_loss_take_off,
@@ -90,7 +90,9 @@ impl RunDir {
             u.actor_loss_take_off,
             u.actor_loss_flight_landing,
             u.curiosity_reward,
-            u.icm_loss_o
+            u.icm_loss_o,
+            u.updates_take_off,
+            u.updates_flight_landing
         );
         let _ = w.flush();
     }

@@ -38,6 +38,9 @@ pub struct LastUpdate {
     pub actor_loss_flight_landing: f32,
     pub curiosity_reward: f32,
     pub icm_loss_o: f32,
+    /// Updates each phase's SAC has had (a phase without a batch is skipped).
+    pub updates_take_off: u64,
+    pub updates_flight_landing: u64,
 }
 
 /// What a resumed learner needs besides the networks and the tables (`state.json`).

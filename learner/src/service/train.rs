@@ -62,16 +62,22 @@ impl Trainer {
             }
             let m = self.agent.update_phases(tf.as_ref(), fl.as_ref())?;
             self.shared.updates.store(self.agent.updates, Ordering::Relaxed);
-            let last = LastUpdate {
-                alpha_take_off: m.take_off.alpha,
-                alpha_flight_landing: m.flight_landing.alpha,
-                critic_loss_take_off: m.take_off.critic_loss,
-                critic_loss_flight_landing: m.flight_landing.critic_loss,
-                actor_loss_take_off: m.take_off.actor_loss,
-                actor_loss_flight_landing: m.flight_landing.actor_loss,
-                curiosity_reward: m.icm.r_c,
-                icm_loss_o: m.icm.loss_o,
-            };
+            // A phase without a batch this time keeps its last figures (not zeros).
+            let mut last = *self.shared.last_update.lock().unwrap_or_else(|e| e.into_inner());
+            if tf.is_some() {
+                last.alpha_take_off = m.take_off.alpha;
+                last.critic_loss_take_off = m.take_off.critic_loss;
+                last.actor_loss_take_off = m.take_off.actor_loss;
+                last.curiosity_reward = m.icm.r_c;
+                last.icm_loss_o = m.icm.loss_o;
+            }
+            if fl.is_some() {
+                last.alpha_flight_landing = m.flight_landing.alpha;
+                last.critic_loss_flight_landing = m.flight_landing.critic_loss;
+                last.actor_loss_flight_landing = m.flight_landing.actor_loss;
+            }
+            last.updates_take_off = self.agent.take_off.updates;
+            last.updates_flight_landing = self.agent.flight_landing.updates;
             *self.shared.last_update.lock().unwrap_or_else(|e| e.into_inner()) = last;
             if self.agent.updates.is_multiple_of(every) {
                 self.publish()?;
