@@ -11,7 +11,7 @@ use tracing::warn;
 
 use super::run_dir::RunDir;
 use super::source::Source;
-use super::state::{LastUpdate, Shared};
+use super::state::Shared;
 use crate::agent::{Agent, Phase};
 use crate::checkpoint;
 
