@@ -301,6 +301,7 @@ pub fn run(opts: ActorOptions) -> anyhow::Result<()> {
     let (mut episode_id, mut steps, mut pending) = (0u64, 0u64, Vec::new());
     let mut last_report = Instant::now();
     let mut backoff = Duration::from_millis(100);
+    let mut retry_at = Instant::now();
     loop {
         for (env_id, env) in envs.iter_mut().enumerate() {
             // Weights switch between episodes only.
@@ -326,18 +327,23 @@ pub fn run(opts: ActorOptions) -> anyhow::Result<()> {
             }
             let ep = env.take_episode().context("a finished episode")?;
             let rows = episode_rows(&ep, (actor_id, env_id as u32, episode_id), version);
-            while delivery.sink.is_none() {
+            // Without a replay the actor keeps reporting (so it learns when the run is over) and
+            // retries with backoff; the episode's rows are then lost, not queued without bound.
+            if delivery.sink.is_none() && Instant::now() >= retry_at {
                 match delivery.connect(&rt, actor_id) {
                     Ok(()) => backoff = Duration::from_millis(100),
                     Err(e) => {
                         warn!("replay unavailable: {e} (retrying in {backoff:?})");
-                        std::thread::sleep(backoff);
+                        retry_at = Instant::now() + backoff;
                         backoff = (backoff * 2).min(Duration::from_secs(5));
                     }
                 }
             }
-            if let Err(e) = delivery.send(&rt, &rows) {
+            if delivery.sink.is_none() {
+                delivery.lost_unacked += rows.len() as u64;
+            } else if let Err(e) = delivery.send(&rt, &rows) {
                 warn!("episode {episode_id}: {e}; {} transitions not acknowledged, not resent", rows.len());
+                retry_at = Instant::now() + backoff;
             }
             steps += ep.summary.steps as u64;
             pending.push(report(&ep, env_id as u32, episode_id, version));

@@ -240,6 +240,11 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
     trainer.publish()?;
     let result = trainer.run(&checkpoint_all);
     shared.stop.store(true, Ordering::Relaxed);
+    // No more samples will come: close the tables so inserts waiting for the rate limiter
+    // return (unacknowledged, so not lost) and actors get to their next report.
+    if let Some(r) = &replay {
+        r.close();
+    }
 
     // Actors learn of the end from their next report (every ~0.5 s): wait until every actor
     // heard from lately has been told, and local ones have exited, at most 10 s.
@@ -256,12 +261,9 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
         }
         let _ = a.wait();
     }
-    // Then the final state: the weights as trained, the tables closed (an insert still in
-    // flight is refused, not half-stored), one checkpoint of all three.
+    // Then the final state: the weights as trained, the tables (closed above: an insert still
+    // in flight is refused, not half-stored), one checkpoint of all three.
     trainer.publish()?;
-    if let Some(r) = &replay {
-        r.close();
-    }
     if let Some(i) = ingest.take() {
         i.stop()?;
     }
