@@ -105,6 +105,7 @@ pub struct ShmWriter {
     acked: Acked,
     client: Client<Svc, [ShmTransition], ShmHeader, ShmAck, ()>,
     notifier: Notifier<Svc>,
+    rr: Transitions,
     _node: Node<Svc>,
 }
 
@@ -130,6 +131,7 @@ impl ShmWriter {
             acked: Acked::default(),
             client,
             notifier,
+            rr,
             _node: node,
         })
     }
@@ -158,8 +160,12 @@ impl ShmWriter {
                     self.in_flight.push_back((self.seq, pending));
                     break;
                 }
-                // No server, or one that has not mapped this client yet and whose buffer is full
-                // (iceoryx2 then skips it): it connects on its next receive.
+                // No server at all (the replay went away): fail now, the caller reconnects.
+                // A server that has not mapped this client yet and whose buffer is full is
+                // skipped by iceoryx2: it connects on its next receive, so retry.
+                if self.rr.dynamic_config().number_of_servers() == 0 {
+                    return Err(shm_err(&self.service, "the replay server went away"));
+                }
                 if Instant::now() >= deadline {
                     return Err(shm_err(
                         &self.service,
