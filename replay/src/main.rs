@@ -162,7 +162,7 @@ fn serve(cfg: ReplayConfig, shm: bool) -> anyhow::Result<()> {
         tokio::select! {
             r = server => r,
             _ = async {
-                shutdown_signal().await;
+                grpc::shutdown_signal().await;
                 let _ = stop_tx.send(true);
                 // Graceful: open calls may finish; a client that keeps its connection open
                 // does not keep the server (and its final checkpoint) waiting.
@@ -187,18 +187,3 @@ fn serve(cfg: ReplayConfig, shm: bool) -> anyhow::Result<()> {
 
 /// How long open connections may finish after SIGINT/SIGTERM.
 const SHUTDOWN_GRACE: Duration = Duration::from_secs(3);
-
-async fn shutdown_signal() {
-    let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-        Ok(s) => s,
-        Err(e) => {
-            warn!("no SIGTERM handler: {e}");
-            let _ = tokio::signal::ctrl_c().await;
-            return;
-        }
-    };
-    tokio::select! {
-        _ = tokio::signal::ctrl_c() => {}
-        _ = term.recv() => {}
-    }
-}

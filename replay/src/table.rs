@@ -110,8 +110,13 @@ impl Table {
 
     pub fn counts(&self) -> TableCounts {
         let c = *self.lock_counts();
+        self.counts_of(c, self.len())
+    }
+
+    /// The public view of the limiter's counters with `size` rows held.
+    fn counts_of(&self, c: Counts, size: usize) -> TableCounts {
         TableCounts {
-            size: self.len(),
+            size,
             inserted: c.inserts,
             sampled: c.samples,
             evicted: self.evicted.load(Ordering::Relaxed),
@@ -258,18 +263,9 @@ impl Table {
     /// The rows oldest first and the counters, consistent with each other (inserts wait).
     pub fn snapshot(&self) -> (Vec<ShmTransition>, TableCounts) {
         let ring = self.ring.read().unwrap_or_else(|e| e.into_inner());
-        // Counters read directly: `counts()` would take the ring's read lock a second time,
-        // which deadlocks when a writer queues in between.
-        let c = *self.lock_counts();
-        let counts = TableCounts {
-            size: ring.rows.len(),
-            inserted: c.inserts,
-            sampled: c.samples,
-            evicted: self.evicted.load(Ordering::Relaxed),
-            inserts_blocked: c.inserts_blocked,
-            samples_blocked: c.samples_blocked,
-            diff: self.limiter.diff(c.inserts, c.samples),
-        };
+        // Not `counts()`: it would take the ring's read lock a second time, which deadlocks
+        // when a writer queues in between.
+        let counts = self.counts_of(*self.lock_counts(), ring.rows.len());
         let mut rows = Vec::with_capacity(ring.rows.len());
         if ring.rows.len() == self.capacity {
             rows.extend_from_slice(&ring.rows[ring.next..]);

@@ -146,12 +146,7 @@ pub async fn serve(
 ) -> anyhow::Result<()> {
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<LearnerServer<LearnerGrpc>>().await;
-    let reflection = || {
-        tonic_reflection::server::Builder::configure()
-            .register_encoded_file_descriptor_set(tgpo_proto::FILE_DESCRIPTOR_SET)
-            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-    };
-    let (v1, v1alpha) = (reflection().build_v1()?, reflection().build_v1alpha()?);
+    let (v1, v1alpha) = tgpo_replay::grpc::reflection_services()?;
     if replay.is_some() {
         health
             .set_serving::<tgpo_proto::pb::replay_server::ReplayServer<tgpo_replay::grpc::ReplayGrpc>>()

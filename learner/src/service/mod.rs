@@ -191,7 +191,7 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
     {
         let sh = shared.clone();
         rt.spawn(async move {
-            shutdown_signal().await;
+            tgpo_replay::grpc::shutdown_signal().await;
             info!("signal: checkpointing and stopping");
             sh.stop.store(true, Ordering::Relaxed);
         });
@@ -321,21 +321,6 @@ fn progress_loop(shared: &Shared, run_dir: &RunDir, max_episodes: u64) {
             return;
         }
         std::thread::sleep(Duration::from_millis(500));
-    }
-}
-
-async fn shutdown_signal() {
-    use tokio::signal::unix::{signal, SignalKind};
-    match signal(SignalKind::terminate()) {
-        Ok(mut term) => {
-            tokio::select! {
-                _ = tokio::signal::ctrl_c() => {}
-                _ = term.recv() => {}
-            }
-        }
-        Err(_) => {
-            let _ = tokio::signal::ctrl_c().await;
-        }
     }
 }
 
