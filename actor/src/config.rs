@@ -116,13 +116,28 @@ pub enum LiftOffRule {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum JumpMeasure {
+    /// What happens from lift-off to touch-down, counted only when the robot touches down on
+    /// its four feet with the pitch inside eq. (17)'s interval [−10°, 20°]: a flight that ends
+    /// nose-down, in a tumble or on the back is no jump (x_i = z_i = 0).
+    Landed,
     /// Only what happens from lift-off on; no lift-off, no jump (x_i = z_i = 0).
     FromLiftOff,
     /// Literal: the episode's largest forward COM displacement and height above z_s.
     Paper,
 }
 
-/// What running out of steps in the take-off phase means (SPEC §6A item 5).
+/// Who acts in the evaluation's settle window after touch-down (SPEC §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SettleAction {
+    /// π_fl keeps acting (SPEC §5 literally).
+    Policy,
+    /// The stance command holds (a stand controller takes over after landing).
+    Stance,
+}
+
+/// What running out of steps in a phase means (SPEC §6A item 5; the flight-landing phase by
+/// the same reasoning).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TakeOffDeadline {
@@ -152,6 +167,18 @@ pub struct TaskConfig {
     pub take_off_max_steps: usize,
     /// Evaluation only: settle window after touch-down, seconds, 0..=10. Default 1.0.
     pub settle_s: f32,
+    /// **[reading]** Who acts in the settle window: `policy` (π_fl, SPEC §5) or `stance` (the
+    /// stance command, as a stand controller would). Default `stance`: π_fl is trained only up
+    /// to touch-down (Algorithm 1), so what it does after is extrapolation; measured on one
+    /// policy: 0 of 50 test jumps stood with π_fl (it hops on), 50 of 50 with the stance
+    /// command. README: Results gives the success rate both ways.
+    pub settle_action: SettleAction,
+    /// **[reading]** Training's landing subphase, s: after touch-down π_fl keeps acting this
+    /// long (per-step r_traj); falling (the settle test: trunk below 0.2 m, |pitch| ≥ 30°, or
+    /// anything but the feet on the ground) ends it charged r_comx of a tumble. 0 = the paper
+    /// and the default: the phase ends at touch-down. Measured with 0.5 s: the flight-landing
+    /// policy had not learned to stand within 1,400 episodes and the take-off stopped learning.
+    pub train_settle_s: f32,
     /// Stance thigh angle, rad (the PD target of a zero action, and the reset pose's source).
     /// Default 0.80: with the default gains its loaded equilibrium puts the COM at z_s (measured).
     pub stance_thigh: f32,
@@ -178,10 +205,19 @@ pub struct TaskConfig {
     pub s_tau: f32,
     /// **[reading]** SPEC §6A.2. Default `rising`.
     pub lift_off: LiftOffRule,
-    /// **[reading]** SPEC §6A.5. Default `from_lift_off`.
+    /// **[reading]** SPEC §6A.5. Default `landed`: with `from_lift_off` the take-off learned
+    /// pushes that pitch the robot nose-down through −90° in flight (measured: x_i 0.74 m, no
+    /// touch-down in 50 of 50 test jumps), and counting any touch-down, jumps that land at −30°
+    /// and fall on the nose (0 of 50 stood): nothing in the take-off reward sees the landing.
     pub jump_measure: JumpMeasure,
     /// **[reading]** SPEC §6A.5. Default `terminal`.
     pub take_off_deadline: TakeOffDeadline,
+    /// **[reading]**: a flight-landing phase without touch-down by N is a terminal failure
+    /// (`terminal`, default; it still gets the landing terms of where it is) or a bootstrapped
+    /// truncation (`truncate`, SPEC §5 literally). Bootstrapped, a robot lying on its back at N
+    /// looks like it could go on forever, which no landing term ever charges; measured: the
+    /// flight-landing critic ran away (Q ≈ 1,800 with every reward ≤ 0) and few jumps landed.
+    pub landing_deadline: TakeOffDeadline,
 }
 
 impl Default for TaskConfig {
@@ -193,6 +229,8 @@ impl Default for TaskConfig {
             max_steps: 150,
             take_off_max_steps: 50,
             settle_s: 1.0,
+            settle_action: SettleAction::Stance,
+            train_settle_s: 0.0,
             stance_thigh: 0.80,
             stance_calf: -1.60,
             stance_hip: 0.0,
@@ -204,8 +242,9 @@ impl Default for TaskConfig {
             s_v: 0.25,
             s_tau: 1.0,
             lift_off: LiftOffRule::Rising,
-            jump_measure: JumpMeasure::FromLiftOff,
+            jump_measure: JumpMeasure::Landed,
             take_off_deadline: TakeOffDeadline::Terminal,
+            landing_deadline: TakeOffDeadline::Terminal,
         }
     }
 }
@@ -220,6 +259,12 @@ pub enum LambdaMode {
     Paper,
     /// Ablation "without target-guided factor" (Fig. 11): λ ≡ 1 and μ not applied.
     Off,
+    /// For rewards of either sign (with `pos_baseline = "no_jump"` a jump's r_pos is > 0): when
+    /// p_i is closer to p_d than p_{i−1} (progress), g = λ_eff·μ-factor (floored as `floored`)
+    /// scales the take-off penalties (terms < 0) by g and its rewards (≥ 0) by 2 − g; otherwise
+    /// both by 1. Progress in a steady direction and landing near the target pay most, and
+    /// repeating the last outcome (no progress) earns no bonus: eq. (23)'s fixed point is gone.
+    Signed,
 }
 
 /// What r_pos of eq. (11) is measured against (SPEC §6A: every term ≤ 0 makes waiting cheap).
@@ -298,7 +343,7 @@ pub struct RewardConfig {
     /// r_comx when its interval is empty (tumble, crossed legs), m of distance, 0..=100.
     /// Default 1.0 (**[reading]**: "a large negative value"; 1 m exceeds any in-range distance).
     pub comx_empty_penalty: f32,
-    /// **[reading]** SPEC §6A.3. Default `floored`.
+    /// **[reading]** SPEC §6A.3. Default `signed`.
     pub lambda: LambdaMode,
     /// λ_min of the `floored` mode, 0..=1. Default 0.5.
     pub lambda_min: f32,
@@ -306,7 +351,7 @@ pub struct RewardConfig {
     pub traj_scale: TrajScale,
     /// **[reading]** SPEC §6A.5: units of the pitch terms. Default `rad`.
     pub pitch_unit: AngleUnit,
-    /// **[reading]**: r_pos against no jump (`no_jump`) or as written (`none`). Default `none`.
+    /// **[reading]**: r_pos against no jump (`no_jump`) or as written (`none`). Default `no_jump`.
     pub pos_baseline: PosBaseline,
 }
 
@@ -334,11 +379,11 @@ impl Default for RewardConfig {
             eps_qd_fl: 1.0,
             eps_tau_fl: 0.5,
             comx_empty_penalty: 1.0,
-            lambda: LambdaMode::Floored,
+            lambda: LambdaMode::Signed,
             lambda_min: 0.5,
             traj_scale: TrajScale::NormalizedDt,
             pitch_unit: AngleUnit::Rad,
-            pos_baseline: PosBaseline::None,
+            pos_baseline: PosBaseline::NoJump,
         }
     }
 }
@@ -351,10 +396,14 @@ impl EnvConfig {
         c.task.lift_off = LiftOffRule::Paper;
         c.task.jump_measure = JumpMeasure::Paper;
         c.task.take_off_deadline = TakeOffDeadline::Truncate;
+        c.task.landing_deadline = TakeOffDeadline::Truncate;
+        c.task.train_settle_s = 0.0;
+        c.task.settle_action = SettleAction::Policy;
         c.task.take_off_max_steps = c.task.max_steps;
         c.reward.lambda = LambdaMode::Paper;
         c.reward.traj_scale = TrajScale::Paper;
         c.reward.pitch_unit = AngleUnit::Deg;
+        c.reward.pos_baseline = PosBaseline::None;
         c
     }
 
@@ -423,6 +472,7 @@ impl EnvConfig {
             ("task.max_steps", t.max_steps as f64, 1.0, 10000.0),
             ("task.take_off_max_steps", t.take_off_max_steps as f64, 1.0, 10000.0),
             ("task.settle_s", f(t.settle_s), 0.0, 10.0),
+            ("task.train_settle_s", f(t.train_settle_s), 0.0, 10.0),
             ("task.stance_thigh", f(t.stance_thigh), -2.0943951, 4.1887902),
             ("task.stance_calf", f(t.stance_calf), -2.7750735, -0.6457718),
             ("task.stance_hip", f(t.stance_hip), -1.2217305, 1.2217305),
@@ -470,12 +520,14 @@ impl EnvConfig {
                 "0 (off) or 1..=10".into(),
             ));
         }
-        if r.pos_baseline == PosBaseline::NoJump && r.lambda != LambdaMode::Off {
+        if r.pos_baseline == PosBaseline::NoJump
+            && matches!(r.lambda, LambdaMode::Paper | LambdaMode::Floored)
+        {
             // λ·μ of eq. (8) assume r_tf0 ≤ 0: on a positive reward they would punish progress.
             return Err((
                 "reward.pos_baseline".into(),
                 "\"no_jump\"".into(),
-                "\"none\", or \"no_jump\" with reward.lambda = \"off\"".into(),
+                "\"none\", or \"no_jump\" with reward.lambda = \"signed\" or \"off\"".into(),
             ));
         }
         let ratio = s.control_dt / s.dt;

@@ -9,7 +9,9 @@ use rapier3d::math::{Pose, Vector};
 use serde::{Deserialize, Serialize};
 
 use crate::actuator::Actuator;
-use crate::config::{EnvConfig, JumpMeasure, LiftOffRule, PosBaseline, TakeOffDeadline, TrajScale};
+use crate::config::{
+    EnvConfig, JumpMeasure, LiftOffRule, PosBaseline, SettleAction, TakeOffDeadline, TrajScale,
+};
 use crate::reward::{self, Point, TrajErrors, TrajNorm};
 use crate::robot::{Leg, RobotModel};
 use crate::sim::{foot_bottom, JointState, RobotPose, Sim};
@@ -102,15 +104,19 @@ pub struct EpisodeSummary {
     pub seed: u64,
     /// Control steps, both phases (the settle window not counted).
     pub steps: usize,
-    /// The jump p_i = (x_i, z_i) of eq. (11), (23), m.
+    /// The jump p_i = (x_i, z_i) of eq. (11), (23), m, as the reward counts it.
     pub jump: Point,
+    /// The flight as measured (from lift-off under every reading but `paper`), landed or not:
+    /// what `actor eval` reports; `jump` may be zero for it (`jump_measure = "landed"`).
+    pub flight: Point,
     /// Largest COM height above z_s over the episode, and largest forward COM displacement
     /// from the start point, m (whatever the jump measure).
     pub max_height: f32,
     pub max_forward: f32,
     pub lift_off: Option<LiftOff>,
     pub touch_down: Option<TouchDown>,
-    /// λ of eq. (23) and the factor applied to the take-off rewards (λ_eff·μ-factor).
+    /// λ of eq. (23) and the factor applied to the take-off penalties (λ_eff·μ-factor; for
+    /// `signed`, rewards ≥ 0 get 2 − this when it is below 1).
     pub lambda: f32,
     pub take_off_factor: f32,
     pub return_take_off: f32,
@@ -327,7 +333,14 @@ impl JumpEnv {
             return StepResult { obs: self.obs, phase: Phase::FlightLanding, done: true };
         };
         let obs_before = self.obs;
-        let cmd = self.amap.from_unit(a);
+        let cmd = if self.stage == Stage::Settle
+            && self.eval
+            && self.cfg.task.settle_action == SettleAction::Stance
+        {
+            self.amap.stance()
+        } else {
+            self.amap.from_unit(a)
+        };
         let tau_mean = self.run_physics(&cmd);
         let forces = self.sim.foot_forces();
         self.obs = self.observe(&forces);
@@ -380,7 +393,7 @@ impl JumpEnv {
                         pitch: self.obs.pitch,
                     });
                     self.lift_off_x = com.x;
-                    if t.jump_measure == JumpMeasure::FromLiftOff {
+                    if t.jump_measure != JumpMeasure::Paper {
                         self.jump = [0.0, com.z - t.z_s];
                     }
                     // A lift-off on the episode's last step leaves no step for the flight.
@@ -414,27 +427,40 @@ impl JumpEnv {
                 if landed || last_step {
                     let x_f = self.mean_joint_x(true);
                     let x_r = self.mean_joint_x(false);
-                    terms.comx = w.w_comx * reward::r_comx(com.x, x_r, x_f, w.comx_empty_penalty);
+                    // A missed landing deadline is charged r_comx of a tumble (SPEC §6A.5's
+                    // take-off deadline, by the same reasoning): staying up is no way out.
+                    let missed = !landed && t.landing_deadline == TakeOffDeadline::Terminal;
+                    terms.comx = w.w_comx
+                        * if missed {
+                            -w.comx_empty_penalty
+                        } else {
+                            reward::r_comx(com.x, x_r, x_f, w.comx_empty_penalty)
+                        };
                     terms.comz = w.w_comz * reward::r_comz(com.z, t.z_s);
                     terms.phi_fl = w.w_phi_fl * reward::r_phi_fl(self.obs.pitch, w.pitch_unit);
                 }
                 if landed {
-                    terminal = true;
                     self.touch_down = Some(TouchDown {
                         step: self.step,
                         x: self.obs.x,
                         z: self.obs.z,
                         pitch: self.obs.pitch,
                     });
-                    if self.eval && t.settle_s > 0.0 {
+                    let settle_s = if self.eval { t.settle_s } else { t.train_settle_s };
+                    if settle_s > 0.0 {
                         self.stage = Stage::Settle;
-                        self.settle_left = (t.settle_s / self.cfg.sim.control_dt).round() as usize;
+                        self.settle_left = (settle_s / self.cfg.sim.control_dt).round() as usize;
                         self.settle_ok = self.standing();
                     } else {
                         self.stage = Stage::Done;
                     }
+                    // In training the landing subphase goes on through the settle window.
+                    terminal = self.eval || self.stage == Stage::Done;
                 } else if last_step {
-                    truncated = true;
+                    match t.landing_deadline {
+                        TakeOffDeadline::Terminal => terminal = true,
+                        TakeOffDeadline::Truncate => truncated = true,
+                    }
                     self.stage = Stage::Done;
                 }
                 self.flight_landing.push(self.transition(
@@ -450,8 +476,33 @@ impl JumpEnv {
                 self.step -= 1; // the settle window is not part of the episode's N steps
                 self.settle_ok &= self.standing();
                 self.settle_left = self.settle_left.saturating_sub(1);
-                if self.settle_left == 0 {
+                let fell = !self.settle_ok;
+                if self.settle_left == 0 || (fell && !self.eval) {
                     self.stage = Stage::Done;
+                }
+                if !self.eval {
+                    // Training's landing subphase: per-step r_traj; a fall ends it, charged
+                    // r_comx of a tumble; standing through the window ends it.
+                    terms.traj = w.w_traj_fl
+                        * self.per_step(reward::r_traj(
+                            &errors,
+                            w.eps_q_fl,
+                            w.eps_qd_fl,
+                            w.eps_tau_fl,
+                            self.traj_norm(),
+                        ));
+                    if fell {
+                        terms.comx = -w.w_comx * w.comx_empty_penalty;
+                    }
+                    let done = self.stage == Stage::Done;
+                    self.flight_landing.push(self.transition(
+                        Phase::FlightLanding,
+                        obs_before,
+                        a,
+                        terms,
+                        done,
+                        false,
+                    ));
                 }
             }
             Stage::Done => unreachable!("phase() is None when done"),
@@ -509,7 +560,7 @@ impl JumpEnv {
         let mut tau_abs = [0.0f32; 4];
         let track_jump = match t.jump_measure {
             JumpMeasure::Paper => true,
-            JumpMeasure::FromLiftOff => self.stage == Stage::FlightLanding,
+            JumpMeasure::FromLiftOff | JumpMeasure::Landed => self.stage == Stage::FlightLanding,
         };
         for _ in 0..n {
             let states = self.sim.joint_states();
@@ -528,8 +579,7 @@ impl JumpEnv {
             self.max_height = self.max_height.max(com.z - t.z_s);
             self.max_forward = self.max_forward.max(com.x - self.x0);
             if track_jump && self.stage != Stage::Settle {
-                let x_ref =
-                    if t.jump_measure == JumpMeasure::FromLiftOff { self.lift_off_x } else { self.x0 };
+                let x_ref = if t.jump_measure == JumpMeasure::Paper { self.x0 } else { self.lift_off_x };
                 self.jump[0] = self.jump[0].max(com.x - x_ref);
                 self.jump[1] = self.jump[1].max(com.z - t.z_s);
             }
@@ -611,11 +661,18 @@ impl JumpEnv {
         let p_d = [t.x_d, t.z_d];
         let p_i = match (t.jump_measure, self.lift_off) {
             (JumpMeasure::FromLiftOff, None) => [0.0, 0.0],
+            // Landed: on four feet, level enough to stand (the pitch interval of eq. 17).
+            (JumpMeasure::Landed, _)
+                if !self.touch_down.is_some_and(|td| reward::r_phi_fl(td.pitch, w.pitch_unit) == 0.0) =>
+            {
+                [0.0, 0.0]
+            }
             _ => self.jump,
         };
         let lambda = reward::lambda_guide(p_d, p_i, self.history);
-        let factor = reward::lambda_effective(lambda, w.lambda, w.lambda_min)
+        let g = reward::lambda_effective(lambda, w.lambda, w.lambda_min)
             * reward::mu_factor(p_d, p_i, w.mu, w.delta, w.lambda);
+        let (factor, factor_pos) = reward::take_off_factors(w.lambda, g, p_d, p_i, self.history);
         if let Some(last) = self.take_off.last_mut() {
             let r_pos = reward::r_pos(p_i, p_d, w.sigma_x, w.sigma_z);
             let baseline = match w.pos_baseline {
@@ -627,7 +684,8 @@ impl JumpEnv {
         let mut terms_tf = RewardTerms::default();
         let mut ret_tf = 0.0;
         for tr in &mut self.take_off {
-            tr.reward = factor * tr.terms.sum();
+            let r = tr.terms.sum();
+            tr.reward = if r < 0.0 { factor * r } else { factor_pos * r };
             terms_tf.add(&tr.terms);
             ret_tf += tr.reward;
         }
@@ -643,6 +701,7 @@ impl JumpEnv {
             seed: self.seed,
             steps: self.step,
             jump: p_i,
+            flight: self.jump,
             max_height: self.max_height,
             max_forward: self.max_forward,
             lift_off: self.lift_off,

@@ -91,7 +91,7 @@ pub fn evaluate(
     for j in 0..jumps {
         let s = seed.wrapping_add(j as u64);
         let mut obs = env.reset(s);
-        let start = env.sim().robot_com();
+        let start = env.sim().trunk_com();
         let (mut com, mut pitch) = (vec![(0.0, start.z)], vec![env.sim().pitch().to_degrees()]);
         if j == 0 {
             frames.push(frame(&env));
@@ -99,7 +99,7 @@ pub fn evaluate(
         while let Some(phase) = env.phase() {
             let a = policies.get(phase).mean_action(&obs.scaled());
             obs = env.step(&a).obs;
-            let c = env.sim().robot_com();
+            let c = env.sim().trunk_com();
             com.push((c.x - start.x, c.z));
             pitch.push(env.sim().pitch().to_degrees());
             if j == 0 {
@@ -110,8 +110,8 @@ pub fn evaluate(
         let sm = &ep.summary;
         records.push(JumpRecord {
             seed: s,
-            displacement_m: sm.jump[0],
-            height_m: sm.jump[1],
+            displacement_m: sm.flight[0],
+            height_m: sm.flight[1],
             lift_off_pitch_deg: sm.lift_off.map(|l| l.pitch.to_degrees()),
             landing_pitch_deg: sm.touch_down.map(|t| t.pitch.to_degrees()),
             success: sm.success.unwrap_or(false),

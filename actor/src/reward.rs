@@ -133,8 +133,29 @@ pub fn lambda_guide(p_d: Point, p_i: Point, p_prev: Option<Point>) -> f32 {
 pub fn lambda_effective(lambda: f32, mode: LambdaMode, lambda_min: f32) -> f32 {
     match mode {
         LambdaMode::Paper => lambda,
-        LambdaMode::Floored => lambda_min + (1.0 - lambda_min) * lambda,
+        LambdaMode::Floored | LambdaMode::Signed => lambda_min + (1.0 - lambda_min) * lambda,
         LambdaMode::Off => 1.0,
+    }
+}
+
+/// The factors on take-off rewards below zero and at or above zero, λ·μ of eq. (8) as `mode`
+/// reads it; `g` = λ_eff·μ-factor. Only `signed` tells the two apart (and needs p_{i−1}).
+pub fn take_off_factors(
+    mode: LambdaMode,
+    g: f32,
+    p_d: Point,
+    p_i: Point,
+    p_prev: Option<Point>,
+) -> (f32, f32) {
+    match mode {
+        LambdaMode::Paper | LambdaMode::Floored | LambdaMode::Off => (g, g),
+        LambdaMode::Signed => {
+            let dist = |p: Point| ((p_d[0] - p[0]).powi(2) + (p_d[1] - p[1]).powi(2)).sqrt();
+            match p_prev {
+                Some(prev) if dist(p_i) < dist(prev) => (g, 2.0 - g),
+                _ => (1.0, 1.0),
+            }
+        }
     }
 }
 
@@ -238,5 +259,19 @@ mod tests {
         assert_eq!(mu_factor(P_D, [0.3, 0.3], 0.2, 0.15, LambdaMode::Paper), 0.2);
         assert_eq!(mu_factor(P_D, [0.2, 0.2], 0.2, 0.15, LambdaMode::Paper), 1.0);
         assert_eq!(mu_factor(P_D, [0.3, 0.3], 0.2, 0.15, LambdaMode::Off), 1.0);
+        assert_eq!(mu_factor(P_D, [0.3, 0.3], 0.2, 0.15, LambdaMode::Signed), 0.2);
+    }
+
+    #[test]
+    fn signed_factor_pays_progress_only() {
+        let s = LambdaMode::Signed;
+        // Closer than the previous jump: penalties shrink by g, rewards grow by 2 − g.
+        assert_eq!(take_off_factors(s, 0.6, P_D, [0.2, 0.2], Some([0.1, 0.1])), (0.6, 1.4));
+        // The same outcome again, a worse one, or no previous episode: no bonus either way.
+        assert_eq!(take_off_factors(s, 0.5, P_D, [0.1, 0.1], Some([0.1, 0.1])), (1.0, 1.0));
+        assert_eq!(take_off_factors(s, 0.5, P_D, [0.1, 0.1], Some([0.2, 0.2])), (1.0, 1.0));
+        assert_eq!(take_off_factors(s, 0.5, P_D, [0.1, 0.1], None), (1.0, 1.0));
+        // The other modes apply g to both signs.
+        assert_eq!(take_off_factors(LambdaMode::Paper, 0.3, P_D, [0.2, 0.2], Some([0.1, 0.1])), (0.3, 0.3));
     }
 }

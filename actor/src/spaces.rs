@@ -181,6 +181,11 @@ impl ActionMap {
         }
     }
 
+    /// The stance command: q_d = the stance angles, no velocity or feed-forward torque.
+    pub fn stance(&self) -> Action {
+        Action { q_d: self.stance, ..Action::default() }
+    }
+
     /// Maps tanh-squashed outputs in [−1, 1] (clamped, NaN read as 0) onto eq. (1)'s command.
     pub fn from_unit(&self, a: &[f32; Action::DIM]) -> Action {
         let u = |i: usize| if a[i].is_nan() { 0.0 } else { a[i].clamp(-1.0, 1.0) };

@@ -52,8 +52,11 @@ fn an_out_of_range_value_names_the_key_and_the_range() {
     assert!(err.to_string().contains("whole multiple"), "{err}");
     let err = EnvConfig::from_toml("[reward]\nw_pos = nan\n", Path::new("c.toml")).unwrap_err();
     assert!(err.to_string().contains("reward.w_pos"), "{err}");
-    let err =
-        EnvConfig::from_toml("[reward]\npos_baseline = \"no_jump\"\n", Path::new("c.toml")).unwrap_err();
+    let err = EnvConfig::from_toml(
+        "[reward]\npos_baseline = \"no_jump\"\nlambda = \"floored\"\n",
+        Path::new("c.toml"),
+    )
+    .unwrap_err();
     assert!(err.to_string().contains("reward.pos_baseline") && err.to_string().contains("lambda"), "{err}");
     assert!(EnvConfig::from_toml(
         "[reward]\npos_baseline = \"no_jump\"\nlambda = \"off\"\n",

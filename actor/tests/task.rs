@@ -78,12 +78,24 @@ fn take_off_rewards_are_fixed_with_p_i_lambda_and_mu_at_episode_end() {
     let s1 = &first.summary;
     assert_eq!(s1.lambda, 1.0, "first episode: no history, λ = 1");
     let last = first.take_off.last().expect("take-off transitions");
-    let r_pos = w.w_pos * reward::r_pos(s1.jump, p_d, w.sigma_x, w.sigma_z);
+    // The default reading: r_pos against no jump (SPEC §6A.5).
+    let r_pos = w.w_pos
+        * (reward::r_pos(s1.jump, p_d, w.sigma_x, w.sigma_z)
+            - reward::r_pos([0.0, 0.0], p_d, w.sigma_x, w.sigma_z));
     assert!((last.terms.pos - r_pos).abs() < 1e-5, "r_pos on the take-off step");
     assert!(first.take_off[..first.take_off.len() - 1].iter().all(|tr| tr.terms.pos == 0.0));
     assert!(last.terms.vel < 0.0 && last.terms.vel > -5.0, "r_vel at lift-off: {}", last.terms.vel);
+    // No previous episode: no progress, so both signs get factor 1 (`signed`).
+    assert_eq!(s1.take_off_factor, 1.0);
     for tr in &first.take_off {
-        assert!((tr.reward - s1.take_off_factor * tr.terms.sum()).abs() < 1e-5);
+        assert!((tr.reward - tr.terms.sum()).abs() < 1e-5);
+    }
+    // p_i counts a flight only when it touched down level (`landed`).
+    let td = s1.touch_down.expect("the scripted jump touches down");
+    if reward::r_phi_fl(td.pitch, w.pitch_unit) == 0.0 {
+        assert_eq!(s1.jump, s1.flight);
+    } else {
+        assert_eq!(s1.jump, [0.0, 0.0], "landed at {}°: no jump", td.pitch.to_degrees());
     }
     let ret: f32 = first.take_off.iter().map(|tr| tr.reward).sum();
     assert!((ret - s1.return_take_off).abs() < 1e-3);
@@ -103,10 +115,16 @@ fn take_off_rewards_are_fixed_with_p_i_lambda_and_mu_at_episode_end() {
     let s2 = &second.summary;
     let lambda = reward::lambda_guide(p_d, s2.jump, Some(s1.jump));
     assert!((s2.lambda - lambda).abs() < 1e-6);
-    let factor = reward::lambda_effective(lambda, w.lambda, w.lambda_min)
+    let g = reward::lambda_effective(lambda, w.lambda, w.lambda_min)
         * reward::mu_factor(p_d, s2.jump, w.mu, w.delta, w.lambda);
-    assert!((s2.take_off_factor - factor).abs() < 1e-6);
-    assert!(s2.take_off_factor >= w.lambda_min * w.mu, "floored λ");
+    let (neg, pos) = reward::take_off_factors(w.lambda, g, p_d, s2.jump, Some(s1.jump));
+    assert!((s2.take_off_factor - neg).abs() < 1e-6);
+    assert!(neg >= w.lambda_min * w.mu, "floored λ");
+    for tr in &second.take_off {
+        let r = tr.terms.sum();
+        let want = if r < 0.0 { neg * r } else { pos * r };
+        assert!((tr.reward - want).abs() < 1e-5, "reward {} for terms {r}", tr.reward);
+    }
 }
 
 #[test]
@@ -156,7 +174,8 @@ fn running_out_of_take_off_steps_is_a_charged_failure() {
     let last = ep.take_off.last().expect("transitions");
     assert!(last.terminal && !last.truncated, "default: the deadline is terminal");
     assert_eq!(ep.summary.jump, [0.0, 0.0], "no lift-off, no jump");
-    assert!((last.terms.pos + 50.0).abs() < 1e-3, "r_pos of no jump: −50, got {}", last.terms.pos);
+    // r_pos against no jump (the default): 0 for no jump (the literal eq. 11 would give −50).
+    assert_eq!(last.terms.pos, 0.0, "r_pos of no jump against no jump");
     // r_vel and r_φtf of no jump: at rest and level, whatever the robot did at the deadline.
     assert!((last.terms.vel + (0.7004 + 2.8014)).abs() < 1e-3, "r_vel of no jump, got {}", last.terms.vel);
     assert!(
@@ -209,6 +228,7 @@ fn r_pos_against_no_jump_is_zero_for_no_jump_and_positive_for_a_jump() {
     cfg.task.reset_height_noise = 0.0;
     cfg.reward.pos_baseline = tgpo_actor::config::PosBaseline::NoJump;
     cfg.reward.lambda = tgpo_actor::config::LambdaMode::Off;
+    cfg.task.jump_measure = tgpo_actor::config::JumpMeasure::FromLiftOff;
     let mut env = JumpEnv::new(&cfg, model(&cfg), false);
     while !env.step(&HOLD).done {}
     let stand = env.take_episode().expect("episode");

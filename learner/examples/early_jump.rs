@@ -32,13 +32,15 @@ struct Args {
     /// Episodes of uniform random actions before the policies act.
     #[arg(long, default_value_t = 50)]
     warmup: usize,
-    /// Combined updates per control step once training starts.
+    /// Updates of each phase's SAC per transition of that phase once training starts.
     #[arg(long, default_value_t = 0.5)]
     updates_per_step: f64,
-    #[arg(long, default_value_t = 128)]
-    hidden: usize,
-    #[arg(long, default_value_t = 128)]
-    batch: usize,
+    /// Hidden width (two layers) of every network; default: the config's.
+    #[arg(long)]
+    hidden: Option<usize>,
+    /// Batch size; default: the config's.
+    #[arg(long)]
+    batch: Option<usize>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Environment config (the defaults when omitted).
@@ -100,10 +102,18 @@ fn main() -> anyhow::Result<()> {
     };
     let model = Arc::new(RobotModel::load(&env_cfg.urdf_path())?);
     let mut env = JumpEnv::new(&env_cfg, model, false);
-    let mut cfg = LearnerConfig::default();
-    cfg.sac.hidden = vec![args.hidden, args.hidden];
-    cfg.sac.batch_size = args.batch;
-    cfg.icm.hidden = vec![args.hidden, args.hidden];
+    let mut cfg = match &args.config {
+        Some(p) => LearnerConfig::load(p)?,
+        None => LearnerConfig::default(),
+    };
+    if let Some(h) = args.hidden {
+        cfg.sac.hidden = vec![h, h];
+        cfg.icm.hidden = vec![h, h];
+    }
+    if let Some(b) = args.batch {
+        cfg.sac.batch_size = b;
+    }
+    let batch = cfg.sac.batch_size;
     let mut agent = Agent::new(Observation::DIM, Action::DIM, &cfg, args.seed)?;
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed ^ 0x5eed);
@@ -112,11 +122,12 @@ fn main() -> anyhow::Result<()> {
     let mut csv = std::io::BufWriter::new(std::fs::File::create(args.out.join("episodes.csv"))?);
     writeln!(csv, "episode,steps,x_i,z_i,lifted,landed,return_take_off,return_flight_landing,lambda,factor,updates,seconds")?;
     println!(
-        "episodes | mean z_i | max z_i | mean x_i | lift-off % | landed % | take-off return | updates | s"
+        "episodes | mean z_i | max z_i | mean x_i | lift-off % | landed % | take-off return | updates | s | Q, entropy: take-off; flight-landing"
     );
     let start = Instant::now();
-    let mut credit = 0.0;
+    let mut credit = [0.0f64; 2];
     let mut block: Vec<BlockRow> = Vec::new();
+    let mut q = [0f32; 4];
     for episode in 0..args.episodes {
         let mut obs = env.reset(args.seed * 1_000_003 + episode as u64);
         while let Some(phase) = env.phase() {
@@ -131,13 +142,26 @@ fn main() -> anyhow::Result<()> {
             };
             obs = env.step(&a).obs;
             if episode >= args.warmup {
-                credit += args.updates_per_step;
-                while credit >= 1.0 {
-                    credit -= 1.0;
-                    let b_tf = tf.sample(args.batch, &mut rng, &dev);
-                    let b_fl = fl.sample(args.batch, &mut rng, &dev);
+                // Each phase's SAC gets `updates_per_step` updates per transition of its own
+                // phase (as the replay's per-table pacing holds the service).
+                let k = if phase == EnvPhase::TakeOff { 0 } else { 1 };
+                credit[k] += args.updates_per_step;
+                while credit.iter().any(|c| *c >= 1.0) {
+                    let b_tf = if credit[0] >= 1.0 { tf.sample(batch, &mut rng, &dev) } else { None };
+                    let b_fl = if credit[1] >= 1.0 { fl.sample(batch, &mut rng, &dev) } else { None };
+                    for c in credit.iter_mut().filter(|c| **c >= 1.0) {
+                        *c -= 1.0;
+                    }
                     if b_tf.is_some() || b_fl.is_some() {
-                        agent.update_phases(b_tf.as_ref(), b_fl.as_ref())?;
+                        let m = agent.update_phases(b_tf.as_ref(), b_fl.as_ref())?;
+                        if b_tf.is_some() {
+                            q[0] = m.take_off.q_mean;
+                            q[1] = m.take_off.entropy;
+                        }
+                        if b_fl.is_some() {
+                            q[2] = m.flight_landing.q_mean;
+                            q[3] = m.flight_landing.entropy;
+                        }
                     }
                 }
             }
@@ -170,7 +194,7 @@ fn main() -> anyhow::Result<()> {
             let n = block.len() as f32;
             let mean = |f: &dyn Fn(&BlockRow) -> f32| block.iter().map(f).sum::<f32>() / n;
             println!(
-                "{:>8} | {:>8.3} | {:>7.3} | {:>8.3} | {:>10.0} | {:>8.0} | {:>15.2} | {:>7} | {:.0}",
+                "{:>8} | {:>8.3} | {:>7.3} | {:>8.3} | {:>10.0} | {:>8.0} | {:>15.2} | {:>7} | {:.0} | {:.1}, {:.1}; {:.1}, {:.1}",
                 episode + 1,
                 mean(&|b| b.0),
                 block.iter().map(|b| b.0).fold(0.0, f32::max),
@@ -179,7 +203,11 @@ fn main() -> anyhow::Result<()> {
                 100.0 * mean(&|b| b.3 as u8 as f32),
                 mean(&|b| b.4),
                 agent.updates,
-                start.elapsed().as_secs_f64()
+                start.elapsed().as_secs_f64(),
+                q[0],
+                q[1],
+                q[2],
+                q[3]
             );
             csv.flush()?;
             block.clear();

@@ -1,8 +1,8 @@
 //! The learner's TOML schema: network shapes, SAC and ICM hyperparameters (SPEC §7).
 //!
-//! `LearnerConfig::paper()` is the paper's values; `LearnerConfig::default()` is a smaller,
-//! faster configuration (2 × 256 networks, batch 256), to be confirmed by the jump issue's
-//! measurements. Unknown keys and out-of-range values are errors naming the file and key.
+//! `LearnerConfig::paper()` is the paper's values; `LearnerConfig::default()` is the fast default
+//! (2 × 128 networks, batch 128) that reaches the jump on a 2-core CPU (README: Results).
+//! Unknown keys and out-of-range values are errors naming the file and key.
 
 use std::path::{Path, PathBuf};
 
@@ -27,7 +27,7 @@ pub struct LearnerConfig {
 pub struct TrainingConfig {
     /// Seed of the networks, the update noise and the actors' episode seeds. Default 0.
     pub seed: u64,
-    /// Publish the policies to actors every this many updates, 1..=1e6. Default 20.
+    /// Publish the policies to actors every this many updates, 1..=1e6. Default 10.
     pub weights_every: u64,
     /// Seconds between checkpoints (and on SIGINT/SIGTERM), 0 = only at exit, else 1..=1e6.
     /// Default 120.
@@ -51,7 +51,7 @@ impl Default for TrainingConfig {
     fn default() -> Self {
         Self {
             seed: 0,
-            weights_every: 20,
+            weights_every: 10,
             checkpoint_every_s: 120.0,
             max_updates: 0,
             max_episodes: 0,
@@ -71,9 +71,10 @@ pub struct SacConfig {
     pub hidden: Vec<usize>,
     /// Transitions per update, 1..=65536. Paper: 1024.
     pub batch_size: usize,
-    /// Adam learning rate of the actor, 0..=1. Paper: 5e-4.
+    /// Adam learning rate of the actor, 0..=1. Paper: 5e-4; default 3e-4 (SAC's usual; with the
+    /// paper's rates the take-off critic ran away sooner, README: Results).
     pub lr_actor: f64,
-    /// Adam learning rate of the critics. Paper: 1e-3.
+    /// Adam learning rate of the critics. Paper: 1e-3; default 3e-4.
     pub lr_critic: f64,
     /// Adam learning rate of the temperature α. Paper: 5e-4 ("the same as the actor").
     pub lr_alpha: f64,
@@ -85,20 +86,30 @@ pub struct SacConfig {
     pub target_entropy: f64,
     /// Initial temperature α, > 0. Default 1.0 (CleanRL and SB3 start at 1).
     pub init_alpha: f64,
+    /// **[reading]** Whether the critics' target carries the entropy bonus −α log π of eq. (6)
+    /// (`true`, the paper) or not (`false`, default; jaxrl's `backup_entropy`). The phases
+    /// here end when the robot lifts off or lands and their task rewards come once per phase:
+    /// an entropy bonus in the backup is then a per-step reward (≈ −12 α at the target
+    /// entropy, 1,000× the per-step task terms) that makes a phase's *length* its main return,
+    /// so the take-off policy learns to lift off at once or to wait for the deadline, whichever
+    /// the bonus's sign favours (measured: Q ≈ 1,265 with returns of ±10, lift-off collapsing
+    /// from 99 % to 0 %). Without it α still keeps the policy exploring (eq. 7).
+    pub backup_entropy: bool,
 }
 
 impl Default for SacConfig {
     fn default() -> Self {
         Self {
-            hidden: vec![256, 256],
-            batch_size: 256,
-            lr_actor: 5e-4,
-            lr_critic: 1e-3,
-            lr_alpha: 5e-4,
+            hidden: vec![128, 128],
+            batch_size: 128,
+            lr_actor: 3e-4,
+            lr_critic: 3e-4,
+            lr_alpha: 3e-4,
             gamma: 0.99,
             tau: 0.005,
             target_entropy: -12.0,
             init_alpha: 1.0,
+            backup_entropy: false,
         }
     }
 }
@@ -124,7 +135,7 @@ pub struct IcmConfig {
 
 impl Default for IcmConfig {
     fn default() -> Self {
-        Self { enabled: true, hidden: vec![256, 256], lr: 1e-3, r_cmax: 100.0, w_c: 1.0, reward_scale: 0.01 }
+        Self { enabled: true, hidden: vec![128, 128], lr: 1e-3, r_cmax: 100.0, w_c: 1.0, reward_scale: 0.01 }
     }
 }
 
@@ -132,7 +143,15 @@ impl LearnerConfig {
     /// The paper's sizes and rates (SPEC §7).
     pub fn paper() -> Self {
         Self {
-            sac: SacConfig { hidden: vec![512, 512, 512], batch_size: 1024, ..SacConfig::default() },
+            sac: SacConfig {
+                hidden: vec![512, 512, 512],
+                batch_size: 1024,
+                lr_actor: 5e-4,
+                lr_critic: 1e-3,
+                lr_alpha: 5e-4,
+                backup_entropy: true,
+                ..SacConfig::default()
+            },
             icm: IcmConfig { reward_scale: 1.0, ..IcmConfig::default() },
             training: TrainingConfig::default(),
         }

@@ -10,7 +10,10 @@
 //! - [`agent`]: both phases and the ICM updated together.
 //! - [`checkpoint`]: safetensors save/restore of everything; the policy weights blob for actors.
 //! - [`bench`]: the `learner bench` figures.
+//! - [`plots`]: the training figures, drawn from a run folder's logs.
+//! - [`ablate`]: `learner ablate`, variants trained with the same budget (Fig. 11).
 
+pub mod ablate;
 pub mod adam;
 pub mod agent;
 pub mod bench;
@@ -20,5 +23,6 @@ pub mod error;
 pub mod icm;
 pub mod kernels;
 pub mod nn;
+pub mod plots;
 pub mod sac;
 pub mod service;

@@ -56,6 +56,32 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Redraw a run folder's training figures from its logs (curves, curiosity, scatter, losses).
+    Plot {
+        #[arg(long, default_value = "runs/latest")]
+        run_dir: PathBuf,
+    },
+    /// Train variants of a config with the same seed and budget, evaluate each, and plot their
+    /// take-off returns together (Fig. 11). Variants: full, no_tg, no_icm, no_both, the §6A
+    /// repairs switched off (paper_pos, paper_lambda, paper_traj, paper_lift_off, paper_actions,
+    /// paper_pitch, paper_deadlines, paper_landing, paper_sac) or all of them
+    /// (paper), or NAME=FILE.
+    Ablate {
+        #[arg(long, default_value = "assets/configs/default.toml")]
+        config: PathBuf,
+        #[arg(long, value_delimiter = ',', default_value = "full,no_tg,no_icm,no_both")]
+        variants: Vec<String>,
+        #[arg(long, default_value = "runs/ablation")]
+        out: PathBuf,
+        /// Training episodes per variant.
+        #[arg(long, default_value_t = 2000)]
+        max_episodes: u64,
+        #[arg(long, default_value_t = 2)]
+        local_actors: usize,
+        /// Evaluation jumps per variant.
+        #[arg(long, default_value_t = 50)]
+        jumps: usize,
+    },
     /// Print a running learner's status (gRPC `tgpo.v1.Learner/Status`).
     Status {
         #[arg(long, default_value = "http://127.0.0.1:50051")]
@@ -127,6 +153,20 @@ fn main() -> anyhow::Result<()> {
             tgpo_learner::checkpoint::load(&mut agent, &checkpoint)?;
             std::fs::write(&out, tgpo_learner::checkpoint::policy_blob(&agent, agent.updates)?)?;
             println!("{} (version {})", out.display(), agent.updates);
+        }
+        Command::Plot { run_dir } => {
+            tgpo_learner::plots::draw_run(&run_dir)?;
+            println!("{}", run_dir.display());
+        }
+        Command::Ablate { config, variants, out, max_episodes, local_actors, jumps } => {
+            tgpo_learner::ablate::run(&tgpo_learner::ablate::AblateOptions {
+                config,
+                variants,
+                out,
+                max_episodes,
+                local_actors,
+                jumps,
+            })?;
         }
         Command::Status { addr, raw } => {
             let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;

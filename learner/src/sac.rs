@@ -139,7 +139,8 @@ impl Sac {
         scalar(&self.log_alpha.as_tensor().exp()?)
     }
 
-    /// Eq. (6): y = r + γ (1 − d) (min_j Q̄_j(o', a') − α log π(a' | o')), a' ~ π(· | o').
+    /// Eq. (6): y = r + γ (1 − d) (min_j Q̄_j(o', a') − α log π(a' | o')), a' ~ π(· | o');
+    /// without the −α log π term when `backup_entropy` is off.
     pub fn target_value(&mut self, b: &Batch) -> Result<Tensor> {
         let eps = normal(&mut self.rng, b.len(), self.actor.act_dim, &self.dev)?;
         let (next, _) = self.actor.sample_tape(&b.next_obs, &eps)?;
@@ -147,7 +148,11 @@ impl Sac {
         let q1 = self.q1_target.net.forward_fast(&x)?;
         let q2 = self.q2_target.net.forward_fast(&x)?;
         let alpha = self.log_alpha.as_detached_tensor().exp()?;
-        let soft = (q1.minimum(&q2)? - next.log_prob.broadcast_mul(&alpha)?)?;
+        let soft = if self.cfg.backup_entropy {
+            (q1.minimum(&q2)? - next.log_prob.broadcast_mul(&alpha)?)?
+        } else {
+            q1.minimum(&q2)?
+        };
         Ok((&b.reward + (soft * &b.not_done)?.affine(self.cfg.gamma, 0.0)?)?)
     }
 

@@ -69,8 +69,15 @@ fn polyak_mixes_online_into_target() {
 
 #[test]
 fn the_soft_bellman_target_is_eq_6() {
+    for backup_entropy in [true, false] {
+        soft_bellman_target(backup_entropy);
+    }
+}
+
+/// Eq. (6) with the entropy bonus (the paper) or without it (`backup_entropy = false`).
+fn soft_bellman_target(backup_entropy: bool) {
     let dev = Device::Cpu;
-    let cfg = SacConfig { hidden: vec![8, 8], ..SacConfig::default() };
+    let cfg = SacConfig { hidden: vec![8, 8], backup_entropy, ..SacConfig::default() };
     let mut sac = Sac::new("t", 3, 2, &cfg, 5, &dev).unwrap();
     let obs = vec![0.1f32, 0.2, 0.3, -0.4, 0.5, 0.6];
     let next = vec![0.3f32, -0.1, 0.2, 0.0, 0.9, -0.6];
@@ -85,7 +92,8 @@ fn the_soft_bellman_target_is_eq_6() {
     let q2 = v2(&sac.q2_target.forward(&b.next_obs, &s.action).unwrap());
     let logp = v2(&s.log_prob);
     let alpha = sac.alpha().unwrap() as f64;
-    let want0 = 1.5 + 0.99 * (q1[0][0].min(q2[0][0]) as f64 - alpha * logp[0][0] as f64);
+    let bonus = if backup_entropy { alpha * logp[0][0] as f64 } else { 0.0 };
+    let want0 = 1.5 + 0.99 * (q1[0][0].min(q2[0][0]) as f64 - bonus);
     assert!((y[0][0] as f64 - want0).abs() < 1e-4, "y {} vs {want0}", y[0][0]);
     assert_eq!(y[1][0], -2.0, "a terminal transition does not bootstrap");
 }

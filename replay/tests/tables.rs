@@ -267,9 +267,13 @@ fn shipped_configs_have_valid_replay_tables() {
     assert!(n >= 3);
     let d = ReplayConfig::load(&dir.join("default.toml")).unwrap();
     // The library's default has no ratio (embedders choose); the service's default paces the
-    // learner at half an update per inserted row.
-    let paced =
-        ReplayConfig { samples_per_insert: 128.0, error_buffer: 256_000.0, ..ReplayConfig::default() };
+    // learner at a quarter update (a batch of 128) per row inserted into each table.
+    let paced = ReplayConfig {
+        samples_per_insert: 32.0,
+        error_buffer: 64_000.0,
+        min_size_to_sample: 2_000,
+        ..ReplayConfig::default()
+    };
     assert_eq!(d, paced, "default.toml writes out the defaults");
 }
 

@@ -2,6 +2,7 @@
 //! Wires the replay (embedded, or a standalone server), the training loop, the gRPC services,
 //! metrics, local actor processes, progress and the run folder.
 
+pub mod best;
 pub mod grpc;
 pub mod metrics;
 pub mod run_dir;
@@ -206,7 +207,8 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
     let logger = {
         let (sh, rd) = (shared.clone(), run_dir.clone());
         let max_episodes = t.max_episodes;
-        std::thread::spawn(move || progress_loop(&sh, &rd, max_episodes))
+        let best = best::Best::open(&ck, &rc.env);
+        std::thread::spawn(move || progress_loop(&sh, &rd, max_episodes, best))
     };
 
     let checkpoint_all = {
@@ -282,7 +284,7 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn progress_loop(shared: &Shared, run_dir: &RunDir, max_episodes: u64) {
+fn progress_loop(shared: &Shared, run_dir: &RunDir, max_episodes: u64, mut best: best::Best) {
     let bar = indicatif::ProgressBar::new_spinner();
     bar.set_style(
         indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}")
@@ -307,6 +309,11 @@ fn progress_loop(shared: &Shared, run_dir: &RunDir, max_episodes: u64) {
             shared.policy_version()
         ));
         bar.tick();
+        match best.offer(shared) {
+            Ok(Some(score)) => info!(score, "best policy so far (checkpoints/{})", best::BEST_POLICY_FILE),
+            Ok(None) => {}
+            Err(e) => warn!("best policy: {e}"),
+        }
         if last_plot.elapsed() > Duration::from_secs(30) || stopping {
             if let Err(e) = run_dir.plot() {
                 warn!("plot: {e}");

@@ -36,6 +36,11 @@ pub struct LastUpdate {
     pub critic_loss_flight_landing: f32,
     pub actor_loss_take_off: f32,
     pub actor_loss_flight_landing: f32,
+    /// Mean Q_1 of the batch and the policy's entropy estimate −E[log π].
+    pub q_take_off: f32,
+    pub q_flight_landing: f32,
+    pub entropy_take_off: f32,
+    pub entropy_flight_landing: f32,
     pub curiosity_reward: f32,
     pub icm_loss_o: f32,
     /// Updates each phase's SAC has had (a phase without a batch is skipped).

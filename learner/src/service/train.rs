@@ -55,10 +55,20 @@ impl Trainer {
                 self.shared.stop.store(true, Ordering::Relaxed);
                 break;
             }
-            let tf = self.source.sample(Phase::TakeOff, batch, SAMPLE_WAIT, &dev)?;
-            let fl = self.source.sample(Phase::FlightLanding, batch, SAMPLE_WAIT, &dev)?;
+            // Whatever the limiter allows now; only when neither phase may be sampled, wait
+            // (on each in turn). Waiting on a held phase while the other had a batch ready
+            // halved the update rate: an episode's rows go in one table after the other, so
+            // the take-off table is often held while flight-landing rows queue.
+            let mut tf = self.source.sample(Phase::TakeOff, batch, Duration::ZERO, &dev)?;
+            let mut fl = self.source.sample(Phase::FlightLanding, batch, Duration::ZERO, &dev)?;
             if tf.is_none() && fl.is_none() {
-                continue;
+                tf = self.source.sample(Phase::TakeOff, batch, SAMPLE_WAIT, &dev)?;
+                if tf.is_none() {
+                    fl = self.source.sample(Phase::FlightLanding, batch, SAMPLE_WAIT, &dev)?;
+                }
+                if tf.is_none() && fl.is_none() {
+                    continue;
+                }
             }
             let m = self.agent.update_phases(tf.as_ref(), fl.as_ref())?;
             self.shared.updates.store(self.agent.updates, Ordering::Relaxed);
@@ -67,6 +77,8 @@ impl Trainer {
             if tf.is_some() {
                 last.alpha_take_off = m.take_off.alpha;
                 last.critic_loss_take_off = m.take_off.critic_loss;
+                last.q_take_off = m.take_off.q_mean;
+                last.entropy_take_off = m.take_off.entropy;
                 last.actor_loss_take_off = m.take_off.actor_loss;
                 last.curiosity_reward = m.icm.r_c;
                 last.icm_loss_o = m.icm.loss_o;
@@ -74,6 +86,8 @@ impl Trainer {
             if fl.is_some() {
                 last.alpha_flight_landing = m.flight_landing.alpha;
                 last.critic_loss_flight_landing = m.flight_landing.critic_loss;
+                last.q_flight_landing = m.flight_landing.q_mean;
+                last.entropy_flight_landing = m.flight_landing.entropy;
                 last.actor_loss_flight_landing = m.flight_landing.actor_loss;
             }
             last.updates_take_off = self.agent.take_off.updates;

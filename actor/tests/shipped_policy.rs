@@ -1,0 +1,40 @@
+//! The trained default policy shipped in `assets/policies/` still jumps in this environment:
+//! a change to the physics, the actuator, the observation or the action mapping that breaks
+//! it fails here (retrain and re-ship it with the README's main command if the change is
+//! meant). The bounds sit below what it measured when shipped (README: Results).
+
+use std::path::Path;
+
+use tgpo_actor::config::{resolve_asset, EnvConfig};
+use tgpo_actor::eval::{evaluate, table_markdown};
+use tgpo_actor::policy::PolicySet;
+
+#[test]
+fn the_shipped_default_policy_jumps_and_lands() {
+    let cfg = EnvConfig::load(&resolve_asset(Path::new("assets/configs/default.toml"))).unwrap();
+    let blob = std::fs::read(resolve_asset(Path::new("assets/policies/default.safetensors"))).unwrap();
+    let policies = PolicySet::from_blob(&blob).unwrap();
+    let (r, _) = evaluate(&policies, &cfg, 50, 1_000_000).unwrap();
+    let table = table_markdown(&r);
+    eprintln!("{table}");
+    assert!(
+        r.mean_height_m >= MIN_HEIGHT_M,
+        "mean height {:.3} m < {MIN_HEIGHT_M}\n{table}",
+        r.mean_height_m
+    );
+    assert!(
+        r.mean_displacement_m >= MIN_DISPLACEMENT_M,
+        "mean displacement {:.3} m < {MIN_DISPLACEMENT_M}\n{table}",
+        r.mean_displacement_m
+    );
+    assert!(
+        r.success_rate >= MIN_SUCCESS,
+        "success {:.0} % < {:.0} %\n{table}",
+        100.0 * r.success_rate,
+        100.0 * MIN_SUCCESS
+    );
+}
+
+const MIN_HEIGHT_M: f32 = 0.30;
+const MIN_DISPLACEMENT_M: f32 = 0.30;
+const MIN_SUCCESS: f32 = 0.9;

@@ -1,0 +1,302 @@
+//! Training figures drawn from a run folder's logs (`episodes.csv`, `losses.csv`), so that they
+//! can be redrawn any time (`learner plot`), across resumes, and for several runs together
+//! (ablations, Fig. 11):
+//! - `curves.svg`: take-off and flight-landing returns (Fig. 7, 9) and the jump (z_i, x_i);
+//! - `curiosity.svg`: mean curiosity reward r_c over updates (Fig. 8);
+//! - `scatter.svg`: the jumps (x_i, z_i) of each quarter of training (Fig. 10);
+//! - `losses.svg`: critic and actor losses, temperatures α, Q, entropies and the ICM's loss.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+/// One CSV log: its columns by header name.
+pub struct Log {
+    pub path: PathBuf,
+    columns: HashMap<String, Vec<f32>>,
+    pub rows: usize,
+}
+
+impl Log {
+    /// Reads a CSV file of numbers with a header line (the run folder's own logs). A line with
+    /// the wrong number of fields, or a field that is not a number, is an error naming the
+    /// file and line; a last line cut short (a run killed mid-write) is skipped.
+    pub fn read(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let mut lines = text.lines();
+        let header: Vec<String> = lines
+            .next()
+            .ok_or_else(|| anyhow::anyhow!("{}: empty file", path.display()))?
+            .split(',')
+            .map(str::to_string)
+            .collect();
+        let mut cols: Vec<Vec<f32>> = vec![Vec::new(); header.len()];
+        let body: Vec<&str> = lines.filter(|l| !l.is_empty()).collect();
+        let complete = if text.ends_with('\n') { body.len() } else { body.len().saturating_sub(1) };
+        for (i, line) in body[..complete].iter().enumerate() {
+            let fields: Vec<&str> = line.split(',').collect();
+            if fields.len() != header.len() {
+                anyhow::bail!(
+                    "{}:{}: {} fields, the header has {}",
+                    path.display(),
+                    i + 2,
+                    fields.len(),
+                    header.len()
+                );
+            }
+            for (c, f) in cols.iter_mut().zip(fields) {
+                let v = f
+                    .parse::<f32>()
+                    .map_err(|e| anyhow::anyhow!("{}:{}: {f:?}: {e}", path.display(), i + 2))?;
+                c.push(v);
+            }
+        }
+        Ok(Self { path: path.into(), columns: header.into_iter().zip(cols).collect(), rows: complete })
+    }
+
+    pub fn col(&self, name: &str) -> anyhow::Result<&[f32]> {
+        self.columns
+            .get(name)
+            .map(Vec::as_slice)
+            .ok_or_else(|| anyhow::anyhow!("{}: no column {name:?}", self.path.display()))
+    }
+}
+
+/// Means of consecutive blocks of `n` values (a last partial block is dropped), with the index
+/// (1-based) of each block's last value.
+pub fn block_means(v: &[f32], n: usize) -> Vec<(f32, f32)> {
+    v.chunks(n)
+        .filter(|c| c.len() == n)
+        .enumerate()
+        .map(|(k, c)| (((k + 1) * n) as f32, c.iter().sum::<f32>() / n as f32))
+        .collect()
+}
+
+/// A block size that gives ~60 points over `rows` values (at least 10).
+fn block_for(rows: usize) -> usize {
+    (rows / 60).max(10)
+}
+
+type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
+
+/// Labelled line series of one panel.
+type Series = Vec<(String, Vec<(f32, f32)>)>;
+
+const COLORS: [RGBColor; 4] = [RED, BLUE, RGBColor(0, 150, 0), RGBColor(200, 120, 0)];
+
+/// Line series on one panel: (label, points), autoscaled.
+fn panel(
+    area: &Area,
+    title: &str,
+    x_desc: &str,
+    series: &[(String, Vec<(f32, f32)>)],
+    log_y: bool,
+) -> anyhow::Result<()> {
+    let pts = series.iter().flat_map(|(_, p)| p.iter());
+    let (mut x_max, mut lo, mut hi) = (1f32, f32::MAX, f32::MIN);
+    for &(x, y) in pts {
+        let y = if log_y { y.max(1e-6).log10() } else { y };
+        if y.is_finite() {
+            x_max = x_max.max(x);
+            lo = lo.min(y);
+            hi = hi.max(y);
+        }
+    }
+    if lo > hi {
+        (lo, hi) = (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.08).max(1e-3);
+    let y_desc = if log_y { "log10" } else { "" };
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 17))
+        .margin(8)
+        .x_label_area_size(30)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0f32..x_max, (lo - pad)..(hi + pad))?;
+    chart.configure_mesh().x_desc(x_desc).y_desc(y_desc).draw()?;
+    for (k, (label, p)) in series.iter().enumerate() {
+        let color = COLORS[k % COLORS.len()];
+        let line = p.iter().map(|&(x, y)| (x, if log_y { y.max(1e-6).log10() } else { y }));
+        let s = chart.draw_series(LineSeries::new(line, color.stroke_width(2)))?;
+        if !label.is_empty() {
+            s.label(label.clone())
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], color.stroke_width(2)));
+        }
+    }
+    if series.iter().any(|(l, _)| !l.is_empty()) {
+        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    }
+    Ok(())
+}
+
+/// Every figure of one run folder. Missing logs (a run that has not started) draw nothing.
+pub fn draw_run(dir: &Path) -> anyhow::Result<()> {
+    let episodes = dir.join("episodes.csv");
+    if episodes.exists() {
+        let e = Log::read(&episodes)?;
+        if e.rows >= 20 {
+            draw_curves(dir, &e)?;
+            draw_scatter(dir, &e)?;
+        }
+    }
+    let losses = dir.join("losses.csv");
+    if losses.exists() {
+        let l = Log::read(&losses)?;
+        if l.rows >= 2 {
+            draw_losses(dir, &l)?;
+        }
+    }
+    Ok(())
+}
+
+fn draw_curves(dir: &Path, e: &Log) -> anyhow::Result<()> {
+    let b = block_for(e.rows);
+    let path = dir.join("curves.svg");
+    let root = SVGBackend::new(&path, (900, 900)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let areas = root.split_evenly((3, 1));
+    let one = |c: &str| -> anyhow::Result<Series> { Ok(vec![(String::new(), block_means(e.col(c)?, b))]) };
+    panel(
+        &areas[0],
+        &format!("take-off return (Fig. 7), means of {b} episodes"),
+        "episode",
+        &one("return_take_off")?,
+        false,
+    )?;
+    panel(&areas[1], "flight-landing return (Fig. 9)", "episode", &one("return_flight_landing")?, false)?;
+    let jump = vec![
+        ("z_i, m".to_string(), block_means(e.col("z_i")?, b)),
+        ("x_i, m".to_string(), block_means(e.col("x_i")?, b)),
+        ("touched down".to_string(), block_means(e.col("touched_down")?, b)),
+    ];
+    panel(&areas[2], "jump of the training episodes", "episode", &jump, false)?;
+    root.present()?;
+    Ok(())
+}
+
+/// Fig. 10: the (x_i, z_i) of every training episode, one panel per quarter, target marked.
+fn draw_scatter(dir: &Path, e: &Log) -> anyhow::Result<()> {
+    let (x, z) = (e.col("x_i")?, e.col("z_i")?);
+    let path = dir.join("scatter.svg");
+    let root = SVGBackend::new(&path, (1000, 1000)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let areas = root.split_evenly((2, 2));
+    let (x_max, z_max) =
+        (x.iter().fold(0.5f32, |a, &b| a.max(b)) * 1.05, z.iter().fold(0.5f32, |a, &b| a.max(b)) * 1.05);
+    let x_min = x.iter().fold(0f32, |a, &b| a.min(b));
+    let q = e.rows.div_ceil(4);
+    for (k, area) in areas.iter().enumerate() {
+        let (from, to) = (k * q, ((k + 1) * q).min(e.rows));
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("quarter {} (episodes {}–{})", k + 1, from + 1, to), ("sans-serif", 16))
+            .margin(8)
+            .x_label_area_size(30)
+            .y_label_area_size(45)
+            .build_cartesian_2d(x_min..x_max, 0f32..z_max)?;
+        chart.configure_mesh().x_desc("x_i, m").y_desc("z_i, m").draw()?;
+        chart.draw_series((from..to).map(|i| Circle::new((x[i], z[i]), 2, BLUE.mix(0.35).filled())))?;
+        chart.draw_series(std::iter::once(Cross::new((0.4f32, 0.4f32), 7, RED.stroke_width(3))))?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+fn draw_losses(dir: &Path, l: &Log) -> anyhow::Result<()> {
+    let u = l.col("update")?;
+    let s = |c: &str| -> anyhow::Result<Vec<(f32, f32)>> {
+        Ok(u.iter().copied().zip(l.col(c)?.iter().copied()).collect())
+    };
+    // Fig. 8: r_c as the learner adds it (mean over the take-off batch).
+    let path = dir.join("curiosity.svg");
+    let root = SVGBackend::new(&path, (900, 400)).into_drawing_area();
+    root.fill(&WHITE)?;
+    panel(
+        &root,
+        "mean curiosity reward r_c (Fig. 8)",
+        "update",
+        &[(String::new(), s("curiosity_reward")?)],
+        false,
+    )?;
+    root.present()?;
+
+    let path = dir.join("losses.svg");
+    let root = SVGBackend::new(&path, (900, 1500)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let areas = root.split_evenly((6, 1));
+    let two = |a: &str, b: &str| -> anyhow::Result<Series> {
+        Ok(vec![("take-off".into(), s(a)?), ("flight-landing".into(), s(b)?)])
+    };
+    panel(
+        &areas[0],
+        "critic loss",
+        "update",
+        &two("critic_loss_take_off", "critic_loss_flight_landing")?,
+        true,
+    )?;
+    panel(
+        &areas[1],
+        "actor loss",
+        "update",
+        &two("actor_loss_take_off", "actor_loss_flight_landing")?,
+        false,
+    )?;
+    panel(&areas[2], "temperature α", "update", &two("alpha_take_off", "alpha_flight_landing")?, true)?;
+    panel(&areas[3], "mean Q of the batch", "update", &two("q_take_off", "q_flight_landing")?, false)?;
+    panel(
+        &areas[4],
+        "policy entropy −E[log π] (target −12)",
+        "update",
+        &two("entropy_take_off", "entropy_flight_landing")?,
+        false,
+    )?;
+    panel(&areas[5], "ICM forward loss L_o", "update", &[(String::new(), s("icm_loss_o")?)], true)?;
+    root.present()?;
+    Ok(())
+}
+
+/// Fig. 11: the take-off return (and jump height) of several runs over episodes, one line each.
+pub fn draw_comparison(
+    out: &Path,
+    runs: &[(String, PathBuf)],
+    max_episodes: Option<usize>,
+) -> anyhow::Result<()> {
+    let mut ret = Vec::new();
+    let mut height = Vec::new();
+    for (label, dir) in runs {
+        let e = Log::read(&dir.join("episodes.csv"))?;
+        let n = max_episodes.map_or(e.rows, |m| m.min(e.rows));
+        let b = block_for(n);
+        ret.push((label.clone(), block_means(&e.col("return_take_off")?[..n], b)));
+        height.push((label.clone(), block_means(&e.col("z_i")?[..n], b)));
+    }
+    let root = SVGBackend::new(out, (900, 700)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let areas = root.split_evenly((2, 1));
+    panel(&areas[0], "take-off return (Fig. 11)", "episode", &ret, false)?;
+    panel(&areas[1], "jump height z_i, m", "episode", &height, false)?;
+    root.present()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn logs_are_read_by_column_and_bad_lines_are_named() {
+        let dir = std::env::temp_dir().join(format!("tgpo-plots-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("a.csv");
+        std::fs::write(&p, "a,b\n1,2\n3,4\n5").unwrap(); // the last line was cut short
+        let l = Log::read(&p).unwrap();
+        assert_eq!((l.rows, l.col("b").unwrap()), (2, &[2.0, 4.0][..]));
+        assert!(l.col("c").unwrap_err().to_string().contains("\"c\""));
+        std::fs::write(&p, "a,b\n1,2\n3\n").unwrap();
+        let msg = Log::read(&p).err().unwrap().to_string();
+        assert!(msg.contains("a.csv:3"), "{msg}");
+        assert_eq!(block_means(&[1.0, 3.0, 5.0, 7.0, 9.0], 2), vec![(2.0, 2.0), (4.0, 6.0)]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,104 @@
+//! Learning, not only running: a short training run of the shipped default config (fixed seed,
+//! the README's main command with a budget) must make the take-off reward and the jump height
+//! clearly better than the untrained policy's, so that a change that breaks learning fails CI.
+//!
+//! The untrained policy is version 0 (uniform random actions: the actors' warm-up), whose
+//! episodes open every run; the trained one is the run's best window of 100 episodes and the
+//! best policy the learner kept (`checkpoints/best_policy.safetensors`), evaluated with mean
+//! actions (`actor eval`) against the initial networks' policy. (The best, not the last: the
+//! default config's learning is not monotone, README: Results.)
+
+use std::process::Command;
+use std::time::Duration;
+
+use tgpo_learner::plots::Log;
+use tgpo_tests::{bin, start_learner};
+
+/// Training episodes of the run (~2 minutes on 2 cores; the default config jumps after ~1,500).
+const EPISODES: u64 = 2500;
+
+fn mean(v: &[f32]) -> f32 {
+    v.iter().sum::<f32>() / v.len().max(1) as f32
+}
+
+fn eval(policy: &std::path::Path, cfg: &std::path::Path, out: &std::path::Path) -> serde_json::Value {
+    let o = Command::new(bin("actor"))
+        .args(["eval", "--jumps", "20", "--checkpoint"])
+        .arg(policy)
+        .arg("--config")
+        .arg(cfg)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn a_short_run_of_the_default_config_learns_to_jump() {
+    let dir = tempfile::tempdir().unwrap();
+    let default = tgpo_actor::config::resolve_asset(std::path::Path::new("assets/configs/default.toml"));
+    let text = tgpo_learner::ablate::variant_config(
+        &std::fs::read_to_string(&default).unwrap(),
+        &[
+            ("replay", "shm_service", &format!("\"tgpo/test/{}/learning\"", std::process::id())),
+            ("training", "metrics_addr", "\"127.0.0.1:0\""),
+            ("training", "checkpoint_every_s", "0.0"),
+        ],
+        &default,
+    )
+    .unwrap();
+    let cfg = dir.path().join("run.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let run = dir.path().join("run");
+    let args = [
+        "--config",
+        cfg.to_str().unwrap(),
+        "--run-dir",
+        run.to_str().unwrap(),
+        "--addr",
+        "127.0.0.1:0",
+        "--local-actors",
+        "2",
+        "--max-episodes",
+        &EPISODES.to_string(),
+    ];
+    let (mut learner, _, _) = start_learner(&args, &dir.path().join("learner.log"));
+    let status = learner.wait(Duration::from_secs(1200));
+    assert!(status.success(), "learner: {status}; see {}", dir.path().join("learner.log").display());
+
+    let e = Log::read(&run.join("episodes.csv")).unwrap();
+    let (version, ret, z) =
+        (e.col("policy_version").unwrap(), e.col("return_take_off").unwrap(), e.col("z_i").unwrap());
+    let untrained: Vec<usize> = (0..e.rows).filter(|&i| version[i] == 0.0).collect();
+    assert!(untrained.len() >= 20, "{} warm-up episodes", untrained.len());
+    let pick = |v: &[f32], idx: &[usize]| idx.iter().map(|&i| v[i]).collect::<Vec<_>>();
+    let (r0, z0) = (mean(&pick(ret, &untrained)), mean(&pick(z, &untrained)));
+    // The best window of 100 trained episodes.
+    let best = |v: &[f32]| {
+        let first = untrained.len();
+        (first..e.rows.saturating_sub(100)).map(|i| mean(&v[i..i + 100])).fold(f32::MIN, f32::max)
+    };
+    let (r1, z1) = (best(ret), best(z));
+    eprintln!("take-off return {r0:.2} -> {r1:.2}, jump height {z0:.3} -> {z1:.3} m (best 100 episodes)");
+    assert!(r1 > r0 + 10.0, "take-off return: untrained {r0:.2}, best 100 trained episodes {r1:.2}");
+    assert!(z1 > z0 + 0.08, "jump height: untrained {z0:.3} m, best 100 trained episodes {z1:.3} m");
+
+    // The best policy's mean actions against the initial networks' (what `actor eval` judges).
+    let lcfg = tgpo_learner::config::LearnerConfig::load(&cfg).unwrap();
+    let agent = tgpo_learner::agent::Agent::new(17, 12, &lcfg, 0).unwrap();
+    let initial = dir.path().join("initial.safetensors");
+    std::fs::write(&initial, tgpo_learner::checkpoint::policy_blob(&agent, 0).unwrap()).unwrap();
+    let before = eval(&initial, &cfg, &dir.path().join("eval-initial"));
+    let after =
+        eval(&run.join("checkpoints/best_policy.safetensors"), &cfg, &dir.path().join("eval-trained"));
+    let h = |v: &serde_json::Value| v["mean_height_m"].as_f64().unwrap();
+    eprintln!("eval height {:.3} -> {:.3} m", h(&before), h(&after));
+    assert!(
+        h(&after) > h(&before) + 0.08,
+        "eval height: initial {:.3} m, trained {:.3} m",
+        h(&before),
+        h(&after)
+    );
+}
