@@ -357,14 +357,7 @@ impl JumpEnv {
         let (mut terminal, mut truncated) = (false, false);
         match self.stage {
             Stage::TakeOff => {
-                terms.traj = w.w_traj_tf
-                    * self.per_step(reward::r_traj(
-                        &errors,
-                        w.eps_q_tf,
-                        w.eps_qd_tf,
-                        w.eps_tau_tf,
-                        self.traj_norm(),
-                    ));
+                terms.traj = self.traj_term(&errors, Phase::TakeOff);
                 let airborne = contacts.iter().all(|c| !c);
                 let lifted = airborne
                     && match t.lift_off {
@@ -415,14 +408,7 @@ impl JumpEnv {
                 ));
             }
             Stage::FlightLanding => {
-                terms.traj = w.w_traj_fl
-                    * self.per_step(reward::r_traj(
-                        &errors,
-                        w.eps_q_fl,
-                        w.eps_qd_fl,
-                        w.eps_tau_fl,
-                        self.traj_norm(),
-                    ));
+                terms.traj = self.traj_term(&errors, Phase::FlightLanding);
                 let landed = contacts.iter().all(|c| *c);
                 if landed || last_step {
                     let x_f = self.mean_joint_x(true);
@@ -483,14 +469,7 @@ impl JumpEnv {
                 if !self.eval {
                     // Training's landing subphase: per-step r_traj; a fall ends it, charged
                     // r_comx of a tumble; standing through the window ends it.
-                    terms.traj = w.w_traj_fl
-                        * self.per_step(reward::r_traj(
-                            &errors,
-                            w.eps_q_fl,
-                            w.eps_qd_fl,
-                            w.eps_tau_fl,
-                            self.traj_norm(),
-                        ));
+                    terms.traj = self.traj_term(&errors, Phase::FlightLanding);
                     if fell {
                         terms.comx = -w.w_comx * w.comx_empty_penalty;
                     }
@@ -632,6 +611,16 @@ impl JumpEnv {
             qd: std::array::from_fn(|g| (cmd.qd_d[g] - self.obs.qd[g]).abs()),
             tau: *tau_mean,
         }
+    }
+
+    /// ω_traj r_traj of a phase, eq. (13), scaled per step as the config reads it.
+    fn traj_term(&self, errors: &TrajErrors, phase: Phase) -> f32 {
+        let w = &self.cfg.reward;
+        let (weight, eps) = match phase {
+            Phase::TakeOff => (w.w_traj_tf, (w.eps_q_tf, w.eps_qd_tf, w.eps_tau_tf)),
+            Phase::FlightLanding => (w.w_traj_fl, (w.eps_q_fl, w.eps_qd_fl, w.eps_tau_fl)),
+        };
+        weight * self.per_step(reward::r_traj(errors, eps.0, eps.1, eps.2, self.traj_norm()))
     }
 
     /// x̄_f or x̄_r of eq. (15): mean forward position of the thigh and calf joints of the pair.

@@ -54,8 +54,8 @@ pub const VARIANTS: &[Variant] = &[
     ),
     (
         "paper_landing",
-        "p_i of any flight, phase ends at touch-down",
-        &[("task", "jump_measure", "\"from_lift_off\""), ("task", "train_settle_s", "0.0")],
+        "p_i of any flight from lift-off, landed or not",
+        &[("task", "jump_measure", "\"from_lift_off\"")],
     ),
     (
         "paper_sac",
@@ -129,6 +129,10 @@ fn episodes_done(dir: &Path) -> u64 {
 }
 
 pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
+    // Resolved once: a rebuild during a long ablation replaces the file, and the running
+    // process's own path then reads "(deleted)".
+    let learner = std::env::current_exe()?;
+    let actor = sibling("actor")?;
     let base = std::fs::read_to_string(&o.config).with_context(|| format!("{}", o.config.display()))?;
     std::fs::create_dir_all(&o.out)?;
     let mut runs = Vec::new();
@@ -154,7 +158,7 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
         let started = std::time::Instant::now();
         if done < o.max_episodes {
             eprintln!("== {name}: {what} ({} episodes)", o.max_episodes);
-            let mut cmd = Command::new(std::env::current_exe()?);
+            let mut cmd = Command::new(&learner);
             cmd.arg("--config").arg(&cfg_path).arg("--local-actors").arg(o.local_actors.to_string());
             cmd.arg("--run-dir").arg(&dir).arg("--max-episodes").arg(o.max_episodes.to_string());
             if done > 0 {
@@ -181,7 +185,7 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
         let eval_dir = dir.join("eval");
         let best = dir.join("checkpoints").join(crate::service::best::BEST_POLICY_FILE);
         let policy = if best.exists() { best } else { dir.join("checkpoints/policy.safetensors") };
-        let status = Command::new(sibling("actor")?)
+        let status = Command::new(&actor)
             .arg("eval")
             .arg("--checkpoint")
             .arg(&policy)
