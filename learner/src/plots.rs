@@ -84,8 +84,15 @@ type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
 /// Labelled line series of one panel.
 type Series = Vec<(String, Vec<(f32, f32)>)>;
 
-const COLORS: [RGBColor; 7] =
-    [RED, BLUE, RGBColor(0, 150, 0), RGBColor(200, 120, 0), RGBColor(150, 0, 200), BLACK, RGBColor(0, 170, 200)];
+const COLORS: [RGBColor; 7] = [
+    RED,
+    BLUE,
+    RGBColor(0, 150, 0),
+    RGBColor(200, 120, 0),
+    RGBColor(150, 0, 200),
+    BLACK,
+    RGBColor(0, 170, 200),
+];
 
 /// Line series on one panel: (label, points), autoscaled.
 fn panel(
