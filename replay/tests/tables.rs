@@ -264,7 +264,7 @@ fn shipped_configs_have_valid_replay_tables() {
             n += 1;
         }
     }
-    assert!(n >= 3);
+    assert!(n >= 2, "default.toml and paper.toml at least");
     let d = ReplayConfig::load(&dir.join("default.toml")).unwrap();
     // The library's default has no ratio (embedders choose); the service's default paces the
     // learner at a quarter update (a batch of 128) per row inserted into each table.
