@@ -31,7 +31,7 @@ pub struct EvalOptions {
 #[derive(Debug, Clone, Serialize)]
 pub struct JumpRecord {
     pub seed: u64,
-    /// x_i, m (SPEC §5's measure, as in training).
+    /// x_i, m: the flight as measured from lift-off, landed or not (`EpisodeSummary::flight`).
     pub displacement_m: f32,
     /// z_i: COM height above stance, m.
     pub height_m: f32,
