@@ -39,6 +39,14 @@ fn rng_from_bytes(b: &[u8]) -> Option<ChaCha8Rng> {
     Some(rng)
 }
 
+/// Whether the critics normalize their hidden layers: the same weights mean another function
+/// without it, so a checkpoint says which (absent: an older checkpoint, without).
+const LAYER_NORM_KEY: &str = "config/critic_layer_norm";
+
+fn critic_layer_norm(agent: &Agent) -> bool {
+    agent.take_off.q1.net.layer_norm()
+}
+
 /// Every parameter of the agent, with its checkpoint name.
 fn params(agent: &Agent) -> Vec<Param> {
     let mut out = Vec::new();
@@ -84,6 +92,7 @@ pub fn save(agent: &mut Agent, path: &Path) -> Result<()> {
     for sac in [&agent.take_off, &agent.flight_landing] {
         map.insert(format!("rng/{}", sac.name), bytes_tensor(&rng_bytes(&sac.rng), &dev)?);
     }
+    map.insert(LAYER_NORM_KEY.into(), bytes_tensor(&[critic_layer_norm(agent) as u8], &dev)?);
     for (name, opt) in optimizers(agent) {
         map.insert(format!("{name}/t"), bytes_tensor(&opt.t.to_le_bytes(), &dev)?);
         for (i, p) in opt.params.iter().enumerate() {
@@ -124,6 +133,19 @@ pub fn load(agent: &mut Agent, path: &Path) -> Result<()> {
         ))
     };
     // Check everything before changing anything.
+    let saved_ln = match map.get(LAYER_NORM_KEY) {
+        Some(t) => t.to_vec1::<u8>()?.first().is_some_and(|v| *v != 0),
+        None => false,
+    };
+    if saved_ln != critic_layer_norm(agent) {
+        return Err(LearnerError::Checkpoint {
+            file,
+            message: format!(
+                "its critics were trained with sac.critic_layer_norm = {saved_ln}, this config says {}",
+                critic_layer_norm(agent)
+            ),
+        });
+    }
     let params = params(agent);
     let mut values = Vec::with_capacity(params.len());
     for p in &params {

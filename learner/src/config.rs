@@ -45,6 +45,15 @@ pub struct TrainingConfig {
     pub replay_url: String,
     /// Environments per local actor (`--local-actors`), 1..=64. Default 1.
     pub envs_per_actor: usize,
+    /// Seconds between validations of the newest policy: `validate_jumps` mean-action jumps
+    /// from seeds `validate_seed…` (never `actor eval`'s), scored by landed jumps' distance to
+    /// the target; the best-scoring weights are kept as `checkpoints/best_policy.safetensors`.
+    /// 0 = keep the best 100-episode training window's weights instead. Default 5; else 1..=1e6.
+    pub validate_every_s: f64,
+    /// Test jumps per validation, 1..=1000. Default 10.
+    pub validate_jumps: usize,
+    /// The first validation seed. Default 500000 (`actor eval` starts at 1000000).
+    pub validate_seed: u64,
 }
 
 impl Default for TrainingConfig {
@@ -59,6 +68,9 @@ impl Default for TrainingConfig {
             metrics_addr: "127.0.0.1:9091".into(),
             replay_url: String::new(),
             envs_per_actor: 1,
+            validate_every_s: 5.0,
+            validate_jumps: 10,
+            validate_seed: 500_000,
         }
     }
 }
@@ -95,6 +107,10 @@ pub struct SacConfig {
     /// the bonus's sign favours (measured: Q ≈ 1,265 with returns of ±10, lift-off collapsing
     /// from 99 % to 0 %). Without it α still keeps the policy exploring (eq. 7).
     pub backup_entropy: bool,
+    /// **[reading]** LayerNorm (no learned scale or shift) on the critics' hidden layers.
+    /// The paper's critics are plain MLPs (`false`); normalized critics keep Q from running
+    /// past what the rewards can pay (Ball et al. 2023, RLPD).
+    pub critic_layer_norm: bool,
 }
 
 impl Default for SacConfig {
@@ -110,6 +126,7 @@ impl Default for SacConfig {
             target_entropy: -12.0,
             init_alpha: 1.0,
             backup_entropy: false,
+            critic_layer_norm: false,
         }
     }
 }
@@ -225,6 +242,12 @@ impl LearnerConfig {
         }
         if !(t.checkpoint_every_s == 0.0 || (1.0..=1e6).contains(&t.checkpoint_every_s)) {
             return Err(("training.checkpoint_every_s".into(), "0, or 1..=1e6".into()));
+        }
+        if !(t.validate_every_s == 0.0 || (1.0..=1e6).contains(&t.validate_every_s)) {
+            return Err(("training.validate_every_s".into(), "0, or 1..=1e6".into()));
+        }
+        if !(1..=1000).contains(&t.validate_jumps) {
+            return Err(("training.validate_jumps".into(), "1..=1000".into()));
         }
         if !(1..=64).contains(&t.envs_per_actor) {
             return Err(("training.envs_per_actor".into(), "1..=64".into()));

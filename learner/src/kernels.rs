@@ -197,3 +197,48 @@ pub fn weight_grad(g: &Tensor, x: &Tensor) -> Result<Tensor> {
     })??;
     Ok(Tensor::from_vec(out, (fan_out, fan_in), g.device())?)
 }
+
+/// One hidden layer's LayerNorm, kept for its backward pass: the normalized values
+/// n = (z − mean z) / σ [B, n] and 1 / σ per row, σ = √(var z + ε).
+#[derive(Debug, Clone)]
+pub struct Norm {
+    pub n: Vec<f32>,
+    pub inv_std: Vec<f32>,
+    pub width: usize,
+}
+
+/// ReLU(LayerNorm(z)) over each row of z [B, n] (no learned scale or shift), and the norm.
+pub fn layer_norm_relu(z: &Tensor, eps: f32) -> Result<(Tensor, Norm)> {
+    let (rows, width) = z.dims2()?;
+    let (n, inv_std) = with_slice(z, |zs| {
+        let mut n = Vec::with_capacity(zs.len());
+        let mut inv_std = Vec::with_capacity(rows);
+        for row in zs.chunks_exact(width) {
+            let mean = row.iter().sum::<f32>() / width as f32;
+            let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / width as f32;
+            let inv = 1.0 / (var + eps).sqrt();
+            n.extend(row.iter().map(|v| (v - mean) * inv));
+            inv_std.push(inv);
+        }
+        (n, inv_std)
+    })?;
+    let relu: Vec<f32> = n.iter().map(|v| v.max(0.0)).collect();
+    Ok((Tensor::from_vec(relu, (rows, width), z.device())?, Norm { n, inv_std, width }))
+}
+
+/// dL/dz from dL/dn through n = (z − mean z) / σ, row by row:
+/// dz = (dn − mean(dn) − n · mean(dn ⊙ n)) / σ.
+pub fn layer_norm_grad(g: &Tensor, norm: &Norm) -> Result<Tensor> {
+    let shape = g.shape().clone();
+    let w = norm.width;
+    let out = with_slice(g, |gs| {
+        let mut out = Vec::with_capacity(gs.len());
+        for ((gr, nr), inv) in gs.chunks_exact(w).zip(norm.n.chunks_exact(w)).zip(&norm.inv_std) {
+            let mg = gr.iter().sum::<f32>() / w as f32;
+            let mgn = gr.iter().zip(nr).map(|(g, n)| g * n).sum::<f32>() / w as f32;
+            out.extend(gr.iter().zip(nr).map(|(g, n)| (g - mg - n * mgn) * inv));
+        }
+        out
+    })?;
+    Ok(Tensor::from_vec(out, shape, g.device())?)
+}

@@ -21,12 +21,18 @@ pub struct Param {
     pub var: Var,
 }
 
-/// A multilayer perceptron: Linear layers with ReLU between them, none after the last.
+/// A multilayer perceptron: Linear layers with ReLU between them, none after the last; with
+/// `layer_norm`, each hidden layer's output is normalized over its units (LayerNorm without
+/// a learned scale or shift, ε = [`LN_EPS`]) before the ReLU.
 #[derive(Debug, Clone)]
 pub struct Mlp {
     /// `(weight [out, in], bias [out])` per layer.
     layers: Vec<(Param, Param)>,
+    layer_norm: bool,
 }
+
+/// ε of the hidden layers' LayerNorm.
+pub const LN_EPS: f64 = 1e-5;
 
 impl Mlp {
     /// Dimensions `[in, hidden..., out]`; PyTorch's default init, U(±1/√fan_in), from `rng`.
@@ -44,7 +50,17 @@ impl Mlp {
                 Param { name: format!("{name}/l{i}/bias"), var: bias },
             ));
         }
-        Ok(Self { layers })
+        Ok(Self { layers, layer_norm: false })
+    }
+
+    /// The same network with (or without) LayerNorm on its hidden layers.
+    pub fn with_layer_norm(mut self, on: bool) -> Self {
+        self.layer_norm = on;
+        self
+    }
+
+    pub fn layer_norm(&self) -> bool {
+        self.layer_norm
     }
 
     /// An MLP from existing `(weight [out, in], bias [out])` layers; shapes must chain.
@@ -65,7 +81,7 @@ impl Mlp {
                 ));
             }
         }
-        Ok(Self { layers })
+        Ok(Self { layers, layer_norm: false })
     }
 
     /// Layer dimensions `[in, hidden..., out]`.
@@ -97,6 +113,11 @@ impl Mlp {
         for (i, (w, b)) in self.layers.iter().enumerate() {
             h = Linear::new(t(w), Some(t(b))).forward(&h)?;
             if i < last {
+                if self.layer_norm {
+                    let c = h.broadcast_sub(&h.mean_keepdim(D::Minus1)?)?;
+                    let std = (c.sqr()?.mean_keepdim(D::Minus1)? + LN_EPS)?.sqrt()?;
+                    h = c.broadcast_div(&std)?;
+                }
                 h = h.relu()?;
             }
         }
@@ -108,13 +129,21 @@ impl Mlp {
     pub fn forward_tape(&self, x: &Tensor) -> Result<(Tensor, Tape)> {
         let last = self.layers.len() - 1;
         let mut inputs = Vec::with_capacity(self.layers.len());
+        let mut norms = Vec::new();
         let mut h = x.detach();
         for (i, (w, b)) in self.layers.iter().enumerate() {
-            let out = kernels::linear(&h, w.var.as_tensor(), b.var.as_tensor(), i < last)?;
+            let hidden = i < last;
+            let mut out =
+                kernels::linear(&h, w.var.as_tensor(), b.var.as_tensor(), hidden && !self.layer_norm)?;
+            if hidden && self.layer_norm {
+                let (relu, norm) = kernels::layer_norm_relu(&out, LN_EPS as f32)?;
+                norms.push(norm);
+                out = relu;
+            }
             inputs.push(h);
             h = out;
         }
-        Ok((h, Tape { inputs }))
+        Ok((h, Tape { inputs, norms }))
     }
 
     /// Forward pass without autograd and without a tape.
@@ -144,8 +173,14 @@ impl Mlp {
             }
             if i > 0 || need_input {
                 let dx = kernels::input_grad(&g, w.var.as_tensor())?;
-                // The input of layer i is the ReLU output of layer i − 1.
-                g = if i > 0 { kernels::relu_mask(&dx, x)? } else { dx };
+                // The input of layer i is the ReLU output of layer i − 1 (of its LayerNorm).
+                g = if i == 0 {
+                    dx
+                } else if self.layer_norm {
+                    kernels::layer_norm_grad(&kernels::relu_mask(&dx, x)?, &tape.norms[i - 1])?
+                } else {
+                    kernels::relu_mask(&dx, x)?
+                };
             }
         }
         grads.reverse();
@@ -166,6 +201,8 @@ impl Mlp {
 pub struct Tape {
     /// The input of each layer (for hidden layers: the previous layer's ReLU output).
     pub inputs: Vec<Tensor>,
+    /// Each hidden layer's LayerNorm, when the network has it.
+    pub norms: Vec<kernels::Norm>,
 }
 
 /// What a policy sample returns: squashed action, its log-probability, and the mean action.
@@ -290,7 +327,7 @@ pub fn softplus(x: &Tensor) -> Result<Tensor> {
     Ok((x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?)?)
 }
 
-/// Q(o, a): an MLP on the concatenation [o, a] with one output.
+/// Q(o, a): an MLP on the concatenation [o, a] with one output (LayerNorm optional).
 #[derive(Debug, Clone)]
 pub struct QNetwork {
     pub net: Mlp,
@@ -302,13 +339,14 @@ impl QNetwork {
         obs_dim: usize,
         act_dim: usize,
         hidden: &[usize],
+        layer_norm: bool,
         rng: &mut ChaCha8Rng,
         dev: &Device,
     ) -> Result<Self> {
         let mut dims = vec![obs_dim + act_dim];
         dims.extend_from_slice(hidden);
         dims.push(1);
-        Ok(Self { net: Mlp::new(name, &dims, rng, dev)? })
+        Ok(Self { net: Mlp::new(name, &dims, rng, dev)?.with_layer_norm(layer_norm) })
     }
 
     pub fn forward(&self, obs: &Tensor, act: &Tensor) -> Result<Tensor> {

@@ -4,7 +4,9 @@
 //! - `curves.svg`: take-off and flight-landing returns (Fig. 7, 9) and the jump (z_i, x_i);
 //! - `curiosity.svg`: mean curiosity reward r_c over updates (Fig. 8);
 //! - `scatter.svg`: the jumps (x_i, z_i) of each quarter of training (Fig. 10);
-//! - `losses.svg`: critic and actor losses, temperatures α, Q, entropies and the ICM's loss.
+//! - `losses.svg`: critic and actor losses, temperatures α, Q, entropies and the ICM's loss;
+//! - `validation.svg`: the newest policy's mean-action test jumps over training time
+//!   (`validation.csv`, `service::best`), the kept best marked.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -149,6 +151,13 @@ pub fn draw_run(dir: &Path) -> anyhow::Result<()> {
             draw_scatter(dir, &e)?;
         }
     }
+    let validation = dir.join(crate::service::best::VALIDATION_LOG);
+    if validation.exists() {
+        let v = Log::read(&validation)?;
+        if v.rows >= 2 {
+            draw_validation(dir, &v)?;
+        }
+    }
     let losses = dir.join("losses.csv");
     if losses.exists() {
         let l = Log::read(&losses)?;
@@ -180,6 +189,37 @@ fn draw_curves(dir: &Path, e: &Log) -> anyhow::Result<()> {
         ("touched down".to_string(), block_means(e.col("touched_down")?, b)),
     ];
     panel(&areas[2], "jump of the training episodes", "episode", &jump, false)?;
+    root.present()?;
+    Ok(())
+}
+
+/// The validations: displacement, height and success of each, over training seconds; the
+/// score's running best (the policy kept) dashed.
+fn draw_validation(dir: &Path, v: &Log) -> anyhow::Result<()> {
+    let t = v.col("seconds")?;
+    let xy = |c: &str| -> anyhow::Result<Vec<(f32, f32)>> {
+        Ok(t.iter().copied().zip(v.col(c)?.iter().copied()).collect())
+    };
+    let mut best = f32::MIN;
+    let kept: Vec<(f32, f32)> = xy("score")?
+        .into_iter()
+        .map(|(x, s)| {
+            best = best.max(s);
+            (x, best)
+        })
+        .collect();
+    let path = dir.join("validation.svg");
+    let root = SVGBackend::new(&path, (900, 600)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let areas = root.split_evenly((2, 1));
+    let jumps = vec![
+        ("height, m".to_string(), xy("mean_height_m")?),
+        ("displacement, m".to_string(), xy("mean_displacement_m")?),
+        ("success".to_string(), xy("success_rate")?),
+    ];
+    panel(&areas[0], "validation: mean-action test jumps of the newest policy", "seconds", &jumps, false)?;
+    let score = vec![("score".to_string(), xy("score")?), ("best so far (kept)".to_string(), kept)];
+    panel(&areas[1], "validation score (1 = landed on the target)", "seconds", &score, false)?;
     root.present()?;
     Ok(())
 }

@@ -99,12 +99,12 @@ impl Sac {
         dev: &Device,
     ) -> Result<Self> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let h = &cfg.hidden;
+        let (h, ln) = (&cfg.hidden, cfg.critic_layer_norm);
         let actor = GaussianPolicy::new(&format!("{name}/actor"), obs_dim, h, act_dim, &mut rng, dev)?;
-        let q1 = QNetwork::new(&format!("{name}/q1"), obs_dim, act_dim, h, &mut rng, dev)?;
-        let q2 = QNetwork::new(&format!("{name}/q2"), obs_dim, act_dim, h, &mut rng, dev)?;
-        let q1_target = QNetwork::new(&format!("{name}/q1_target"), obs_dim, act_dim, h, &mut rng, dev)?;
-        let q2_target = QNetwork::new(&format!("{name}/q2_target"), obs_dim, act_dim, h, &mut rng, dev)?;
+        let q1 = QNetwork::new(&format!("{name}/q1"), obs_dim, act_dim, h, ln, &mut rng, dev)?;
+        let q2 = QNetwork::new(&format!("{name}/q2"), obs_dim, act_dim, h, ln, &mut rng, dev)?;
+        let q1_target = QNetwork::new(&format!("{name}/q1_target"), obs_dim, act_dim, h, ln, &mut rng, dev)?;
+        let q2_target = QNetwork::new(&format!("{name}/q2_target"), obs_dim, act_dim, h, ln, &mut rng, dev)?;
         q1_target.net.copy_from(&q1.net)?;
         q2_target.net.copy_from(&q2.net)?;
         let log_alpha = Var::from_vec(vec![cfg.init_alpha.ln() as f32], 1, dev)?;

@@ -97,6 +97,22 @@ fn a_checkpoint_of_another_shape_names_the_tensor_and_both_shapes() {
 }
 
 #[test]
+fn a_checkpoint_with_other_critic_normalization_is_refused() {
+    let dir = tempdir();
+    let path = dir.join("ln.safetensors");
+    let mut cfg = small(vec![32, 32]);
+    cfg.sac.critic_layer_norm = true;
+    let mut a = Agent::new(OBS_DIM, ACT_DIM, &cfg, 1).unwrap();
+    checkpoint::save(&mut a, &path).unwrap();
+    // Same shapes, another function: refused, naming the setting.
+    let mut b = Agent::new(OBS_DIM, ACT_DIM, &small(vec![32, 32]), 1).unwrap();
+    let err = checkpoint::load(&mut b, &path).unwrap_err().to_string();
+    assert!(err.contains("critic_layer_norm = true") && err.contains("ln.safetensors"), "{err}");
+    let mut c = Agent::new(OBS_DIM, ACT_DIM, &cfg, 2).unwrap();
+    checkpoint::load(&mut c, &path).unwrap();
+}
+
+#[test]
 fn the_weights_blob_carries_both_policies_and_nothing_else() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut agent = Agent::new(OBS_DIM, ACT_DIM, &small(vec![32, 32]), 2).unwrap();

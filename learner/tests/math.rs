@@ -111,9 +111,18 @@ fn max_rel_diff(a: &[&Param], b: &[&Param]) -> f32 {
 
 #[test]
 fn hand_written_gradients_match_autograd() {
+    hand_written_gradients_match_autograd_with(false);
+}
+
+#[test]
+fn hand_written_gradients_match_autograd_with_critic_layer_norm() {
+    hand_written_gradients_match_autograd_with(true);
+}
+
+fn hand_written_gradients_match_autograd_with(critic_layer_norm: bool) {
     use rand::SeedableRng;
     let dev = Device::Cpu;
-    let cfg = SacConfig { hidden: vec![64, 48], ..SacConfig::default() };
+    let cfg = SacConfig { hidden: vec![64, 48], critic_layer_norm, ..SacConfig::default() };
     let mut fast = Sac::new("s", 17, 12, &cfg, 3, &dev).unwrap();
     let mut reference = Sac::new("s", 17, 12, &cfg, 3, &dev).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);

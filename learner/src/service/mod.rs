@@ -207,8 +207,15 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
     let logger = {
         let (sh, rd) = (shared.clone(), run_dir.clone());
         let max_episodes = t.max_episodes;
-        let best = best::Best::open(&ck, &rc.env);
-        std::thread::spawn(move || progress_loop(&sh, &rd, max_episodes, best))
+        let best = best::Best::open(&ck, &rc.env, &t);
+        let (window, validator) = match best.judge {
+            best::Judge::TrainingWindow => (Some(best), None),
+            best::Judge::Validation { .. } => {
+                let sh = shared.clone();
+                (None, Some(std::thread::spawn(move || best::validate_loop(&sh, best))))
+            }
+        };
+        (std::thread::spawn(move || progress_loop(&sh, &rd, max_episodes, window)), validator)
     };
 
     let checkpoint_all = {
@@ -271,7 +278,10 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
     }
     checkpoint_all(&mut trainer.agent)?;
     result?;
-    let _ = logger.join();
+    let _ = logger.0.join();
+    if let Some(v) = logger.1 {
+        let _ = v.join();
+    }
     let _ = stop_tx.send(true);
     let _ = rt.block_on(async { tokio::time::timeout(Duration::from_secs(3), server).await });
     let c = shared.counters();
@@ -284,7 +294,8 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn progress_loop(shared: &Shared, run_dir: &RunDir, max_episodes: u64, mut best: best::Best) {
+/// Progress bar, episode log and figures; with the training-window judge, the best policy.
+fn progress_loop(shared: &Shared, run_dir: &RunDir, max_episodes: u64, mut best: Option<best::Best>) {
     let bar = indicatif::ProgressBar::new_spinner();
     bar.set_style(
         indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}")
@@ -309,10 +320,12 @@ fn progress_loop(shared: &Shared, run_dir: &RunDir, max_episodes: u64, mut best:
             shared.policy_version()
         ));
         bar.tick();
-        match best.offer(shared) {
-            Ok(Some(score)) => info!(score, "best policy so far (checkpoints/{})", best::BEST_POLICY_FILE),
-            Ok(None) => {}
-            Err(e) => warn!("best policy: {e}"),
+        match best.as_mut().map(|b| b.offer(shared)) {
+            Some(Ok(Some(score))) => {
+                info!(score, "best policy so far (checkpoints/{})", best::BEST_POLICY_FILE)
+            }
+            Some(Err(e)) => warn!("best policy: {e}"),
+            _ => {}
         }
         if last_plot.elapsed() > Duration::from_secs(30) || stopping {
             if let Err(e) = run_dir.plot() {
