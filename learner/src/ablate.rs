@@ -67,6 +67,7 @@ pub const VARIANTS: &[Variant] = &[
             ("sac", "lr_alpha", "5e-4"),
         ],
     ),
+    ("paper_critic", "plain MLP critics, no LayerNorm", &[("sac", "critic_layer_norm", "false")]),
     (
         "paper",
         "every reading literal (paper.toml) at the default's network sizes and pacing",
@@ -87,6 +88,7 @@ pub const VARIANTS: &[Variant] = &[
             ("sac", "lr_actor", "5e-4"),
             ("sac", "lr_critic", "1e-3"),
             ("sac", "lr_alpha", "5e-4"),
+            ("sac", "critic_layer_norm", "false"),
         ],
     ),
 ];

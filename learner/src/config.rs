@@ -107,9 +107,11 @@ pub struct SacConfig {
     /// the bonus's sign favours (measured: Q ≈ 1,265 with returns of ±10, lift-off collapsing
     /// from 99 % to 0 %). Without it α still keeps the policy exploring (eq. 7).
     pub backup_entropy: bool,
-    /// **[reading]** LayerNorm (no learned scale or shift) on the critics' hidden layers.
-    /// The paper's critics are plain MLPs (`false`); normalized critics keep Q from running
-    /// past what the rewards can pay (Ball et al. 2023, RLPD).
+    /// **[reading]** LayerNorm (no learned scale or shift) on the critics' hidden layers
+    /// (default `true`). The paper's critics are plain MLPs (`false`, paper.toml). Without it
+    /// the take-off critic's Q ran past the returns in every run (Q 42 while returns fell to
+    /// −7) and lift-off collapsed and recovered; with it Q follows the returns and learning
+    /// goes on (README: Results; Ball et al. 2023 normalize critics the same way).
     pub critic_layer_norm: bool,
 }
 
@@ -126,7 +128,7 @@ impl Default for SacConfig {
             target_entropy: -12.0,
             init_alpha: 1.0,
             backup_entropy: false,
-            critic_layer_norm: false,
+            critic_layer_norm: true,
         }
     }
 }
@@ -167,6 +169,7 @@ impl LearnerConfig {
                 lr_critic: 1e-3,
                 lr_alpha: 5e-4,
                 backup_entropy: true,
+                critic_layer_norm: false,
                 ..SacConfig::default()
             },
             icm: IcmConfig { reward_scale: 1.0, ..IcmConfig::default() },

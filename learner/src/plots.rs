@@ -193,10 +193,10 @@ fn draw_curves(dir: &Path, e: &Log) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The validations: displacement, height and success of each, over training seconds; the
-/// score's running best (the policy kept) dashed.
+/// The validations: displacement, height and success of each, over training episodes (they
+/// count on across resumes); the score's running best (the policy kept).
 fn draw_validation(dir: &Path, v: &Log) -> anyhow::Result<()> {
-    let t = v.col("seconds")?;
+    let t = v.col("episodes")?;
     let xy = |c: &str| -> anyhow::Result<Vec<(f32, f32)>> {
         Ok(t.iter().copied().zip(v.col(c)?.iter().copied()).collect())
     };
@@ -217,9 +217,9 @@ fn draw_validation(dir: &Path, v: &Log) -> anyhow::Result<()> {
         ("displacement, m".to_string(), xy("mean_displacement_m")?),
         ("success".to_string(), xy("success_rate")?),
     ];
-    panel(&areas[0], "validation: mean-action test jumps of the newest policy", "seconds", &jumps, false)?;
+    panel(&areas[0], "validation: mean-action test jumps of the newest policy", "episode", &jumps, false)?;
     let score = vec![("score".to_string(), xy("score")?), ("best so far (kept)".to_string(), kept)];
-    panel(&areas[1], "validation score (1 = landed on the target)", "seconds", &score, false)?;
+    panel(&areas[1], "validation score (1 = landed on the target)", "episode", &score, false)?;
     root.present()?;
     Ok(())
 }

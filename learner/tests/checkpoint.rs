@@ -105,7 +105,9 @@ fn a_checkpoint_with_other_critic_normalization_is_refused() {
     let mut a = Agent::new(OBS_DIM, ACT_DIM, &cfg, 1).unwrap();
     checkpoint::save(&mut a, &path).unwrap();
     // Same shapes, another function: refused, naming the setting.
-    let mut b = Agent::new(OBS_DIM, ACT_DIM, &small(vec![32, 32]), 1).unwrap();
+    let mut plain = small(vec![32, 32]);
+    plain.sac.critic_layer_norm = false;
+    let mut b = Agent::new(OBS_DIM, ACT_DIM, &plain, 1).unwrap();
     let err = checkpoint::load(&mut b, &path).unwrap_err().to_string();
     assert!(err.contains("critic_layer_norm = true") && err.contains("ln.safetensors"), "{err}");
     let mut c = Agent::new(OBS_DIM, ACT_DIM, &cfg, 2).unwrap();
