@@ -35,6 +35,7 @@ fn the_shipped_default_policy_jumps_and_lands() {
     );
 }
 
-const MIN_HEIGHT_M: f32 = 0.30;
+// The bar (0.30 m forward, 0.35 m high, 90 % success); shipped: 0.443 m, 0.409 m, 96 %.
+const MIN_HEIGHT_M: f32 = 0.35;
 const MIN_DISPLACEMENT_M: f32 = 0.30;
 const MIN_SUCCESS: f32 = 0.9;
