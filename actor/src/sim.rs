@@ -183,15 +183,6 @@ impl Sim {
         self.world.bodies.iter().map(|(_, b)| b.mass() * b.linvel().x).sum()
     }
 
-    /// Whole-robot centre of mass.
-    pub fn robot_com(&self) -> Vector {
-        let mut acc = Vector::ZERO;
-        for (_, b) in self.world.bodies.iter() {
-            acc += b.center_of_mass() * b.mass();
-        }
-        acc / self.total_mass()
-    }
-
     /// Ground reaction force on each foot, N, world frame: normal plus friction.
     ///
     /// rapier splits a step into `num_solver_iterations` substeps. The normal impulse it stores

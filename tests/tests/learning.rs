@@ -4,7 +4,7 @@
 //!
 //! The untrained policy is version 0 (uniform random actions: the actors' warm-up), whose
 //! episodes open every run; the trained one is the run's best window of 100 episodes and the
-//! best policy the learner kept (`checkpoints/best_policy.safetensors`), evaluated with mean
+//! best validated policy the learner kept (`checkpoints/best_policy.safetensors`), evaluated with mean
 //! actions (`actor eval`) against the initial networks' policy. (The best, not the last: the
 //! default config's learning is not monotone, README: Results.)
 
@@ -84,6 +84,16 @@ fn a_short_run_of_the_default_config_learns_to_jump() {
     eprintln!("take-off return {r0:.2} -> {r1:.2}, jump height {z0:.3} -> {z1:.3} m (best 100 episodes)");
     assert!(r1 > r0 + 10.0, "take-off return: untrained {r0:.2}, best 100 trained episodes {r1:.2}");
     assert!(z1 > z0 + 0.08, "jump height: untrained {z0:.3} m, best 100 trained episodes {z1:.3} m");
+
+    // The validation judge ran during training and kept the best-scoring validated weights.
+    let v = Log::read(&run.join("validation.csv")).unwrap();
+    assert!(v.rows >= 10, "{} validations", v.rows);
+    let best_score = v.col("score").unwrap().iter().copied().fold(f32::MIN, f32::max);
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoints/best.json")).unwrap()).unwrap();
+    let kept = record["score"].as_f64().unwrap() as f32;
+    assert!((kept - best_score).abs() < 1e-4, "kept score {kept}, best validation {best_score}");
+    assert!(record["validation"]["jumps"].as_u64() == Some(10), "{record}");
 
     // The best policy's mean actions against the initial networks' (what `actor eval` judges).
     let lcfg = tgpo_learner::config::LearnerConfig::load(&cfg).unwrap();
