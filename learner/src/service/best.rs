@@ -64,6 +64,8 @@ pub struct Best {
     sigma: [f32; 2],
     pub judge: Judge,
     pub record: Option<BestRecord>,
+    /// The policy version validated last (the validation judge skips a version seen).
+    last_validated: u64,
 }
 
 impl Best {
@@ -88,6 +90,7 @@ impl Best {
             sigma: [env.reward.sigma_x, env.reward.sigma_z],
             judge,
             record,
+            last_validated: 0,
         }
     }
 
@@ -126,22 +129,18 @@ impl Best {
 
     /// Validation judge: the newest policy's test jumps; `None` if it was validated already
     /// (or is the untrained version 0). Returns the figures, the score and whether it was kept.
-    pub fn validate(
-        &mut self,
-        shared: &Shared,
-        last: &mut u64,
-    ) -> anyhow::Result<Option<(Validation, f64, bool)>> {
+    pub fn validate(&mut self, shared: &Shared) -> anyhow::Result<Option<(Validation, f64, bool)>> {
         let Judge::Validation { jumps, seed, env, .. } = &self.judge else {
             return Ok(None);
         };
         let (version, blob) = {
             let p = shared.policy.borrow();
+            if p.0 == 0 || p.0 == self.last_validated {
+                return Ok(None);
+            }
             (p.0, p.1.clone())
         };
-        if version == 0 || version == *last {
-            return Ok(None);
-        }
-        *last = version;
+        self.last_validated = version;
         let policies = PolicySet::from_blob(&blob)?;
         let (report, _) = tgpo_actor::eval::evaluate(&policies, env, *jumps, *seed)?;
         let score = report
@@ -169,11 +168,7 @@ impl Best {
         score: f64,
     ) -> anyhow::Result<()> {
         let path = self.dir.parent().unwrap_or(&self.dir).join(VALIDATION_LOG);
-        let new = !path.exists();
-        let mut f = std::fs::OpenOptions::new().create(true).append(true).open(&path)?;
-        if new {
-            writeln!(f, "{VALIDATION_HEADER}")?;
-        }
+        let mut f = super::run_dir::open_append(&path, VALIDATION_HEADER)?;
         writeln!(
             f,
             "{:.1},{},{},{version},{},{},{},{score}",
@@ -184,6 +179,7 @@ impl Best {
             v.mean_height_m,
             v.success_rate
         )?;
+        f.flush()?;
         Ok(())
     }
 
@@ -214,19 +210,18 @@ impl Best {
     }
 }
 
-/// The validation judge's thread: validates the newest policy every `every` until the run
-/// stops, then once more (the final weights).
+/// The validation judge's thread: validates the newest policy every `every`, and once more
+/// when the run is told to stop (the weights published by then).
 pub fn validate_loop(shared: &Shared, mut best: Best) {
     let Judge::Validation { every, .. } = best.judge else {
         return;
     };
-    let mut last = 0;
     let mut next = Instant::now() + every;
     loop {
         let stopping = shared.stopping();
         if stopping || Instant::now() >= next {
             next = Instant::now() + every;
-            match best.validate(shared, &mut last) {
+            match best.validate(shared) {
                 Ok(Some((v, score, true))) => info!(
                     score,
                     height = v.mean_height_m,

@@ -18,7 +18,8 @@ pub struct RunDir {
 
 const EPISODE_HEADER: &str = "episode,actor,env,actor_episode,policy_version,steps,x_i,z_i,lifted_off,touched_down,lift_off_pitch,touch_down_pitch,lambda,take_off_factor,return_take_off,return_flight_landing";
 
-fn open_append(path: &Path, header: &str) -> std::io::Result<BufWriter<File>> {
+/// Opens a CSV log for appending; a new file gets `header` first.
+pub(super) fn open_append(path: &Path, header: &str) -> std::io::Result<BufWriter<File>> {
     let new = !path.exists();
     let mut w = BufWriter::new(std::fs::OpenOptions::new().create(true).append(true).open(path)?);
     if new {
