@@ -7,7 +7,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::config::EnvConfig;
+use crate::config::Config;
 use crate::env::JumpEnv;
 use crate::robot::RobotModel;
 use crate::spaces::Action;
@@ -28,7 +28,7 @@ pub struct BenchReport {
 }
 
 /// Steps one environment with uniform random actions for about `seconds`.
-pub fn run(cfg: &EnvConfig, model: Arc<RobotModel>, seconds: f64, seed: u64) -> BenchReport {
+pub fn run(cfg: &Config, model: Arc<RobotModel>, seconds: f64, seed: u64) -> BenchReport {
     let mut env = JumpEnv::new(cfg, model, false);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut steps, mut episodes) = (0u64, 0u64);
@@ -62,4 +62,4 @@ pub fn run(cfg: &EnvConfig, model: Arc<RobotModel>, seconds: f64, seed: u64) -> 
     }
 }
 
-pub use tgpo_proto::peak_rss_bytes;
+use tgpo_proto::host::peak_rss_bytes;

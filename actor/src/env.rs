@@ -10,56 +10,15 @@ use serde::{Deserialize, Serialize};
 
 use crate::actuator::Actuator;
 use crate::config::{
-    EnvConfig, JumpMeasure, LiftOffRule, PosBaseline, SettleAction, TakeOffDeadline, TrajScale,
+    Config, JumpMeasure, LiftOffRule, PosBaseline, SettleAction, TakeOffDeadline, TrajScale,
 };
 use crate::reward::{self, Point, TrajErrors, TrajNorm};
 use crate::robot::{Leg, RobotModel};
 use crate::sim::{foot_bottom, JointState, RobotPose, Sim};
 use crate::spaces::{Action, ActionMap, JointGroup, Observation};
 
-/// The two phases of §4.1, each with its own SAC agent.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Phase {
-    TakeOff,
-    FlightLanding,
-}
-
-/// The weighted reward terms of one transition (before the take-off factor λ·μ): the reward is
-/// `factor · sum()` for take-off, `sum()` for flight-landing. r_c is added by the learner.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct RewardTerms {
-    /// ω_pos r_pos, eq. (11).
-    pub pos: f32,
-    /// ω_vel r_vel, eq. (12).
-    pub vel: f32,
-    /// ω_traj r_traj, eq. (13) (scaled per SPEC §6A.1 in the default reading).
-    pub traj: f32,
-    /// ω_φtf r_φtf, eq. (14).
-    pub phi_tf: f32,
-    /// ω_comx r_comx, eq. (15).
-    pub comx: f32,
-    /// ω_comz r_comz, eq. (16).
-    pub comz: f32,
-    /// ω_φfl r_φfl, eq. (17).
-    pub phi_fl: f32,
-}
-
-impl RewardTerms {
-    pub fn sum(&self) -> f32 {
-        self.pos + self.vel + self.traj + self.phi_tf + self.comx + self.comz + self.phi_fl
-    }
-
-    fn add(&mut self, o: &RewardTerms) {
-        self.pos += o.pos;
-        self.vel += o.vel;
-        self.traj += o.traj;
-        self.phi_tf += o.phi_tf;
-        self.comx += o.comx;
-        self.comz += o.comz;
-        self.phi_fl += o.phi_fl;
-    }
-}
+pub use tgpo_proto::spaces::Phase;
+pub use tgpo_proto::terms::RewardTerms;
 
 /// One SAC transition of one phase. Observations are in physical units (see
 /// [`Observation::SCALE`] for the network scaling).
@@ -160,7 +119,7 @@ pub const SETTLE_MAX_PITCH_DEG: f32 = 30.0;
 
 /// One Aliengo on flat ground performing jump episodes.
 pub struct JumpEnv {
-    cfg: EnvConfig,
+    cfg: Config,
     model: Arc<RobotModel>,
     sim: Sim,
     actuator: Actuator,
@@ -197,7 +156,7 @@ pub struct JumpEnv {
 
 impl JumpEnv {
     /// A new environment; `eval` adds the settle window and success judgement.
-    pub fn new(cfg: &EnvConfig, model: Arc<RobotModel>, eval: bool) -> Self {
+    pub fn new(cfg: &Config, model: Arc<RobotModel>, eval: bool) -> Self {
         let amap = ActionMap::new(&cfg.task, &model);
         let norm = TrajNorm {
             range: std::array::from_fn(|g| amap.upper[g] - amap.lower[g]),
@@ -241,7 +200,7 @@ impl JumpEnv {
         env
     }
 
-    pub fn config(&self) -> &EnvConfig {
+    pub fn config(&self) -> &Config {
         &self.cfg
     }
 
@@ -712,7 +671,7 @@ impl JumpEnv {
 }
 
 /// The stance pose placed on the ground (trunk level, feet touching), before any settling.
-pub fn stance_pose(cfg: &EnvConfig, model: &RobotModel) -> RobotPose {
+pub fn stance_pose(cfg: &Config, model: &RobotModel) -> RobotPose {
     let t = &cfg.task;
     let q = [[t.stance_hip, t.stance_thigh, t.stance_calf]; 4];
     let z = -foot_bottom(model, &q);
@@ -721,7 +680,7 @@ pub fn stance_pose(cfg: &EnvConfig, model: &RobotModel) -> RobotPose {
 
 /// The reset pose: where the stance command comes to rest under the robot's weight (legs sag
 /// under finite K_p), so that episodes start at rest instead of with a sag transient.
-fn rest_pose(cfg: &EnvConfig, model: &RobotModel) -> RobotPose {
+fn rest_pose(cfg: &Config, model: &RobotModel) -> RobotPose {
     let stance = stance_pose(cfg, model);
     let mut sim = Sim::new(model, &cfg.sim, &stance);
     let actuator = Actuator::new(&cfg.actuator);

@@ -10,10 +10,10 @@ use anyhow::Context;
 use plotters::prelude::*;
 use serde::Serialize;
 
-use crate::config::EnvConfig;
+use crate::config::Config;
 use crate::env::JumpEnv;
-use crate::policy::PolicySet;
 use crate::robot::{Leg, RobotModel};
+use tgpo_proto::policy::PolicySet;
 
 #[derive(Debug, Clone)]
 pub struct EvalOptions {
@@ -80,7 +80,7 @@ fn frame(env: &JumpEnv) -> Frame {
 /// Runs the test jumps; `frames` of the first jump are kept for the strip.
 pub fn evaluate(
     policies: &PolicySet,
-    cfg: &EnvConfig,
+    cfg: &Config,
     jumps: usize,
     seed: u64,
 ) -> anyhow::Result<(EvalReport, Vec<Frame>)> {
@@ -247,14 +247,14 @@ pub fn write(report: &EvalReport, frames: &[Frame], out: &Path) -> anyhow::Resul
 
 /// The environment config of an evaluation: given, or the run's `config.toml`
 /// (`RUN/checkpoints/policy.safetensors` → `RUN/config.toml`), or the defaults.
-pub fn config_for(opts: &EvalOptions) -> anyhow::Result<EnvConfig> {
+pub fn config_for(opts: &EvalOptions) -> anyhow::Result<Config> {
     if let Some(p) = &opts.config {
-        return Ok(EnvConfig::load(p)?);
+        return Ok(Config::load(p)?);
     }
     let run_cfg = opts.checkpoint.parent().and_then(Path::parent).map(|d| d.join("config.toml"));
     match run_cfg.filter(|p| p.exists()) {
-        Some(p) => Ok(EnvConfig::load(&p)?),
-        None => Ok(EnvConfig::default()),
+        Some(p) => Ok(Config::load(&p)?),
+        None => Ok(Config::default()),
     }
 }
 

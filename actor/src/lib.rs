@@ -1,30 +1,38 @@
-//! tgpo's actor: the simulated Aliengo and the two-phase jumping task of the paper.
+//! tgpo's actor: the simulated Aliengo, the two-phase jumping task of the paper, and the two
+//! roles an actor process plays for a learner (training and evaluation).
 //!
 //! # Layout
-//! - [`config`]: the environment's TOML schema, defaults from SPEC.md, the `paper` preset.
 //! - [`robot`]: the URDF description, loaded and checked.
 //! - [`sim`]: the rapier3d world, joint state, torques and contact forces.
 //! - [`actuator`]: eq. (1) with torque clipping and the DC-motor envelope.
-//! - [`spaces`]: the observation (17) and action (12) layouts.
+//! - [`spaces`]: the joint groups and the action mapping onto eq. (1) (the layouts themselves
+//!   are `tgpo_proto::spaces`).
 //! - [`reward`]: one function per reward term of the paper, eq. (11)–(17), (23), (24).
 //! - [`env`]: the phase state machine of Algorithm 1, transitions and episode summaries.
 //! - [`scripted`]: a hand-written open-loop jump.
-//! - [`eval`]: `actor eval`: Table 3, Fig. 12–14 from test jumps.
-//! - [`policy`]: the two phases' policies as actors run them, read from the weights blob.
-//! - [`service`]: `actor --learner-addr`: episodes with the current policies, to the replay; [`weights`]: weights over iceoryx2.
+//! - [`eval`]: the one evaluation routine (test jumps with the mean action) and `actor eval`'s
+//!   Table 3 and Fig. 12–14.
+//! - [`link`]: the connection to the learner; [`sink`]: where transitions go
+//!   (`TransitionSink`); [`weights`]: where weights come from (`WeightSource`).
+//! - [`service`]: the training role; [`evaluator`]: the evaluation role.
 //! - [`bench`]: the `actor bench` figures.
+//!
+//! The config schema is `tgpo_proto::config`, re-exported as [`config`].
 
 pub mod actuator;
 pub mod bench;
-pub mod config;
 pub mod env;
 pub mod error;
 pub mod eval;
-pub mod policy;
+pub mod evaluator;
+pub mod link;
 pub mod reward;
 pub mod robot;
 pub mod scripted;
 pub mod service;
 pub mod sim;
+pub mod sink;
 pub mod spaces;
 pub mod weights;
+
+pub use tgpo_proto::config;

@@ -6,9 +6,11 @@ use std::sync::Arc;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-use tgpo_actor::config::EnvConfig;
 use tgpo_actor::robot::RobotModel;
-use tgpo_actor::service::{ActorOptions, TransportChoice};
+use tgpo_actor::service::ActorOptions;
+use tgpo_actor::sink::TransportChoice;
+use tgpo_proto::config::Config;
+use tokio_util::sync::CancellationToken;
 
 #[derive(Parser)]
 #[command(name = "actor", version, about = "tgpo actor: simulated Aliengo jump episodes")]
@@ -28,6 +30,10 @@ struct Cli {
     /// Stop after this many episodes (0: when the learner ends the run).
     #[arg(long, default_value_t = 0)]
     max_episodes: u64,
+    /// Be the run's evaluator: validate each new policy with mean-action test jumps and report
+    /// the scores, instead of training episodes.
+    #[arg(long)]
+    evaluator: bool,
 }
 
 #[derive(Subcommand)]
@@ -69,11 +75,23 @@ enum Command {
     },
 }
 
-fn load_config(path: Option<&PathBuf>) -> anyhow::Result<EnvConfig> {
+fn load_config(path: Option<&PathBuf>) -> anyhow::Result<Config> {
     Ok(match path {
-        Some(p) => EnvConfig::load(p)?,
-        None => EnvConfig::default(),
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
     })
+}
+
+/// A token cancelled on SIGINT or SIGTERM (watched by a thread of its own).
+fn on_signal() -> anyhow::Result<CancellationToken> {
+    let cancel = CancellationToken::new();
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let c = cancel.clone();
+    std::thread::Builder::new().name("signals".into()).spawn(move || {
+        rt.block_on(tgpo_proto::host::shutdown_signal());
+        c.cancel();
+    })?;
+    Ok(cancel)
 }
 
 fn main() -> anyhow::Result<()> {
@@ -88,13 +106,17 @@ fn main() -> anyhow::Result<()> {
         let Some(learner_addr) = cli.learner_addr else {
             anyhow::bail!("give --learner-addr URL (run episodes for a learner) or a subcommand; see --help")
         };
+        let cancel = on_signal()?;
+        if cli.evaluator {
+            return tgpo_actor::evaluator::run(&learner_addr, cancel);
+        }
         let opts = ActorOptions {
             learner_addr,
             envs: cli.envs,
             transport: cli.transport,
             max_episodes: cli.max_episodes,
         };
-        return tgpo_actor::service::run(opts);
+        return tgpo_actor::service::run(opts, cancel);
     };
     match command {
         Command::Bench { config, seconds, seed } => {

@@ -1,4 +1,8 @@
-//! The observation (17 values, SPEC §3) and action (12 values, SPEC §4) layouts, defined once.
+//! The joint groups the policy commands and the mapping of its [−1, 1] outputs onto eq. (1)'s
+//! command (docs/METHOD.md §4). The observation and action layouts themselves are shared by
+//! every process and live in `tgpo_proto::spaces` (re-exported here).
+
+pub use tgpo_proto::spaces::{Action, Observation, WEIGHT_N};
 
 use crate::config::{ActionMapping, TaskConfig};
 use crate::robot::{Leg, RobotModel};
@@ -47,102 +51,6 @@ impl JointGroup {
     pub fn index(self) -> usize {
         self as usize
     }
-}
-
-/// m·g of the shipped description (24.937 kg × 9.81 m/s²), N: the force scale of observations.
-pub const WEIGHT_N: f32 = 244.63;
-
-/// What the policy sees, SPEC §3, in physical units (m, m/s, rad, N, rad/s).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Observation {
-    /// Trunk COM forward position from the start point.
-    pub x: f32,
-    /// Trunk COM height above the ground.
-    pub z: f32,
-    pub v_x: f32,
-    pub v_z: f32,
-    /// Pitch φ, positive nose up.
-    pub pitch: f32,
-    /// Fore feet (sum of both): horizontal (forward) and vertical ground reaction force.
-    pub fore_fx: f32,
-    pub fore_fz: f32,
-    /// Rear feet (sum of both).
-    pub rear_fx: f32,
-    pub rear_fz: f32,
-    /// Joint positions by [`JointGroup`] (mean of the group's two joints).
-    pub q: [f32; 4],
-    /// Joint velocities by [`JointGroup`].
-    pub qd: [f32; 4],
-}
-
-impl Observation {
-    pub const DIM: usize = 17;
-
-    /// Fixed scales that bring each value to O(1) for the networks (**[reading]**, SPEC §3):
-    /// positions per 0.5 m, velocities per 3 m/s, pitch in rad, forces per m·g, joint angles in
-    /// rad, joint rates per 20 rad/s (Table 1's thigh limit).
-    pub const SCALE: [f32; Self::DIM] = {
-        const F: f32 = 1.0 / WEIGHT_N;
-        [2.0, 2.0, 1.0 / 3.0, 1.0 / 3.0, 1.0, F, F, F, F, 1.0, 1.0, 1.0, 1.0, 0.05, 0.05, 0.05, 0.05]
-    };
-
-    pub fn to_array(&self) -> [f32; Self::DIM] {
-        let (q, qd) = (self.q, self.qd);
-        [
-            self.x,
-            self.z,
-            self.v_x,
-            self.v_z,
-            self.pitch,
-            self.fore_fx,
-            self.fore_fz,
-            self.rear_fx,
-            self.rear_fz,
-            q[0],
-            q[1],
-            q[2],
-            q[3],
-            qd[0],
-            qd[1],
-            qd[2],
-            qd[3],
-        ]
-    }
-
-    pub fn from_array(a: &[f32; Self::DIM]) -> Self {
-        Self {
-            x: a[0],
-            z: a[1],
-            v_x: a[2],
-            v_z: a[3],
-            pitch: a[4],
-            fore_fx: a[5],
-            fore_fz: a[6],
-            rear_fx: a[7],
-            rear_fz: a[8],
-            q: [a[9], a[10], a[11], a[12]],
-            qd: [a[13], a[14], a[15], a[16]],
-        }
-    }
-
-    /// The network input: `to_array()` times [`Self::SCALE`].
-    pub fn scaled(&self) -> [f32; Self::DIM] {
-        let a = self.to_array();
-        std::array::from_fn(|i| a[i] * Self::SCALE[i])
-    }
-}
-
-/// Eq. (1)'s command for the four joint groups: q_d, q̇_d, τ_ff.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Action {
-    pub q_d: [f32; 4],
-    pub qd_d: [f32; 4],
-    pub tau_ff: [f32; 4],
-}
-
-impl Action {
-    /// Layout of the policy output: q_d (4), q̇_d (4), τ_ff (4), each by [`JointGroup`].
-    pub const DIM: usize = 12;
 }
 
 /// Per-group Table 1 limits and the mapping from the policy's [−1, 1] outputs (SPEC §4).
@@ -208,6 +116,3 @@ impl ActionMap {
         out
     }
 }
-
-// The wire layout (tgpo-proto) carries these lengths in fixed-size records.
-const _: () = assert!(Observation::DIM == tgpo_proto::OBS_DIM && Action::DIM == tgpo_proto::ACT_DIM);

@@ -1,90 +1,118 @@
-//! Policy weights over iceoryx2 for actors on the learner's host: one publish-subscribe service
-//! whose samples are the weights blob with its version in the header. History 1 gives a new
-//! subscriber the current weights; safe overflow lets the learner publish without waiting for
-//! an actor that is busy with an episode (it only ever needs the newest weights).
+//! Where an actor's policy weights come from: a [`WeightSource`] (the iceoryx2 channel on the
+//! learner's host, the learner's WatchPolicy stream elsewhere), read between episodes.
 
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
-type Svc = ipc::Service;
+use tgpo_proto::pb;
+use tgpo_proto::policy::PolicySet;
+use tgpo_proto::weights::WeightsSubscriber;
+use tokio_util::sync::CancellationToken;
+use tracing::warn;
 
-fn open(
-    node: &Node<Svc>,
-    service: &str,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [u8], u64>, String> {
-    let name = ServiceName::new(service).map_err(|e| format!("{service}: {e:?}"))?;
-    node.service_builder(&name)
-        .publish_subscribe::<[u8]>()
-        .user_header::<u64>()
-        .history_size(1)
-        .subscriber_max_buffer_size(2)
-        .subscriber_max_borrowed_samples(2)
-        .enable_safe_overflow(true)
-        .max_publishers(2)
-        .max_subscribers(64)
-        .max_nodes(128)
-        .open_or_create()
-        .map_err(|e| format!("{service}: {e:?}"))
+use crate::link::LearnerLink;
+
+/// The newest weights published since the last call: (version, blob).
+pub trait WeightSource {
+    fn latest(&mut self) -> Option<(u64, Vec<u8>)>;
 }
 
-fn node(service: &str) -> Result<Node<Svc>, String> {
-    NodeBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Svc>()
-        .map_err(|e| format!("{service}: {e:?}"))
-}
+/// Weights over shared memory (the learner's host).
+pub struct ShmWeights(WeightsSubscriber);
 
-/// The learner's side.
-pub struct WeightsPublisher {
-    publisher: Publisher<Svc, [u8], u64>,
-    _node: Node<Svc>,
-}
-
-impl WeightsPublisher {
-    /// `max_bytes`: the blob's size now (the data segment grows if the blob does).
-    pub fn open(service: &str, max_bytes: usize) -> Result<Self, String> {
-        let node = node(service)?;
-        let publisher = open(&node, service)?
-            .publisher_builder()
-            .initial_max_slice_len(max_bytes.max(1))
-            .allocation_strategy(AllocationStrategy::PowerOfTwo)
-            .create()
-            .map_err(|e| format!("{service}: {e:?}"))?;
-        Ok(Self { publisher, _node: node })
-    }
-
-    pub fn publish(&self, version: u64, blob: &[u8]) -> Result<(), String> {
-        let mut s = self.publisher.loan_slice_uninit(blob.len()).map_err(|e| format!("weights: {e:?}"))?;
-        *s.user_header_mut() = version;
-        s.write_from_slice(blob).send().map_err(|e| format!("weights: {e:?}"))?;
-        Ok(())
+impl WeightSource for ShmWeights {
+    fn latest(&mut self) -> Option<(u64, Vec<u8>)> {
+        self.0.latest().unwrap_or_else(|e| {
+            warn!("weights over shared memory: {e}");
+            None
+        })
     }
 }
 
-/// An actor's side.
-pub struct WeightsSubscriber {
-    sub: Subscriber<Svc, [u8], u64>,
-    _node: Node<Svc>,
+/// The newest weights a background WatchPolicy stream has received.
+pub struct GrpcWeights(Arc<Mutex<Option<(u64, Vec<u8>)>>>);
+
+impl WeightSource for GrpcWeights {
+    fn latest(&mut self) -> Option<(u64, Vec<u8>)> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).take()
+    }
 }
 
-impl WeightsSubscriber {
-    pub fn open(service: &str) -> Result<Self, String> {
-        let node = node(service)?;
-        let sub = open(&node, service)?
-            .subscriber_builder()
-            .history_request(1)
-            .create()
-            .map_err(|e| format!("{service}: {e:?}"))?;
-        Ok(Self { sub, _node: node })
+impl GrpcWeights {
+    /// Starts the stream on the link's runtime, from version `have` on; it reconnects until
+    /// `cancel` fires.
+    pub fn start(link: &LearnerLink, have: u64, cancel: CancellationToken) -> Self {
+        let slot = Arc::new(Mutex::new(None));
+        let (url, id, s) = (link.url().to_string(), link.actor_id(), slot.clone());
+        link.rt.spawn(async move {
+            tokio::select! {
+                _ = watch_policy(url, id, have, s) => {}
+                _ = cancel.cancelled() => {}
+            }
+        });
+        Self(slot)
     }
+}
 
-    /// The newest weights received since the last call, if any.
-    pub fn latest(&self) -> Result<Option<(u64, Vec<u8>)>, String> {
-        let mut newest = None;
-        while let Some(s) = self.sub.receive().map_err(|e| format!("weights: {e:?}"))? {
-            newest = Some((*s.user_header(), s.payload().to_vec()));
+/// The weights channel this actor should read: shared memory when `shm` and it opens, else
+/// the learner's stream.
+pub fn source(link: &LearnerLink, shm: bool, have: u64, cancel: CancellationToken) -> Box<dyn WeightSource> {
+    if shm {
+        match WeightsSubscriber::open(&link.hello.weights_shm_service) {
+            Ok(s) => return Box::new(ShmWeights(s)),
+            Err(e) => warn!("weights over shared memory unavailable ({e}); using the learner's stream"),
         }
-        Ok(newest)
+    }
+    Box::new(GrpcWeights::start(link, have, cancel))
+}
+
+/// The policies an actor acts with, switched to newer weights between episodes.
+pub struct Policies {
+    pub current: PolicySet,
+    source: Box<dyn WeightSource>,
+}
+
+impl Policies {
+    pub fn new(current: PolicySet, source: Box<dyn WeightSource>) -> Self {
+        Self { current, source }
+    }
+
+    /// Takes the newest weights if they are newer and well-formed; a malformed blob is refused
+    /// (logged) and the current policies stay.
+    pub fn refresh(&mut self) {
+        if let Some((v, blob)) = self.source.latest() {
+            match PolicySet::from_blob(&blob) {
+                Ok(p) if v > self.current.version => self.current = p,
+                Ok(_) => {}
+                Err(e) => warn!("refused weights version {v}: {e}"),
+            }
+        }
+    }
+
+    pub fn version(&self) -> u64 {
+        self.current.version
+    }
+}
+
+async fn watch_policy(url: String, actor_id: u32, mut have: u64, slot: Arc<Mutex<Option<(u64, Vec<u8>)>>>) {
+    let mut wait = Duration::from_millis(100);
+    loop {
+        if let Ok(endpoint) = tonic::transport::Channel::from_shared(url.clone()) {
+            if let Ok(ch) = endpoint.connect().await {
+                let mut c = pb::learner_client::LearnerClient::new(ch).max_decoding_message_size(1 << 30);
+                if let Ok(resp) =
+                    c.watch_policy(pb::WatchPolicyRequest { actor_id, have_version: have }).await
+                {
+                    let mut stream = resp.into_inner();
+                    wait = Duration::from_millis(100);
+                    while let Ok(Some(u)) = stream.message().await {
+                        have = u.version;
+                        *slot.lock().unwrap_or_else(|e| e.into_inner()) = Some((u.version, u.policy_blob));
+                    }
+                }
+            }
+        }
+        tokio::time::sleep(wait).await;
+        wait = (wait * 2).min(Duration::from_secs(5));
     }
 }

@@ -6,12 +6,12 @@ use common::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::math::{Pose, Vector};
-use tgpo_actor::config::EnvConfig;
 use tgpo_actor::env::{stance_pose, JumpEnv};
 use tgpo_actor::sim::{JointState, Sim};
 use tgpo_actor::spaces::JointGroup;
+use tgpo_proto::config::Config;
 
-fn long_env(cfg: &mut EnvConfig) -> JumpEnv {
+fn long_env(cfg: &mut Config) -> JumpEnv {
     cfg.task.reset_joint_noise = 0.0;
     cfg.task.reset_height_noise = 0.0;
     cfg.task.max_steps = 10_000;
@@ -21,7 +21,7 @@ fn long_env(cfg: &mut EnvConfig) -> JumpEnv {
 
 #[test]
 fn standing_balances_the_weight_at_stance_height() {
-    let mut cfg = EnvConfig::default();
+    let mut cfg = Config::default();
     let mut env = long_env(&mut cfg);
     // 2 s of holding the stance; forces averaged over the last 0.1 s (one instant jitters).
     let mut fz = Vec::new();
@@ -50,7 +50,7 @@ fn standing_balances_the_weight_at_stance_height() {
 
 #[test]
 fn friction_balances_a_horizontal_push() {
-    let mut cfg = EnvConfig::default();
+    let mut cfg = Config::default();
     let mut env = long_env(&mut cfg);
     for _ in 0..50 {
         env.step(&HOLD);
@@ -81,7 +81,7 @@ fn friction_balances_a_horizontal_push() {
 
 #[test]
 fn free_fall_follows_gravity_and_mass_matches_the_description() {
-    let cfg = EnvConfig::default();
+    let cfg = Config::default();
     let model = model(&cfg);
     let mut pose = stance_pose(&cfg, &model);
     pose.trunk = Pose::from_translation(Vector::new(0.0, 0.0, 1.0));
@@ -125,7 +125,7 @@ fn free_fall_follows_gravity_and_mass_matches_the_description() {
 
 #[test]
 fn torques_and_joint_limits_hold_under_saturating_actions() {
-    let mut cfg = EnvConfig::default();
+    let mut cfg = Config::default();
     cfg.task.max_steps = 300;
     let model = model(&cfg);
     let mut env = JumpEnv::new(&cfg, model.clone(), false);
@@ -169,7 +169,7 @@ fn torques_and_joint_limits_hold_under_saturating_actions() {
 }
 
 /// Peak calf speed of a full-torque knee extension from the stance.
-fn push_calf_speed(cfg: &EnvConfig) -> f32 {
+fn push_calf_speed(cfg: &Config) -> f32 {
     let mut env = JumpEnv::new(cfg, model(cfg), false);
     let push = [0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0];
     let mut peak = 0.0f32;
@@ -184,7 +184,7 @@ fn push_calf_speed(cfg: &EnvConfig) -> f32 {
 
 #[test]
 fn the_motor_envelope_bounds_joint_speed_in_a_push() {
-    let cfg = EnvConfig::default();
+    let cfg = Config::default();
     let limited = push_calf_speed(&cfg);
     let mut unlimited_cfg = cfg.clone();
     unlimited_cfg.actuator.tau_sat_ratio = 0.0;
@@ -197,7 +197,7 @@ fn the_motor_envelope_bounds_joint_speed_in_a_push() {
 
 #[test]
 fn same_seed_and_actions_give_bit_identical_observations() {
-    let cfg = EnvConfig::default();
+    let cfg = Config::default();
     let run = || {
         let mut env = JumpEnv::new(&cfg, model(&cfg), false);
         let mut rng = ChaCha8Rng::seed_from_u64(42);

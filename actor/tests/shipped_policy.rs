@@ -5,13 +5,13 @@
 
 use std::path::Path;
 
-use tgpo_actor::config::{resolve_asset, EnvConfig};
 use tgpo_actor::eval::{evaluate, table_markdown};
-use tgpo_actor::policy::PolicySet;
+use tgpo_proto::config::{resolve_asset, Config};
+use tgpo_proto::policy::PolicySet;
 
 #[test]
 fn the_shipped_default_policy_jumps_and_lands() {
-    let cfg = EnvConfig::load(&resolve_asset(Path::new("assets/configs/default.toml"))).unwrap();
+    let cfg = Config::load(&resolve_asset(Path::new("assets/configs/default.toml"))).unwrap();
     let blob = std::fs::read(resolve_asset(Path::new("assets/policies/default.safetensors"))).unwrap();
     let policies = PolicySet::from_blob(&blob).unwrap();
     let (r, _) = evaluate(&policies, &cfg, 50, 1_000_000).unwrap();

@@ -3,9 +3,9 @@
 mod common;
 
 use common::*;
-use tgpo_actor::config::EnvConfig;
 use tgpo_actor::env::{Episode, JumpEnv, Phase};
 use tgpo_actor::{reward, scripted};
+use tgpo_proto::config::Config;
 
 struct Trace {
     phases: Vec<Phase>,
@@ -148,7 +148,7 @@ fn a_leg_retraction_is_not_a_lift_off_unless_read_literally() {
     assert!(env.observation().v_z < 0.0, "falling when unloaded");
     assert_eq!(phase, Phase::TakeOff, "default reading: still take-off at step {i}");
 
-    let mut cfg = EnvConfig::paper();
+    let mut cfg = Config::paper();
     cfg.task.reset_joint_noise = 0.0;
     cfg.task.reset_height_noise = 0.0;
     // The paper mapping puts q_d = -1 at the bottom of each joint's range.
@@ -186,8 +186,8 @@ fn running_out_of_take_off_steps_is_a_charged_failure() {
     assert!(ep.summary.lift_off.is_none() && ep.summary.touch_down.is_none());
 
     // The literal reading: no deadline but N, where the phase is truncated (bootstrap).
-    let mut cfg = EnvConfig::default();
-    cfg.task.take_off_deadline = tgpo_actor::config::TakeOffDeadline::Truncate;
+    let mut cfg = Config::default();
+    cfg.task.take_off_deadline = tgpo_proto::config::TakeOffDeadline::Truncate;
     cfg.task.take_off_max_steps = cfg.task.max_steps;
     let mut env = JumpEnv::new(&cfg, model(&cfg), false);
     let mut steps = 0;
@@ -223,12 +223,12 @@ fn evaluation_judges_the_landing_through_the_settle_window() {
 
 #[test]
 fn r_pos_against_no_jump_is_zero_for_no_jump_and_positive_for_a_jump() {
-    let mut cfg = EnvConfig::default();
+    let mut cfg = Config::default();
     cfg.task.reset_joint_noise = 0.0;
     cfg.task.reset_height_noise = 0.0;
-    cfg.reward.pos_baseline = tgpo_actor::config::PosBaseline::NoJump;
-    cfg.reward.lambda = tgpo_actor::config::LambdaMode::Off;
-    cfg.task.jump_measure = tgpo_actor::config::JumpMeasure::FromLiftOff;
+    cfg.reward.pos_baseline = tgpo_proto::config::PosBaseline::NoJump;
+    cfg.reward.lambda = tgpo_proto::config::LambdaMode::Off;
+    cfg.task.jump_measure = tgpo_proto::config::JumpMeasure::FromLiftOff;
     let mut env = JumpEnv::new(&cfg, model(&cfg), false);
     while !env.step(&HOLD).done {}
     let stand = env.take_episode().expect("episode");

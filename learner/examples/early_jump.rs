@@ -13,14 +13,13 @@ use candle_core::{Device, Tensor};
 use clap::Parser;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use tgpo_actor::config::EnvConfig;
 use tgpo_actor::env::{JumpEnv, Phase as EnvPhase, Transition};
 use tgpo_actor::robot::RobotModel;
 use tgpo_actor::spaces::{Action, Observation};
 use tgpo_learner::agent::Agent;
-use tgpo_learner::config::LearnerConfig;
 use tgpo_learner::nn::normal;
 use tgpo_learner::sac::Batch;
+use tgpo_proto::config::Config;
 
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
@@ -96,16 +95,12 @@ impl Table {
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
-    let env_cfg = match &args.config {
-        Some(p) => EnvConfig::load(p)?,
-        None => EnvConfig::default(),
-    };
-    let model = Arc::new(RobotModel::load(&env_cfg.urdf_path())?);
-    let mut env = JumpEnv::new(&env_cfg, model, false);
     let mut cfg = match &args.config {
-        Some(p) => LearnerConfig::load(p)?,
-        None => LearnerConfig::default(),
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
     };
+    let model = Arc::new(RobotModel::load(&cfg.urdf_path())?);
+    let mut env = JumpEnv::new(&cfg, model, false);
     if let Some(h) = args.hidden {
         cfg.sac.hidden = vec![h, h];
         cfg.icm.hidden = vec![h, h];
@@ -114,7 +109,7 @@ fn main() -> anyhow::Result<()> {
         cfg.sac.batch_size = b;
     }
     let batch = cfg.sac.batch_size;
-    let mut agent = Agent::new(Observation::DIM, Action::DIM, &cfg, args.seed)?;
+    let mut agent = Agent::new(&cfg, args.seed)?;
     let dev = Device::Cpu;
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed ^ 0x5eed);
     let (mut tf, mut fl) = (Table::new(1_000_000), Table::new(1_000_000));

@@ -8,6 +8,8 @@
 //! continues where it stopped.
 
 use std::path::{Path, PathBuf};
+
+use crate::run_dir::RunPaths;
 use std::process::Command;
 
 use anyhow::Context;
@@ -123,7 +125,7 @@ fn sibling(name: &str) -> anyhow::Result<PathBuf> {
 
 /// Episodes already in a run folder's checkpointed counters (0 when none).
 fn episodes_done(dir: &Path) -> u64 {
-    std::fs::read_to_string(dir.join("checkpoints/state.json"))
+    std::fs::read_to_string(RunPaths::new(dir).state())
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .and_then(|v| v["episodes"].as_u64())
@@ -179,14 +181,15 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
         let minutes = read_json(dir.join("trained.json"))
             .and_then(|v| v["minutes"].as_f64())
             .map_or("–".to_string(), |m| format!("{m:.1}"));
-        let kept = read_json(dir.join("checkpoints/best.json"))
+        let paths = RunPaths::new(&dir);
+        let kept = read_json(paths.best_record())
             .and_then(|v| v["episodes"].as_u64())
             .map_or("–".to_string(), |e| e.to_string());
         // The run's best policy, as for the main run (README: Results); the final one if the
         // run never kept one (no landed jump).
         let eval_dir = dir.join("eval");
-        let best = dir.join("checkpoints").join(crate::service::best::BEST_POLICY_FILE);
-        let policy = if best.exists() { best } else { dir.join("checkpoints/policy.safetensors") };
+        let best = paths.best_policy();
+        let policy = if best.exists() { best } else { paths.policy() };
         let status = Command::new(&actor)
             .arg("eval")
             .arg("--checkpoint")
@@ -240,15 +243,13 @@ mod tests {
         assert_eq!(doc["reward"]["w_pos"].as_float(), Some(50.0));
         assert_eq!(doc["icm"]["enabled"].as_bool(), Some(false));
         // Every preset's overrides give a config the environment and the learner accept.
-        let default = std::fs::read_to_string(tgpo_actor::config::resolve_asset(Path::new(
+        let default = std::fs::read_to_string(tgpo_proto::config::resolve_asset(Path::new(
             "assets/configs/default.toml",
         )))
         .unwrap();
         for (name, _, ov) in VARIANTS {
             let t = variant_config(&default, ov, Path::new("default.toml")).unwrap();
-            tgpo_actor::config::EnvConfig::from_toml(&t, Path::new(name))
-                .unwrap_or_else(|e| panic!("{name}: {e}"));
-            crate::config::LearnerConfig::from_toml(&t, Path::new(name))
+            tgpo_proto::config::Config::from_toml(&t, Path::new(name))
                 .unwrap_or_else(|e| panic!("{name}: {e}"));
         }
     }

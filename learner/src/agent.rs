@@ -4,13 +4,15 @@
 use candle_core::{Device, Tensor};
 use serde::Serialize;
 
-use crate::config::LearnerConfig;
+use tgpo_proto::{ACT_DIM, OBS_DIM};
+
+use crate::config::Config;
 use crate::error::Result;
 use crate::icm::{Icm, IcmMetrics};
 use crate::sac::{Batch, Sac, SacMetrics};
 
 /// Which policy a transition belongs to (§4.1): the environment's phases.
-pub use tgpo_actor::env::Phase;
+pub use tgpo_proto::spaces::Phase;
 
 /// Metrics of one combined update, with stable keys.
 #[derive(Debug, Clone, Copy, Default, Serialize)]
@@ -21,7 +23,7 @@ pub struct UpdateMetrics {
 }
 
 pub struct Agent {
-    pub cfg: LearnerConfig,
+    pub cfg: Config,
     pub take_off: Sac,
     pub flight_landing: Sac,
     /// `None` with the ICM off (ablation).
@@ -31,8 +33,14 @@ pub struct Agent {
 }
 
 impl Agent {
-    /// A fresh agent; every network's initialization and noise stream derive from `seed`.
-    pub fn new(obs_dim: usize, act_dim: usize, cfg: &LearnerConfig, seed: u64) -> Result<Self> {
+    /// A fresh agent for the shared observation and action layouts (`tgpo_proto::spaces`);
+    /// every network's initialization and noise stream derive from `seed`.
+    pub fn new(cfg: &Config, seed: u64) -> Result<Self> {
+        Self::with_dims(OBS_DIM, ACT_DIM, cfg, seed)
+    }
+
+    /// A fresh agent for other input and output sizes (tests of shape checks).
+    pub fn with_dims(obs_dim: usize, act_dim: usize, cfg: &Config, seed: u64) -> Result<Self> {
         let dev = Device::Cpu;
         let take_off =
             Sac::new("take_off", obs_dim, act_dim, &cfg.sac, seed.wrapping_mul(3).wrapping_add(1), &dev)?;
@@ -127,7 +135,7 @@ impl Agent {
 
 /// r + ω_c · scale · r_c (eq. 8, 22), r_c from the current ICM (**[reading]**, SPEC §6: it
 /// fades as the ICM learns); the batch unchanged with the ICM off.
-fn with_curiosity(cfg: &LearnerConfig, icm: Option<&Icm>, b: &Batch) -> Result<Batch> {
+fn with_curiosity(cfg: &Config, icm: Option<&Icm>, b: &Batch) -> Result<Batch> {
     let Some(icm) = icm else { return Ok(b.clone()) };
     let r_c = icm.curiosity_reward(&b.obs, &b.action, &b.next_obs)?;
     let bonus = (r_c * (cfg.icm.w_c * cfg.icm.reward_scale))?;

@@ -8,14 +8,13 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::agent::Agent;
-use crate::config::LearnerConfig;
+use crate::config::Config;
 use crate::error::Result;
 use crate::sac::Batch;
-use tgpo_actor::bench::peak_rss_bytes;
+use tgpo_proto::host::peak_rss_bytes;
 
 /// Observation and action sizes of the jumping task (SPEC §3, §4).
-pub const OBS_DIM: usize = tgpo_actor::spaces::Observation::DIM;
-pub const ACT_DIM: usize = tgpo_actor::spaces::Action::DIM;
+pub use tgpo_proto::{ACT_DIM, OBS_DIM};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
@@ -39,8 +38,8 @@ pub fn random_batch(rng: &mut ChaCha8Rng, n: usize) -> Result<Batch> {
 }
 
 /// Runs `warmup` updates, then updates for about `seconds`.
-pub fn run(cfg: &LearnerConfig, seconds: f64, warmup: usize) -> Result<BenchReport> {
-    let mut agent = Agent::new(OBS_DIM, ACT_DIM, cfg, 0)?;
+pub fn run(cfg: &Config, seconds: f64, warmup: usize) -> Result<BenchReport> {
+    let mut agent = Agent::new(cfg, 0)?;
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let b = cfg.sac.batch_size;
     let batches = [random_batch(&mut rng, b)?, random_batch(&mut rng, b)?, random_batch(&mut rng, b)?];

@@ -14,8 +14,8 @@ use crate::error::{LearnerError, Result};
 use crate::nn::Param;
 use crate::sac::Sac;
 
-/// The blob's format is defined with its reader, `tgpo_actor::policy`.
-pub use tgpo_actor::policy::POLICY_FORMAT;
+/// The blob's format is defined with its reader, `tgpo_proto::policy`.
+pub use tgpo_proto::policy::POLICY_FORMAT;
 
 fn bytes_tensor(bytes: &[u8], dev: &Device) -> Result<Tensor> {
     Ok(Tensor::from_slice(bytes, bytes.len(), dev)?)
@@ -78,7 +78,7 @@ fn optimizers(agent: &mut Agent) -> Vec<(String, &mut Adam)> {
     out
 }
 
-/// Writes the whole training state to `path` atomically (a temporary file, then rename).
+/// Writes the whole training state to `path` atomically (`tgpo_proto::fsx::write_atomic`).
 pub fn save(agent: &mut Agent, path: &Path) -> Result<()> {
     let dev = agent.dev.clone();
     let mut map: HashMap<String, Tensor> = HashMap::new();
@@ -100,11 +100,9 @@ pub fn save(agent: &mut Agent, path: &Path) -> Result<()> {
             map.insert(format!("{name}/v/{}", p.name), opt.v[i].clone());
         }
     }
-    let tmp = path.with_extension("safetensors.tmp");
     let err = |e: String| LearnerError::Checkpoint { file: path.to_path_buf(), message: e };
-    candle_core::safetensors::save(&map, &tmp).map_err(|e| err(e.to_string()))?;
-    std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))?;
-    Ok(())
+    let bytes = safetensors::serialize(&map, None).map_err(|e| err(e.to_string()))?;
+    tgpo_proto::fsx::write_atomic(path, &bytes).map_err(|e| err(e.to_string()))
 }
 
 /// Restores a checkpoint into an agent of the same shapes. A missing tensor or one of another
@@ -194,7 +192,7 @@ pub fn load(agent: &mut Agent, path: &Path) -> Result<()> {
 }
 
 /// The actors' weights blob: safetensors bytes of the two policies, with the version and
-/// format in its metadata (read by `tgpo_actor::policy::PolicySet::from_blob`).
+/// format in its metadata (read by `tgpo_proto::policy::PolicySet::from_blob`).
 pub fn policy_blob(agent: &Agent, version: u64) -> Result<Vec<u8>> {
     let mut tensors: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::new();
     for sac in [&agent.take_off, &agent.flight_landing] {

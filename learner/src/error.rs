@@ -1,11 +1,9 @@
-//! Errors the learner expects: bad configs and checkpoints that do not fit.
+//! Errors the learner expects: checkpoints that do not fit.
 
 use std::path::PathBuf;
 
 #[derive(Debug, thiserror::Error)]
 pub enum LearnerError {
-    #[error("invalid config {file}: {message}")]
-    Config { file: PathBuf, message: String },
     /// A checkpoint tensor whose shape differs from the network's.
     #[error("checkpoint {file}: tensor `{tensor}` has shape {found:?}, the network needs {expected:?}")]
     Shape { file: PathBuf, tensor: String, expected: Vec<usize>, found: Vec<usize> },

@@ -1,7 +1,7 @@
-//! tgpo's learner core: two-phase SAC plus the ICM in candle (SPEC §7).
+//! tgpo's learner: two-phase SAC plus the ICM in candle (docs/METHOD.md §7), and the training
+//! service around them. It steps no simulation: evaluation is an actor's job.
 //!
 //! # Layout
-//! - [`config`]: network shapes and hyperparameters, `paper` and default presets.
 //! - [`nn`]: the networks, defined once (MLP, tanh-Gaussian policy, Q-network).
 //! - [`kernels`]: fused element-wise kernels of the hand-written backward pass.
 //! - [`adam`]: Adam with checkpointable moments.
@@ -9,20 +9,26 @@
 //! - [`icm`]: the curiosity module, eq. (18)–(22).
 //! - [`agent`]: both phases and the ICM updated together.
 //! - [`checkpoint`]: safetensors save/restore of everything; the policy weights blob for actors.
-//! - [`bench`]: the `learner bench` figures.
+//! - [`service`]: `learner --config`: training loop, gRPC services, metrics, local actors.
+//! - [`run_dir`]: the run folder and every file in it.
 //! - [`plots`]: the training figures, drawn from a run folder's logs.
 //! - [`ablate`]: `learner ablate`, variants trained with the same budget (Fig. 11).
+//! - [`bench`]: the `learner bench` figures.
+//!
+//! The config schema is `tgpo_proto::config`, re-exported as [`config`].
 
 pub mod ablate;
 pub mod adam;
 pub mod agent;
 pub mod bench;
 pub mod checkpoint;
-pub mod config;
 pub mod error;
 pub mod icm;
 pub mod kernels;
 pub mod nn;
 pub mod plots;
+pub mod run_dir;
 pub mod sac;
 pub mod service;
+
+pub use tgpo_proto::config;

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-use tgpo_learner::config::LearnerConfig;
+use tgpo_proto::config::Config;
 
 // The allocator is the largest single lever on candle's CPU speed (candle-cpu-notes.md).
 #[global_allocator]
@@ -23,10 +23,12 @@ struct Cli {
     /// Start this many actor processes on this host (shared memory).
     #[arg(long, default_value_t = 0)]
     local_actors: usize,
-    /// Run folder: config copy, checkpoints, logs, curves.
-    #[arg(long, default_value = "runs/latest")]
-    run_dir: PathBuf,
-    /// Continue from the run folder's checkpoint (networks, replay, counters).
+    /// Run folder: config copy, checkpoints, logs, figures. Default: a new folder
+    /// runs/<config name>-s<seed>-<UTC time>; a folder that holds anything is refused unless
+    /// --resume.
+    #[arg(long)]
+    run_dir: Option<PathBuf>,
+    /// Continue the run in --run-dir from its checkpoint (networks, replay, counters).
     #[arg(long)]
     resume: bool,
     /// Override `[training] max_updates`.
@@ -58,7 +60,7 @@ enum Command {
     },
     /// Redraw a run folder's training figures from its logs (curves, curiosity, scatter, losses).
     Plot {
-        #[arg(long, default_value = "runs/latest")]
+        #[arg(long)]
         run_dir: PathBuf,
     },
     /// Train variants of a config with the same seed and budget, evaluate each, and plot their
@@ -106,7 +108,7 @@ enum Command {
 }
 
 /// candle's element-wise thread pool spin-waits between ops; with the heavy element-wise work
-/// in our own kernels (on rayon's pool) one thread is fastest (measured: README). A value the
+/// in our own kernels (on rayon's pool) one thread is fastest (docs/BENCHMARKS.md). A value the
 /// user set is kept.
 fn default_threads() {
     if std::env::var_os("CANDLE_NUM_THREADS").is_none() {
@@ -132,6 +134,10 @@ fn main() -> anyhow::Result<()> {
             "--actor-transport {:?}: expected auto, shm or grpc",
             cli.actor_transport
         );
+        anyhow::ensure!(
+            !cli.resume || cli.run_dir.is_some(),
+            "--resume needs --run-dir DIR (the run to continue)"
+        );
         return tgpo_learner::service::run(tgpo_learner::service::RunOptions {
             config,
             local_actors: cli.local_actors,
@@ -148,14 +154,17 @@ fn main() -> anyhow::Result<()> {
             let config = config
                 .or_else(|| checkpoint.parent().and_then(|d| d.parent()).map(|d| d.join("config.toml")))
                 .context("give --config")?;
-            let cfg = LearnerConfig::load(&config)?;
-            let mut agent = tgpo_learner::agent::Agent::new(17, 12, &cfg, 0)?;
+            let cfg = Config::load(&config)?;
+            let mut agent = tgpo_learner::agent::Agent::new(&cfg, 0)?;
             tgpo_learner::checkpoint::load(&mut agent, &checkpoint)?;
-            std::fs::write(&out, tgpo_learner::checkpoint::policy_blob(&agent, agent.updates)?)?;
+            tgpo_proto::fsx::write_atomic(
+                &out,
+                &tgpo_learner::checkpoint::policy_blob(&agent, agent.updates)?,
+            )?;
             println!("{} (version {})", out.display(), agent.updates);
         }
         Command::Plot { run_dir } => {
-            tgpo_learner::plots::draw_run(&run_dir)?;
+            tgpo_learner::plots::draw_run(&tgpo_learner::run_dir::RunPaths::new(&run_dir))?;
             println!("{}", run_dir.display());
         }
         Command::Ablate { config, variants, out, max_episodes, local_actors, jumps } => {
@@ -184,9 +193,9 @@ fn main() -> anyhow::Result<()> {
         }
         Command::Bench { config, paper, seconds, warmup } => {
             let cfg = match (config, paper) {
-                (Some(p), _) => LearnerConfig::load(&p)?,
-                (None, true) => LearnerConfig::paper(),
-                (None, false) => LearnerConfig::default(),
+                (Some(p), _) => Config::load(&p)?,
+                (None, true) => Config::paper(),
+                (None, false) => Config::default(),
             };
             let report = tgpo_learner::bench::run(&cfg, seconds, warmup)?;
             println!("{}", serde_json::to_string(&report).context("serializing the report")?);

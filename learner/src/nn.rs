@@ -9,10 +9,10 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::Result;
 use crate::kernels;
 
-/// log σ is squashed into [LOG_STD_MIN, LOG_STD_MAX] (`tgpo_actor::policy`, where actors
+/// log σ is squashed into [LOG_STD_MIN, LOG_STD_MAX] (`tgpo_proto::policy`, where actors
 /// evaluate the same function).
-pub const LOG_STD_MIN: f64 = tgpo_actor::policy::LOG_STD_MIN as f64;
-pub const LOG_STD_MAX: f64 = tgpo_actor::policy::LOG_STD_MAX as f64;
+pub const LOG_STD_MIN: f64 = tgpo_proto::policy::LOG_STD_MIN as f64;
+pub const LOG_STD_MAX: f64 = tgpo_proto::policy::LOG_STD_MAX as f64;
 
 /// A named trainable tensor.
 #[derive(Debug, Clone)]

@@ -6,12 +6,14 @@
 //! - `scatter.svg`: the jumps (x_i, z_i) of each quarter of training (Fig. 10);
 //! - `losses.svg`: critic and actor losses, temperatures α, Q, entropies and the ICM's loss;
 //! - `validation.svg`: the newest policy's mean-action test jumps over training time
-//!   (`validation.csv`, `service::best`), the kept best marked.
+//!   (`validation.csv`, the evaluator actor's reports), the kept best marked.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use plotters::coord::Shift;
+
+use crate::run_dir::RunPaths;
 use plotters::prelude::*;
 
 /// One CSV log: its columns by header name.
@@ -142,35 +144,35 @@ fn panel(
 }
 
 /// Every figure of one run folder. Missing logs (a run that has not started) draw nothing.
-pub fn draw_run(dir: &Path) -> anyhow::Result<()> {
-    let episodes = dir.join("episodes.csv");
+pub fn draw_run(paths: &RunPaths) -> anyhow::Result<()> {
+    let episodes = paths.episodes();
     if episodes.exists() {
         let e = Log::read(&episodes)?;
         if e.rows >= 20 {
-            draw_curves(dir, &e)?;
-            draw_scatter(dir, &e)?;
+            draw_curves(paths, &e)?;
+            draw_scatter(paths, &e)?;
         }
     }
-    let validation = dir.join(crate::service::best::VALIDATION_LOG);
+    let validation = paths.validation();
     if validation.exists() {
         let v = Log::read(&validation)?;
         if v.rows >= 2 {
-            draw_validation(dir, &v)?;
+            draw_validation(paths, &v)?;
         }
     }
-    let losses = dir.join("losses.csv");
+    let losses = paths.losses();
     if losses.exists() {
         let l = Log::read(&losses)?;
         if l.rows >= 2 {
-            draw_losses(dir, &l)?;
+            draw_losses(paths, &l)?;
         }
     }
     Ok(())
 }
 
-fn draw_curves(dir: &Path, e: &Log) -> anyhow::Result<()> {
+fn draw_curves(paths: &RunPaths, e: &Log) -> anyhow::Result<()> {
     let b = block_for(e.rows);
-    let path = dir.join("curves.svg");
+    let path = paths.figure("curves.svg");
     let root = SVGBackend::new(&path, (900, 900)).into_drawing_area();
     root.fill(&WHITE)?;
     let areas = root.split_evenly((3, 1));
@@ -195,7 +197,7 @@ fn draw_curves(dir: &Path, e: &Log) -> anyhow::Result<()> {
 
 /// The validations: displacement, height and success of each, over training episodes (they
 /// count on across resumes); the score's running best (the policy kept).
-fn draw_validation(dir: &Path, v: &Log) -> anyhow::Result<()> {
+fn draw_validation(paths: &RunPaths, v: &Log) -> anyhow::Result<()> {
     let t = v.col("episodes")?;
     let xy = |c: &str| -> anyhow::Result<Vec<(f32, f32)>> {
         Ok(t.iter().copied().zip(v.col(c)?.iter().copied()).collect())
@@ -208,7 +210,7 @@ fn draw_validation(dir: &Path, v: &Log) -> anyhow::Result<()> {
             (x, best)
         })
         .collect();
-    let path = dir.join("validation.svg");
+    let path = paths.figure("validation.svg");
     let root = SVGBackend::new(&path, (900, 600)).into_drawing_area();
     root.fill(&WHITE)?;
     let areas = root.split_evenly((2, 1));
@@ -225,9 +227,9 @@ fn draw_validation(dir: &Path, v: &Log) -> anyhow::Result<()> {
 }
 
 /// Fig. 10: the (x_i, z_i) of every training episode, one panel per quarter, target marked.
-fn draw_scatter(dir: &Path, e: &Log) -> anyhow::Result<()> {
+fn draw_scatter(paths: &RunPaths, e: &Log) -> anyhow::Result<()> {
     let (x, z) = (e.col("x_i")?, e.col("z_i")?);
-    let path = dir.join("scatter.svg");
+    let path = paths.figure("scatter.svg");
     let root = SVGBackend::new(&path, (1000, 1000)).into_drawing_area();
     root.fill(&WHITE)?;
     let areas = root.split_evenly((2, 2));
@@ -251,13 +253,13 @@ fn draw_scatter(dir: &Path, e: &Log) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn draw_losses(dir: &Path, l: &Log) -> anyhow::Result<()> {
+fn draw_losses(paths: &RunPaths, l: &Log) -> anyhow::Result<()> {
     let u = l.col("update")?;
     let s = |c: &str| -> anyhow::Result<Vec<(f32, f32)>> {
         Ok(u.iter().copied().zip(l.col(c)?.iter().copied()).collect())
     };
     // Fig. 8: r_c as the learner adds it (mean over the take-off batch).
-    let path = dir.join("curiosity.svg");
+    let path = paths.figure("curiosity.svg");
     let root = SVGBackend::new(&path, (900, 400)).into_drawing_area();
     root.fill(&WHITE)?;
     panel(
@@ -269,7 +271,7 @@ fn draw_losses(dir: &Path, l: &Log) -> anyhow::Result<()> {
     )?;
     root.present()?;
 
-    let path = dir.join("losses.svg");
+    let path = paths.figure("losses.svg");
     let root = SVGBackend::new(&path, (900, 1500)).into_drawing_area();
     root.fill(&WHITE)?;
     let areas = root.split_evenly((6, 1));

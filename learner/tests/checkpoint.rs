@@ -3,18 +3,18 @@
 use candle_core::Device;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use tgpo_actor::policy::PolicySet;
 use tgpo_learner::agent::{Agent, Phase};
 use tgpo_learner::bench::{random_batch, ACT_DIM, OBS_DIM};
 use tgpo_learner::checkpoint;
-use tgpo_learner::config::{IcmConfig, LearnerConfig, SacConfig};
 use tgpo_learner::error::LearnerError;
+use tgpo_proto::config::{Config, IcmConfig, SacConfig};
+use tgpo_proto::policy::PolicySet;
 
-fn small(hidden: Vec<usize>) -> LearnerConfig {
-    LearnerConfig {
+fn small(hidden: Vec<usize>) -> Config {
+    Config {
         sac: SacConfig { hidden, batch_size: 32, ..SacConfig::default() },
         icm: IcmConfig { hidden: vec![16], ..IcmConfig::default() },
-        ..LearnerConfig::default()
+        ..Config::default()
     }
 }
 
@@ -51,18 +51,18 @@ fn resume_continues_bit_for_bit() {
     let dir = tempdir();
     let cfg = small(vec![32, 32]);
     // N + M in one go.
-    let mut one = Agent::new(OBS_DIM, ACT_DIM, &cfg, 9).unwrap();
+    let mut one = Agent::new(&cfg, 9).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(4);
     train(&mut one, &mut rng, 5);
     let data_rng = rng.clone();
     train(&mut one, &mut rng, 7);
     // N, save, load into a fresh agent of another seed, M more.
-    let mut first = Agent::new(OBS_DIM, ACT_DIM, &cfg, 9).unwrap();
+    let mut first = Agent::new(&cfg, 9).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(4);
     train(&mut first, &mut rng, 5);
     let path = dir.join("ckpt.safetensors");
     checkpoint::save(&mut first, &path).unwrap();
-    let mut resumed = Agent::new(OBS_DIM, ACT_DIM, &cfg, 12345).unwrap();
+    let mut resumed = Agent::new(&cfg, 12345).unwrap();
     checkpoint::load(&mut resumed, &path).unwrap();
     assert_eq!(resumed.updates, 5);
     let mut rng = data_rng;
@@ -79,9 +79,9 @@ fn resume_continues_bit_for_bit() {
 fn a_checkpoint_of_another_shape_names_the_tensor_and_both_shapes() {
     let dir = tempdir();
     let path = dir.join("small.safetensors");
-    let mut a = Agent::new(OBS_DIM, ACT_DIM, &small(vec![32, 32]), 1).unwrap();
+    let mut a = Agent::new(&small(vec![32, 32]), 1).unwrap();
     checkpoint::save(&mut a, &path).unwrap();
-    let mut b = Agent::new(OBS_DIM, ACT_DIM, &small(vec![48, 32]), 1).unwrap();
+    let mut b = Agent::new(&small(vec![48, 32]), 1).unwrap();
     let before = b.take_off.actor.net.params()[0].var.as_tensor().to_vec2::<f32>().unwrap();
     let err = checkpoint::load(&mut b, &path).unwrap_err();
     let msg = err.to_string();
@@ -102,22 +102,22 @@ fn a_checkpoint_with_other_critic_normalization_is_refused() {
     let path = dir.join("ln.safetensors");
     let mut cfg = small(vec![32, 32]);
     cfg.sac.critic_layer_norm = true;
-    let mut a = Agent::new(OBS_DIM, ACT_DIM, &cfg, 1).unwrap();
+    let mut a = Agent::new(&cfg, 1).unwrap();
     checkpoint::save(&mut a, &path).unwrap();
     // Same shapes, another function: refused, naming the setting.
     let mut plain = small(vec![32, 32]);
     plain.sac.critic_layer_norm = false;
-    let mut b = Agent::new(OBS_DIM, ACT_DIM, &plain, 1).unwrap();
+    let mut b = Agent::new(&plain, 1).unwrap();
     let err = checkpoint::load(&mut b, &path).unwrap_err().to_string();
     assert!(err.contains("critic_layer_norm = true") && err.contains("ln.safetensors"), "{err}");
-    let mut c = Agent::new(OBS_DIM, ACT_DIM, &cfg, 2).unwrap();
+    let mut c = Agent::new(&cfg, 2).unwrap();
     checkpoint::load(&mut c, &path).unwrap();
 }
 
 #[test]
 fn the_weights_blob_carries_both_policies_and_nothing_else() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let mut agent = Agent::new(OBS_DIM, ACT_DIM, &small(vec![32, 32]), 2).unwrap();
+    let mut agent = Agent::new(&small(vec![32, 32]), 2).unwrap();
     train(&mut agent, &mut rng, 2);
     let blob = checkpoint::policy_blob(&agent, 42).unwrap();
     let set = PolicySet::from_blob(&blob).unwrap();
@@ -148,7 +148,7 @@ fn the_weights_blob_carries_both_policies_and_nothing_else() {
     assert!(PolicySet::from_blob(&blob[..blob.len() / 2]).is_err());
     assert!(PolicySet::from_blob(b"not a blob").is_err());
     // Networks of another observation layout are refused.
-    let other = Agent::new(OBS_DIM + 1, ACT_DIM, &small(vec![32, 32]), 2).unwrap();
+    let other = Agent::with_dims(OBS_DIM + 1, ACT_DIM, &small(vec![32, 32]), 2).unwrap();
     let e = PolicySet::from_blob(&checkpoint::policy_blob(&other, 1).unwrap()).unwrap_err();
     assert!(e.to_string().contains("takes 18 inputs"), "{e}");
 }

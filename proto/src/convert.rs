@@ -5,7 +5,8 @@ use std::fmt;
 
 use crate::pb::{self, Phase};
 use crate::shm::ShmTransition;
-use crate::{ACT_DIM, LAYOUT_VERSION, N_TERMS, OBS_DIM};
+use crate::terms::RewardTerms;
+use crate::{ACT_DIM, LAYOUT_VERSION, OBS_DIM};
 
 /// Why a transition (or a request's layout) is refused.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -105,7 +106,7 @@ impl ShmTransition {
             obs: copy_exact::<OBS_DIM>("obs", &t.obs)?,
             action: copy_exact::<ACT_DIM>("action", &t.action)?,
             reward: t.reward,
-            terms: [terms.pos, terms.vel, terms.traj, terms.phi_tf, terms.comx, terms.comz, terms.phi_fl],
+            terms: RewardTerms::from(terms).to_array(),
             next_obs: copy_exact::<OBS_DIM>("next_obs", &t.next_obs)?,
             phase: u32::try_from(t.phase).unwrap_or(u32::MAX),
             terminal: t.terminal as u8,
@@ -123,13 +124,12 @@ impl ShmTransition {
 
     /// The wire form of this row.
     pub fn to_pb(&self) -> pb::Transition {
-        let [pos, vel, traj, phi_tf, comx, comz, phi_fl] = self.terms;
         pb::Transition {
             phase: self.phase as i32,
             obs: self.obs.to_vec(),
             action: self.action.to_vec(),
             reward: self.reward,
-            terms: Some(pb::RewardTerms { pos, vel, traj, phi_tf, comx, comz, phi_fl }),
+            terms: Some(RewardTerms::from_array(self.terms).into()),
             next_obs: self.next_obs.to_vec(),
             terminal: self.terminal != 0,
             truncated: self.truncated != 0,
@@ -141,8 +141,6 @@ impl ShmTransition {
         }
     }
 }
-
-const _: () = assert!(N_TERMS == 7);
 
 #[cfg(test)]
 mod tests {

@@ -99,3 +99,81 @@ impl Default for ShmAck {
         Self::new(0, 0, 0, None)
     }
 }
+
+// ---- The transitions channel: one request-response service (a request is a slice of up to
+// [`MAX_ROWS_PER_SAMPLE`] rows with a [`ShmHeader`], answered by a [`ShmAck`] once stored) and an
+// event service of the same name that wakes the replay's server thread. Writers
+// (`crate::writer::ShmWriter`) and the replay's ingest open it with these same settings.
+
+use iceoryx2::pending_response::PendingResponse;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, request_response};
+use std::time::Duration;
+
+pub type Svc = ipc::Service;
+/// The transitions service's port factory.
+pub type Transitions = request_response::PortFactory<Svc, [ShmTransition], ShmHeader, ShmAck, ()>;
+pub type Pending = PendingResponse<Svc, [ShmTransition], ShmHeader, ShmAck, ()>;
+
+/// Rows in one shared-memory request (1 MiB).
+pub const MAX_ROWS_PER_SAMPLE: usize = 4096;
+/// Requests a writer keeps in flight before it waits for the oldest answer.
+pub const WINDOW: usize = 8;
+pub const MAX_CLIENTS: usize = 64;
+pub const MAX_NODES: usize = 128;
+/// How long a writer waits for a replay server to take a request.
+pub const DELIVERY_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long a writer waits for the answer of a connected server (the rate limiter may hold
+/// inserts while a slow learner catches up).
+pub const ANSWER_TIMEOUT: Duration = Duration::from_secs(600);
+
+/// A shared-memory service that cannot be opened or used: its name and what went wrong.
+#[derive(Debug, thiserror::Error)]
+#[error("shared memory (iceoryx2) service `{service}`: {message}")]
+pub struct ShmError {
+    pub service: String,
+    pub message: String,
+}
+
+pub fn shm_err(service: &str, e: impl std::fmt::Debug) -> ShmError {
+    ShmError { service: service.into(), message: format!("{e:?}") }
+}
+
+/// This process's iceoryx2 node (signals are left to the process).
+pub fn node(service: &str) -> Result<Node<Svc>, ShmError> {
+    // iceoryx2 warns on every start that it has no config file; its defaults are what we use.
+    static QUIET: std::sync::Once = std::sync::Once::new();
+    QUIET.call_once(|| set_log_level(LogLevel::Error));
+    NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Svc>()
+        .map_err(|e| shm_err(service, e))
+}
+
+/// Both services, opened (or created) with the same settings by every side.
+pub fn open(node: &Node<Svc>, service: &str) -> Result<(Transitions, event::PortFactory<Svc>), ShmError> {
+    let name = ServiceName::new(service).map_err(|e| shm_err(service, e))?;
+    let rr = node
+        .service_builder(&name)
+        .request_response::<[ShmTransition], ShmAck>()
+        .request_user_header::<ShmHeader>()
+        .max_clients(MAX_CLIENTS)
+        // One server: iceoryx2 delivers a request to every server, so a second replay on the
+        // same service would store every row twice; it fails at start instead.
+        .max_servers(1)
+        .max_nodes(MAX_NODES)
+        .max_active_requests_per_client(WINDOW)
+        .max_response_buffer_size(2)
+        .enable_fire_and_forget_requests(false)
+        .open_or_create()
+        .map_err(|e| shm_err(service, e))?;
+    let events = node
+        .service_builder(&name)
+        .event()
+        .max_notifiers(MAX_CLIENTS)
+        .max_listeners(4)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| shm_err(service, e))?;
+    Ok((rr, events))
+}

@@ -9,10 +9,11 @@ use serde_json::json;
 use tgpo_proto::pb::Phase;
 use tgpo_proto::shm::ShmTransition;
 
-use crate::client::GrpcWriter;
-use crate::config::ReplayConfig;
 use crate::replay::{Replay, Transport};
-use crate::shm::{ShmIngest, ShmWriter};
+use crate::shm::ShmIngest;
+use tgpo_proto::config::ReplayConfig;
+use tgpo_proto::writer::GrpcWriter;
+use tgpo_proto::writer::ShmWriter;
 
 #[derive(Debug, Clone, Copy)]
 pub struct BenchOptions {
@@ -238,6 +239,6 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<serde_json::Value> {
         "grpc_1_vs_protobuf": (c / h * 1000.0).round() / 1000.0,
         "table_capacity": 1_000_000,
         "row_bytes": std::mem::size_of::<ShmTransition>(),
-        "peak_rss_bytes": tgpo_proto::peak_rss_bytes(),
+        "peak_rss_bytes": tgpo_proto::host::peak_rss_bytes(),
     }))
 }

@@ -28,4 +28,16 @@ pub enum ReplayError {
     Shm { service: String, message: String },
 }
 
+impl From<tgpo_proto::shm::ShmError> for ReplayError {
+    fn from(e: tgpo_proto::shm::ShmError) -> Self {
+        ReplayError::Shm { service: e.service, message: e.message }
+    }
+}
+
+impl From<tgpo_proto::config::ConfigError> for ReplayError {
+    fn from(e: tgpo_proto::config::ConfigError) -> Self {
+        ReplayError::Config { file: e.file.clone(), message: e.to_string() }
+    }
+}
+
 pub type Result<T, E = ReplayError> = std::result::Result<T, E>;

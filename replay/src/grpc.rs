@@ -19,8 +19,7 @@ use crate::replay::{Replay, Transport};
 
 /// HTTP/2 flow-control windows. The 64 KiB default holds a quarter of a 1024-transition batch
 /// and costs a round trip per window: one stream then stalls at ~110k transitions/s (measured).
-pub const STREAM_WINDOW: u32 = 4 << 20;
-pub const CONNECTION_WINDOW: u32 = 16 << 20;
+pub use tgpo_proto::writer::{CONNECTION_WINDOW, STREAM_WINDOW};
 
 /// How long one gRPC insert may wait for the rate limiter before it fails with
 /// DEADLINE_EXCEEDED (the rows stored by then are reported in the message).
@@ -248,21 +247,7 @@ pub fn reflection_services() -> anyhow::Result<(
     Ok((builder().build_v1()?, builder().build_v1alpha()?))
 }
 
-/// Resolves on SIGINT or SIGTERM (SIGINT only where no SIGTERM handler can be installed).
-pub async fn shutdown_signal() {
-    use tokio::signal::unix::{signal, SignalKind};
-    match signal(SignalKind::terminate()) {
-        Ok(mut term) => {
-            tokio::select! {
-                _ = tokio::signal::ctrl_c() => {}
-                _ = term.recv() => {}
-            }
-        }
-        Err(_) => {
-            let _ = tokio::signal::ctrl_c().await;
-        }
-    }
-}
+pub use tgpo_proto::host::shutdown_signal;
 
 /// Serves the replay service, health and reflection on `listener` until `shutdown` resolves.
 pub async fn serve(

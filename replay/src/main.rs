@@ -101,7 +101,7 @@ fn main() -> anyhow::Result<()> {
         }
         Command::Serve { config, addr, shm_service, checkpoint, no_shm } => {
             let mut cfg = match &config {
-                Some(p) => ReplayConfig::load(p)?,
+                Some(p) => tgpo_proto::config::Config::load(p)?.replay,
                 None => ReplayConfig::default(),
             };
             if let Some(a) = addr {
@@ -113,7 +113,7 @@ fn main() -> anyhow::Result<()> {
             if checkpoint.is_some() {
                 cfg.checkpoint = checkpoint;
             }
-            cfg.validate().map_err(|m| anyhow::anyhow!("replay config: {m}"))?;
+            cfg.validate().map_err(|e| anyhow::anyhow!("replay config: `{}`: {}", e.key, e.reason))?;
             serve(cfg, !no_shm)
         }
     }

@@ -6,8 +6,8 @@ use serde::Serialize;
 use tgpo_proto::shm::ShmTransition;
 
 use crate::bench::synthetic_rows;
-use crate::client::GrpcWriter;
-use crate::shm::ShmWriter;
+use tgpo_proto::writer::GrpcWriter;
+use tgpo_proto::writer::ShmWriter;
 
 #[derive(Debug, Clone)]
 pub struct PublishOptions {

@@ -19,6 +19,16 @@ pub struct RateLimiter {
 }
 
 impl RateLimiter {
+    /// The limiter a `[replay]` table describes: a ratio when `samples_per_insert` > 0, else
+    /// only the minimum size.
+    pub fn from_config(c: &tgpo_proto::config::ReplayConfig) -> Result<Self> {
+        if c.samples_per_insert == 0.0 {
+            Ok(Self::min_size(c.min_size_to_sample))
+        } else {
+            Self::sample_to_insert_ratio(c.samples_per_insert, c.min_size_to_sample, c.error_buffer)
+        }
+    }
+
     /// No ratio: sampling starts once `min_size_to_sample` rows are in, inserts never wait.
     pub fn min_size(min_size_to_sample: u64) -> Self {
         Self {

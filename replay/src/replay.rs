@@ -11,8 +11,10 @@ use tgpo_proto::convert::{FieldError, Reason};
 use tgpo_proto::pb::{self, Phase};
 use tgpo_proto::shm::ShmTransition;
 
-use crate::config::ReplayConfig;
+use tgpo_proto::config::ReplayConfig;
+
 use crate::error::Result;
+use crate::rate_limiter::RateLimiter;
 use crate::table::{Table, TableCounts};
 
 /// The phases in table order.
@@ -114,7 +116,7 @@ const RATE_WINDOW: Duration = Duration::from_secs(10);
 
 impl Replay {
     pub fn new(config: ReplayConfig) -> Result<Self> {
-        let limiter = config.rate_limiter()?;
+        let limiter = RateLimiter::from_config(&config)?;
         let tables = PHASES.map(|p| Table::new(table_name(p), config.capacity, limiter));
         Ok(Self {
             config,
@@ -297,7 +299,7 @@ impl Replay {
             shm_inserted: self.inserted_by(Transport::Shm),
             grpc_inserted: self.inserted_by(Transport::Grpc),
             uptime_s: self.started.elapsed().as_secs_f64(),
-            peak_rss_bytes: tgpo_proto::peak_rss_bytes(),
+            peak_rss_bytes: tgpo_proto::host::peak_rss_bytes(),
         }
     }
 }

@@ -6,8 +6,8 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
 use tgpo_proto::pb::{self, replay_client::ReplayClient, Phase};
+use tgpo_proto::writer::GrpcWriter;
 use tgpo_replay::bench::synthetic_rows;
-use tgpo_replay::client::GrpcWriter;
 use tonic::transport::Channel;
 
 const BIN: &str = env!("CARGO_BIN_EXE_replay");

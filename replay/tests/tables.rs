@@ -236,36 +236,19 @@ fn a_bad_checkpoint_is_an_error_and_restores_nothing() {
 }
 
 #[test]
-fn config_errors_name_the_file_and_key() {
-    let f = std::path::Path::new("x.toml");
-    let e = ReplayConfig::from_toml("[replay]\ncapacty = 5\n", f).unwrap_err().to_string();
-    assert!(e.contains("x.toml") && e.contains("capacty"), "{e}");
-    let e = ReplayConfig::from_toml("[replay]\nsamples_per_insert = 256.0\nerror_buffer = 10.0\n", f)
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("error_buffer") && e.contains("forever"), "{e}");
-    let e = ReplayConfig::from_toml("[replay]\naddr = \"localhost\"\n", f).unwrap_err().to_string();
-    assert!(e.contains("addr"), "{e}");
-    let e = ReplayConfig::from_toml("[replay]\ncapacity = \"big\"\n", f).unwrap_err().to_string();
-    assert!(e.contains("capacity") && e.contains("x.toml"), "{e}");
-    // Other tables are the other crates' business.
-    assert_eq!(ReplayConfig::from_toml("[sac]\nbatch_size = 3\n", f).unwrap(), ReplayConfig::default());
-}
-
-#[test]
 fn shipped_configs_have_valid_replay_tables() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/configs");
     let mut n = 0;
     for entry in std::fs::read_dir(&dir).unwrap() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "toml") {
-            let cfg = ReplayConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
-            cfg.rate_limiter().unwrap();
+            let cfg = tgpo_proto::config::Config::load(&path).unwrap_or_else(|e| panic!("{e}")).replay;
+            tgpo_replay::rate_limiter::RateLimiter::from_config(&cfg).unwrap();
             n += 1;
         }
     }
     assert!(n >= 2, "default.toml and paper.toml at least");
-    let d = ReplayConfig::load(&dir.join("default.toml")).unwrap();
+    let d = tgpo_proto::config::Config::load(&dir.join("default.toml")).unwrap().replay;
     // The library's default has no ratio (embedders choose); the service's default paces the
     // learner at a quarter update (a batch of 128) per row inserted into each table.
     let paced = ReplayConfig {

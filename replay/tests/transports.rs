@@ -8,8 +8,8 @@ use std::process::{Command, Stdio};
 use common::start_replay;
 use tgpo_proto::pb::{self, replay_client::ReplayClient};
 use tgpo_proto::shm::ShmTransition;
+use tgpo_proto::writer::GrpcWriter;
 use tgpo_replay::bench::synthetic_rows;
-use tgpo_replay::client::GrpcWriter;
 use tgpo_replay::{ReplayConfig, Transport};
 use tonic::Code;
 

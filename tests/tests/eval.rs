@@ -8,8 +8,8 @@ use tgpo_tests::bin;
 #[test]
 fn eval_writes_table_3_and_figures_deterministically() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = tgpo_learner::config::LearnerConfig::default();
-    let agent = tgpo_learner::agent::Agent::new(17, 12, &cfg, 5).unwrap();
+    let cfg = tgpo_proto::config::Config::default();
+    let agent = tgpo_learner::agent::Agent::new(&cfg, 5).unwrap();
     let policy = dir.path().join("policy.safetensors");
     std::fs::write(&policy, tgpo_learner::checkpoint::policy_blob(&agent, 7).unwrap()).unwrap();
     let run = |out: &str| {

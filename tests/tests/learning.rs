@@ -96,8 +96,8 @@ fn a_short_run_of_the_default_config_learns_to_jump() {
     assert!(record["validation"]["jumps"].as_u64() == Some(10), "{record}");
 
     // The best policy's mean actions against the initial networks' (what `actor eval` judges).
-    let lcfg = tgpo_learner::config::LearnerConfig::load(&cfg).unwrap();
-    let agent = tgpo_learner::agent::Agent::new(17, 12, &lcfg, 0).unwrap();
+    let lcfg = tgpo_proto::config::Config::load(&cfg).unwrap();
+    let agent = tgpo_learner::agent::Agent::new(&lcfg, 0).unwrap();
     let initial = dir.path().join("initial.safetensors");
     std::fs::write(&initial, tgpo_learner::checkpoint::policy_blob(&agent, 0).unwrap()).unwrap();
     let before = eval(&initial, &cfg, &dir.path().join("eval-initial"));

@@ -232,12 +232,12 @@ fn saved_rows(path: &Path) -> Vec<u64> {
     tables.iter().map(|t| t.rows.len() as u64).collect()
 }
 
-fn policy_from_checkpoint(cfg: &Path, path: &Path) -> tgpo_actor::policy::PolicySet {
-    let lcfg = tgpo_learner::config::LearnerConfig::load(cfg).unwrap();
-    let mut agent = tgpo_learner::agent::Agent::new(17, 12, &lcfg, 0).unwrap();
+fn policy_from_checkpoint(cfg: &Path, path: &Path) -> tgpo_proto::policy::PolicySet {
+    let lcfg = tgpo_proto::config::Config::load(cfg).unwrap();
+    let mut agent = tgpo_learner::agent::Agent::new(&lcfg, 0).unwrap();
     tgpo_learner::checkpoint::load(&mut agent, path).unwrap();
     let blob = tgpo_learner::checkpoint::policy_blob(&agent, agent.updates).unwrap();
-    tgpo_actor::policy::PolicySet::from_blob(&blob).unwrap()
+    tgpo_proto::policy::PolicySet::from_blob(&blob).unwrap()
 }
 
 #[test]

@@ -3,17 +3,17 @@
 
 use std::sync::Arc;
 
-use tgpo_actor::config::EnvConfig;
 use tgpo_actor::env::JumpEnv;
 use tgpo_actor::robot::RobotModel;
+use tgpo_proto::config::Config;
 
-pub fn model(cfg: &EnvConfig) -> Arc<RobotModel> {
+pub fn model(cfg: &Config) -> Arc<RobotModel> {
     Arc::new(RobotModel::load(&cfg.urdf_path()).expect("the shipped URDF loads"))
 }
 
 /// An environment of the default config without reset randomization.
 pub fn quiet_env(eval: bool) -> JumpEnv {
-    let mut cfg = EnvConfig::default();
+    let mut cfg = Config::default();
     cfg.task.reset_joint_noise = 0.0;
     cfg.task.reset_height_noise = 0.0;
     JumpEnv::new(&cfg, model(&cfg), eval)

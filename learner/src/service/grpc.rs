@@ -11,7 +11,9 @@ use tgpo_proto::pb::{self};
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
+use super::best::Best;
 use super::state::{ActorEntry, Shared};
+use tgpo_proto::spaces::Phase;
 
 /// Where status gets the replay's figures.
 pub type ReplayStatusFn = Arc<dyn Fn() -> Option<pb::ReplayStatus> + Send + Sync>;
@@ -20,6 +22,8 @@ pub type ReplayStatusFn = Arc<dyn Fn() -> Option<pb::ReplayStatus> + Send + Sync
 pub struct LearnerGrpc {
     pub shared: Arc<Shared>,
     pub replay_status: ReplayStatusFn,
+    /// The validation judge (absent when the best policy is judged by training window).
+    pub best: Option<Arc<std::sync::Mutex<Best>>>,
 }
 
 /// Seeds of actor `id`'s episodes start here (distinct per actor and per run seed).
@@ -49,10 +53,10 @@ pub fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::LearnerS
         replay,
         mean_policy_lag_updates: lag,
         run_dir: shared.run_dir.clone(),
-        alpha_take_off: u.alpha_take_off as f64,
-        alpha_flight_landing: u.alpha_flight_landing as f64,
-        critic_loss_take_off: u.critic_loss_take_off as f64,
-        critic_loss_flight_landing: u.critic_loss_flight_landing as f64,
+        alpha_take_off: u.phase(Phase::TakeOff).alpha as f64,
+        alpha_flight_landing: u.phase(Phase::FlightLanding).alpha as f64,
+        critic_loss_take_off: u.phase(Phase::TakeOff).critic_loss as f64,
+        critic_loss_flight_landing: u.phase(Phase::FlightLanding).critic_loss as f64,
         curiosity_reward: u.curiosity_reward as f64,
     }
 }
@@ -72,10 +76,11 @@ impl LearnerApi for LearnerGrpc {
                 pid: req.pid,
                 last_heartbeat: Some(Instant::now()),
                 last_heartbeat_unix_ms: super::state::unix_ms(),
+                role: if req.evaluator { "evaluate" } else { "train" },
                 ..Default::default()
             },
         );
-        tracing::info!(actor_id, host = %req.hostname, pid = req.pid, "actor joined");
+        tracing::info!(actor_id, host = %req.hostname, pid = req.pid, evaluator = req.evaluator, "actor joined");
         let policy = s.policy.borrow().clone();
         Ok(Response::new(pb::HelloReply {
             actor_id,
@@ -127,6 +132,32 @@ impl LearnerApi for LearnerGrpc {
         }))
     }
 
+    async fn report_validation(
+        &self,
+        request: Request<pb::ValidationReport>,
+    ) -> Result<Response<pb::ValidationReply>, Status> {
+        let v = request.into_inner();
+        let Some(best) = self.best.clone() else {
+            return Err(Status::failed_precondition(
+                "this run keeps its best policy by training window (training.validate_every_s = 0)",
+            ));
+        };
+        if !self.shared.published(v.policy_version, &v.policy_blob) {
+            return Err(Status::failed_precondition(format!(
+                "policy_blob: not the weights this learner published as version {}",
+                v.policy_version
+            )));
+        }
+        let shared = self.shared.clone();
+        let kept = tokio::task::spawn_blocking(move || {
+            best.lock().unwrap_or_else(|e| e.into_inner()).on_validation(&shared, &v)
+        })
+        .await
+        .map_err(|e| Status::internal(e.to_string()))?
+        .map_err(|e| Status::internal(format!("keeping the best policy: {e:#}")))?;
+        Ok(Response::new(pb::ValidationReply { kept }))
+    }
+
     async fn status(
         &self,
         _: Request<pb::LearnerStatusRequest>,
@@ -153,8 +184,8 @@ pub async fn serve(
             .await;
     }
     tonic::transport::Server::builder()
-        .initial_stream_window_size(tgpo_replay::grpc::STREAM_WINDOW)
-        .initial_connection_window_size(tgpo_replay::grpc::CONNECTION_WINDOW)
+        .initial_stream_window_size(tgpo_proto::writer::STREAM_WINDOW)
+        .initial_connection_window_size(tgpo_proto::writer::CONNECTION_WINDOW)
         .add_service(health_service)
         .add_service(v1)
         .add_service(v1alpha)

@@ -1,11 +1,11 @@
 //! The training service: `learner --config FILE [--local-actors N] [--run-dir DIR] [--resume]`.
 //! Wires the replay (embedded, or a standalone server), the training loop, the gRPC services,
-//! metrics, local actor processes, progress and the run folder.
+//! metrics, local actor processes (training actors and one evaluator), progress and the run
+//! folder. One `CancellationToken` ends the run: SIGINT/SIGTERM, a limit reached, or an error.
 
 pub mod best;
 pub mod grpc;
 pub mod metrics;
-pub mod run_dir;
 pub mod source;
 pub mod state;
 pub mod train;
@@ -13,33 +13,33 @@ pub mod train;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::Ordering;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use rand::SeedableRng;
-use tgpo_actor::config::EnvConfig;
-use tgpo_actor::robot::RobotModel;
-use tgpo_actor::spaces::{Action, Observation};
-use tgpo_actor::weights::WeightsPublisher;
+use tgpo_proto::config::Config;
+use tgpo_proto::weights::WeightsPublisher;
 use tgpo_replay::grpc::ReplayGrpc;
 use tgpo_replay::shm::ShmIngest;
 use tgpo_replay::{Replay, ReplayConfig};
+use tokio_util::sync::CancellationToken;
 use tracing::{info, warn};
 
 use crate::agent::Agent;
 use crate::checkpoint;
-use crate::config::LearnerConfig;
-use run_dir::RunDir;
+use crate::run_dir::{RunDir, RunPaths};
+use best::Best;
 use source::Source;
-use state::{RunCounters, Shared};
+use state::{LastUpdate, RunCounters, Shared};
 use train::Trainer;
 
 #[derive(Debug, Clone)]
 pub struct RunOptions {
     pub config: PathBuf,
     pub local_actors: usize,
-    pub run_dir: PathBuf,
+    /// `None`: a new folder named after the config, the seed and the time.
+    pub run_dir: Option<PathBuf>,
     pub resume: bool,
     /// Overrides of `[training]`.
     pub max_updates: Option<u64>,
@@ -49,68 +49,211 @@ pub struct RunOptions {
     pub actor_transport: String,
 }
 
-const AGENT_FILE: &str = "agent.safetensors";
-const REPLAY_FILE: &str = "replay.ckpt";
-const POLICY_FILE: &str = "policy.safetensors";
-
-/// Everything the run needs from the config file, checked before anything starts.
+/// The config file as read (sent to actors as it is) and as checked, with the command line's
+/// overrides applied.
 pub struct RunConfig {
     pub text: String,
-    pub env: EnvConfig,
-    pub learner: LearnerConfig,
-    pub replay: ReplayConfig,
+    pub cfg: Config,
 }
 
 impl RunConfig {
-    pub fn load(path: &std::path::Path) -> anyhow::Result<Self> {
+    pub fn load(o: &RunOptions) -> anyhow::Result<Self> {
+        let path = &o.config;
         let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let env = EnvConfig::from_toml(&text, path)?;
-        let learner = LearnerConfig::from_toml(&text, path)?;
-        let replay = ReplayConfig::from_toml(&text, path)?;
-        RobotModel::load(&env.urdf_path()).with_context(|| format!("{}: [sim] urdf", path.display()))?;
-        Ok(Self { text, env, learner, replay })
+        let mut cfg = Config::from_toml(&text, path)?;
+        let t = &mut cfg.training;
+        if let Some(n) = o.max_updates {
+            t.max_updates = n;
+        }
+        if let Some(n) = o.max_episodes {
+            t.max_episodes = n;
+        }
+        if let Some(a) = &o.addr {
+            t.addr = a.clone();
+        }
+        Ok(Self { text, cfg })
     }
 }
 
-fn spawn_actor(
-    i: usize,
-    url: &str,
-    envs: usize,
-    transport: &str,
-    log_dir: &std::path::Path,
-) -> anyhow::Result<Child> {
-    let exe = std::env::current_exe()?.with_file_name("actor");
-    let log = std::fs::File::create(log_dir.join(format!("actor-{i}.log")))?;
-    Command::new(&exe)
-        .args(["--learner-addr", url, "--envs", &envs.to_string(), "--transport", transport])
-        .stdout(Stdio::null())
-        .stderr(log)
-        .spawn()
-        .with_context(|| {
-            format!("starting local actor {} (build it: cargo build --release -p tgpo-actor)", exe.display())
+/// The local actor processes: `n` training actors and, with the validation judge, one
+/// evaluator, each logging to the run folder.
+struct LocalActors(Vec<Child>);
+
+impl LocalActors {
+    fn spawn(o: &RunOptions, url: &str, cfg: &Config, paths: &RunPaths) -> anyhow::Result<Self> {
+        let exe = std::env::current_exe()?.with_file_name("actor");
+        let start = |args: Vec<String>, log: PathBuf| -> anyhow::Result<Child> {
+            Command::new(&exe)
+                .args(["--learner-addr", url])
+                .args(args)
+                .stdout(Stdio::null())
+                .stderr(std::fs::File::create(&log).with_context(|| log.display().to_string())?)
+                .spawn()
+                .with_context(|| {
+                    format!(
+                        "starting local actor {} (build it: cargo build --release -p tgpo-actor)",
+                        exe.display()
+                    )
+                })
+        };
+        let mut children = Vec::new();
+        for i in 0..o.local_actors {
+            let args = vec![
+                "--envs".into(),
+                cfg.training.envs_per_actor.to_string(),
+                "--transport".into(),
+                o.actor_transport.clone(),
+            ];
+            children.push(start(args, paths.actor_log(i))?);
+        }
+        if o.local_actors > 0 && cfg.training.validate_every_s > 0.0 {
+            children.push(start(vec!["--evaluator".into()], paths.evaluator_log())?);
+        }
+        Ok(Self(children))
+    }
+
+    /// Waits for every one to exit until `deadline`, then kills the rest.
+    fn wait_or_kill(&mut self, deadline: Instant) -> anyhow::Result<()> {
+        for a in &mut self.0 {
+            while Instant::now() < deadline && a.try_wait()?.is_none() {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            if a.try_wait()?.is_none() {
+                let _ = a.kill();
+            }
+            let _ = a.wait();
+        }
+        Ok(())
+    }
+}
+
+/// The replay the learner trains from: tables in this process (served on the learner's address
+/// and over shared memory) or a standalone server.
+struct ReplaySide {
+    source: Source,
+    /// The embedded tables.
+    tables: Option<Arc<Replay>>,
+    ingest: Option<ShmIngest>,
+    /// Where actors send transitions (gRPC), and the shared-memory service ("" for none).
+    grpc_url: String,
+    shm_service: String,
+}
+
+impl ReplaySide {
+    fn start(
+        cfg: &Config,
+        paths: &RunPaths,
+        resume: bool,
+        rt: &tokio::runtime::Runtime,
+        learner_url: &str,
+    ) -> anyhow::Result<Self> {
+        let t = &cfg.training;
+        if !t.replay_url.is_empty() {
+            let client = rt
+                .block_on(tgpo_proto::pb::replay_client::ReplayClient::connect(t.replay_url.clone()))
+                .with_context(|| format!("[training] replay_url {}", t.replay_url))?
+                .max_decoding_message_size(cfg.replay.max_message_bytes);
+            // A standalone replay is told to actors by its gRPC address only.
+            return Ok(Self {
+                source: Source::Remote { client, rt: rt.handle().clone() },
+                tables: None,
+                ingest: None,
+                grpc_url: t.replay_url.clone(),
+                shm_service: String::new(),
+            });
+        }
+        let rcfg = ReplayConfig { checkpoint: Some(paths.replay()), ..cfg.replay.clone() };
+        let replay = Arc::new(Replay::new(rcfg)?);
+        if resume && paths.replay().exists() {
+            tgpo_replay::checkpoint::restore(&replay, &paths.replay())?;
+        }
+        let ingest = Some(ShmIngest::spawn(replay.clone(), &cfg.replay.shm_service)?);
+        let rng = rand_chacha::ChaCha8Rng::seed_from_u64(t.seed ^ 0x7265_706c);
+        Ok(Self {
+            source: Source::Embedded { replay: replay.clone(), rng, rows: Vec::new() },
+            tables: Some(replay),
+            ingest,
+            grpc_url: learner_url.to_string(),
+            shm_service: cfg.replay.shm_service.clone(),
         })
+    }
+}
+
+/// Writes the checkpoint set: the agent, the policies alone (for `actor eval`), the embedded
+/// replay's tables and the counters.
+fn checkpoint_all(
+    agent: &mut Agent,
+    shared: &Shared,
+    run: &RunDir,
+    tables: Option<&Arc<Replay>>,
+) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    let p = &run.paths;
+    checkpoint::save(agent, &p.agent())?;
+    run.write(&p.policy(), &checkpoint::policy_blob(agent, agent.updates)?)?;
+    if let Some(r) = tables {
+        tgpo_replay::checkpoint::save(r, &p.replay())?;
+    }
+    let mut c = shared.counters();
+    c.updates = agent.updates;
+    run.write(&p.state(), serde_json::to_string_pretty(&c)?.as_bytes())?;
+    info!(updates = agent.updates, seconds = t0.elapsed().as_secs_f64(), "checkpoint");
+    Ok(())
+}
+
+fn load_counters(p: &RunPaths) -> anyhow::Result<RunCounters> {
+    let path = p.state();
+    let text = std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+/// Serves gRPC (learner, embedded replay, health, reflection) until the run is over, and the
+/// metrics; a signal cancels the run.
+fn serve(
+    rt: &tokio::runtime::Runtime,
+    svc: grpc::LearnerGrpc,
+    tables: Option<&Arc<Replay>>,
+    listener: tokio::net::TcpListener,
+    metrics_addr: &str,
+    stop_serving: CancellationToken,
+) -> anyhow::Result<(tokio::task::JoinHandle<anyhow::Result<()>>, String)> {
+    let shared = svc.shared.clone();
+    let replay_status = svc.replay_status.clone();
+    let replay_svc = tables.cloned().map(|r| ReplayGrpc::new(r).into_server());
+    let server = rt.spawn(grpc::serve(svc, replay_svc, listener, stop_serving.cancelled_owned()));
+    let mut shown = String::from("off");
+    if !metrics_addr.is_empty() {
+        let l = rt
+            .block_on(tokio::net::TcpListener::bind(metrics_addr))
+            .with_context(|| format!("binding [training] metrics_addr {metrics_addr}"))?;
+        shown = l.local_addr()?.to_string();
+        let sh = shared.clone();
+        rt.spawn(metrics::serve(l, Arc::new(move || grpc::status(&sh, replay_status()))));
+    }
+    let cancel = shared.cancel.clone();
+    rt.spawn(async move {
+        tokio::select! {
+            _ = tgpo_proto::host::shutdown_signal() => {
+                info!("signal: checkpointing and stopping");
+                cancel.cancel();
+            }
+            _ = cancel.cancelled() => {}
+        }
+    });
+    Ok((server, shown))
 }
 
 pub fn run(o: RunOptions) -> anyhow::Result<()> {
-    let rc = RunConfig::load(&o.config)?;
-    let mut lcfg = rc.learner.clone();
-    if let Some(n) = o.max_updates {
-        lcfg.training.max_updates = n;
-    }
-    if let Some(n) = o.max_episodes {
-        lcfg.training.max_episodes = n;
-    }
-    if let Some(a) = &o.addr {
-        lcfg.training.addr = a.clone();
-    }
-    let t = lcfg.training.clone();
-    let run_dir = Arc::new(RunDir::open(&o.run_dir, &rc.text)?);
-    let ck = run_dir.checkpoints();
-    let mut agent = Agent::new(Observation::DIM, Action::DIM, &lcfg, t.seed)?;
+    let RunConfig { text, cfg } = RunConfig::load(&o)?;
+    let t = cfg.training.clone();
+    let root = o.run_dir.clone().unwrap_or_else(|| RunPaths::default_for(&o.config, t.seed));
+    let run_dir = Arc::new(RunDir::open(&root, &text, &LastUpdate::header(), o.resume)?);
+    let paths = run_dir.paths.clone();
+    let mut agent = Agent::new(&cfg, t.seed)?;
     let mut counters = RunCounters::default();
     if o.resume {
-        checkpoint::load(&mut agent, &ck.join(AGENT_FILE))?;
-        counters = run_dir.load_counters()?;
+        checkpoint::load(&mut agent, &paths.agent())?;
+        counters = load_counters(&paths)?;
         info!(updates = agent.updates, episodes = counters.episodes, "resumed");
     }
     counters.updates = agent.updates;
@@ -122,124 +265,52 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
         .with_context(|| format!("binding [training] addr {}", t.addr))?;
     let addr = listener.local_addr()?;
     let url = format!("http://{addr}");
-
-    // The replay: embedded (tables here, served on the learner's address and over shared
-    // memory) or standalone.
-    let embedded = t.replay_url.is_empty();
-    let mut ingest = None;
-    let (source, replay, replay_url) = if embedded {
-        let rcfg = ReplayConfig { checkpoint: Some(ck.join(REPLAY_FILE)), ..rc.replay.clone() };
-        let replay = Arc::new(Replay::new(rcfg)?);
-        if o.resume && ck.join(REPLAY_FILE).exists() {
-            tgpo_replay::checkpoint::restore(&replay, &ck.join(REPLAY_FILE))?;
-        }
-        ingest = Some(ShmIngest::spawn(replay.clone(), &rc.replay.shm_service)?);
-        let rng = rand_chacha::ChaCha8Rng::seed_from_u64(t.seed ^ 0x7265_706c);
-        (Source::Embedded { replay: replay.clone(), rng, rows: Vec::new() }, Some(replay), url.clone())
-    } else {
-        let client = rt
-            .block_on(tgpo_proto::pb::replay_client::ReplayClient::connect(t.replay_url.clone()))
-            .with_context(|| format!("[training] replay_url {}", t.replay_url))?
-            .max_decoding_message_size(rc.replay.max_message_bytes);
-        (Source::Remote { client, rt: rt.handle().clone() }, None, t.replay_url.clone())
-    };
+    let mut replay = ReplaySide::start(&cfg, &paths, o.resume, &rt, &url)?;
 
     let blob = checkpoint::policy_blob(&agent, agent.updates)?;
-    let weights_service = format!("{}/weights", rc.replay.shm_service);
-    let weights = match WeightsPublisher::open(&weights_service, blob.len()) {
-        Ok(w) => Some(w),
-        Err(e) => {
-            warn!("weights over shared memory off: {e}");
-            None
-        }
-    };
+    let weights_service = format!("{}/weights", cfg.replay.shm_service);
+    let weights = WeightsPublisher::open(&weights_service, blob.len())
+        .map_err(|e| warn!("weights over shared memory off: {e}"))
+        .ok();
+    let cancel = CancellationToken::new();
     let shared = Arc::new(Shared::new(
-        rc.text.clone(),
-        tgpo_actor::service::host_id(),
-        replay_url,
-        // Shared memory only to the tables in this process; a standalone replay is told to
-        // actors by its gRPC address.
-        if embedded { rc.replay.shm_service.clone() } else { String::new() },
+        text,
+        tgpo_proto::host::host_id(),
+        replay.grpc_url.clone(),
+        replay.shm_service.clone(),
         weights_service,
         t.seed,
         t.weights_every,
-        o.run_dir.display().to_string(),
+        root.display().to_string(),
         counters,
         blob,
+        cancel.clone(),
     ));
-
+    let best = Arc::new(Mutex::new(Best::open(run_dir.clone(), &cfg)));
+    let validating = t.validate_every_s > 0.0;
     let replay_status: grpc::ReplayStatusFn = {
-        let replay = replay.clone();
-        Arc::new(move || replay.as_ref().map(|r| r.status()))
+        let tables = replay.tables.clone();
+        Arc::new(move || tables.as_ref().map(|r| r.status()))
     };
-    let svc = grpc::LearnerGrpc { shared: shared.clone(), replay_status: replay_status.clone() };
-    let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
-    let replay_svc = replay.clone().map(|r| ReplayGrpc::new(r).into_server());
-    let server = rt.spawn(grpc::serve(svc, replay_svc, listener, async move {
-        let _ = stop_rx.changed().await;
-    }));
-    let mut metrics_addr = String::from("off");
-    if !t.metrics_addr.is_empty() {
-        let l = rt
-            .block_on(tokio::net::TcpListener::bind(&t.metrics_addr))
-            .with_context(|| format!("binding [training] metrics_addr {}", t.metrics_addr))?;
-        metrics_addr = l.local_addr()?.to_string();
-        let (sh, rs) = (shared.clone(), replay_status.clone());
-        rt.spawn(metrics::serve(l, Arc::new(move || grpc::status(&sh, rs()))));
-    }
+    let svc =
+        grpc::LearnerGrpc { shared: shared.clone(), replay_status, best: validating.then(|| best.clone()) };
+    // The servers outlive the training loop: actors hear "stop" and evaluators report last.
+    let stop_serving = CancellationToken::new();
+    let (server, metrics_addr) =
+        serve(&rt, svc, replay.tables.as_ref(), listener, &t.metrics_addr, stop_serving.clone())?;
     // One line on stdout for scripts and tests.
-    println!("learner listening on {addr} (metrics {metrics_addr}, run dir {})", o.run_dir.display());
-    {
-        let sh = shared.clone();
-        rt.spawn(async move {
-            tgpo_replay::grpc::shutdown_signal().await;
-            info!("signal: checkpointing and stopping");
-            sh.stop.store(true, Ordering::Relaxed);
-        });
-    }
+    println!("learner listening on {addr} (metrics {metrics_addr}, run dir {})", root.display());
+    let mut actors = LocalActors::spawn(&o, &url, &cfg, &paths)?;
 
-    let mut actors: Vec<Child> = Vec::new();
-    for i in 0..o.local_actors {
-        actors.push(spawn_actor(i, &url, t.envs_per_actor, &o.actor_transport, &o.run_dir)?);
-    }
-
-    // Progress, episode log and curves, once a second.
-    let logger = {
+    let progress = {
         let (sh, rd) = (shared.clone(), run_dir.clone());
+        let window = (!validating).then(|| best.clone());
         let max_episodes = t.max_episodes;
-        let best = best::Best::open(&ck, &rc.env, &t);
-        let (window, validator) = match best.judge {
-            best::Judge::TrainingWindow => (Some(best), None),
-            best::Judge::Validation { .. } => {
-                let sh = shared.clone();
-                (None, Some(std::thread::spawn(move || best::validate_loop(&sh, best))))
-            }
-        };
-        (std::thread::spawn(move || progress_loop(&sh, &rd, max_episodes, window)), validator)
-    };
-
-    let checkpoint_all = {
-        let (sh, rd, replay, ck) = (shared.clone(), run_dir.clone(), replay.clone(), ck.clone());
-        move |agent: &mut Agent| -> anyhow::Result<()> {
-            let t0 = Instant::now();
-            checkpoint::save(agent, &ck.join(AGENT_FILE))?;
-            // The policies alone, for `actor eval --checkpoint`.
-            let tmp = ck.join(format!("{POLICY_FILE}.tmp"));
-            std::fs::write(&tmp, checkpoint::policy_blob(agent, agent.updates)?)?;
-            std::fs::rename(&tmp, ck.join(POLICY_FILE))?;
-            if let Some(r) = &replay {
-                tgpo_replay::checkpoint::save(r, &ck.join(REPLAY_FILE))?;
-            }
-            let mut c = sh.counters();
-            c.updates = agent.updates;
-            rd.save_counters(&c)?;
-            info!(updates = agent.updates, seconds = t0.elapsed().as_secs_f64(), "checkpoint");
-            Ok(())
-        }
+        std::thread::spawn(move || progress_loop(&sh, &rd, max_episodes, window))
     };
     let mut trainer = Trainer {
         agent,
-        source,
+        source: replay.source,
         shared: shared.clone(),
         weights,
         run_dir: run_dir.clone(),
@@ -247,45 +318,34 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
         checkpoint_every: (t.checkpoint_every_s > 0.0).then(|| Duration::from_secs_f64(t.checkpoint_every_s)),
     };
     trainer.publish()?;
-    let result = trainer.run(&checkpoint_all);
-    shared.stop.store(true, Ordering::Relaxed);
+    let tables = replay.tables.clone();
+    let result = trainer.run(&|a: &mut Agent| checkpoint_all(a, &shared, &run_dir, tables.as_ref()));
+    cancel.cancel();
     // No more samples will come: close the tables so inserts waiting for the rate limiter
     // return (unacknowledged, so not lost) and actors get to their next report.
-    if let Some(r) = &replay {
+    if let Some(r) = &tables {
         r.close();
     }
-
     // Actors learn of the end from their next report (every ~0.5 s): wait until every actor
     // heard from lately has been told, and local ones have exited, at most 10 s.
     let deadline = Instant::now() + Duration::from_secs(10);
     while Instant::now() < deadline && shared.actors_not_told(5.0) > 0 {
         std::thread::sleep(Duration::from_millis(20));
     }
-    for a in &mut actors {
-        while Instant::now() < deadline && a.try_wait()?.is_none() {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        if a.try_wait()?.is_none() {
-            let _ = a.kill();
-        }
-        let _ = a.wait();
-    }
+    actors.wait_or_kill(deadline)?;
     // Then the final state: the weights as trained, the tables (closed above: an insert still
-    // in flight is refused, not half-stored), one checkpoint of all three.
+    // in flight is refused, not half-stored), one checkpoint of all of it.
     trainer.publish()?;
-    if let Some(i) = ingest.take() {
+    if let Some(i) = replay.ingest.take() {
         i.stop()?;
     }
-    checkpoint_all(&mut trainer.agent)?;
+    checkpoint_all(&mut trainer.agent, &shared, &run_dir, tables.as_ref())?;
     result?;
-    let _ = logger.0.join();
-    if let Some(v) = logger.1 {
-        let _ = v.join();
-    }
-    let _ = stop_tx.send(true);
+    let _ = progress.join();
+    stop_serving.cancel();
     let _ = rt.block_on(async { tokio::time::timeout(Duration::from_secs(3), server).await });
     let c = shared.counters();
-    let rows: Vec<usize> = replay.as_ref().map_or(vec![], |r| r.counts().iter().map(|t| t.size).collect());
+    let rows: Vec<usize> = tables.as_ref().map_or(vec![], |r| r.counts().iter().map(|t| t.size).collect());
     println!(
         "{}",
         serde_json::json!({"updates": c.updates, "episodes": c.episodes, "env_steps": c.env_steps,
@@ -295,7 +355,7 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
 }
 
 /// Progress bar, episode log and figures; with the training-window judge, the best policy.
-fn progress_loop(shared: &Shared, run_dir: &RunDir, max_episodes: u64, mut best: Option<best::Best>) {
+fn progress_loop(shared: &Shared, run_dir: &RunDir, max_episodes: u64, window: Option<Arc<Mutex<Best>>>) {
     let bar = indicatif::ProgressBar::new_spinner();
     bar.set_style(
         indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}")
@@ -306,7 +366,9 @@ fn progress_loop(shared: &Shared, run_dir: &RunDir, max_episodes: u64, mut best:
     loop {
         let stopping = shared.stopping();
         let eps = std::mem::take(&mut *shared.unlogged.lock().unwrap_or_else(|e| e.into_inner()));
-        run_dir.log_episodes(logged, &eps);
+        run_dir.log_episodes(
+            eps.iter().enumerate().map(|(i, (actor, e))| episode_line(logged + i as u64, *actor, e)),
+        );
         logged += eps.len() as u64;
         let (ups, sps) = shared.rates();
         let j = shared.jump_stats();
@@ -320,21 +382,21 @@ fn progress_loop(shared: &Shared, run_dir: &RunDir, max_episodes: u64, mut best:
             shared.policy_version()
         ));
         bar.tick();
-        match best.as_mut().map(|b| b.offer(shared)) {
+        match window.as_ref().map(|b| b.lock().unwrap_or_else(|e| e.into_inner()).offer_window(shared)) {
             Some(Ok(Some(score))) => {
-                info!(score, "best policy so far (checkpoints/{})", best::BEST_POLICY_FILE)
+                info!(score, "best policy so far ({})", run_dir.paths.best_policy().display())
             }
             Some(Err(e)) => warn!("best policy: {e}"),
             _ => {}
         }
         if last_plot.elapsed() > Duration::from_secs(30) || stopping {
-            if let Err(e) = run_dir.plot() {
+            if let Err(e) = crate::plots::draw_run(&run_dir.paths) {
                 warn!("plot: {e}");
             }
             last_plot = Instant::now();
         }
         if max_episodes > 0 && shared.episodes.load(Ordering::Relaxed) >= max_episodes {
-            shared.stop.store(true, Ordering::Relaxed);
+            shared.cancel.cancel();
         }
         if stopping {
             bar.finish();
@@ -342,6 +404,27 @@ fn progress_loop(shared: &Shared, run_dir: &RunDir, max_episodes: u64, mut best:
         }
         std::thread::sleep(Duration::from_millis(500));
     }
+}
+
+/// One line of `episodes.csv` (`run_dir::EPISODE_HEADER`).
+fn episode_line(n: u64, actor: u32, e: &tgpo_proto::pb::EpisodeReport) -> String {
+    format!(
+        "{n},{actor},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+        e.env_id,
+        e.episode_id,
+        e.policy_version,
+        e.steps,
+        e.x_i,
+        e.z_i,
+        e.lifted_off as u8,
+        e.touched_down as u8,
+        e.lift_off_pitch,
+        e.touch_down_pitch,
+        e.lambda,
+        e.take_off_factor,
+        e.return_take_off,
+        e.return_flight_landing
+    )
 }
 
 /// A status for people (`learner status`).

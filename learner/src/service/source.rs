@@ -5,7 +5,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use candle_core::Device;
-use tgpo_proto::pb::{self, replay_client::ReplayClient, Phase as PbPhase};
+use tgpo_proto::pb::{self, replay_client::ReplayClient};
 use tgpo_proto::shm::ShmTransition;
 use tgpo_replay::{Replay, ReplayError};
 use tonic::transport::Channel;
@@ -16,13 +16,6 @@ use crate::sac::Batch;
 pub enum Source {
     Embedded { replay: Arc<Replay>, rng: rand_chacha::ChaCha8Rng, rows: Vec<ShmTransition> },
     Remote { client: ReplayClient<Channel>, rt: tokio::runtime::Handle },
-}
-
-fn pb_phase(p: Phase) -> PbPhase {
-    match p {
-        Phase::TakeOff => PbPhase::TakeOff,
-        Phase::FlightLanding => PbPhase::FlightLanding,
-    }
 }
 
 impl Source {
@@ -36,7 +29,7 @@ impl Source {
     ) -> anyhow::Result<Option<Batch>> {
         match self {
             Source::Embedded { replay, rng, rows } => {
-                let table = replay.table(pb_phase(phase)).expect("both phases have tables");
+                let table = replay.table(pb::Phase::from(phase)).expect("both phases have tables");
                 match table.sample(n, Some(wait), rng, rows) {
                     Ok(()) => {}
                     Err(ReplayError::SampleTimeout { .. }) => return Ok(None),
@@ -58,7 +51,7 @@ impl Source {
             }
             Source::Remote { client, rt } => {
                 let req = pb::SampleRequest {
-                    phase: pb_phase(phase) as i32,
+                    phase: pb::Phase::from(phase) as i32,
                     batch_size: n as u32,
                     timeout_ms: wait.as_millis().max(1) as u32,
                 };

@@ -1,16 +1,21 @@
 //! What the learner's threads share: counters, the actors it knows, recent episodes, the
-//! current weights, and the stop flag.
+//! current weights (and a checksum of each published version), and the run's cancellation.
 
 use std::collections::{HashMap, VecDeque};
-use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use serde::{Deserialize, Serialize};
 use tgpo_proto::pb;
+use tgpo_proto::spaces::Phase;
+use tokio_util::sync::CancellationToken;
 
 /// Episodes kept for the jump statistics.
 pub const RECENT: usize = 100;
+/// Published versions whose checksums are kept (at 10 updates a version and ~200 updates/s,
+/// over half an hour of versions).
+pub const PUBLISHED_KEPT: usize = 65_536;
 
 /// One actor as the learner saw it last.
 #[derive(Debug, Clone, Default)]
@@ -23,29 +28,71 @@ pub struct ActorEntry {
     pub env_steps: u64,
     pub last_heartbeat: Option<Instant>,
     pub last_heartbeat_unix_ms: u64,
+    /// "train" or "evaluate".
+    pub role: &'static str,
     /// Has been answered `stop` (the run is over).
     pub told_stop: bool,
 }
 
-/// Numbers of the last update, for status and metrics.
+/// One phase's figures of its last update.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct PhaseUpdate {
+    pub alpha: f32,
+    pub critic_loss: f32,
+    pub actor_loss: f32,
+    /// Mean Q_1 of the batch.
+    pub q: f32,
+    /// The policy's entropy estimate −E[log π].
+    pub entropy: f32,
+    /// Updates this phase's SAC has had (a phase without a batch is skipped).
+    pub updates: u64,
+}
+
+/// Numbers of the last update, for status, metrics and `losses.csv`.
 #[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct LastUpdate {
-    pub alpha_take_off: f32,
-    pub alpha_flight_landing: f32,
-    pub critic_loss_take_off: f32,
-    pub critic_loss_flight_landing: f32,
-    pub actor_loss_take_off: f32,
-    pub actor_loss_flight_landing: f32,
-    /// Mean Q_1 of the batch and the policy's entropy estimate −E[log π].
-    pub q_take_off: f32,
-    pub q_flight_landing: f32,
-    pub entropy_take_off: f32,
-    pub entropy_flight_landing: f32,
+    /// By [`Phase::index`].
+    pub phases: [PhaseUpdate; 2],
     pub curiosity_reward: f32,
     pub icm_loss_o: f32,
-    /// Updates each phase's SAC has had (a phase without a batch is skipped).
-    pub updates_take_off: u64,
-    pub updates_flight_landing: u64,
+}
+
+impl LastUpdate {
+    pub fn phase(&self, p: Phase) -> &PhaseUpdate {
+        &self.phases[p.index()]
+    }
+
+    /// The named columns of `losses.csv` (name, value as written), one definition for its
+    /// header and its rows.
+    pub fn columns(&self) -> Vec<(String, String)> {
+        let mut c = Vec::new();
+        let per: [(&str, fn(&PhaseUpdate) -> f32); 5] = [
+            ("alpha", |u| u.alpha),
+            ("critic_loss", |u| u.critic_loss),
+            ("actor_loss", |u| u.actor_loss),
+            ("q", |u| u.q),
+            ("entropy", |u| u.entropy),
+        ];
+        for (name, f) in per {
+            c.extend(Phase::ALL.map(|p| (format!("{name}_{}", p.name()), f(self.phase(p)).to_string())));
+        }
+        c.push(("curiosity_reward".into(), self.curiosity_reward.to_string()));
+        c.push(("icm_loss_o".into(), self.icm_loss_o.to_string()));
+        c.extend(Phase::ALL.map(|p| (format!("updates_{}", p.name()), self.phase(p).updates.to_string())));
+        c
+    }
+
+    /// `losses.csv`'s header.
+    pub fn header() -> String {
+        let names: Vec<String> = Self::default().columns().into_iter().map(|(n, _)| n).collect();
+        format!("update,seconds,{}", names.join(","))
+    }
+
+    /// One `losses.csv` row.
+    pub fn row(&self, update: u64, seconds: f64) -> String {
+        let values: Vec<String> = self.columns().into_iter().map(|(_, v)| v).collect();
+        format!("{update},{seconds:.1},{}", values.join(","))
+    }
 }
 
 /// What a resumed learner needs besides the networks and the tables (`state.json`).
@@ -79,7 +126,12 @@ pub struct Shared {
     pub last_update: Mutex<LastUpdate>,
     /// Episodes not yet written to the run folder's log.
     pub unlogged: Mutex<Vec<(u32, pb::EpisodeReport)>>,
-    pub stop: AtomicBool,
+    /// Cancelled when the run ends (a signal, a limit reached, an error): every thread and
+    /// task of the learner watches it, and actors hear of it in their next report's answer.
+    pub cancel: CancellationToken,
+    /// CRC-32 of each published version's blob, newest last (bounded): an evaluator's
+    /// validation is accepted only for weights this learner published.
+    published: Mutex<VecDeque<(u64, u32)>>,
     pub started: Instant,
     /// (time, updates, env steps) marks for rates.
     marks: Mutex<VecDeque<(Instant, u64, u64)>>,
@@ -102,6 +154,7 @@ impl Shared {
         run_dir: String,
         counters: RunCounters,
         blob: Vec<u8>,
+        cancel: CancellationToken,
     ) -> Self {
         let (policy, _) = tokio::sync::watch::channel(Arc::new((counters.policy_version, blob)));
         Self {
@@ -122,7 +175,8 @@ impl Shared {
             recent: Mutex::default(),
             last_update: Mutex::default(),
             unlogged: Mutex::default(),
-            stop: AtomicBool::new(false),
+            cancel,
+            published: Mutex::default(),
             started: Instant::now(),
             marks: Mutex::default(),
         }
@@ -143,7 +197,30 @@ impl Shared {
     }
 
     pub fn stopping(&self) -> bool {
-        self.stop.load(Ordering::Relaxed)
+        self.cancel.is_cancelled()
+    }
+
+    /// Makes `blob` the current weights of `version` (actors' streams pick it up).
+    pub fn publish(&self, version: u64, blob: Vec<u8>) {
+        {
+            let mut p = self.published.lock().unwrap_or_else(|e| e.into_inner());
+            p.push_back((version, crc32fast::hash(&blob)));
+            while p.len() > PUBLISHED_KEPT {
+                p.pop_front();
+            }
+        }
+        self.policy.send_replace(Arc::new((version, blob)));
+    }
+
+    /// Whether `blob` is what this learner published as `version` (among the last
+    /// [`PUBLISHED_KEPT`] versions).
+    pub fn published(&self, version: u64, blob: &[u8]) -> bool {
+        let crc = crc32fast::hash(blob);
+        self.published
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .iter()
+            .any(|&(v, c)| v == version && c == crc)
     }
 
     /// Records an actor's report.
@@ -235,9 +312,24 @@ impl Shared {
                 env_steps: a.env_steps,
                 last_heartbeat_unix_ms: a.last_heartbeat_unix_ms,
                 seconds_since_heartbeat: a.last_heartbeat.map_or(-1.0, |t| t.elapsed().as_secs_f64()),
+                role: a.role.into(),
             })
             .collect();
         out.sort_by_key(|a| a.actor_id);
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_losses_header_names_every_column_of_a_row() {
+        let header = LastUpdate::header();
+        assert!(header.starts_with("update,seconds,alpha_take_off,alpha_flight_landing,critic_loss_take_off"));
+        assert!(header.ends_with("curiosity_reward,icm_loss_o,updates_take_off,updates_flight_landing"));
+        let row = LastUpdate::default().row(50, 1.0);
+        assert_eq!(header.split(',').count(), row.split(',').count());
     }
 }

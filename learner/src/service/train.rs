@@ -1,4 +1,4 @@
-//! The training loop (SPEC §7): batches of both phases as the rate limiter allows, one combined
+//! The training loop (docs/METHOD.md §7): batches of both phases as the rate limiter allows, one combined
 //! update (both SACs and the ICM), weights to actors every `weights_every` updates, and
 //! checkpoints on schedule.
 
@@ -6,14 +6,14 @@ use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use tgpo_actor::weights::WeightsPublisher;
+use tgpo_proto::weights::WeightsPublisher;
 use tracing::warn;
 
-use super::run_dir::RunDir;
 use super::source::Source;
 use super::state::Shared;
 use crate::agent::{Agent, Phase};
 use crate::checkpoint;
+use crate::run_dir::RunDir;
 
 /// How long one sample call may wait for the rate limiter before the loop tries the other
 /// phase (waiting on one table while the other needs samples to admit inserts could stall both).
@@ -39,11 +39,11 @@ impl Trainer {
                 warn!("weights over shared memory: {e}");
             }
         }
-        self.shared.policy.send_replace(Arc::new((version, blob)));
+        self.shared.publish(version, blob);
         Ok(())
     }
 
-    /// Trains until the shared stop flag is set (or `max_updates` is reached, which sets it).
+    /// Trains until the run is cancelled (reaching `max_updates` cancels it).
     /// Checkpoints on schedule; the caller checkpoints at the end.
     pub fn run(&mut self, checkpoint: &dyn Fn(&mut Agent) -> anyhow::Result<()>) -> anyhow::Result<()> {
         let batch = self.agent.cfg.sac.batch_size;
@@ -52,7 +52,7 @@ impl Trainer {
         let mut last_ckpt = Instant::now();
         while !self.shared.stopping() {
             if self.max_updates > 0 && self.agent.updates >= self.max_updates {
-                self.shared.stop.store(true, Ordering::Relaxed);
+                self.shared.cancel.cancel();
                 break;
             }
             // Whatever the limiter allows now; only when neither phase may be sampled, wait
@@ -74,34 +74,26 @@ impl Trainer {
             self.shared.updates.store(self.agent.updates, Ordering::Relaxed);
             // A phase without a batch this time keeps its last figures (not zeros).
             let mut last = *self.shared.last_update.lock().unwrap_or_else(|e| e.into_inner());
+            for (phase, batch, sac) in
+                [(Phase::TakeOff, &tf, &m.take_off), (Phase::FlightLanding, &fl, &m.flight_landing)]
+            {
+                let u = &mut last.phases[phase.index()];
+                if batch.is_some() {
+                    (u.alpha, u.critic_loss, u.q, u.entropy, u.actor_loss) =
+                        (sac.alpha, sac.critic_loss, sac.q_mean, sac.entropy, sac.actor_loss);
+                }
+                u.updates = self.agent.sac(phase).updates;
+            }
             if tf.is_some() {
-                last.alpha_take_off = m.take_off.alpha;
-                last.critic_loss_take_off = m.take_off.critic_loss;
-                last.q_take_off = m.take_off.q_mean;
-                last.entropy_take_off = m.take_off.entropy;
-                last.actor_loss_take_off = m.take_off.actor_loss;
-                last.curiosity_reward = m.icm.r_c;
-                last.icm_loss_o = m.icm.loss_o;
+                (last.curiosity_reward, last.icm_loss_o) = (m.icm.r_c, m.icm.loss_o);
             }
-            if fl.is_some() {
-                last.alpha_flight_landing = m.flight_landing.alpha;
-                last.critic_loss_flight_landing = m.flight_landing.critic_loss;
-                last.q_flight_landing = m.flight_landing.q_mean;
-                last.entropy_flight_landing = m.flight_landing.entropy;
-                last.actor_loss_flight_landing = m.flight_landing.actor_loss;
-            }
-            last.updates_take_off = self.agent.take_off.updates;
-            last.updates_flight_landing = self.agent.flight_landing.updates;
             *self.shared.last_update.lock().unwrap_or_else(|e| e.into_inner()) = last;
             if self.agent.updates.is_multiple_of(every) {
                 self.publish()?;
             }
             if self.agent.updates.is_multiple_of(50) {
-                self.run_dir.log_update(
-                    self.agent.updates,
-                    self.shared.started.elapsed().as_secs_f64(),
-                    &last,
-                );
+                self.run_dir
+                    .log_update(last.row(self.agent.updates, self.shared.started.elapsed().as_secs_f64()));
             }
             if self.checkpoint_every.is_some_and(|e| last_ckpt.elapsed() >= e) {
                 checkpoint(&mut self.agent)?;

@@ -1,11 +1,17 @@
-//! A gRPC writer for remote actors: one `Insert` stream, batches out, acknowledgements back.
+//! The gRPC writer actors on other hosts use: one `Insert` stream to the replay, batches out,
+//! acknowledgements back.
 
-use tgpo_proto::pb::{self, replay_client::ReplayClient};
-use tgpo_proto::shm::ShmTransition;
+use crate::pb::{self, replay_client::ReplayClient};
+use crate::shm::ShmTransition;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::transport::Channel;
 use tonic::{Status, Streaming};
+
+/// HTTP/2 flow-control windows of the transitions stream (server and client alike): large
+/// enough that a batch of episodes is not held up by window updates.
+pub const STREAM_WINDOW: u32 = 4 << 20;
+pub const CONNECTION_WINDOW: u32 = 16 << 20;
 
 pub struct GrpcWriter {
     tx: mpsc::Sender<pb::InsertRequest>,
@@ -15,17 +21,20 @@ pub struct GrpcWriter {
 
 impl GrpcWriter {
     /// Opens an `Insert` stream on `url` (e.g. `http://127.0.0.1:50052`).
-    pub async fn connect(url: &str, max_message_bytes: usize) -> anyhow::Result<Self> {
-        let channel = Channel::from_shared(url.to_string())?
-            .initial_stream_window_size(crate::grpc::STREAM_WINDOW)
-            .initial_connection_window_size(crate::grpc::CONNECTION_WINDOW)
+    pub async fn connect(url: &str, max_message_bytes: usize) -> Result<Self, Status> {
+        let bad = |e: &dyn std::fmt::Display| Status::unavailable(format!("replay {url}: {e}"));
+        let channel = Channel::from_shared(url.to_string())
+            .map_err(|e| Status::invalid_argument(format!("replay address {url:?}: {e}")))?
+            .initial_stream_window_size(STREAM_WINDOW)
+            .initial_connection_window_size(CONNECTION_WINDOW)
             .tcp_nodelay(true)
             .connect()
-            .await?;
+            .await
+            .map_err(|e| bad(&e))?;
         Self::on(channel, max_message_bytes).await
     }
 
-    pub async fn on(channel: Channel, max_message_bytes: usize) -> anyhow::Result<Self> {
+    pub async fn on(channel: Channel, max_message_bytes: usize) -> Result<Self, Status> {
         let mut client = ReplayClient::new(channel)
             .max_encoding_message_size(max_message_bytes)
             .max_decoding_message_size(max_message_bytes);
@@ -38,7 +47,7 @@ impl GrpcWriter {
     /// batch carries the layout.
     pub async fn send_pb(&mut self, transitions: Vec<pb::Transition>) -> Result<u64, Status> {
         let seq = self.seq;
-        let layout = (seq == 0).then(tgpo_proto::layout);
+        let layout = (seq == 0).then(crate::layout);
         self.tx
             .send(pb::InsertRequest { layout, seq, transitions })
             .await

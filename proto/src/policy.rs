@@ -2,7 +2,8 @@
 //! learner's weights blob, evaluated without a tensor library (batch of one, a few hundred
 //! thousand multiply-adds at the paper's sizes).
 //!
-//! The blob format is defined here and written by `tgpo_learner::checkpoint::policy_blob`:
+//! The blob format is defined here (it is part of the contract between the learner and every
+//! actor) and written by `tgpo_learner::checkpoint::policy_blob`:
 //! safetensors with metadata `format` = [`POLICY_FORMAT`] and `version`, tensors
 //! `{take_off,flight_landing}/actor/l{i}/{weight [out, in], bias [out]}`, ReLU between layers,
 //! the last layer's output `[μ (act), raw log σ (act)]` with log σ squashed by
@@ -15,8 +16,7 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 use thiserror::Error;
 
-use crate::env::Phase;
-use crate::spaces::{Action, Observation};
+use crate::spaces::{Action, Observation, Phase};
 
 /// Format tag of the weights blob's metadata.
 pub const POLICY_FORMAT: &str = "tgpo-policy-v1";
@@ -25,11 +25,8 @@ pub const LOG_STD_MIN: f32 = -5.0;
 pub const LOG_STD_MAX: f32 = 2.0;
 
 /// Tensor-name prefix of a phase's policy in the blob.
-pub fn blob_prefix(phase: Phase) -> &'static str {
-    match phase {
-        Phase::TakeOff => "take_off/actor",
-        Phase::FlightLanding => "flight_landing/actor",
-    }
+pub fn blob_prefix(phase: Phase) -> String {
+    format!("{}/actor", phase.name())
 }
 
 /// log σ = lo + (hi − lo)(tanh r + 1)/2.

@@ -1,0 +1,133 @@
+//! `actor --learner-addr URL --evaluator`: the evaluation role (Acme's evaluator actor). It
+//! follows the learner's weights like any actor and, every `training.validate_every_s`,
+//! validates the newest version it has not validated yet: `training.validate_jumps`
+//! mean-action test jumps from seeds `training.validate_seed…` (the routine of `actor eval`,
+//! never its seeds), each scored by [`Config::jump_score`]. It reports the figures and the
+//! weights it judged (ReportValidation); the learner keeps the best. When the learner ends the
+//! run it validates the newest weights once more, then exits; on SIGINT/SIGTERM it exits.
+
+use std::time::{Duration, Instant};
+
+use tgpo_proto::config::Config;
+use tgpo_proto::pb;
+use tgpo_proto::policy::PolicySet;
+use tokio_util::sync::CancellationToken;
+use tracing::{info, warn};
+
+use crate::eval::{self, EvalReport};
+use crate::link::{LearnerLink, Role};
+use crate::weights::{self, WeightSource};
+
+/// The figures of one validation and its mean jump score.
+pub fn validation(cfg: &Config, report: &EvalReport) -> (f64, pb::ValidationReport) {
+    let score =
+        report.jumps.iter().map(|j| cfg.jump_score(j.displacement_m, j.height_m, j.success)).sum::<f64>()
+            / report.jumps.len().max(1) as f64;
+    let v = pb::ValidationReport {
+        policy_version: report.policy_version,
+        jumps: report.jumps.len() as u32,
+        mean_displacement_m: report.mean_displacement_m,
+        mean_height_m: report.mean_height_m,
+        success_rate: report.success_rate,
+        score,
+        ..Default::default()
+    };
+    (score, v)
+}
+
+struct Evaluator {
+    link: LearnerLink,
+    source: Box<dyn WeightSource>,
+    /// The newest weights received: (version, blob).
+    newest: Option<(u64, Vec<u8>)>,
+    validated: u64,
+}
+
+impl Evaluator {
+    /// Validates the newest weights unless they were validated already (or are the untrained
+    /// version 0); reports the result.
+    fn validate_newest(&mut self) -> anyhow::Result<()> {
+        if let Some(w) = self.source.latest() {
+            self.newest = Some(w);
+        }
+        let Some((version, blob)) = self.newest.as_ref().filter(|(v, _)| *v > 0 && *v != self.validated)
+        else {
+            return Ok(());
+        };
+        self.validated = *version;
+        let policies = PolicySet::from_blob(blob)?;
+        let t = &self.link.cfg.training;
+        let (report, _) = eval::evaluate(&policies, &self.link.cfg, t.validate_jumps, t.validate_seed)?;
+        let (score, mut req) = validation(&self.link.cfg, &report);
+        req.actor_id = self.link.actor_id();
+        req.policy_blob = blob.clone();
+        match self.link.report_validation(req) {
+            Ok(r) if r.kept => info!(
+                version,
+                score,
+                height = report.mean_height_m,
+                displacement = report.mean_displacement_m,
+                success = report.success_rate,
+                "best policy so far"
+            ),
+            Ok(_) => {}
+            Err(s) => warn!(version, "validation report: {}", s.message()),
+        }
+        Ok(())
+    }
+
+    /// A heartbeat; true if the learner ends the run.
+    fn heartbeat(&mut self) -> bool {
+        let req = pb::ReportRequest {
+            actor_id: self.link.actor_id(),
+            acting_version: self.validated,
+            transport: "eval".into(),
+            ..Default::default()
+        };
+        match self.link.report(req) {
+            Ok(r) => r.stop,
+            Err(s) => {
+                warn!("report: {}", s.message());
+                false
+            }
+        }
+    }
+}
+
+pub fn run(learner_addr: &str, cancel: CancellationToken) -> anyhow::Result<()> {
+    let link = LearnerLink::connect(learner_addr, 0, Role::Evaluate, cancel.clone())?;
+    let every = link.cfg.training.validate_every_s;
+    anyhow::ensure!(every > 0.0, "the run keeps its best policy by training window (training.validate_every_s = 0): no evaluator needed");
+    let every = Duration::from_secs_f64(every);
+    let first = link.first_policies()?;
+    let source = weights::source(&link, link.same_host(), first.version, cancel.clone());
+    info!(actor_id = link.actor_id(), every_s = every.as_secs_f64(), "evaluator running");
+    let mut e = Evaluator { link, source, newest: None, validated: 0 };
+    let heartbeat = Duration::from_millis(500);
+    let (mut next_validation, mut next_beat) = (Instant::now() + every, Instant::now());
+    loop {
+        let now = Instant::now();
+        if now >= next_validation {
+            next_validation = now + every;
+            if let Err(err) = e.validate_newest() {
+                warn!("validation: {err:#}");
+            }
+        }
+        if now >= next_beat {
+            next_beat = now + heartbeat;
+            if e.heartbeat() {
+                // The weights as trained by now: one last validation.
+                if let Err(err) = e.validate_newest() {
+                    warn!("validation: {err:#}");
+                }
+                info!("the learner ends the run");
+                return Ok(());
+            }
+        }
+        let until = next_validation.min(next_beat).saturating_duration_since(Instant::now());
+        if e.link.wait(until) {
+            info!("signal: stopping");
+            return Ok(());
+        }
+    }
+}

@@ -1,0 +1,202 @@
+//! Where an actor's transitions go: a [`TransitionSink`] (shared memory to the replay on this
+//! host, gRPC to one elsewhere), and [`Delivery`], which connects one, sends each episode,
+//! reconnects with backoff and counts what was acknowledged and what was lost.
+//!
+//! One request per episode. Over shared memory up to 8 are in flight and each is answered once
+//! stored; over gRPC each is acknowledged before the next. A batch that fails is never sent
+//! again (it may have been stored: sending it twice could duplicate it); it is counted in
+//! `lost_unacked` and the sink reconnects. Acknowledged transitions are in the replay's tables.
+
+use std::time::{Duration, Instant};
+
+use tgpo_proto::pb;
+use tgpo_proto::shm::ShmTransition;
+use tgpo_proto::writer::{GrpcWriter, ShmWriter};
+use tokio::runtime::Handle;
+use tracing::warn;
+
+/// One way to the replay.
+pub trait TransitionSink {
+    /// `shm` or `grpc`, as reported to the learner.
+    fn name(&self) -> &'static str;
+    /// Sends one episode's rows; an error means they may or may not have been stored.
+    fn send(&mut self, rows: &[ShmTransition]) -> anyhow::Result<()>;
+    /// Rows the replay has acknowledged through this sink.
+    fn acked(&self) -> u64;
+    /// Waits for every answer still owed.
+    fn flush(&mut self) -> anyhow::Result<()>;
+}
+
+pub struct ShmSink(ShmWriter);
+
+impl TransitionSink for ShmSink {
+    fn name(&self) -> &'static str {
+        "shm"
+    }
+    fn send(&mut self, rows: &[ShmTransition]) -> anyhow::Result<()> {
+        Ok(self.0.send(rows)?)
+    }
+    fn acked(&self) -> u64 {
+        self.0.acked().accepted
+    }
+    fn flush(&mut self) -> anyhow::Result<()> {
+        self.0.flush()?;
+        Ok(())
+    }
+}
+
+pub struct GrpcSink {
+    writer: GrpcWriter,
+    rt: Handle,
+    acked: u64,
+}
+
+impl TransitionSink for GrpcSink {
+    fn name(&self) -> &'static str {
+        "grpc"
+    }
+    fn send(&mut self, rows: &[ShmTransition]) -> anyhow::Result<()> {
+        let w = &mut self.writer;
+        let ack = self.rt.block_on(async {
+            w.send(rows).await?;
+            w.ack().await
+        })?;
+        self.acked += ack.accepted as u64;
+        Ok(())
+    }
+    fn acked(&self) -> u64 {
+        self.acked
+    }
+    fn flush(&mut self) -> anyhow::Result<()> {
+        Ok(()) // every batch was acknowledged before the next
+    }
+}
+
+/// Which sink an actor asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TransportChoice {
+    /// Shared memory when the replay is on this host, else gRPC.
+    Auto,
+    Shm,
+    Grpc,
+}
+
+/// Where the replay is, as the learner said.
+#[derive(Debug, Clone)]
+pub struct ReplayAddress {
+    pub grpc_url: String,
+    /// Empty when the replay serves no shared memory here (a standalone replay).
+    pub shm_service: String,
+    pub same_host: bool,
+}
+
+impl ReplayAddress {
+    pub fn from_hello(h: &pb::HelloReply, same_host: bool) -> Self {
+        Self { grpc_url: h.replay_grpc_url.clone(), shm_service: h.replay_shm_service.clone(), same_host }
+    }
+}
+
+/// The actor's delivery of episodes: one sink at a time, reconnected with backoff.
+pub struct Delivery {
+    sink: Option<Box<dyn TransitionSink>>,
+    want: TransportChoice,
+    addr: ReplayAddress,
+    actor_id: u32,
+    rt: Handle,
+    /// Acknowledged through sinks since closed.
+    acked_before: u64,
+    pub lost_unacked: u64,
+    backoff: Duration,
+    retry_at: Instant,
+}
+
+impl Delivery {
+    /// Connects at once; the error of the first try is returned (the actor cannot start).
+    pub fn connect(
+        want: TransportChoice,
+        addr: ReplayAddress,
+        actor_id: u32,
+        rt: Handle,
+    ) -> anyhow::Result<Self> {
+        let mut d = Self {
+            sink: None,
+            want,
+            addr,
+            actor_id,
+            rt,
+            acked_before: 0,
+            lost_unacked: 0,
+            backoff: Duration::from_millis(100),
+            retry_at: Instant::now(),
+        };
+        d.sink = Some(d.open()?);
+        Ok(d)
+    }
+
+    fn open(&self) -> anyhow::Result<Box<dyn TransitionSink>> {
+        let shm = match self.want {
+            TransportChoice::Shm => true,
+            TransportChoice::Grpc => false,
+            TransportChoice::Auto => self.addr.same_host && !self.addr.shm_service.is_empty(),
+        };
+        if shm {
+            match ShmWriter::connect(&self.addr.shm_service, self.actor_id) {
+                Ok(w) => return Ok(Box::new(ShmSink(w))),
+                Err(e) if self.want == TransportChoice::Auto => {
+                    warn!("shared memory unavailable ({e}); using gRPC")
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
+        let writer = self.rt.block_on(GrpcWriter::connect(&self.addr.grpc_url, 64 << 20))?;
+        Ok(Box::new(GrpcSink { writer, rt: self.rt.clone(), acked: 0 }))
+    }
+
+    /// `shm`, `grpc`, or `none` while disconnected.
+    pub fn transport(&self) -> &'static str {
+        self.sink.as_ref().map_or("none", |s| s.name())
+    }
+
+    pub fn acked(&self) -> u64 {
+        self.acked_before + self.sink.as_ref().map_or(0, |s| s.acked())
+    }
+
+    /// Sends one episode's rows. Without a replay they are counted lost (not queued without
+    /// bound) and a reconnection is tried once the backoff has passed.
+    pub fn deliver(&mut self, episode_id: u64, rows: &[ShmTransition]) {
+        if self.sink.is_none() && Instant::now() >= self.retry_at {
+            match self.open() {
+                Ok(s) => {
+                    self.sink = Some(s);
+                    self.backoff = Duration::from_millis(100);
+                }
+                Err(e) => {
+                    warn!("replay unavailable: {e} (retrying in {:?})", self.backoff);
+                    self.retry_at = Instant::now() + self.backoff;
+                    self.backoff = (self.backoff * 2).min(Duration::from_secs(5));
+                }
+            }
+        }
+        let Some(sink) = self.sink.as_mut() else {
+            self.lost_unacked += rows.len() as u64;
+            return;
+        };
+        if let Err(e) = sink.send(rows) {
+            warn!("episode {episode_id}: {e}; {} transitions not acknowledged, not resent", rows.len());
+            self.lost_unacked += rows.len() as u64;
+            if let Some(s) = self.sink.take() {
+                self.acked_before += s.acked();
+            }
+            self.retry_at = Instant::now() + self.backoff;
+        }
+    }
+
+    /// Waits for every answer still owed (before the actor exits).
+    pub fn flush(&mut self) {
+        if let Some(s) = self.sink.as_mut() {
+            if let Err(e) = s.flush() {
+                warn!("flushing {}: {e}", s.name());
+            }
+        }
+    }
+}

@@ -1,0 +1,480 @@
+//! The environment's tables: `[sim]`, `[actuator]`, `[task]`, `[reward]`.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use super::{in_range, Config, Invalid};
+
+/// Physics: world, timing and solver (docs/METHOD.md §1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// Robot description, relative paths from the working directory. Default `assets/aliengo.urdf`
+    /// (resolved against the workspace root when not found in the working directory).
+    pub urdf: PathBuf,
+    /// Physics step in seconds, 1e-4..=0.01. Default 0.001 (**[reading]**, docs/METHOD.md §1).
+    pub dt: f32,
+    /// Control period in seconds, a whole multiple of `dt`, ..=0.1. Default 0.01 (**[reading]**).
+    pub control_dt: f32,
+    /// Gravity, m/s², 0.1..=20. Default 9.81.
+    pub gravity: f32,
+    /// Coulomb friction coefficient of ground and robot, 0..=3. Default 0.8 (**[reading]**: the
+    /// paper is silent; rapier averages the two colliders' values, so both get this one).
+    pub friction: f32,
+    /// Velocity-solver iterations per physics step, 1..=50. Default 4 (rapier's default).
+    pub solver_iterations: usize,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            urdf: PathBuf::from("assets/aliengo.urdf"),
+            dt: 0.001,
+            control_dt: 0.01,
+            gravity: 9.81,
+            friction: 0.8,
+            solver_iterations: 4,
+        }
+    }
+}
+
+impl SimConfig {
+    /// Physics steps per control step.
+    pub fn substeps(&self) -> usize {
+        (self.control_dt / self.dt).round() as usize
+    }
+}
+
+/// The actuator law, eq. (1), and the motor's torque–speed envelope (docs/METHOD.md §2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ActuatorConfig {
+    /// K_p of eq. (1) for the thigh and calf joints, N·m/rad, 0..=1000. Default 100
+    /// (**[reading]**, docs/METHOD.md §2).
+    pub kp: f32,
+    /// K_d of eq. (1) for the thigh and calf joints, N·m·s/rad, 0..=50. Default 4 (**[reading]**, §2).
+    pub kd: f32,
+    /// K_p of the PD loop that holds the hip abduction joints (not policy-controlled),
+    /// N·m/rad, 0..=1000. Default 100.
+    pub kp_hip: f32,
+    /// K_d of the hip abduction PD loop, N·m·s/rad, 0..=50. Default 2.
+    pub kd_hip: f32,
+    /// DC-motor envelope: torque in the direction of motion ≤ `tau_sat_ratio`·τ_max·(1 − |q̇|/q̇_max)
+    /// (**[reading]**, docs/METHOD.md §2). 0 turns the envelope off (clip to ±τ_max only), else 1..=10.
+    /// Default 2.
+    pub tau_sat_ratio: f32,
+}
+
+impl Default for ActuatorConfig {
+    fn default() -> Self {
+        Self { kp: 100.0, kd: 4.0, kp_hip: 100.0, kd_hip: 2.0, tau_sat_ratio: 2.0 }
+    }
+}
+
+/// How the policy's [−1, 1] outputs become eq. (1)'s q_d, q̇_d, τ_ff (docs/METHOD.md §4, §6A item 4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionMapping {
+    /// Around the stance pose: q_d = q_stance + a·Δq, q̇_d = a·q̇_max·s_v, τ_ff = a·τ_max·s_τ.
+    Stance,
+    /// Literal: linear onto the joint range, ±q̇_max and ±τ_max of Table 1.
+    Paper,
+}
+
+/// When the take-off phase ends (docs/METHOD.md §5, §6A item 2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LiftOffRule {
+    /// All four feet unloaded while the trunk COM is above z_s and rising.
+    Rising,
+    /// Literal: all four feet unloaded.
+    Paper,
+}
+
+/// What p_i = (x_i, z_i) measures (docs/METHOD.md §6 r_pos, §6A item 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JumpMeasure {
+    /// What happens from lift-off to touch-down, counted only when the robot touches down on
+    /// its four feet with the pitch inside eq. (17)'s interval [−10°, 20°]: a flight that ends
+    /// nose-down, in a tumble or on the back is no jump (x_i = z_i = 0).
+    Landed,
+    /// Only what happens from lift-off on; no lift-off, no jump (x_i = z_i = 0).
+    FromLiftOff,
+    /// Literal: the episode's largest forward COM displacement and height above z_s.
+    Paper,
+}
+
+/// Who acts in the evaluation's settle window after touch-down (docs/METHOD.md §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SettleAction {
+    /// π_fl keeps acting (docs/METHOD.md §5 literally).
+    Policy,
+    /// The stance command holds (a stand controller takes over after landing).
+    Stance,
+}
+
+/// What running out of steps in a phase means (docs/METHOD.md §6A item 5; the flight-landing phase by
+/// the same reasoning).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TakeOffDeadline {
+    /// A terminal failure of the phase, charged the once-per-phase terms of no jump.
+    Terminal,
+    /// Literal reading of docs/METHOD.md §5: a truncation (bootstrapped) that still gets its once terms.
+    Truncate,
+}
+
+/// Episode, phases and targets (docs/METHOD.md §5, §6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TaskConfig {
+    /// Stance trunk-COM height z_s, m, 0.2..=0.5. Default 0.35.
+    pub z_s: f32,
+    /// Target forward displacement x_d, m, 0..=2. Default 0.4.
+    pub x_d: f32,
+    /// Target height above stance z_d, m, 0.01..=2. Default 0.4.
+    pub z_d: f32,
+    /// Episode step limit N in control steps, both phases together, 1..=10000. Default 150.
+    pub max_steps: usize,
+    /// The take-off phase's deadline: control steps without lift-off before the phase fails,
+    /// 1..=10000, capped by `max_steps` (**[reading]**, docs/METHOD.md §6A.5). Default 50; the
+    /// paper: 150 (= N).
+    pub take_off_max_steps: usize,
+    /// Evaluation only: settle window after touch-down, seconds, 0..=10. Default 1.0.
+    pub settle_s: f32,
+    /// **[reading]** Who acts in the settle window: `policy` (π_fl) or `stance` (the stance
+    /// command, as a stand controller would). Default `stance`; the paper: `policy`
+    /// (docs/METHOD.md §5).
+    pub settle_action: SettleAction,
+    /// **[reading]** Training's landing subphase, s, 0..=10: after touch-down π_fl keeps acting
+    /// this long (per-step r_traj); falling (trunk below 0.2 m, |pitch| ≥ 30°, or anything but
+    /// the feet on the ground) ends it charged r_comx of a tumble. Default 0 (the paper): the
+    /// phase ends at touch-down (docs/METHOD.md §5).
+    pub train_settle_s: f32,
+    /// Stance thigh angle, rad, within the thigh's limits (the PD target of a zero action, and
+    /// the reset pose's source). Default 0.80 (its loaded equilibrium puts the COM at z_s).
+    pub stance_thigh: f32,
+    /// Stance calf angle, rad, within the calf's limits. Default −1.60.
+    pub stance_calf: f32,
+    /// Stance hip abduction angle, rad, within the hip's limits (held by PD). Default 0.
+    pub stance_hip: f32,
+    /// Reset randomization: joint angles uniformly within ± this, rad, 0..=0.3. Default 0.03.
+    pub reset_joint_noise: f32,
+    /// Reset randomization: trunk height uniformly within ± this above the standing height, m,
+    /// 0..=0.05 (only upward offsets are used so that feet never start inside the ground).
+    /// Default 0.005.
+    pub reset_height_noise: f32,
+    /// A foot is in contact when its normal force exceeds this, N, 0..=50. Default 0.5
+    /// (**[reading]**: "zero" in the paper, §5).
+    pub contact_threshold: f32,
+    /// **[reading]** How actions map onto eq. (1) (docs/METHOD.md §4, §6A.4). Default `stance`;
+    /// the paper: `paper`.
+    pub action_mapping: ActionMapping,
+    /// Δq of the `stance` mapping, rad, 0..=3. Default 1.0.
+    pub delta_q: f32,
+    /// s_v of the `stance` mapping (q̇_d = a·q̇_max·s_v), 0..=1. Default 0.25.
+    pub s_v: f32,
+    /// s_τ of the `stance` mapping (τ_ff = a·τ_max·s_τ), 0..=1. Default 1.0.
+    pub s_tau: f32,
+    /// **[reading]** When the take-off ends (docs/METHOD.md §6A.2). Default `rising`; the paper:
+    /// `paper`.
+    pub lift_off: LiftOffRule,
+    /// **[reading]** What p_i measures (docs/METHOD.md §6A.5). Default `landed`; the paper:
+    /// `paper`.
+    pub jump_measure: JumpMeasure,
+    /// **[reading]** A take-off without lift-off by its deadline (docs/METHOD.md §6A.5).
+    /// Default `terminal`; the paper: `truncate`.
+    pub take_off_deadline: TakeOffDeadline,
+    /// **[reading]** A flight-landing phase without touch-down by N: a terminal failure charged
+    /// r_comx of a tumble (`terminal`, default) or a bootstrapped truncation (`truncate`, the
+    /// paper) (docs/METHOD.md §6A.5).
+    pub landing_deadline: TakeOffDeadline,
+}
+
+impl Default for TaskConfig {
+    fn default() -> Self {
+        Self {
+            z_s: 0.35,
+            x_d: 0.4,
+            z_d: 0.4,
+            max_steps: 150,
+            take_off_max_steps: 50,
+            settle_s: 1.0,
+            settle_action: SettleAction::Stance,
+            train_settle_s: 0.0,
+            stance_thigh: 0.80,
+            stance_calf: -1.60,
+            stance_hip: 0.0,
+            reset_joint_noise: 0.03,
+            reset_height_noise: 0.005,
+            contact_threshold: 0.5,
+            action_mapping: ActionMapping::Stance,
+            delta_q: 1.0,
+            s_v: 0.25,
+            s_tau: 1.0,
+            lift_off: LiftOffRule::Rising,
+            jump_measure: JumpMeasure::Landed,
+            take_off_deadline: TakeOffDeadline::Terminal,
+            landing_deadline: TakeOffDeadline::Terminal,
+        }
+    }
+}
+
+/// How the target-guided factor λ of eq. (23) is applied (docs/METHOD.md §6, §6A item 3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LambdaMode {
+    /// λ_eff = λ_min + (1 − λ_min)·λ.
+    Floored,
+    /// Literal eq. (23).
+    Paper,
+    /// Ablation "without target-guided factor" (Fig. 11): λ ≡ 1 and μ not applied.
+    Off,
+    /// For rewards of either sign (with `pos_baseline = "no_jump"` a jump's r_pos is > 0): when
+    /// p_i is closer to p_d than p_{i−1} (progress), g = λ_eff·μ-factor (floored as `floored`)
+    /// scales the take-off penalties (terms < 0) by g and its rewards (≥ 0) by 2 − g; otherwise
+    /// both by 1. Progress in a steady direction and landing near the target pay most, and
+    /// repeating the last outcome (no progress) earns no bonus: eq. (23)'s fixed point is gone.
+    Signed,
+}
+
+/// What r_pos of eq. (11) is measured against (docs/METHOD.md §6A: every term ≤ 0 makes waiting cheap).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PosBaseline {
+    /// Literal: r_pos as eq. (11) writes it, ≤ 0.
+    None,
+    /// r_pos(p_i) − r_pos(no jump): 0 for no jump, > 0 for any jump closer to p_d, so that a
+    /// discounted learner gains by jumping early rather than by waiting for the deadline.
+    NoJump,
+}
+
+/// How the per-step trajectory penalty r_traj is scaled (docs/METHOD.md §6A item 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrajScale {
+    /// Errors normalized by joint range, velocity limit and τ_max; every per-step term × control_dt.
+    NormalizedDt,
+    /// Literal: raw N·m and rad/s, once per control step.
+    Paper,
+}
+
+/// Units of the pitch terms r_φtf, r_φfl (docs/METHOD.md §6A item 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AngleUnit {
+    Rad,
+    Deg,
+}
+
+/// Table 2 weights and the reward readings. Names follow the paper's symbols.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RewardConfig {
+    /// ω_pos, weight of r_pos (eq. 11) in r_tf0. Default 50.
+    pub w_pos: f32,
+    /// ω_vel, weight of r_vel (eq. 12). Default 1.
+    pub w_vel: f32,
+    /// ω_traj of the take-off phase. Default 2.
+    pub w_traj_tf: f32,
+    /// ω_φtf, weight of r_φtf (eq. 14). Default 1.
+    pub w_phi_tf: f32,
+    /// ς_x of r_pos. Default 1.5.
+    pub sigma_x: f32,
+    /// ς_z of r_pos. Default 1.
+    pub sigma_z: f32,
+    /// ϱ_x of r_vel. Default 1.
+    pub rho_x: f32,
+    /// ϱ_z of r_vel. Default 1.
+    pub rho_z: f32,
+    /// ε_q of the take-off r_traj (eq. 13). Default 1.
+    pub eps_q_tf: f32,
+    /// ε_q̇ of the take-off r_traj. Default 1.
+    pub eps_qd_tf: f32,
+    /// ε_τ of the take-off r_traj. Default 1.
+    pub eps_tau_tf: f32,
+    /// μ, the factor on r_tf0 when ‖p_d − p_i‖ ≤ δ (eq. 24). Default 0.2.
+    pub mu: f32,
+    /// δ of eq. (24), m. Default 0.15.
+    pub delta: f32,
+    /// ω_traj of the flight-landing phase. Default 2.
+    pub w_traj_fl: f32,
+    /// ω_comx, weight of r_comx (eq. 15). Default 2.
+    pub w_comx: f32,
+    /// ω_comz, weight of r_comz (eq. 16). Default 1.
+    pub w_comz: f32,
+    /// ω_φfl, weight of r_φfl (eq. 17). Default 1.
+    pub w_phi_fl: f32,
+    /// ε_q of the flight-landing r_traj. Default 2.
+    pub eps_q_fl: f32,
+    /// ε_q̇ of the flight-landing r_traj. Default 1.
+    pub eps_qd_fl: f32,
+    /// ε_τ of the flight-landing r_traj. Default 0.5.
+    pub eps_tau_fl: f32,
+    /// r_comx when its interval is empty (tumble, crossed legs), m of distance, 0..=100.
+    /// Default 1.0 (**[reading]**: the paper's "a large negative value", docs/METHOD.md §6).
+    pub comx_empty_penalty: f32,
+    /// **[reading]** How λ of eq. (23) and μ of eq. (24) apply (docs/METHOD.md §6A.3).
+    /// Default `signed`; the paper: `paper`.
+    pub lambda: LambdaMode,
+    /// λ_min of the `floored` mode, 0..=1. Default 0.5.
+    pub lambda_min: f32,
+    /// **[reading]** Scale of the per-step r_traj (docs/METHOD.md §6A.1). Default
+    /// `normalized_dt`; the paper: `paper`.
+    pub traj_scale: TrajScale,
+    /// **[reading]** Units of the pitch terms (docs/METHOD.md §6A.5). Default `rad`; the paper:
+    /// `deg`.
+    pub pitch_unit: AngleUnit,
+    /// **[reading]** r_pos against no jump (`no_jump`, default) or as eq. (11) writes it
+    /// (`none`, the paper) (docs/METHOD.md §6A.3).
+    pub pos_baseline: PosBaseline,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self {
+            w_pos: 50.0,
+            w_vel: 1.0,
+            w_traj_tf: 2.0,
+            w_phi_tf: 1.0,
+            sigma_x: 1.5,
+            sigma_z: 1.0,
+            rho_x: 1.0,
+            rho_z: 1.0,
+            eps_q_tf: 1.0,
+            eps_qd_tf: 1.0,
+            eps_tau_tf: 1.0,
+            mu: 0.2,
+            delta: 0.15,
+            w_traj_fl: 2.0,
+            w_comx: 2.0,
+            w_comz: 1.0,
+            w_phi_fl: 1.0,
+            eps_q_fl: 2.0,
+            eps_qd_fl: 1.0,
+            eps_tau_fl: 0.5,
+            comx_empty_penalty: 1.0,
+            lambda: LambdaMode::Signed,
+            lambda_min: 0.5,
+            traj_scale: TrajScale::NormalizedDt,
+            pitch_unit: AngleUnit::Rad,
+            pos_baseline: PosBaseline::NoJump,
+        }
+    }
+}
+
+impl TaskConfig {
+    /// The literal reading (docs/METHOD.md §6A).
+    pub fn paper() -> Self {
+        let d = Self::default();
+        Self {
+            action_mapping: ActionMapping::Paper,
+            lift_off: LiftOffRule::Paper,
+            jump_measure: JumpMeasure::Paper,
+            take_off_deadline: TakeOffDeadline::Truncate,
+            landing_deadline: TakeOffDeadline::Truncate,
+            train_settle_s: 0.0,
+            settle_action: SettleAction::Policy,
+            take_off_max_steps: d.max_steps,
+            ..d
+        }
+    }
+}
+
+impl RewardConfig {
+    /// The literal reading (docs/METHOD.md §6A).
+    pub fn paper() -> Self {
+        Self {
+            lambda: LambdaMode::Paper,
+            traj_scale: TrajScale::Paper,
+            pitch_unit: AngleUnit::Deg,
+            pos_baseline: PosBaseline::None,
+            ..Self::default()
+        }
+    }
+}
+
+/// The environment's checks.
+pub(super) fn validate(c: &Config) -> Result<(), Invalid> {
+    let (s, a, t, r) = (&c.sim, &c.actuator, &c.task, &c.reward);
+    let checks: [(&str, f32, f64, f64); 30] = [
+        ("sim.dt", s.dt, 1e-4, 0.01),
+        ("sim.control_dt", s.control_dt, s.dt as f64, 0.1),
+        ("sim.gravity", s.gravity, 0.1, 20.0),
+        ("sim.friction", s.friction, 0.0, 3.0),
+        ("sim.solver_iterations", s.solver_iterations as f32, 1.0, 50.0),
+        ("actuator.kp", a.kp, 0.0, 1000.0),
+        ("actuator.kd", a.kd, 0.0, 50.0),
+        ("actuator.kp_hip", a.kp_hip, 0.0, 1000.0),
+        ("actuator.kd_hip", a.kd_hip, 0.0, 50.0),
+        ("actuator.tau_sat_ratio", a.tau_sat_ratio, 0.0, 10.0),
+        ("task.z_s", t.z_s, 0.2, 0.5),
+        ("task.x_d", t.x_d, 0.0, 2.0),
+        ("task.z_d", t.z_d, 0.01, 2.0),
+        ("task.max_steps", t.max_steps as f32, 1.0, 10000.0),
+        ("task.take_off_max_steps", t.take_off_max_steps as f32, 1.0, 10000.0),
+        ("task.settle_s", t.settle_s, 0.0, 10.0),
+        ("task.train_settle_s", t.train_settle_s, 0.0, 10.0),
+        ("task.stance_thigh", t.stance_thigh, -2.0943951, 4.1887902),
+        ("task.stance_calf", t.stance_calf, -2.7750735, -0.6457718),
+        ("task.stance_hip", t.stance_hip, -1.2217305, 1.2217305),
+        ("task.reset_joint_noise", t.reset_joint_noise, 0.0, 0.3),
+        ("task.reset_height_noise", t.reset_height_noise, 0.0, 0.05),
+        ("task.contact_threshold", t.contact_threshold, 0.0, 50.0),
+        ("task.delta_q", t.delta_q, 0.0, 3.0),
+        ("task.s_v", t.s_v, 0.0, 1.0),
+        ("task.s_tau", t.s_tau, 0.0, 1.0),
+        ("reward.mu", r.mu, 0.0, 1.0),
+        ("reward.delta", r.delta, 0.0, 2.0),
+        ("reward.comx_empty_penalty", r.comx_empty_penalty, 0.0, 100.0),
+        ("reward.lambda_min", r.lambda_min, 0.0, 1.0),
+    ];
+    // Table 2's weights and scales: non-negative.
+    let weights = [
+        ("reward.w_pos", r.w_pos),
+        ("reward.w_vel", r.w_vel),
+        ("reward.w_traj_tf", r.w_traj_tf),
+        ("reward.w_phi_tf", r.w_phi_tf),
+        ("reward.sigma_x", r.sigma_x),
+        ("reward.sigma_z", r.sigma_z),
+        ("reward.rho_x", r.rho_x),
+        ("reward.rho_z", r.rho_z),
+        ("reward.eps_q_tf", r.eps_q_tf),
+        ("reward.eps_qd_tf", r.eps_qd_tf),
+        ("reward.eps_tau_tf", r.eps_tau_tf),
+        ("reward.w_traj_fl", r.w_traj_fl),
+        ("reward.w_comx", r.w_comx),
+        ("reward.w_comz", r.w_comz),
+        ("reward.w_phi_fl", r.w_phi_fl),
+        ("reward.eps_q_fl", r.eps_q_fl),
+        ("reward.eps_qd_fl", r.eps_qd_fl),
+        ("reward.eps_tau_fl", r.eps_tau_fl),
+    ];
+    for (key, value, lo, hi) in checks.into_iter().chain(weights.map(|(k, v)| (k, v, 0.0, 1e4))) {
+        in_range(key, value, lo, hi)?;
+    }
+    if a.tau_sat_ratio != 0.0 && a.tau_sat_ratio < 1.0 {
+        return Err(Invalid::new(
+            "actuator.tau_sat_ratio",
+            format!("{} is out of range (allowed: 0 = off, or 1..=10)", a.tau_sat_ratio),
+        ));
+    }
+    if r.pos_baseline == PosBaseline::NoJump && matches!(r.lambda, LambdaMode::Paper | LambdaMode::Floored) {
+        // λ·μ of eq. (8) assume r_tf0 ≤ 0: on a positive reward they would punish progress.
+        return Err(Invalid::new(
+            "reward.pos_baseline",
+            "\"no_jump\" needs reward.lambda = \"signed\" or \"off\" (or pos_baseline = \"none\")",
+        ));
+    }
+    let ratio = s.control_dt / s.dt;
+    if (ratio - ratio.round()).abs() > 1e-3 {
+        return Err(Invalid::new(
+            "sim.control_dt",
+            format!("{} is not a whole multiple of sim.dt = {}", s.control_dt, s.dt),
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,212 @@
+//! The learner's tables: `[sac]`, `[icm]` (docs/METHOD.md §7) and `[training]` (the service).
+
+use serde::{Deserialize, Serialize};
+
+use super::{in_range, off_or_in_range, Invalid};
+use crate::spaces::Action;
+
+/// The training service (`learner --config`): pacing, weights, checkpoints, addresses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainingConfig {
+    /// Seed of the networks, the update noise and the actors' episode seeds. Default 0.
+    pub seed: u64,
+    /// Publish the policies to actors every this many updates, 1..=1e6. Default 10.
+    pub weights_every: u64,
+    /// Seconds between checkpoints (and on SIGINT/SIGTERM); 0 = only at exit, else 1..=1e6.
+    /// Default 120.
+    pub checkpoint_every_s: f64,
+    /// End the run after this many updates (0: no limit). Default 0.
+    pub max_updates: u64,
+    /// End the run after this many episodes (0: no limit). Default 0.
+    pub max_episodes: u64,
+    /// The learner's gRPC address (actors, status, health, reflection). Default 127.0.0.1:50051.
+    pub addr: String,
+    /// Prometheus metrics over HTTP, e.g. 127.0.0.1:9091; "" = off. Default "127.0.0.1:9091".
+    pub metrics_addr: String,
+    /// A standalone replay server (`replay serve`), e.g. http://10.0.0.2:50052; "" = the
+    /// replay runs inside the learner (default).
+    pub replay_url: String,
+    /// Environments per local actor (`--local-actors`), 1..=64. Default 1.
+    pub envs_per_actor: usize,
+    /// **[reading]** Seconds between validations of the newest policy by the evaluator actor:
+    /// `validate_jumps` mean-action jumps from seeds `validate_seed…`, scored by landed jumps'
+    /// distance to the target; the best-scoring weights are kept (docs/METHOD.md §7).
+    /// 0 = keep the best 100-episode training window's weights instead. Default 5; else 1..=1e6.
+    pub validate_every_s: f64,
+    /// Test jumps per validation, 1..=1000. Default 10.
+    pub validate_jumps: usize,
+    /// The first validation seed. Default 500000 (`actor eval` starts at 1000000).
+    pub validate_seed: u64,
+}
+
+impl Default for TrainingConfig {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            weights_every: 10,
+            checkpoint_every_s: 120.0,
+            max_updates: 0,
+            max_episodes: 0,
+            addr: "127.0.0.1:50051".into(),
+            metrics_addr: "127.0.0.1:9091".into(),
+            replay_url: String::new(),
+            envs_per_actor: 1,
+            validate_every_s: 5.0,
+            validate_jumps: 10,
+            validate_seed: 500_000,
+        }
+    }
+}
+
+/// One phase's soft actor-critic, eq. (3)–(7). Both phases use the same values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SacConfig {
+    /// Hidden layer widths of the actor and of each critic (ReLU), 1..=8192 units each.
+    /// Default [128, 128]; the paper: [512, 512, 512].
+    pub hidden: Vec<usize>,
+    /// Transitions per update, 1..=65536. Default 128; the paper: 1024.
+    pub batch_size: usize,
+    /// Adam learning rate of the actor, 0..=1. Default 3e-4; the paper: 5e-4 (docs/METHOD.md §7).
+    pub lr_actor: f64,
+    /// Adam learning rate of the critics, 0..=1. Default 3e-4; the paper: 1e-3.
+    pub lr_critic: f64,
+    /// Adam learning rate of the temperature α, 0..=1. Default 3e-4; the paper: 5e-4.
+    pub lr_alpha: f64,
+    /// Discount γ, 0..=1 (**[reading]**, §7). Default 0.99.
+    pub gamma: f64,
+    /// Polyak factor τ of the target critics, 0..=1 (**[reading]**, §7). Default 0.005.
+    pub tau: f64,
+    /// Target entropy H̄ of the temperature loss, eq. (7), −1000..=1000 (**[reading]**, §7).
+    /// Default −dim(action) = −12.
+    pub target_entropy: f64,
+    /// Initial temperature α, 1e-8..=1000. Default 1.0.
+    pub init_alpha: f64,
+    /// **[reading]** Whether the critics' target carries the entropy bonus −α log π of eq. (6)
+    /// (`true`, the paper) or not (`false`, default) (docs/METHOD.md §7).
+    pub backup_entropy: bool,
+    /// **[reading]** LayerNorm (no learned scale or shift) on the critics' hidden layers
+    /// (`true`, default); the paper's critics are plain MLPs (`false`) (docs/METHOD.md §7).
+    pub critic_layer_norm: bool,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        Self {
+            hidden: vec![128, 128],
+            batch_size: 128,
+            lr_actor: 3e-4,
+            lr_critic: 3e-4,
+            lr_alpha: 3e-4,
+            gamma: 0.99,
+            tau: 0.005,
+            target_entropy: -(Action::DIM as f64),
+            init_alpha: 1.0,
+            backup_entropy: false,
+            critic_layer_norm: true,
+        }
+    }
+}
+
+impl SacConfig {
+    /// The paper's sizes and rates (§7).
+    pub fn paper() -> Self {
+        Self {
+            hidden: vec![512, 512, 512],
+            batch_size: 1024,
+            lr_actor: 5e-4,
+            lr_critic: 1e-3,
+            lr_alpha: 5e-4,
+            backup_entropy: true,
+            critic_layer_norm: false,
+            ..Self::default()
+        }
+    }
+}
+
+/// The intrinsic curiosity module, eq. (18)–(22), on take-off transitions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IcmConfig {
+    /// Off: r_c ≡ 0 and no ICM update (ablation "without ICM", Fig. 11). Default on.
+    pub enabled: bool,
+    /// Hidden widths of the forward and of the inverse model, 1..=8192 units each. Default
+    /// [128, 128]; the paper: [256, 256].
+    pub hidden: Vec<usize>,
+    /// Adam learning rate of both models, 0..=1. Default 1e-3 (the paper's).
+    pub lr: f64,
+    /// r_cmax of eq. (22), 0..=1e6. Default 100 (Table 2).
+    pub r_cmax: f64,
+    /// ω_c of eq. (8), 0..=1e4. Default 1 (Table 2).
+    pub w_c: f64,
+    /// Scale of the per-step r_c, 0..=1 (**[reading]**, docs/METHOD.md §6A.5). Default 0.01 (the
+    /// control period, like every per-step term); the paper: 1.
+    pub reward_scale: f64,
+}
+
+impl Default for IcmConfig {
+    fn default() -> Self {
+        Self { enabled: true, hidden: vec![128, 128], lr: 1e-3, r_cmax: 100.0, w_c: 1.0, reward_scale: 0.01 }
+    }
+}
+
+impl IcmConfig {
+    /// The paper's reading: r_c unscaled.
+    pub fn paper() -> Self {
+        Self { reward_scale: 1.0, ..Self::default() }
+    }
+}
+
+/// The learner's checks.
+pub(super) fn validate(s: &SacConfig, i: &IcmConfig, t: &TrainingConfig) -> Result<(), Invalid> {
+    let checks = [
+        ("sac.lr_actor", s.lr_actor, 0.0, 1.0),
+        ("sac.lr_critic", s.lr_critic, 0.0, 1.0),
+        ("sac.lr_alpha", s.lr_alpha, 0.0, 1.0),
+        ("sac.gamma", s.gamma, 0.0, 1.0),
+        ("sac.tau", s.tau, 0.0, 1.0),
+        ("sac.target_entropy", s.target_entropy, -1e3, 1e3),
+        ("sac.init_alpha", s.init_alpha, 1e-8, 1e3),
+        ("sac.batch_size", s.batch_size as f64, 1.0, 65536.0),
+        ("icm.lr", i.lr, 0.0, 1.0),
+        ("icm.r_cmax", i.r_cmax, 0.0, 1e6),
+        ("icm.w_c", i.w_c, 0.0, 1e4),
+        ("icm.reward_scale", i.reward_scale, 0.0, 1.0),
+        ("training.weights_every", t.weights_every as f64, 1.0, 1e6),
+        ("training.validate_jumps", t.validate_jumps as f64, 1.0, 1000.0),
+        ("training.envs_per_actor", t.envs_per_actor as f64, 1.0, 64.0),
+    ];
+    for (key, v, lo, hi) in checks {
+        in_range(key, v, lo, hi)?;
+    }
+    off_or_in_range("training.checkpoint_every_s", t.checkpoint_every_s, 1.0, 1e6)?;
+    off_or_in_range("training.validate_every_s", t.validate_every_s, 1.0, 1e6)?;
+    if t.addr.parse::<std::net::SocketAddr>().is_err() {
+        return Err(Invalid::new(
+            "training.addr",
+            format!("{:?} is not a socket address such as 127.0.0.1:50051", t.addr),
+        ));
+    }
+    if !t.metrics_addr.is_empty() && t.metrics_addr.parse::<std::net::SocketAddr>().is_err() {
+        return Err(Invalid::new(
+            "training.metrics_addr",
+            format!("{:?} is neither \"\" (off) nor a socket address", t.metrics_addr),
+        ));
+    }
+    if !(t.replay_url.is_empty()
+        || t.replay_url.starts_with("http://")
+        || t.replay_url.starts_with("https://"))
+    {
+        return Err(Invalid::new(
+            "training.replay_url",
+            format!("{:?} is neither \"\" (embedded) nor an http:// URL", t.replay_url),
+        ));
+    }
+    for (key, h) in [("sac.hidden", &s.hidden), ("icm.hidden", &i.hidden)] {
+        if h.is_empty() || h.iter().any(|w| *w == 0 || *w > 8192) {
+            return Err(Invalid::new(key, format!("{h:?}: give 1 to n layers of 1..=8192 units")));
+        }
+    }
+    Ok(())
+}

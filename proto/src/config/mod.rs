@@ -1,0 +1,176 @@
+//! The one config schema every tgpo process reads: a TOML file with the tables `[sim]`,
+//! `[actuator]`, `[task]`, `[reward]` (the environment), `[sac]`, `[icm]` (the learner),
+//! `[replay]` and `[training]` (the service). The learner hands the file to actors, so it is
+//! part of the contract.
+//!
+//! Every field's doc gives unit, range, default and the paper's symbol; fields marked
+//! **[reading]** fix a choice the paper leaves open or reads otherwise, and docs/METHOD.md
+//! (the section named) says why, with the measurement. [`Config::default`] is the default
+//! reading (`assets/configs/default.toml`), [`Config::paper`] the literal one (`paper.toml`).
+//! Unknown tables and keys, wrong types and out-of-range values are errors naming the file,
+//! the key and the reason ([`ConfigError`]).
+
+mod env;
+mod learner;
+mod replay;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+pub use env::*;
+pub use learner::*;
+pub use replay::*;
+
+/// A whole tgpo config file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub sim: SimConfig,
+    pub actuator: ActuatorConfig,
+    pub task: TaskConfig,
+    pub reward: RewardConfig,
+    pub sac: SacConfig,
+    pub icm: IcmConfig,
+    pub replay: ReplayConfig,
+    pub training: TrainingConfig,
+}
+
+/// A config that cannot be used: the file, the key (when one is to blame) and why.
+#[derive(Debug, Error)]
+#[error("{}: {}{reason}", file.display(), key.as_deref().map(|k| format!("`{k}`: ")).unwrap_or_default())]
+pub struct ConfigError {
+    pub file: PathBuf,
+    pub key: Option<String>,
+    pub reason: String,
+}
+
+/// A value that fails its check: the dotted key and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Invalid {
+    pub key: String,
+    pub reason: String,
+}
+
+impl Invalid {
+    pub fn new(key: &str, reason: impl Into<String>) -> Self {
+        Self { key: key.into(), reason: reason.into() }
+    }
+}
+
+/// The one range check: `value` finite and within `lo..=hi`, else an [`Invalid`] naming `key`
+/// and the allowed range.
+pub fn in_range(key: &str, value: impl Into<f64>, lo: f64, hi: f64) -> Result<(), Invalid> {
+    let v = value.into();
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(Invalid::new(key, format!("{v} is out of range (allowed: {lo}..={hi})")))
+    }
+}
+
+/// `0` (off) or within `lo..=hi`.
+pub fn off_or_in_range(key: &str, value: f64, lo: f64, hi: f64) -> Result<(), Invalid> {
+    if value == 0.0 {
+        return Ok(());
+    }
+    in_range(key, value, lo, hi)
+        .map_err(|_| Invalid::new(key, format!("{value} is out of range (allowed: 0 = off, or {lo}..={hi})")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_jump_score_is_zero_without_landing_and_one_on_the_target() {
+        let c = Config::default();
+        assert_eq!(c.jump_score(0.4, 0.4, false), 0.0);
+        assert!((c.jump_score(0.4, 0.4, true) - 1.0).abs() < 1e-6);
+        assert_eq!(c.jump_score(0.0, 0.0, true), 0.0);
+        // (0.2, 0.3): D = 1.5·0.2 + 0.1 = 0.4 of D(0) = 1.0.
+        assert!((c.jump_score(0.2, 0.3, true) - 0.6).abs() < 1e-6);
+        assert_eq!(c.jump_score(2.0, 0.4, true), 0.0);
+    }
+}
+
+impl Config {
+    /// The literal reading of the paper (docs/METHOD.md §6A: "the paper reading"), at the
+    /// paper's network sizes and rates (§7).
+    pub fn paper() -> Self {
+        Self {
+            sim: SimConfig::default(),
+            actuator: ActuatorConfig::default(),
+            task: TaskConfig::paper(),
+            reward: RewardConfig::paper(),
+            sac: SacConfig::paper(),
+            icm: IcmConfig::paper(),
+            replay: ReplayConfig::default(),
+            training: TrainingConfig::default(),
+        }
+    }
+
+    /// Reads and checks a TOML file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: path.to_path_buf(),
+            key: None,
+            reason: format!("cannot be read: {e}"),
+        })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// Parses and checks TOML text; `file` names the source in errors.
+    pub fn from_toml(text: &str, file: &Path) -> Result<Self, ConfigError> {
+        let cfg: Self = toml::from_str(text).map_err(|e| ConfigError {
+            file: file.to_path_buf(),
+            key: None,
+            reason: e.to_string().trim_end().to_string(),
+        })?;
+        cfg.validate().map_err(|Invalid { key, reason }| ConfigError {
+            file: file.to_path_buf(),
+            key: Some(key),
+            reason,
+        })?;
+        Ok(cfg)
+    }
+
+    /// Checks every value (ranges, and combinations that cannot work).
+    pub fn validate(&self) -> Result<(), Invalid> {
+        env::validate(self)?;
+        learner::validate(&self.sac, &self.icm, &self.training)?;
+        self.replay.validate()
+    }
+
+    /// One test jump's score, the judge of the best policy (docs/METHOD.md §7): 0 unless it
+    /// `landed` (and stood), else max(0, 1 − D(p) / D(0)) with D the distance of eq. (11),
+    /// ς_x |x − x_d| + ς_z |z − z_d|: 1 is a landed jump on the target, 0 no jump.
+    pub fn jump_score(&self, x: f32, z: f32, landed: bool) -> f64 {
+        if !landed {
+            return 0.0;
+        }
+        let (t, r) = (&self.task, &self.reward);
+        let d = |x: f32, z: f32| r.sigma_x * (x - t.x_d).abs() + r.sigma_z * (z - t.z_d).abs();
+        (1.0 - d(x, z) / d(0.0, 0.0)).max(0.0) as f64
+    }
+
+    /// The URDF path: as given if it exists, else relative to the workspace root.
+    pub fn urdf_path(&self) -> PathBuf {
+        resolve_asset(&self.sim.urdf)
+    }
+}
+
+/// Resolves a relative asset path: the working directory first, then the workspace root (so
+/// tests and binaries run from any crate directory find `assets/`).
+pub fn resolve_asset(path: &Path) -> PathBuf {
+    if path.is_absolute() || path.exists() {
+        return path.to_path_buf();
+    }
+    let candidate = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path);
+    if candidate.exists() {
+        candidate
+    } else {
+        path.to_path_buf()
+    }
+}

@@ -1,0 +1,89 @@
+//! The one config schema: shipped presets, and bad input as a clear error naming the file, the
+//! key and the reason.
+
+use std::path::Path;
+
+use tgpo_proto::config::{resolve_asset, Config, LambdaMode, ReplayConfig};
+
+fn err(text: &str) -> String {
+    Config::from_toml(text, Path::new("c.toml")).unwrap_err().to_string()
+}
+
+#[test]
+fn shipped_configs_load_and_match_the_presets() {
+    let default =
+        Config::load(&resolve_asset(Path::new("assets/configs/default.toml"))).expect("default.toml");
+    // default.toml paces the learner (a quarter update per row inserted into each table); the
+    // library's replay default has no ratio (embedders choose).
+    let paced = ReplayConfig {
+        samples_per_insert: 32.0,
+        error_buffer: 64_000.0,
+        min_size_to_sample: 2_000,
+        ..ReplayConfig::default()
+    };
+    assert_eq!(default.replay, paced);
+    assert_eq!(
+        Config { replay: paced, ..Config::default() },
+        default,
+        "default.toml writes out the defaults"
+    );
+    let paper = Config::load(&resolve_asset(Path::new("assets/configs/paper.toml"))).expect("paper.toml");
+    assert_eq!(paper, Config::paper());
+    assert_eq!(paper.reward.lambda, LambdaMode::Paper);
+    assert_eq!((paper.sac.hidden.as_slice(), paper.sac.batch_size), (&[512, 512, 512][..], 1024));
+    // An empty file is the defaults, and the defaults are Table 2's.
+    let empty = Config::from_toml("", Path::new("empty.toml")).expect("empty config");
+    assert_eq!(empty, Config::default());
+    assert_eq!((empty.reward.w_pos, empty.reward.mu, empty.reward.delta), (50.0, 0.2, 0.15));
+    assert_eq!((empty.task.x_d, empty.task.z_d, empty.task.z_s, empty.task.max_steps), (0.4, 0.4, 0.35, 150));
+    // The target entropy is −dim(action).
+    assert_eq!(empty.sac.target_entropy, -12.0);
+}
+
+#[test]
+fn an_unknown_table_or_key_names_the_file_the_line_and_the_key() {
+    let msg = Config::from_toml("[reward]\nw_poss = 3.0\n", Path::new("my.toml")).unwrap_err().to_string();
+    assert!(msg.contains("my.toml") && msg.contains("w_poss"), "{msg}");
+    assert!(msg.contains("line 2"), "the line is named: {msg}");
+    assert!(err("[rewards]\nw_pos = 3.0\n").contains("rewards"));
+    assert!(err("[replay_buffer]\nx = 1\n").contains("replay_buffer"));
+    assert!(err("[sac]\nbatchsize = 3\n").contains("batchsize"));
+    assert!(err("[replay]\ncapacty = 5\n").contains("capacty"));
+}
+
+#[test]
+fn a_wrong_type_or_reading_is_an_error() {
+    assert!(err("[sim]\ndt = \"fast\"\n").contains("dt"));
+    let msg = err("[reward]\nlambda = \"sometimes\"\n");
+    assert!(msg.contains("sometimes") && msg.contains("floored"), "the allowed readings are listed: {msg}");
+    assert!(err("[icm]\nenabled = \"yes\"\n").contains("enabled"));
+    let msg = err("[replay]\ncapacity = \"big\"\n");
+    assert!(msg.contains("capacity") && msg.contains("c.toml"), "{msg}");
+}
+
+#[test]
+fn an_out_of_range_value_names_the_key_and_the_range() {
+    let msg = err("[task]\nz_s = 0.9\n");
+    assert!(msg.contains("c.toml") && msg.contains("task.z_s") && msg.contains("0.2..=0.5"), "{msg}");
+    let e = Config::from_toml("[task]\nz_s = 0.9\n", Path::new("c.toml")).unwrap_err();
+    assert_eq!(e.key.as_deref(), Some("task.z_s"));
+    assert!(err("[sim]\ndt = 0.001\ncontrol_dt = 0.0105\n").contains("whole multiple"));
+    assert!(err("[reward]\nw_pos = nan\n").contains("reward.w_pos"));
+    let msg = err("[reward]\npos_baseline = \"no_jump\"\nlambda = \"floored\"\n");
+    assert!(msg.contains("reward.pos_baseline") && msg.contains("lambda"), "{msg}");
+    assert!(Config::from_toml(
+        "[reward]\npos_baseline = \"no_jump\"\nlambda = \"off\"\n",
+        Path::new("c.toml")
+    )
+    .is_ok());
+    assert!(err("[sim]\ngravity = 0.0\n").contains("sim.gravity"));
+    let msg = err("[sac]\ngamma = 1.5\n");
+    assert!(msg.contains("sac.gamma") && msg.contains("0..=1"), "{msg}");
+    assert!(err("[sac]\nhidden = []\n").contains("sac.hidden"));
+    assert!(err("[training]\ncheckpoint_every_s = 0.5\n").contains("training.checkpoint_every_s"));
+    let msg = err("[replay]\nsamples_per_insert = 256.0\nerror_buffer = 10.0\n");
+    assert!(msg.contains("error_buffer") && msg.contains("forever"), "{msg}");
+    assert!(err("[replay]\naddr = \"localhost\"\n").contains("replay.addr"));
+    let msg = Config::load(Path::new("/nonexistent/tgpo.toml")).unwrap_err().to_string();
+    assert!(msg.contains("/nonexistent/tgpo.toml"), "{msg}");
+}
