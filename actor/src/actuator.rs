@@ -1,4 +1,4 @@
-//! The actuator law, eq. (1), with Table 1's torque limits and a DC-motor envelope (SPEC §2).
+//! The actuator law, eq. (1), with Table 1's torque limits and a DC-motor envelope (docs/METHOD.md §2).
 
 use crate::config::ActuatorConfig;
 use crate::robot::{JointSpec, RobotModel};
@@ -63,7 +63,7 @@ impl Actuator {
         pd_torque(self.cfg.kp, self.cfg.kd, cmd, s, joint, self.cfg.tau_sat_ratio)
     }
 
-    /// Torque of a hip abduction joint, held at `q_hip` by PD (SPEC §1).
+    /// Torque of a hip abduction joint, held at `q_hip` by PD (docs/METHOD.md §1).
     pub fn hip(&self, q_hip: f32, s: JointState, joint: &JointSpec) -> f32 {
         let cmd = JointCommand { q_d: q_hip, qd_d: 0.0, tau_ff: 0.0 };
         pd_torque(self.cfg.kp_hip, self.cfg.kd_hip, cmd, s, joint, self.cfg.tau_sat_ratio)

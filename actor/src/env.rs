@@ -82,7 +82,7 @@ pub struct EpisodeSummary {
     pub return_flight_landing: f32,
     pub terms_take_off: RewardTerms,
     pub terms_flight_landing: RewardTerms,
-    /// Evaluation only: landed on its feet and stood through the settle window (SPEC §5).
+    /// Evaluation only: landed on its feet and stood through the settle window (docs/METHOD.md §5).
     pub success: Option<bool>,
 }
 
@@ -113,11 +113,21 @@ enum Stage {
     Done,
 }
 
-/// Success conditions of the settle window (SPEC §5).
+/// Success conditions of the settle window (docs/METHOD.md §5).
 pub const SETTLE_MIN_HEIGHT: f32 = 0.2;
 pub const SETTLE_MAX_PITCH_DEG: f32 = 30.0;
 
 /// One Aliengo on flat ground performing jump episodes.
+/// What one control step measured, for the stage's rules.
+struct StepContext {
+    obs_before: Observation,
+    contacts: [bool; 4],
+    com: Vector,
+    errors: TrajErrors,
+    last_step: bool,
+    take_off_due: bool,
+}
+
 pub struct JumpEnv {
     cfg: Config,
     model: Arc<RobotModel>,
@@ -286,7 +296,8 @@ impl JumpEnv {
     }
 
     /// One control step with the policy output `a` in [−1, 1]: the action is held for
-    /// `control_dt / dt` physics steps of eq. (1).
+    /// `control_dt / dt` physics steps of eq. (1), then the stage's rules (Algorithm 1) decide
+    /// the rewards, the phase switch and the end.
     pub fn step(&mut self, a: &[f32; Action::DIM]) -> StepResult {
         let Some(phase) = self.phase() else {
             return StepResult { obs: self.obs, phase: Phase::FlightLanding, done: true };
@@ -303,152 +314,144 @@ impl JumpEnv {
         let tau_mean = self.run_physics(&cmd);
         let forces = self.sim.foot_forces();
         self.obs = self.observe(&forces);
-        let contacts = self.contact_flags(&forces);
-        let com = self.sim.trunk_com();
-        let errors = self.traj_errors(&cmd, &tau_mean);
-        let (t, w) = (&self.cfg.task, &self.cfg.reward);
-        let last_step = self.step + 1 >= t.max_steps;
-        // The take-off phase's own deadline (SPEC §6A.5), never later than N.
-        let take_off_due = last_step || self.step + 1 >= t.take_off_max_steps;
+        let t = &self.cfg.task;
+        let ctx = StepContext {
+            obs_before,
+            contacts: self.contact_flags(&forces),
+            com: self.sim.trunk_com(),
+            errors: self.traj_errors(&cmd, &tau_mean),
+            last_step: self.step + 1 >= t.max_steps,
+            // The take-off phase's own deadline (docs/METHOD.md §6A.5), never later than N.
+            take_off_due: self.step + 1 >= t.max_steps || self.step + 1 >= t.take_off_max_steps,
+        };
         self.step += 1;
-
-        let mut terms = RewardTerms::default();
-        let (mut terminal, mut truncated) = (false, false);
         match self.stage {
-            Stage::TakeOff => {
-                terms.traj = self.traj_term(&errors, Phase::TakeOff);
-                let airborne = contacts.iter().all(|c| !c);
-                let lifted = airborne
-                    && match t.lift_off {
-                        LiftOffRule::Paper => true,
-                        LiftOffRule::Rising => com.z > t.z_s && self.obs.v_z > 0.0,
-                    };
-                if lifted || take_off_due {
-                    // Once-per-phase terms at lift-off (or at the cut); r_pos waits for p_i.
-                    // A missed deadline is charged the no-jump values (at rest, level), so that
-                    // rearing up or moving at the deadline cannot shrink the charge (SPEC §6A.5).
-                    let failed = !lifted && t.take_off_deadline == TakeOffDeadline::Terminal;
-                    let (v, pitch) = if failed {
-                        ([0.0, 0.0], 0.0)
-                    } else {
-                        ([self.obs.v_x, self.obs.v_z], self.obs.pitch)
-                    };
-                    terms.vel = w.w_vel * reward::r_vel(v, self.v_d, w.rho_x, w.rho_z);
-                    terms.phi_tf = w.w_phi_tf * reward::r_phi_tf(pitch, w.pitch_unit);
-                }
-                if lifted {
-                    terminal = true;
-                    self.lift_off = Some(LiftOff {
-                        step: self.step,
-                        v_x: self.obs.v_x,
-                        v_z: self.obs.v_z,
-                        pitch: self.obs.pitch,
-                    });
-                    self.lift_off_x = com.x;
-                    if t.jump_measure != JumpMeasure::Paper {
-                        self.jump = [0.0, com.z - t.z_s];
-                    }
-                    // A lift-off on the episode's last step leaves no step for the flight.
-                    self.stage = if last_step { Stage::Done } else { Stage::FlightLanding };
-                } else if take_off_due {
-                    match t.take_off_deadline {
-                        TakeOffDeadline::Terminal => terminal = true,
-                        TakeOffDeadline::Truncate => truncated = true,
-                    }
-                    self.stage = Stage::Done;
-                }
-                self.take_off.push(self.transition(
-                    Phase::TakeOff,
-                    obs_before,
-                    a,
-                    terms,
-                    terminal,
-                    truncated,
-                ));
-            }
-            Stage::FlightLanding => {
-                terms.traj = self.traj_term(&errors, Phase::FlightLanding);
-                let landed = contacts.iter().all(|c| *c);
-                if landed || last_step {
-                    let x_f = self.mean_joint_x(true);
-                    let x_r = self.mean_joint_x(false);
-                    // A missed landing deadline is charged r_comx of a tumble (SPEC §6A.5's
-                    // take-off deadline, by the same reasoning): staying up is no way out.
-                    let missed = !landed && t.landing_deadline == TakeOffDeadline::Terminal;
-                    terms.comx = w.w_comx
-                        * if missed {
-                            -w.comx_empty_penalty
-                        } else {
-                            reward::r_comx(com.x, x_r, x_f, w.comx_empty_penalty)
-                        };
-                    terms.comz = w.w_comz * reward::r_comz(com.z, t.z_s);
-                    terms.phi_fl = w.w_phi_fl * reward::r_phi_fl(self.obs.pitch, w.pitch_unit);
-                }
-                if landed {
-                    self.touch_down = Some(TouchDown {
-                        step: self.step,
-                        x: self.obs.x,
-                        z: self.obs.z,
-                        pitch: self.obs.pitch,
-                    });
-                    let settle_s = if self.eval { t.settle_s } else { t.train_settle_s };
-                    if settle_s > 0.0 {
-                        self.stage = Stage::Settle;
-                        self.settle_left = (settle_s / self.cfg.sim.control_dt).round() as usize;
-                        self.settle_ok = self.standing();
-                    } else {
-                        self.stage = Stage::Done;
-                    }
-                    // In training the landing subphase goes on through the settle window.
-                    terminal = self.eval || self.stage == Stage::Done;
-                } else if last_step {
-                    match t.landing_deadline {
-                        TakeOffDeadline::Terminal => terminal = true,
-                        TakeOffDeadline::Truncate => truncated = true,
-                    }
-                    self.stage = Stage::Done;
-                }
-                self.flight_landing.push(self.transition(
-                    Phase::FlightLanding,
-                    obs_before,
-                    a,
-                    terms,
-                    terminal,
-                    truncated,
-                ));
-            }
-            Stage::Settle => {
-                self.step -= 1; // the settle window is not part of the episode's N steps
-                self.settle_ok &= self.standing();
-                self.settle_left = self.settle_left.saturating_sub(1);
-                let fell = !self.settle_ok;
-                if self.settle_left == 0 || (fell && !self.eval) {
-                    self.stage = Stage::Done;
-                }
-                if !self.eval {
-                    // Training's landing subphase: per-step r_traj; a fall ends it, charged
-                    // r_comx of a tumble; standing through the window ends it.
-                    terms.traj = self.traj_term(&errors, Phase::FlightLanding);
-                    if fell {
-                        terms.comx = -w.w_comx * w.comx_empty_penalty;
-                    }
-                    let done = self.stage == Stage::Done;
-                    self.flight_landing.push(self.transition(
-                        Phase::FlightLanding,
-                        obs_before,
-                        a,
-                        terms,
-                        done,
-                        false,
-                    ));
-                }
-            }
+            Stage::TakeOff => self.step_take_off(a, &ctx),
+            Stage::FlightLanding => self.step_flight_landing(a, &ctx),
+            Stage::Settle => self.step_settle(a, &ctx),
             Stage::Done => unreachable!("phase() is None when done"),
         }
         if self.stage == Stage::Done {
             self.finish();
         }
         StepResult { obs: self.obs, phase, done: self.stage == Stage::Done }
+    }
+
+    /// Take-off: per-step r_traj; at lift-off (or the deadline) the once-per-phase terms.
+    fn step_take_off(&mut self, a: &[f32; Action::DIM], c: &StepContext) {
+        let (t, w) = (&self.cfg.task, &self.cfg.reward);
+        let mut terms = RewardTerms { traj: self.traj_term(&c.errors, Phase::TakeOff), ..Default::default() };
+        let (mut terminal, mut truncated) = (false, false);
+        let airborne = c.contacts.iter().all(|c| !c);
+        let lifted = airborne
+            && match t.lift_off {
+                LiftOffRule::Paper => true,
+                LiftOffRule::Rising => c.com.z > t.z_s && self.obs.v_z > 0.0,
+            };
+        if lifted || c.take_off_due {
+            // Once-per-phase terms at lift-off (or at the cut); r_pos waits for p_i.
+            // A missed deadline is charged the no-jump values (at rest, level), so that
+            // rearing up or moving at the deadline cannot shrink the charge (§6A.5).
+            let failed = !lifted && t.take_off_deadline == TakeOffDeadline::Terminal;
+            let (v, pitch) =
+                if failed { ([0.0, 0.0], 0.0) } else { ([self.obs.v_x, self.obs.v_z], self.obs.pitch) };
+            terms.vel = w.w_vel * reward::r_vel(v, self.v_d, w.rho_x, w.rho_z);
+            terms.phi_tf = w.w_phi_tf * reward::r_phi_tf(pitch, w.pitch_unit);
+        }
+        if lifted {
+            terminal = true;
+            self.lift_off = Some(LiftOff {
+                step: self.step,
+                v_x: self.obs.v_x,
+                v_z: self.obs.v_z,
+                pitch: self.obs.pitch,
+            });
+            self.lift_off_x = c.com.x;
+            if t.jump_measure != JumpMeasure::Paper {
+                self.jump = [0.0, c.com.z - t.z_s];
+            }
+            // A lift-off on the episode's last step leaves no step for the flight.
+            self.stage = if c.last_step { Stage::Done } else { Stage::FlightLanding };
+        } else if c.take_off_due {
+            match t.take_off_deadline {
+                TakeOffDeadline::Terminal => terminal = true,
+                TakeOffDeadline::Truncate => truncated = true,
+            }
+            self.stage = Stage::Done;
+        }
+        let tr = self.transition(Phase::TakeOff, c.obs_before, a, terms, terminal, truncated);
+        self.take_off.push(tr);
+    }
+
+    /// Flight-landing: per-step r_traj; at touch-down (or N) the landing terms.
+    fn step_flight_landing(&mut self, a: &[f32; Action::DIM], c: &StepContext) {
+        let (t, w) = (&self.cfg.task, &self.cfg.reward);
+        let mut terms =
+            RewardTerms { traj: self.traj_term(&c.errors, Phase::FlightLanding), ..Default::default() };
+        let (mut terminal, mut truncated) = (false, false);
+        let landed = c.contacts.iter().all(|c| *c);
+        if landed || c.last_step {
+            let x_f = self.mean_joint_x(true);
+            let x_r = self.mean_joint_x(false);
+            // A missed landing deadline is charged r_comx of a tumble (§6A.5's take-off
+            // deadline, by the same reasoning): staying up is no way out.
+            let missed = !landed && t.landing_deadline == TakeOffDeadline::Terminal;
+            terms.comx = w.w_comx
+                * if missed {
+                    -w.comx_empty_penalty
+                } else {
+                    reward::r_comx(c.com.x, x_r, x_f, w.comx_empty_penalty)
+                };
+            terms.comz = w.w_comz * reward::r_comz(c.com.z, t.z_s);
+            terms.phi_fl = w.w_phi_fl * reward::r_phi_fl(self.obs.pitch, w.pitch_unit);
+        }
+        if landed {
+            self.touch_down =
+                Some(TouchDown { step: self.step, x: self.obs.x, z: self.obs.z, pitch: self.obs.pitch });
+            let settle_s = if self.eval { t.settle_s } else { t.train_settle_s };
+            if settle_s > 0.0 {
+                self.stage = Stage::Settle;
+                self.settle_left = (settle_s / self.cfg.sim.control_dt).round() as usize;
+                self.settle_ok = self.standing();
+            } else {
+                self.stage = Stage::Done;
+            }
+            // In training the landing subphase goes on through the settle window.
+            terminal = self.eval || self.stage == Stage::Done;
+        } else if c.last_step {
+            match t.landing_deadline {
+                TakeOffDeadline::Terminal => terminal = true,
+                TakeOffDeadline::Truncate => truncated = true,
+            }
+            self.stage = Stage::Done;
+        }
+        let tr = self.transition(Phase::FlightLanding, c.obs_before, a, terms, terminal, truncated);
+        self.flight_landing.push(tr);
+    }
+
+    /// The settle window after touch-down: standing is judged (evaluation) or trained
+    /// (training's landing subphase).
+    fn step_settle(&mut self, a: &[f32; Action::DIM], c: &StepContext) {
+        self.step -= 1; // the settle window is not part of the episode's N steps
+        self.settle_ok &= self.standing();
+        self.settle_left = self.settle_left.saturating_sub(1);
+        let fell = !self.settle_ok;
+        if self.settle_left == 0 || (fell && !self.eval) {
+            self.stage = Stage::Done;
+        }
+        if !self.eval {
+            // Training's landing subphase: per-step r_traj; a fall ends it, charged
+            // r_comx of a tumble; standing through the window ends it.
+            let w = &self.cfg.reward;
+            let mut terms =
+                RewardTerms { traj: self.traj_term(&c.errors, Phase::FlightLanding), ..Default::default() };
+            if fell {
+                terms.comx = -w.w_comx * w.comx_empty_penalty;
+            }
+            let done = self.stage == Stage::Done;
+            let tr = self.transition(Phase::FlightLanding, c.obs_before, a, terms, done, false);
+            self.flight_landing.push(tr);
+        }
     }
 
     /// The finished episode, once `step` has returned `done`.

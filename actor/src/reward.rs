@@ -1,4 +1,4 @@
-//! The reward terms of the paper, one function per symbol (SPEC §6). Each returns the term
+//! The reward terms of the paper, one function per symbol (docs/METHOD.md §6). Each returns the term
 //! before its weight; the weights live in [`crate::config::RewardConfig`] (Table 2).
 
 use crate::config::{AngleUnit, LambdaMode};
@@ -17,7 +17,7 @@ pub fn r_vel(v: Point, v_d: Point, rho_x: f32, rho_z: f32) -> f32 {
 }
 
 /// The lift-off velocity (v_xd, v_zd) of a ballistic flight that reaches height z_d above the
-/// lift-off point and lands x_d ahead (**[reading]**, SPEC §6): v_zd = √(2 g z_d),
+/// lift-off point and lands x_d ahead (**[reading]**, docs/METHOD.md §6): v_zd = √(2 g z_d),
 /// v_xd = x_d·g / (2 v_zd).
 pub fn ballistic_velocity(x_d: f32, z_d: f32, g: f32) -> Point {
     let v_zd = (2.0 * g * z_d).sqrt();
@@ -35,7 +35,7 @@ pub struct TrajErrors {
     pub tau: [f32; 4],
 }
 
-/// Normalizers of [`r_traj`] (SPEC §6A item 1): joint range, q̇_max, τ_max per group.
+/// Normalizers of [`r_traj`] (docs/METHOD.md §6A item 1): joint range, q̇_max, τ_max per group.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrajNorm {
     pub range: [f32; 4],
@@ -116,7 +116,7 @@ pub fn r_c(l_o: f32, l_a: f32, r_cmax: f32) -> f32 {
 }
 
 /// Eq. (23): λ = angle(p_d − p_i, p_d − p_{i−1}) / π ∈ [0, 1]. 1 when there is no previous
-/// episode or either vector is zero (**[reading]**, SPEC §6).
+/// episode or either vector is zero (**[reading]**, docs/METHOD.md §6).
 pub fn lambda_guide(p_d: Point, p_i: Point, p_prev: Option<Point>) -> f32 {
     let Some(p_prev) = p_prev else { return 1.0 };
     let u = [p_d[0] - p_i[0], p_d[1] - p_i[1]];
@@ -211,7 +211,10 @@ mod tests {
     fn pitch_terms_penalize_the_distance_outside_their_intervals() {
         let d = |x: f32| x.to_radians();
         assert_eq!(r_phi_tf(d(30.0), AngleUnit::Deg), 0.0);
-        assert!((r_phi_tf(d(-14.0), AngleUnit::Deg) + 34.0).abs() < 1e-3, "SPEC §6A: −14° costs −34");
+        assert!(
+            (r_phi_tf(d(-14.0), AngleUnit::Deg) + 34.0).abs() < 1e-3,
+            "docs/METHOD.md §6A: −14° costs −34"
+        );
         assert!((r_phi_tf(d(60.0), AngleUnit::Deg) + 10.0).abs() < 1e-3);
         assert!((r_phi_tf(d(60.0), AngleUnit::Rad) + d(10.0)).abs() < 1e-5);
         assert_eq!(r_phi_fl(d(0.0), AngleUnit::Deg), 0.0);

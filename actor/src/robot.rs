@@ -1,5 +1,5 @@
 //! The robot description: `assets/aliengo.urdf` loaded with rapier3d-urdf and checked for the
-//! links, joints and feet the environment needs (SPEC §1).
+//! links, joints and feet the environment needs (docs/METHOD.md §1).
 
 use std::path::{Path, PathBuf};
 

@@ -1,7 +1,7 @@
-//! The rapier3d world: flat ground, gravity and the robot on impulse joints (SPEC §1).
+//! The rapier3d world: flat ground, gravity and the robot on impulse joints (docs/METHOD.md §1).
 //!
 //! Joints are impulse joints between one rigid body per moving link: ~5× faster than rapier's
-//! multibody joints on this robot (`shared/reference/rapier-aliengo-notes.md`), at the price of a
+//! multibody joints on this robot (docs/METHOD.md §1), at the price of a
 //! few millimetres of anchor drift under impacts, which `Sim::max_anchor_error` measures.
 //! Joint angles and rates are read from the bodies' relative poses; joint torques are applied as
 //! equal and opposite torques on the two bodies, so the same code would drive multibody joints.

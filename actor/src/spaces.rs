@@ -53,7 +53,7 @@ impl JointGroup {
     }
 }
 
-/// Per-group Table 1 limits and the mapping from the policy's [−1, 1] outputs (SPEC §4).
+/// Per-group Table 1 limits and the mapping from the policy's [−1, 1] outputs (docs/METHOD.md §4).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ActionMap {
     pub mapping: ActionMapping,

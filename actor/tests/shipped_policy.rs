@@ -1,7 +1,7 @@
 //! The trained default policy shipped in `assets/policies/` still jumps in this environment:
 //! a change to the physics, the actuator, the observation or the action mapping that breaks
 //! it fails here (retrain and re-ship it with the README's main command if the change is
-//! meant). The bounds sit below what it measured when shipped (README: Results).
+//! meant). The bounds sit below what it measured when shipped (docs/RESULTS.md).
 
 use std::path::Path;
 

@@ -78,7 +78,7 @@ fn take_off_rewards_are_fixed_with_p_i_lambda_and_mu_at_episode_end() {
     let s1 = &first.summary;
     assert_eq!(s1.lambda, 1.0, "first episode: no history, λ = 1");
     let last = first.take_off.last().expect("take-off transitions");
-    // The default reading: r_pos against no jump (SPEC §6A.5).
+    // The default reading: r_pos against no jump (docs/METHOD.md §6A.5).
     let r_pos = w.w_pos
         * (reward::r_pos(s1.jump, p_d, w.sigma_x, w.sigma_z)
             - reward::r_pos([0.0, 0.0], p_d, w.sigma_x, w.sigma_z));

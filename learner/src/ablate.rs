@@ -3,7 +3,7 @@
 //! best policy with `actor eval`, and plots their take-off returns together (Fig. 11).
 //!
 //! A variant is a named set of config overrides ([`VARIANTS`]: the paper's ablations and the
-//! SPEC §6A repairs switched off one at a time) or `NAME=FILE`, another config file. A variant
+//! docs/METHOD.md §6A repairs switched off one at a time) or `NAME=FILE`, another config file. A variant
 //! whose run folder already holds its budget is not trained again, so an interrupted ablation
 //! continues where it stopped.
 
@@ -22,7 +22,7 @@ pub const VARIANTS: &[Variant] = &[
     ("no_tg", "without target-guided factor (λ ≡ 1, μ off)", &[("reward", "lambda", "\"off\"")]),
     ("no_icm", "without ICM (r_c ≡ 0)", &[("icm", "enabled", "false")]),
     ("no_both", "without both", &[("reward", "lambda", "\"off\""), ("icm", "enabled", "false")]),
-    // SPEC §6A's repairs and this project's, each switched back to the literal reading.
+    // docs/METHOD.md §6A's repairs and this project's, each switched back to the literal reading.
     (
         "paper_pos",
         "r_pos as written, ≤ 0 (§6A.5: waiting is cheaper)",
@@ -185,7 +185,7 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
         let kept = read_json(paths.best_record())
             .and_then(|v| v["episodes"].as_u64())
             .map_or("–".to_string(), |e| e.to_string());
-        // The run's best policy, as for the main run (README: Results); the final one if the
+        // The run's best policy, as for the main run (docs/RESULTS.md); the final one if the
         // run never kept one (no landed jump).
         let eval_dir = dir.join("eval");
         let best = paths.best_policy();

@@ -82,7 +82,7 @@ impl Agent {
     ///
     /// The phases' agents are independent, so with two batches and two or more threads they
     /// update side by side, each on one thread with single-threaded products: on two cores this
-    /// beats splitting every product across both cores (`learner bench`, README).
+    /// beats splitting every product across both cores (`learner bench`, docs/BENCHMARKS.md).
     pub fn update_phases(
         &mut self,
         take_off: Option<&Batch>,
@@ -133,7 +133,7 @@ impl Agent {
     }
 }
 
-/// r + ω_c · scale · r_c (eq. 8, 22), r_c from the current ICM (**[reading]**, SPEC §6: it
+/// r + ω_c · scale · r_c (eq. 8, 22), r_c from the current ICM (**[reading]**, docs/METHOD.md §6: it
 /// fades as the ICM learns); the batch unchanged with the ICM off.
 fn with_curiosity(cfg: &Config, icm: Option<&Icm>, b: &Batch) -> Result<Batch> {
     let Some(icm) = icm else { return Ok(b.clone()) };

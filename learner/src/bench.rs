@@ -13,7 +13,7 @@ use crate::error::Result;
 use crate::sac::Batch;
 use tgpo_proto::host::peak_rss_bytes;
 
-/// Observation and action sizes of the jumping task (SPEC §3, §4).
+/// Observation and action sizes of the jumping task (docs/METHOD.md §3, §4).
 pub use tgpo_proto::{ACT_DIM, OBS_DIM};
 
 #[derive(Debug, Clone, Serialize)]

@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand};
 
 use tgpo_proto::config::Config;
 
-// The allocator is the largest single lever on candle's CPU speed (candle-cpu-notes.md).
+// The allocator is the largest single lever on candle's CPU speed (docs/BENCHMARKS.md).
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 

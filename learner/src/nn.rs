@@ -1,5 +1,5 @@
 //! The networks, defined once: ReLU MLPs on candle-nn `Linear` layers, the tanh-squashed
-//! Gaussian policy and the Q-network built from them (SPEC §7).
+//! Gaussian policy and the Q-network built from them (docs/METHOD.md §7).
 
 use candle_core::{DType, Device, Tensor, Var, D};
 use candle_nn::{Linear, Module};

@@ -23,7 +23,7 @@ pub struct Batch {
     pub reward: Tensor,
     /// [B, obs]
     pub next_obs: Tensor,
-    /// [B, 1]: 1 − terminal. A truncated transition keeps 1 (it bootstraps, SPEC §5).
+    /// [B, 1]: 1 − terminal. A truncated transition keeps 1 (it bootstraps, docs/METHOD.md §5).
     pub not_done: Tensor,
 }
 

@@ -6,7 +6,7 @@
 //! episodes open every run; the trained one is the run's best window of 100 episodes and the
 //! best validated policy the learner kept (`checkpoints/best_policy.safetensors`), evaluated with mean
 //! actions (`actor eval`) against the initial networks' policy. (The best, not the last: the
-//! default config's learning is not monotone, README: Results.)
+//! default config's learning is not monotone, docs/RESULTS.md.)
 
 use std::process::Command;
 use std::time::Duration;
@@ -36,6 +36,7 @@ fn eval(policy: &std::path::Path, cfg: &std::path::Path, out: &std::path::Path) 
 }
 
 #[test]
+#[ignore = "slow tier (2,500 training episodes, ~2 min): cargo test --release --workspace -- --include-ignored"]
 fn a_short_run_of_the_default_config_learns_to_jump() {
     let dir = tempfile::tempdir().unwrap();
     let default = tgpo_actor::config::resolve_asset(std::path::Path::new("assets/configs/default.toml"));

@@ -317,3 +317,84 @@ fn a_learner_trains_from_a_standalone_replay_server() {
     replay.signal("-TERM");
     assert!(replay.wait(Duration::from_secs(30)).success());
 }
+
+#[test]
+fn an_evaluator_actor_validates_new_policies_and_actors_stop_on_sigterm() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(dir.path(), "eval");
+    let text = std::fs::read_to_string(&cfg).unwrap() + "validate_every_s = 1.0\nvalidate_jumps = 2\n";
+    std::fs::write(&cfg, text).unwrap();
+    let run = dir.path().join("run");
+    let args =
+        ["--config", cfg.to_str().unwrap(), "--run-dir", run.to_str().unwrap(), "--addr", "127.0.0.1:0"];
+    let (mut learner, url, _) = start_learner(&args, &dir.path().join("learner.log"));
+    let mut c = Client::connect(&url);
+    let mut trainer = actor(&url, "shm", &dir.path().join("actor.log"));
+    let log = std::fs::File::create(dir.path().join("evaluator.log")).unwrap();
+    let mut evaluator = Proc::spawn(
+        "evaluator",
+        Command::new(bin("actor"))
+            .args(["--learner-addr", &url, "--evaluator"])
+            .stdout(Stdio::null())
+            .stderr(log),
+    );
+
+    // The evaluator validates trained versions as they come: each is a line of validation.csv,
+    // and the learner lists it by role.
+    let validations =
+        || std::fs::read_to_string(run.join("validation.csv")).map_or(0, |t| t.lines().count() - 1);
+    wait_until("two validations", Duration::from_secs(120), || validations() >= 2);
+    let s = c.status();
+    let roles: Vec<&str> = s.actors.iter().map(|a| a.role.as_str()).collect();
+    assert!(roles.contains(&"evaluate") && roles.contains(&"train"), "{roles:?}");
+    let text = std::fs::read_to_string(run.join("validation.csv")).unwrap();
+    let versions: Vec<u64> =
+        text.lines().skip(1).map(|l| l.split(',').nth(3).unwrap().parse().unwrap()).collect();
+    assert!(versions.iter().all(|v| *v > 0), "only trained versions are validated: {versions:?}");
+    assert!(versions.windows(2).all(|w| w[0] < w[1]), "each version once, newest first: {versions:?}");
+
+    // Weights the learner did not publish are refused, and nothing is logged or kept.
+    let before = validations();
+    let forged = pb::ValidationReport {
+        policy_version: 10,
+        score: 1.0,
+        policy_blob: vec![1, 2, 3],
+        ..Default::default()
+    };
+    let e = c.rt.block_on(c.learner.report_validation(forged)).unwrap_err();
+    assert_eq!(e.code(), tonic::Code::FailedPrecondition, "{e:?}");
+    assert!(validations() <= before + 1, "at most the evaluator's own next line");
+
+    // SIGTERM: an actor finishes its episode, reports and exits cleanly; so does the evaluator.
+    trainer.signal("-TERM");
+    assert!(trainer.wait(Duration::from_secs(30)).success(), "the actor exits 0 on SIGTERM");
+    let log = std::fs::read_to_string(dir.path().join("actor.log")).unwrap();
+    assert!(log.contains("stopping after this episode") && log.contains("actor done"), "{log}");
+    evaluator.signal("-TERM");
+    assert!(evaluator.wait(Duration::from_secs(30)).success(), "the evaluator exits 0 on SIGTERM");
+    learner.signal("-TERM");
+    assert!(learner.wait(Duration::from_secs(60)).success());
+}
+
+#[test]
+fn a_new_run_refuses_a_used_run_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(dir.path(), "used");
+    let run = dir.path().join("run");
+    std::fs::create_dir_all(&run).unwrap();
+    std::fs::write(run.join("episodes.csv"), "old run\n").unwrap();
+    let out = Command::new(bin("learner"))
+        .args([
+            "--config",
+            cfg.to_str().unwrap(),
+            "--run-dir",
+            run.to_str().unwrap(),
+            "--addr",
+            "127.0.0.1:0",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("not empty") && err.contains("--resume"), "{err}");
+    assert_eq!(std::fs::read_to_string(run.join("episodes.csv")).unwrap(), "old run\n", "nothing touched");
+}
