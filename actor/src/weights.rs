@@ -29,8 +29,11 @@ impl WeightSource for ShmWeights {
     }
 }
 
+/// The newest weights a background stream has received: (version, blob).
+type Slot = Arc<Mutex<Option<(u64, Vec<u8>)>>>;
+
 /// The newest weights a background WatchPolicy stream has received.
-pub struct GrpcWeights(Arc<Mutex<Option<(u64, Vec<u8>)>>>);
+pub struct GrpcWeights(Slot);
 
 impl WeightSource for GrpcWeights {
     fn latest(&mut self) -> Option<(u64, Vec<u8>)> {
@@ -94,7 +97,7 @@ impl Policies {
     }
 }
 
-async fn watch_policy(url: String, actor_id: u32, mut have: u64, slot: Arc<Mutex<Option<(u64, Vec<u8>)>>>) {
+async fn watch_policy(url: String, actor_id: u32, mut have: u64, slot: Slot) {
     let mut wait = Duration::from_millis(100);
     loop {
         if let Ok(endpoint) = tonic::transport::Channel::from_shared(url.clone()) {

@@ -66,7 +66,8 @@ impl LastUpdate {
     /// header and its rows.
     pub fn columns(&self) -> Vec<(String, String)> {
         let mut c = Vec::new();
-        let per: [(&str, fn(&PhaseUpdate) -> f32); 5] = [
+        type Figure = fn(&PhaseUpdate) -> f32;
+        let per: [(&str, Figure); 5] = [
             ("alpha", |u| u.alpha),
             ("critic_loss", |u| u.critic_loss),
             ("actor_loss", |u| u.actor_loss),

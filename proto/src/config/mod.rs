@@ -79,22 +79,6 @@ pub fn off_or_in_range(key: &str, value: f64, lo: f64, hi: f64) -> Result<(), In
         .map_err(|_| Invalid::new(key, format!("{value} is out of range (allowed: 0 = off, or {lo}..={hi})")))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_jump_score_is_zero_without_landing_and_one_on_the_target() {
-        let c = Config::default();
-        assert_eq!(c.jump_score(0.4, 0.4, false), 0.0);
-        assert!((c.jump_score(0.4, 0.4, true) - 1.0).abs() < 1e-6);
-        assert_eq!(c.jump_score(0.0, 0.0, true), 0.0);
-        // (0.2, 0.3): D = 1.5·0.2 + 0.1 = 0.4 of D(0) = 1.0.
-        assert!((c.jump_score(0.2, 0.3, true) - 0.6).abs() < 1e-6);
-        assert_eq!(c.jump_score(2.0, 0.4, true), 0.0);
-    }
-}
-
 impl Config {
     /// The literal reading of the paper (docs/METHOD.md §6A: "the paper reading"), at the
     /// paper's network sizes and rates (§7).
@@ -172,5 +156,21 @@ pub fn resolve_asset(path: &Path) -> PathBuf {
         candidate
     } else {
         path.to_path_buf()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_jump_score_is_zero_without_landing_and_one_on_the_target() {
+        let c = Config::default();
+        assert_eq!(c.jump_score(0.4, 0.4, false), 0.0);
+        assert!((c.jump_score(0.4, 0.4, true) - 1.0).abs() < 1e-6);
+        assert_eq!(c.jump_score(0.0, 0.0, true), 0.0);
+        // (0.2, 0.3): D = 1.5·0.2 + 0.1 = 0.4 of D(0) = 1.0.
+        assert!((c.jump_score(0.2, 0.3, true) - 0.6).abs() < 1e-6);
+        assert_eq!(c.jump_score(2.0, 0.4, true), 0.0);
     }
 }
