@@ -97,12 +97,7 @@ fn on_signal() -> anyhow::Result<CancellationToken> {
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     let Some(command) = cli.command else {
-        tracing_subscriber::fmt()
-            .with_env_filter(
-                tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
-            )
-            .with_writer(std::io::stderr)
-            .init();
+        tgpo_proto::host::init_logging();
         let Some(learner_addr) = cli.learner_addr else {
             anyhow::bail!("give --learner-addr URL (run episodes for a learner) or a subcommand; see --help")
         };

@@ -120,12 +120,7 @@ fn main() -> anyhow::Result<()> {
     default_threads();
     let cli = Cli::parse();
     let Some(command) = cli.command else {
-        tracing_subscriber::fmt()
-            .with_env_filter(
-                tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
-            )
-            .with_writer(std::io::stderr)
-            .init();
+        tgpo_proto::host::init_logging();
         let Some(config) = cli.config else {
             anyhow::bail!("give --config FILE (e.g. assets/configs/default.toml) or a subcommand; see --help")
         };

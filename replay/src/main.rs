@@ -69,12 +69,7 @@ enum Command {
 }
 
 fn main() -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    tgpo_proto::host::init_logging();
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     match Cli::parse().command {
         Command::Bench { runs, seconds, batch } => {

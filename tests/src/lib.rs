@@ -94,3 +94,9 @@ pub fn wait_until(what: &str, timeout: Duration, mut cond: impl FnMut() -> bool)
         std::thread::sleep(Duration::from_millis(100));
     }
 }
+
+/// `learner` arguments of a test run: its config, its run folder, a free port.
+pub fn run_args<'a>(cfg: &'a Path, run: &'a Path) -> Vec<&'a str> {
+    let s = |p: &'a Path| p.to_str().expect("a UTF-8 temporary path");
+    vec!["--config", s(cfg), "--run-dir", s(run), "--addr", "127.0.0.1:0"]
+}

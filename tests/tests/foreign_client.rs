@@ -20,8 +20,7 @@ fn python_grpcio_reads_status_and_health() {
     std::fs::write(&cfg, format!("[replay]\nshm_service = \"{service}\"\n[training]\nmetrics_addr = \"\"\n"))
         .unwrap();
     let run = dir.path().join("run");
-    let args =
-        ["--config", cfg.to_str().unwrap(), "--run-dir", run.to_str().unwrap(), "--addr", "127.0.0.1:0"];
+    let args = tgpo_tests::run_args(&cfg, &run);
     let (mut learner, url, _) = start_learner(&args, &dir.path().join("learner.log"));
     let addr = url.trim_start_matches("http://");
     let out = Command::new("python3").arg(root.join("tests/python/status.py")).arg(addr).output().unwrap();

@@ -53,18 +53,9 @@ fn a_short_run_of_the_default_config_learns_to_jump() {
     let cfg = dir.path().join("run.toml");
     std::fs::write(&cfg, text).unwrap();
     let run = dir.path().join("run");
-    let args = [
-        "--config",
-        cfg.to_str().unwrap(),
-        "--run-dir",
-        run.to_str().unwrap(),
-        "--addr",
-        "127.0.0.1:0",
-        "--local-actors",
-        "2",
-        "--max-episodes",
-        &EPISODES.to_string(),
-    ];
+    let episodes = EPISODES.to_string();
+    let mut args = tgpo_tests::run_args(&cfg, &run);
+    args.extend(["--local-actors", "2", "--max-episodes", &episodes]);
     let (mut learner, _, _) = start_learner(&args, &dir.path().join("learner.log"));
     let status = learner.wait(Duration::from_secs(1200));
     assert!(status.success(), "learner: {status}; see {}", dir.path().join("learner.log").display());

@@ -7,7 +7,7 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use tgpo_proto::pb::{self, learner_client::LearnerClient};
-use tgpo_tests::{bin, start_learner, wait_until, Proc};
+use tgpo_tests::{bin, run_args, start_learner, wait_until, Proc};
 use tonic::transport::Channel;
 
 fn write_config(dir: &Path, name: &str) -> std::path::PathBuf {
@@ -89,8 +89,7 @@ fn learner_and_actors_train_survive_a_killed_actor_and_resume() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = write_config(dir.path(), "run");
     let run = dir.path().join("run");
-    let args =
-        ["--config", cfg.to_str().unwrap(), "--run-dir", run.to_str().unwrap(), "--addr", "127.0.0.1:0"];
+    let args = run_args(&cfg, &run);
     let (mut learner, url, metrics) = start_learner(&args, &dir.path().join("learner.log"));
     let mut c = Client::connect(&url);
     let mut actors: Vec<Proc> = ["shm", "shm", "grpc"]
@@ -265,8 +264,7 @@ fn bad_configs_and_other_layouts_are_refused_at_start() {
     // An actor of another observation layout is refused when it says hello.
     let cfg = write_config(dir.path(), "layout");
     let run = dir.path().join("run");
-    let args =
-        ["--config", cfg.to_str().unwrap(), "--run-dir", run.to_str().unwrap(), "--addr", "127.0.0.1:0"];
+    let args = run_args(&cfg, &run);
     let (mut learner, url, _) = start_learner(&args, &dir.path().join("learner.log"));
     let mut c = Client::connect(&url);
     let mut layout = tgpo_proto::layout();
@@ -300,8 +298,7 @@ fn a_learner_trains_from_a_standalone_replay_server() {
     text = text.replace("[training]\n", &format!("[training]\nreplay_url = \"{replay_url}\"\n"));
     std::fs::write(&cfg, text).unwrap();
     let run = dir.path().join("run");
-    let args =
-        ["--config", cfg.to_str().unwrap(), "--run-dir", run.to_str().unwrap(), "--addr", "127.0.0.1:0"];
+    let args = run_args(&cfg, &run);
     let (mut learner, url, _) = start_learner(&args, &dir.path().join("learner.log"));
     let _actor = actor(&url, "auto", &dir.path().join("actor.log"));
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
@@ -325,8 +322,7 @@ fn an_evaluator_actor_validates_new_policies_and_actors_stop_on_sigterm() {
     let text = std::fs::read_to_string(&cfg).unwrap() + "validate_every_s = 1.0\nvalidate_jumps = 2\n";
     std::fs::write(&cfg, text).unwrap();
     let run = dir.path().join("run");
-    let args =
-        ["--config", cfg.to_str().unwrap(), "--run-dir", run.to_str().unwrap(), "--addr", "127.0.0.1:0"];
+    let args = run_args(&cfg, &run);
     let (mut learner, url, _) = start_learner(&args, &dir.path().join("learner.log"));
     let mut c = Client::connect(&url);
     let mut trainer = actor(&url, "shm", &dir.path().join("actor.log"));
@@ -383,17 +379,7 @@ fn a_new_run_refuses_a_used_run_folder() {
     let run = dir.path().join("run");
     std::fs::create_dir_all(&run).unwrap();
     std::fs::write(run.join("episodes.csv"), "old run\n").unwrap();
-    let out = Command::new(bin("learner"))
-        .args([
-            "--config",
-            cfg.to_str().unwrap(),
-            "--run-dir",
-            run.to_str().unwrap(),
-            "--addr",
-            "127.0.0.1:0",
-        ])
-        .output()
-        .unwrap();
+    let out = Command::new(bin("learner")).args(run_args(&cfg, &run)).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("not empty") && err.contains("--resume"), "{err}");
     assert_eq!(std::fs::read_to_string(run.join("episodes.csv")).unwrap(), "old run\n", "nothing touched");
