@@ -251,7 +251,7 @@ pub fn config_for(opts: &EvalOptions) -> anyhow::Result<Config> {
     if let Some(p) = &opts.config {
         return Ok(Config::load(p)?);
     }
-    let run_cfg = opts.checkpoint.parent().and_then(Path::parent).map(|d| d.join("config.toml"));
+    let run_cfg = tgpo_proto::run_paths::RunPaths::of_checkpoint(&opts.checkpoint).map(|r| r.config());
     match run_cfg.filter(|p| p.exists()) {
         Some(p) => Ok(Config::load(&p)?),
         None => Ok(Config::default()),

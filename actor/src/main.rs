@@ -10,7 +10,6 @@ use tgpo_actor::robot::RobotModel;
 use tgpo_actor::service::ActorOptions;
 use tgpo_actor::sink::TransportChoice;
 use tgpo_proto::config::Config;
-use tokio_util::sync::CancellationToken;
 
 #[derive(Parser)]
 #[command(name = "actor", version, about = "tgpo actor: simulated Aliengo jump episodes")]
@@ -82,18 +81,6 @@ fn load_config(path: Option<&PathBuf>) -> anyhow::Result<Config> {
     })
 }
 
-/// A token cancelled on SIGINT or SIGTERM (watched by a thread of its own).
-fn on_signal() -> anyhow::Result<CancellationToken> {
-    let cancel = CancellationToken::new();
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-    let c = cancel.clone();
-    std::thread::Builder::new().name("signals".into()).spawn(move || {
-        rt.block_on(tgpo_proto::host::shutdown_signal());
-        c.cancel();
-    })?;
-    Ok(cancel)
-}
-
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     let Some(command) = cli.command else {
@@ -101,7 +88,7 @@ fn main() -> anyhow::Result<()> {
         let Some(learner_addr) = cli.learner_addr else {
             anyhow::bail!("give --learner-addr URL (run episodes for a learner) or a subcommand; see --help")
         };
-        let cancel = on_signal()?;
+        let cancel = tgpo_proto::host::cancel_on_signal()?;
         if cli.evaluator {
             return tgpo_actor::evaluator::run(&learner_addr, cancel);
         }

@@ -133,16 +133,20 @@ fn main() -> anyhow::Result<()> {
             !cli.resume || cli.run_dir.is_some(),
             "--resume needs --run-dir DIR (the run to continue)"
         );
-        return tgpo_learner::service::run(tgpo_learner::service::RunOptions {
-            config,
-            local_actors: cli.local_actors,
-            run_dir: cli.run_dir,
-            resume: cli.resume,
-            max_updates: cli.max_updates,
-            max_episodes: cli.max_episodes,
-            addr: cli.addr,
-            actor_transport: cli.actor_transport,
-        });
+        let cancel = tgpo_proto::host::cancel_on_signal()?;
+        return tgpo_learner::service::run(
+            tgpo_learner::service::RunOptions {
+                config,
+                local_actors: cli.local_actors,
+                run_dir: cli.run_dir,
+                resume: cli.resume,
+                max_updates: cli.max_updates,
+                max_episodes: cli.max_episodes,
+                addr: cli.addr,
+                actor_transport: cli.actor_transport,
+            },
+            cancel,
+        );
     };
     match command {
         Command::ExportPolicy { checkpoint, config, out } => {

@@ -7,17 +7,32 @@ use std::path::Path;
 /// Writes `bytes` to `path` by way of a temporary file in the same folder, fsynced, renamed
 /// over `path`, and the folder fsynced.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_atomic_with(path, |f| f.write_all(bytes))
+}
+
+/// [`write_atomic`] for a file written piece by piece: `write` fills the temporary file (a
+/// failure leaves `path` as it was and removes the temporary).
+pub fn write_atomic_with<T>(
+    path: &Path,
+    write: impl FnOnce(&mut std::fs::File) -> std::io::Result<T>,
+) -> std::io::Result<T> {
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let tmp = dir.join(format!(".{name}.tmp.{}", std::process::id()));
-    {
+    let out = (|| {
         let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
+        let out = write(&mut f)?;
         f.sync_all()?;
+        Ok(out)
+    })();
+    if out.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+        return out;
     }
     std::fs::rename(&tmp, path)?;
     // The rename is durable once the folder is.
-    std::fs::File::open(dir)?.sync_all()
+    std::fs::File::open(dir)?.sync_all()?;
+    out
 }
 
 #[cfg(test)]

@@ -54,3 +54,17 @@ pub fn init_logging() {
         .with_writer(std::io::stderr)
         .init();
 }
+
+/// A token cancelled on SIGINT or SIGTERM, watched by a thread of its own: every binary's one
+/// way to stop, handed to its long-running `run`.
+pub fn cancel_on_signal() -> std::io::Result<tokio_util::sync::CancellationToken> {
+    let cancel = tokio_util::sync::CancellationToken::new();
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let c = cancel.clone();
+    std::thread::Builder::new().name("signals".into()).spawn(move || {
+        rt.block_on(shutdown_signal());
+        tracing::info!("signal: stopping");
+        c.cancel();
+    })?;
+    Ok(cancel)
+}

@@ -13,7 +13,8 @@
 //! - [`policy`]: the policy weights blob and the policies' forward pass, as actors run them.
 //! - [`weights`]: the iceoryx2 channel that carries weights to same-host actors.
 //! - [`writer`]: the writers to the replay (shared memory, gRPC).
-//! - [`fsx`]: atomic, durable file writes; [`host`]: host identity and peak memory.
+//! - [`run_paths`]: the files of a run folder, by name.
+//! - [`fsx`]: atomic, durable file writes; [`host`]: host identity, peak memory, signals, logs.
 
 pub mod codec;
 pub mod config;
@@ -21,6 +22,7 @@ pub mod convert;
 pub mod fsx;
 pub mod host;
 pub mod policy;
+pub mod run_paths;
 pub mod shm;
 pub mod spaces;
 pub mod terms;

@@ -1,5 +1,6 @@
-//! Tables to disk and back. The file is written to `PATH.tmp`, synced, then renamed over
-//! `PATH`, so a crash leaves the old checkpoint or the new one, never half of one. A file that
+//! Tables to disk and back. The file is written atomically (`tgpo_proto::fsx`: a temporary
+//! file, synced, renamed over `PATH`), so a crash leaves the old checkpoint or the new one,
+//! never half of one. A file that
 //! is truncated, corrupt (CRC-32 over everything) or of another layout is an error naming the
 //! file and what is wrong; nothing is restored from it.
 //!
@@ -68,47 +69,42 @@ impl<W: Write> Write for Crc<W> {
 pub fn save(replay: &Replay, path: &Path) -> Result<CheckpointInfo> {
     let _one_at_a_time = replay.save_lock.lock().unwrap_or_else(|e| e.into_inner());
     let t0 = Instant::now();
-    let mut tmp_name = path.file_name().unwrap_or_default().to_os_string();
-    tmp_name.push(".tmp");
-    let tmp = path.with_file_name(tmp_name);
     let io = |e: std::io::Error| cerr(path, e.to_string());
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io)?;
     }
-    let file = std::fs::File::create(&tmp).map_err(|e| cerr(&tmp, e.to_string()))?;
-    let mut w =
-        Crc { inner: std::io::BufWriter::with_capacity(1 << 20, file), hasher: Default::default(), bytes: 0 };
-    w.write_all(MAGIC).map_err(io)?;
-    for v in
-        [FORMAT, LAYOUT_VERSION, OBS_DIM as u32, ACT_DIM as u32, ROW as u32, replay.tables().len() as u32]
-    {
-        w.write_all(&v.to_le_bytes()).map_err(io)?;
-    }
-    for table in replay.tables() {
-        // Copied out under the table's read lock; the disk write happens without it.
-        let (rows, c) = table.snapshot();
-        let name = table.name().as_bytes();
-        w.write_all(&(name.len() as u32).to_le_bytes()).map_err(io)?;
-        w.write_all(name).map_err(io)?;
-        for v in [rows.len() as u64, c.inserted, c.sampled, c.evicted, c.inserts_blocked, c.samples_blocked] {
-            w.write_all(&v.to_le_bytes()).map_err(io)?;
+    let (bytes, digest) = tgpo_proto::fsx::write_atomic_with(path, |file| {
+        let mut w = Crc {
+            inner: std::io::BufWriter::with_capacity(1 << 20, file),
+            hasher: Default::default(),
+            bytes: 0,
+        };
+        w.write_all(MAGIC)?;
+        for v in
+            [FORMAT, LAYOUT_VERSION, OBS_DIM as u32, ACT_DIM as u32, ROW as u32, replay.tables().len() as u32]
+        {
+            w.write_all(&v.to_le_bytes())?;
         }
-        w.write_all(bytemuck::cast_slice(&rows)).map_err(io)?;
-    }
-    let digest = w.hasher.clone().finalize();
-    let mut bytes = w.bytes;
-    let mut buf = w.inner.into_inner().map_err(|e| io(e.into_error()))?;
-    buf.write_all(&digest.to_le_bytes()).map_err(io)?;
-    bytes += 4;
-    buf.sync_all().map_err(io)?;
-    drop(buf);
-    std::fs::rename(&tmp, path).map_err(io)?;
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        // Make the rename itself durable.
-        if let Ok(d) = std::fs::File::open(dir) {
-            let _ = d.sync_all();
+        for table in replay.tables() {
+            // Copied out under the table's read lock; the disk write happens without it.
+            let (rows, c) = table.snapshot();
+            let name = table.name().as_bytes();
+            w.write_all(&(name.len() as u32).to_le_bytes())?;
+            w.write_all(name)?;
+            for v in
+                [rows.len() as u64, c.inserted, c.sampled, c.evicted, c.inserts_blocked, c.samples_blocked]
+            {
+                w.write_all(&v.to_le_bytes())?;
+            }
+            w.write_all(bytemuck::cast_slice(&rows))?;
         }
-    }
+        let digest = w.hasher.clone().finalize();
+        let mut buf = w.inner;
+        buf.write_all(&digest.to_le_bytes())?;
+        buf.flush()?;
+        Ok((w.bytes + 4, digest))
+    })
+    .map_err(io)?;
     Ok(CheckpointInfo { path: path.to_path_buf(), bytes, digest, seconds: t0.elapsed().as_secs_f64() })
 }
 

@@ -128,9 +128,8 @@ impl LocalActors {
 }
 
 /// The replay the learner trains from: tables in this process (served on the learner's address
-/// and over shared memory) or a standalone server.
+/// and over shared memory) or a standalone server; its batches come from a [`Source`].
 struct ReplaySide {
-    source: Source,
     /// The embedded tables.
     tables: Option<Arc<Replay>>,
     ingest: Option<ShmIngest>,
@@ -146,7 +145,7 @@ impl ReplaySide {
         resume: bool,
         rt: &tokio::runtime::Runtime,
         learner_url: &str,
-    ) -> anyhow::Result<Self> {
+    ) -> anyhow::Result<(Self, Source)> {
         let t = &cfg.training;
         if !t.replay_url.is_empty() {
             let client = rt
@@ -154,13 +153,13 @@ impl ReplaySide {
                 .with_context(|| format!("[training] replay_url {}", t.replay_url))?
                 .max_decoding_message_size(cfg.replay.max_message_bytes);
             // A standalone replay is told to actors by its gRPC address only.
-            return Ok(Self {
-                source: Source::Remote { client, rt: rt.handle().clone() },
+            let side = Self {
                 tables: None,
                 ingest: None,
                 grpc_url: t.replay_url.clone(),
                 shm_service: String::new(),
-            });
+            };
+            return Ok((side, Source::Remote { client, rt: rt.handle().clone() }));
         }
         let rcfg = ReplayConfig { checkpoint: Some(paths.replay()), ..cfg.replay.clone() };
         let replay = Arc::new(Replay::new(rcfg)?);
@@ -169,13 +168,14 @@ impl ReplaySide {
         }
         let ingest = Some(ShmIngest::spawn(replay.clone(), &cfg.replay.shm_service)?);
         let rng = rand_chacha::ChaCha8Rng::seed_from_u64(t.seed ^ 0x7265_706c);
-        Ok(Self {
-            source: Source::Embedded { replay: replay.clone(), rng, rows: Vec::new() },
+        let source = Source::Embedded { replay: replay.clone(), rng, rows: Vec::new() };
+        let side = Self {
             tables: Some(replay),
             ingest,
             grpc_url: learner_url.to_string(),
             shm_service: cfg.replay.shm_service.clone(),
-        })
+        };
+        Ok((side, source))
     }
 }
 
@@ -207,8 +207,8 @@ fn load_counters(p: &RunPaths) -> anyhow::Result<RunCounters> {
     serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
-/// Serves gRPC (learner, embedded replay, health, reflection) until the run is over, and the
-/// metrics; a signal cancels the run.
+/// Serves gRPC (learner, embedded replay, health, reflection) until `stop_serving`, and the
+/// metrics.
 fn serve(
     rt: &tokio::runtime::Runtime,
     svc: grpc::LearnerGrpc,
@@ -217,8 +217,7 @@ fn serve(
     metrics_addr: &str,
     stop_serving: CancellationToken,
 ) -> anyhow::Result<(tokio::task::JoinHandle<anyhow::Result<()>>, String)> {
-    let shared = svc.shared.clone();
-    let replay_status = svc.replay_status.clone();
+    let (shared, replay_status) = (svc.shared.clone(), svc.replay_status.clone());
     let replay_svc = tables.cloned().map(|r| ReplayGrpc::new(r).into_server());
     let server = rt.spawn(grpc::serve(svc, replay_svc, listener, stop_serving.cancelled_owned()));
     let mut shown = String::from("off");
@@ -230,100 +229,36 @@ fn serve(
         let sh = shared.clone();
         rt.spawn(metrics::serve(l, Arc::new(move || grpc::status(&sh, replay_status()))));
     }
-    let cancel = shared.cancel.clone();
-    rt.spawn(async move {
-        tokio::select! {
-            _ = tgpo_proto::host::shutdown_signal() => {
-                info!("signal: checkpointing and stopping");
-                cancel.cancel();
-            }
-            _ = cancel.cancelled() => {}
-        }
-    });
     Ok((server, shown))
 }
 
-pub fn run(o: RunOptions) -> anyhow::Result<()> {
-    let RunConfig { text, cfg } = RunConfig::load(&o)?;
-    let t = cfg.training.clone();
-    let root = o.run_dir.clone().unwrap_or_else(|| RunPaths::default_for(&o.config, t.seed));
-    let run_dir = Arc::new(RunDir::open(&root, &text, &LastUpdate::header(), o.resume)?);
-    let paths = run_dir.paths.clone();
-    let mut agent = Agent::new(&cfg, t.seed)?;
+/// A fresh agent, or the run folder's checkpoint with its counters (`--resume`).
+fn start_agent(cfg: &Config, paths: &RunPaths, resume: bool) -> anyhow::Result<(Agent, RunCounters)> {
+    let mut agent = Agent::new(cfg, cfg.training.seed)?;
     let mut counters = RunCounters::default();
-    if o.resume {
+    if resume {
         checkpoint::load(&mut agent, &paths.agent())?;
-        counters = load_counters(&paths)?;
+        counters = load_counters(paths)?;
         info!(updates = agent.updates, episodes = counters.episodes, "resumed");
     }
     counters.updates = agent.updates;
     counters.policy_version = agent.updates;
+    Ok((agent, counters))
+}
 
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
-    let listener = rt
-        .block_on(tokio::net::TcpListener::bind(&t.addr))
-        .with_context(|| format!("binding [training] addr {}", t.addr))?;
-    let addr = listener.local_addr()?;
-    let url = format!("http://{addr}");
-    let mut replay = ReplaySide::start(&cfg, &paths, o.resume, &rt, &url)?;
-
-    let blob = checkpoint::policy_blob(&agent, agent.updates)?;
-    let weights_service = format!("{}/weights", cfg.replay.shm_service);
-    let weights = WeightsPublisher::open(&weights_service, blob.len())
-        .map_err(|e| warn!("weights over shared memory off: {e}"))
-        .ok();
-    let cancel = CancellationToken::new();
-    let shared = Arc::new(Shared::new(
-        text,
-        tgpo_proto::host::host_id(),
-        replay.grpc_url.clone(),
-        replay.shm_service.clone(),
-        weights_service,
-        t.seed,
-        t.weights_every,
-        root.display().to_string(),
-        counters,
-        blob,
-        cancel.clone(),
-    ));
-    let best = Arc::new(Mutex::new(Best::open(run_dir.clone(), &cfg)));
-    let validating = t.validate_every_s > 0.0;
-    let replay_status: grpc::ReplayStatusFn = {
-        let tables = replay.tables.clone();
-        Arc::new(move || tables.as_ref().map(|r| r.status()))
-    };
-    let svc =
-        grpc::LearnerGrpc { shared: shared.clone(), replay_status, best: validating.then(|| best.clone()) };
-    // The servers outlive the training loop: actors hear "stop" and evaluators report last.
-    let stop_serving = CancellationToken::new();
-    let (server, metrics_addr) =
-        serve(&rt, svc, replay.tables.as_ref(), listener, &t.metrics_addr, stop_serving.clone())?;
-    // One line on stdout for scripts and tests.
-    println!("learner listening on {addr} (metrics {metrics_addr}, run dir {})", root.display());
-    let mut actors = LocalActors::spawn(&o, &url, &cfg, &paths)?;
-
-    let progress = {
-        let (sh, rd) = (shared.clone(), run_dir.clone());
-        let window = (!validating).then(|| best.clone());
-        let max_episodes = t.max_episodes;
-        std::thread::spawn(move || progress_loop(&sh, &rd, max_episodes, window))
-    };
-    let mut trainer = Trainer {
-        agent,
-        source: replay.source,
-        shared: shared.clone(),
-        weights,
-        run_dir: run_dir.clone(),
-        max_updates: t.max_updates,
-        checkpoint_every: (t.checkpoint_every_s > 0.0).then(|| Duration::from_secs_f64(t.checkpoint_every_s)),
-    };
-    trainer.publish()?;
-    let tables = replay.tables.clone();
-    let result = trainer.run(&|a: &mut Agent| checkpoint_all(a, &shared, &run_dir, tables.as_ref()));
-    cancel.cancel();
+/// The end of a run, once training has stopped: actors are told and awaited, then the final
+/// weights are published and one checkpoint of everything is written.
+fn finish(
+    trainer: &mut Trainer,
+    replay: &mut ReplaySide,
+    actors: &mut LocalActors,
+    run_dir: &RunDir,
+) -> anyhow::Result<()> {
+    let shared = trainer.shared.clone();
+    shared.cancel.cancel();
     // No more samples will come: close the tables so inserts waiting for the rate limiter
     // return (unacknowledged, so not lost) and actors get to their next report.
-    if let Some(r) = &tables {
+    if let Some(r) = &replay.tables {
         r.close();
     }
     // Actors learn of the end from their next report (every ~0.5 s): wait until every actor
@@ -339,7 +274,77 @@ pub fn run(o: RunOptions) -> anyhow::Result<()> {
     if let Some(i) = replay.ingest.take() {
         i.stop()?;
     }
-    checkpoint_all(&mut trainer.agent, &shared, &run_dir, tables.as_ref())?;
+    checkpoint_all(&mut trainer.agent, &shared, run_dir, replay.tables.as_ref())
+}
+
+pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
+    let RunConfig { text, cfg } = RunConfig::load(&o)?;
+    let t = cfg.training.clone();
+    let root = o.run_dir.clone().unwrap_or_else(|| RunPaths::default_for(&o.config, t.seed));
+    let run_dir = Arc::new(RunDir::open(&root, &text, &LastUpdate::header(), o.resume)?);
+    let paths = run_dir.paths.clone();
+    let (agent, counters) = start_agent(&cfg, &paths, o.resume)?;
+
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    let listener = rt
+        .block_on(tokio::net::TcpListener::bind(&t.addr))
+        .with_context(|| format!("binding [training] addr {}", t.addr))?;
+    let addr = listener.local_addr()?;
+    let url = format!("http://{addr}");
+    let (mut replay, source) = ReplaySide::start(&cfg, &paths, o.resume, &rt, &url)?;
+
+    let blob = checkpoint::policy_blob(&agent, agent.updates)?;
+    let weights_service = format!("{}/weights", cfg.replay.shm_service);
+    let weights = WeightsPublisher::open(&weights_service, blob.len())
+        .map_err(|e| warn!("weights over shared memory off: {e}"))
+        .ok();
+    let shared = Arc::new(Shared::new(
+        text,
+        tgpo_proto::host::host_id(),
+        replay.grpc_url.clone(),
+        replay.shm_service.clone(),
+        weights_service,
+        t.seed,
+        t.weights_every,
+        root.display().to_string(),
+        counters,
+        blob,
+        cancel.clone(),
+    ));
+    let best = Arc::new(Mutex::new(Best::open(run_dir.clone(), &cfg)));
+    let validating = t.validate_every_s > 0.0;
+    let tables = replay.tables.clone();
+    let replay_status: grpc::ReplayStatusFn = {
+        let tables = tables.clone();
+        Arc::new(move || tables.as_ref().map(|r| r.status()))
+    };
+    let svc =
+        grpc::LearnerGrpc { shared: shared.clone(), replay_status, best: validating.then(|| best.clone()) };
+    // The servers outlive the training loop: actors hear "stop" and evaluators report last.
+    let stop_serving = CancellationToken::new();
+    let (server, metrics_addr) =
+        serve(&rt, svc, tables.as_ref(), listener, &t.metrics_addr, stop_serving.clone())?;
+    // One line on stdout for scripts and tests.
+    println!("learner listening on {addr} (metrics {metrics_addr}, run dir {})", root.display());
+    let mut actors = LocalActors::spawn(&o, &url, &cfg, &paths)?;
+    let progress = {
+        let (sh, rd) = (shared.clone(), run_dir.clone());
+        let window = (!validating).then(|| best.clone());
+        std::thread::spawn(move || progress_loop(&sh, &rd, t.max_episodes, window))
+    };
+
+    let mut trainer = Trainer {
+        agent,
+        source,
+        shared: shared.clone(),
+        weights,
+        run_dir: run_dir.clone(),
+        max_updates: t.max_updates,
+        checkpoint_every: (t.checkpoint_every_s > 0.0).then(|| Duration::from_secs_f64(t.checkpoint_every_s)),
+    };
+    trainer.publish()?;
+    let result = trainer.run(&|a: &mut Agent| checkpoint_all(a, &shared, &run_dir, tables.as_ref()));
+    finish(&mut trainer, &mut replay, &mut actors, &run_dir)?;
     result?;
     let _ = progress.join();
     stop_serving.cancel();
@@ -467,8 +472,9 @@ pub fn status_text(s: &tgpo_proto::pb::LearnerStatus) -> String {
     for a in &s.actors {
         let _ = writeln!(
             o,
-            "actor {} {}:{} {} acting v{} (lag {} updates) episodes {} heartbeat {:.1} s ago",
+            "actor {} ({}) {}:{} {} acting v{} (lag {} updates) episodes {} heartbeat {:.1} s ago",
             a.actor_id,
+            a.role,
             a.hostname,
             a.pid,
             a.transport,
