@@ -35,7 +35,7 @@ pub struct TrajErrors {
     pub tau: [f32; 4],
 }
 
-/// Normalizers of [`r_traj`] (docs/METHOD.md §6A item 1): joint range, q̇_max, τ_max per group.
+/// Normalizers of [`r_traj`] (docs/METHOD.md §6A.1): joint range, q̇_max, τ_max per group.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrajNorm {
     pub range: [f32; 4],

@@ -7,7 +7,7 @@ pub use tgpo_proto::spaces::{Action, Observation, WEIGHT_N};
 use crate::config::{ActionMapping, TaskConfig};
 use crate::robot::{Leg, RobotModel};
 
-/// The four policy-controlled joint groups (planar control, §4.2): left and right legs of a pair
+/// The four policy-controlled joint groups (planar control, paper §4.2): left and right legs of a pair
 /// get the same command. The order is the observation's and the action's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum JointGroup {

@@ -11,7 +11,7 @@ use crate::error::Result;
 use crate::icm::{Icm, IcmMetrics};
 use crate::sac::{Batch, Sac, SacMetrics};
 
-/// Which policy a transition belongs to (§4.1): the environment's phases.
+/// Which policy a transition belongs to (paper §4.1): the environment's phases.
 pub use tgpo_proto::spaces::Phase;
 
 /// Metrics of one combined update, with stable keys.

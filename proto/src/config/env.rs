@@ -72,7 +72,7 @@ impl Default for ActuatorConfig {
     }
 }
 
-/// How the policy's [−1, 1] outputs become eq. (1)'s q_d, q̇_d, τ_ff (docs/METHOD.md §4, §6A item 4).
+/// How the policy's [−1, 1] outputs become eq. (1)'s q_d, q̇_d, τ_ff (docs/METHOD.md §4, §6A.4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ActionMapping {
@@ -82,7 +82,7 @@ pub enum ActionMapping {
     Paper,
 }
 
-/// When the take-off phase ends (docs/METHOD.md §5, §6A item 2).
+/// When the take-off phase ends (docs/METHOD.md §5, §6A.2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LiftOffRule {
@@ -92,7 +92,7 @@ pub enum LiftOffRule {
     Paper,
 }
 
-/// What p_i = (x_i, z_i) measures (docs/METHOD.md §6 r_pos, §6A item 5).
+/// What p_i = (x_i, z_i) measures (docs/METHOD.md §6 r_pos, §6A.5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum JumpMeasure {
@@ -116,7 +116,7 @@ pub enum SettleAction {
     Stance,
 }
 
-/// What running out of steps in a phase means (docs/METHOD.md §6A item 5; the flight-landing phase by
+/// What running out of steps in a phase means (docs/METHOD.md §6A.5; the flight-landing phase by
 /// the same reasoning).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -223,7 +223,7 @@ impl Default for TaskConfig {
     }
 }
 
-/// How the target-guided factor λ of eq. (23) is applied (docs/METHOD.md §6, §6A item 3).
+/// How the target-guided factor λ of eq. (23) is applied (docs/METHOD.md §6, §6A.3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LambdaMode {
@@ -252,7 +252,7 @@ pub enum PosBaseline {
     NoJump,
 }
 
-/// How the per-step trajectory penalty r_traj is scaled (docs/METHOD.md §6A item 1).
+/// How the per-step trajectory penalty r_traj is scaled (docs/METHOD.md §6A.1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TrajScale {
@@ -262,7 +262,7 @@ pub enum TrajScale {
     Paper,
 }
 
-/// Units of the pitch terms r_φtf, r_φfl (docs/METHOD.md §6A item 5).
+/// Units of the pitch terms r_φtf, r_φfl (docs/METHOD.md §6A.5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AngleUnit {
