@@ -247,8 +247,6 @@ pub fn reflection_services() -> anyhow::Result<(
     Ok((builder().build_v1()?, builder().build_v1alpha()?))
 }
 
-pub use tgpo_proto::host::shutdown_signal;
-
 /// Serves the replay service, health and reflection on `listener` until `shutdown` resolves.
 pub async fn serve(
     replay: Arc<Replay>,

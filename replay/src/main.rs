@@ -109,12 +109,13 @@ fn main() -> anyhow::Result<()> {
                 cfg.checkpoint = checkpoint;
             }
             cfg.validate().map_err(|e| anyhow::anyhow!("replay config: `{}`: {}", e.key, e.reason))?;
-            serve(cfg, !no_shm)
+            serve(cfg, !no_shm, tgpo_proto::host::cancel_on_signal()?)
         }
     }
 }
 
-fn serve(cfg: ReplayConfig, shm: bool) -> anyhow::Result<()> {
+/// Serves until `cancel` (SIGINT/SIGTERM), then checkpoints.
+fn serve(cfg: ReplayConfig, shm: bool, cancel: tokio_util::sync::CancellationToken) -> anyhow::Result<()> {
     let replay = Arc::new(Replay::new(cfg.clone())?);
     if let Some(path) = cfg.checkpoint.as_ref().filter(|p| p.exists()) {
         let digest = checkpoint::restore(&replay, path)?;
@@ -150,15 +151,11 @@ fn serve(cfg: ReplayConfig, shm: bool) -> anyhow::Result<()> {
                 }
             });
         }
-        let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
-        let server = grpc::serve(replay.clone(), listener, async move {
-            let _ = stop_rx.changed().await;
-        });
+        let server = grpc::serve(replay.clone(), listener, cancel.clone().cancelled_owned());
         tokio::select! {
             r = server => r,
             _ = async {
-                grpc::shutdown_signal().await;
-                let _ = stop_tx.send(true);
+                cancel.cancelled().await;
                 // Graceful: open calls may finish; a client that keeps its connection open
                 // does not keep the server (and its final checkpoint) waiting.
                 tokio::time::sleep(SHUTDOWN_GRACE).await;
