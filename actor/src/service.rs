@@ -131,6 +131,9 @@ impl Reports {
             episodes: self.pending.clone(),
             transitions_acked: delivery.acked(),
             transport: delivery.transport().into(),
+            transitions_lost_unacked: delivery.lost_unacked,
+            transitions_dropped: delivery.dropped,
+            transitions_buffered: delivery.buffered(),
         };
         match link.report(req) {
             Ok(r) => {
@@ -154,7 +157,8 @@ pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> 
     let mut link = LearnerLink::connect(&opts.learner_addr, opts.envs, Role::Train, cancel.clone())?;
     let actor_id = link.actor_id();
     let addr = ReplayAddress::from_hello(&link.hello, link.same_host());
-    let mut delivery = Delivery::connect(opts.transport, addr, actor_id, link.rt.handle().clone())?;
+    let buffer = link.cfg.training.actor_buffer_episodes;
+    let mut delivery = Delivery::connect(opts.transport, addr, actor_id, link.rt.handle().clone(), buffer)?;
     let first = link.first_policies()?;
     let source = weights::source(&link, delivery.transport() == "shm", first.version, cancel.clone());
     let mut policies = Policies::new(first, source);
@@ -180,7 +184,7 @@ pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> 
             policies.refresh();
             let version = policies.version();
             let ep = run_episode(env, &policies.current, seed.wrapping_add(episode_id), &mut rng)?;
-            delivery.deliver(episode_id, &episode_rows(&ep, (actor_id, env_id as u32, episode_id), version));
+            delivery.deliver(episode_id, episode_rows(&ep, (actor_id, env_id as u32, episode_id), version));
             reports.steps += ep.summary.steps as u64;
             reports.pending.push(report(&ep, env_id as u32, episode_id, version));
             episode_id += 1;
@@ -199,9 +203,15 @@ pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> 
         }
     }
     delivery.flush();
-    if !reports.pending.is_empty() {
+    if !reports.pending.is_empty() || delivery.dropped > 0 {
         reports.send(&mut link, policies.version(), &delivery);
     }
-    info!(actor_id, acked = delivery.acked(), lost_unacked = delivery.lost_unacked, "actor done");
+    info!(
+        actor_id,
+        acked = delivery.acked(),
+        lost_unacked = delivery.lost_unacked,
+        dropped = delivery.dropped,
+        "actor done"
+    );
     Ok(())
 }

@@ -5,7 +5,11 @@
 //! One request per episode. Over shared memory up to 8 are in flight and each is answered once
 //! stored; over gRPC each is acknowledged before the next. A batch that fails is never sent
 //! again (it may have been stored: sending it twice could duplicate it); it is counted in
-//! `lost_unacked` and the sink reconnects. Acknowledged transitions are in the replay's tables.
+//! `lost_unacked` and the sink reconnects. Episodes finished while no replay answers wait in a
+//! bounded buffer and go out, in order, once one does; beyond the bound the oldest are dropped
+//! and counted in `dropped`. Acknowledged transitions are in the replay's tables.
+
+use std::collections::VecDeque;
 
 use std::time::{Duration, Instant};
 
@@ -105,7 +109,13 @@ pub struct Delivery {
     rt: Handle,
     /// Acknowledged through sinks since closed.
     acked_before: u64,
+    /// Sent but not acknowledged: the replay went away mid-batch (never resent).
     pub lost_unacked: u64,
+    /// Finished but never sent: the buffer was full (or the actor stopped with it unsent).
+    pub dropped: u64,
+    /// Episodes' rows waiting for a replay, oldest first, at most `max_buffered` episodes.
+    buffer: VecDeque<Vec<ShmTransition>>,
+    max_buffered: usize,
     backoff: Duration,
     retry_at: Instant,
 }
@@ -117,6 +127,7 @@ impl Delivery {
         addr: ReplayAddress,
         actor_id: u32,
         rt: Handle,
+        max_buffered: usize,
     ) -> anyhow::Result<Self> {
         let mut d = Self {
             sink: None,
@@ -126,6 +137,9 @@ impl Delivery {
             rt,
             acked_before: 0,
             lost_unacked: 0,
+            dropped: 0,
+            buffer: VecDeque::new(),
+            max_buffered,
             backoff: Duration::from_millis(100),
             retry_at: Instant::now(),
         };
@@ -139,6 +153,12 @@ impl Delivery {
             TransportChoice::Grpc => false,
             TransportChoice::Auto => self.addr.same_host && !self.addr.shm_service.is_empty(),
         };
+        if shm && self.addr.shm_service.is_empty() {
+            anyhow::bail!(
+                "--transport shm: this replay serves no shared memory (a standalone replay is reached \
+                 over gRPC): use --transport grpc or auto"
+            );
+        }
         if shm {
             match ShmWriter::connect(&self.addr.shm_service, self.actor_id) {
                 Ok(w) => return Ok(Box::new(ShmSink(w))),
@@ -161,9 +181,25 @@ impl Delivery {
         self.acked_before + self.sink.as_ref().map_or(0, |s| s.acked())
     }
 
-    /// Sends one episode's rows. Without a replay they are counted lost (not queued without
-    /// bound) and a reconnection is tried once the backoff has passed.
-    pub fn deliver(&mut self, episode_id: u64, rows: &[ShmTransition]) {
+    /// Rows waiting in the buffer.
+    pub fn buffered(&self) -> u64 {
+        self.buffer.iter().map(|r| r.len() as u64).sum()
+    }
+
+    /// Queues one episode's rows and sends what is queued, oldest first. Without a replay they
+    /// wait (a reconnection is tried once the backoff has passed); a full buffer drops its
+    /// oldest episode.
+    pub fn deliver(&mut self, episode_id: u64, rows: Vec<ShmTransition>) {
+        self.buffer.push_back(rows);
+        while self.buffer.len() > self.max_buffered.max(1) {
+            let old = self.buffer.pop_front().map_or(0, |r| r.len() as u64);
+            self.dropped += old;
+            warn!(
+                episode_id,
+                rows = old,
+                "replay away and the buffer is full: the oldest episode is dropped"
+            );
+        }
         if self.sink.is_none() && Instant::now() >= self.retry_at {
             match self.open() {
                 Ok(s) => {
@@ -177,22 +213,28 @@ impl Delivery {
                 }
             }
         }
-        let Some(sink) = self.sink.as_mut() else {
-            self.lost_unacked += rows.len() as u64;
-            return;
-        };
-        if let Err(e) = sink.send(rows) {
-            warn!("episode {episode_id}: {e}; {} transitions not acknowledged, not resent", rows.len());
-            self.lost_unacked += rows.len() as u64;
-            if let Some(s) = self.sink.take() {
-                self.acked_before += s.acked();
+        while let Some(sink) = self.sink.as_mut() {
+            let Some(rows) = self.buffer.pop_front() else { break };
+            if let Err(e) = sink.send(&rows) {
+                warn!("episode {episode_id}: {e}; {} transitions not acknowledged, not resent", rows.len());
+                self.lost_unacked += rows.len() as u64;
+                if let Some(s) = self.sink.take() {
+                    self.acked_before += s.acked();
+                }
+                self.retry_at = Instant::now() + self.backoff;
             }
-            self.retry_at = Instant::now() + self.backoff;
         }
     }
 
-    /// Waits for every answer still owed (before the actor exits).
+    /// Waits for every answer still owed (before the actor exits); what is still buffered for
+    /// an absent replay is dropped and counted.
     pub fn flush(&mut self) {
+        let unsent = self.buffered();
+        if unsent > 0 {
+            warn!(rows = unsent, "stopping with the replay away: buffered transitions dropped");
+            self.dropped += unsent;
+            self.buffer.clear();
+        }
         if let Some(s) = self.sink.as_mut() {
             if let Err(e) = s.flush() {
                 warn!("flushing {}: {e}", s.name());

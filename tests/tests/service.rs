@@ -384,3 +384,80 @@ fn a_new_run_refuses_a_used_run_folder() {
     assert!(!out.status.success() && err.contains("not empty") && err.contains("--resume"), "{err}");
     assert_eq!(std::fs::read_to_string(run.join("episodes.csv")).unwrap(), "old run\n", "nothing touched");
 }
+
+/// A free loopback port (bound and released: a restarted server must come back on it).
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+fn start_replay(addr: &str, ckpt: &Path, log: &Path) -> Proc {
+    let log = std::fs::File::create(log).unwrap();
+    let mut p = Proc::spawn(
+        "replay",
+        Command::new(bin("replay"))
+            .args(["serve", "--addr", addr, "--no-shm", "--checkpoint"])
+            .arg(ckpt)
+            .stdout(Stdio::piped())
+            .stderr(log),
+    );
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut std::io::BufReader::new(p.child.stdout.take().unwrap()), &mut line)
+        .unwrap();
+    assert!(line.contains("listening"), "replay: {line:?}");
+    p
+}
+
+#[test]
+fn a_replay_restart_pauses_training_and_loses_no_buffered_episode() {
+    let dir = tempfile::tempdir().unwrap();
+    let addr = format!("127.0.0.1:{}", free_port());
+    let ckpt = dir.path().join("replay.ckpt");
+    let mut replay = start_replay(&addr, &ckpt, &dir.path().join("replay-1.log"));
+    let cfg = write_config(dir.path(), "restart");
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(
+        &cfg,
+        text.replace("[training]\n", &format!("[training]\nreplay_url = \"http://{addr}\"\n")),
+    )
+    .unwrap();
+    let run = dir.path().join("run");
+    let (mut learner, url, _) = start_learner(&run_args(&cfg, &run), &dir.path().join("learner.log"));
+    // The default transport of a local actor is shared memory; with a standalone replay the
+    // actor is told to use gRPC (here started by hand, as `auto`).
+    let mut actor = actor(&url, "auto", &dir.path().join("actor.log"));
+    let mut c = Client::connect(&url);
+    wait_until("updates from the standalone replay", Duration::from_secs(120), || c.status().updates >= 50);
+
+    // The replay goes away (SIGTERM: it checkpoints and exits). The learner waits and says so;
+    // the actor keeps its finished episodes.
+    replay.signal("-TERM");
+    assert!(replay.wait(Duration::from_secs(30)).success());
+    wait_until("the learner to see the replay away", Duration::from_secs(30), || c.status().replay_away);
+    wait_until("episodes buffered in the actor", Duration::from_secs(60), || {
+        c.status().actors.iter().any(|a| a.transitions_buffered > 0)
+    });
+    let away = c.status();
+    assert!(away.replay_outages >= 1, "{away:?}");
+    let text = Command::new(bin("learner")).args(["status", "--addr", &url]).output().unwrap();
+    assert!(String::from_utf8_lossy(&text.stdout).contains("replay: AWAY"));
+
+    // It comes back from its checkpoint on the same address: training goes on, the buffer
+    // drains, and nothing was dropped.
+    let _replay = start_replay(&addr, &ckpt, &dir.path().join("replay-2.log"));
+    wait_until("training again", Duration::from_secs(60), || {
+        let s = c.status();
+        !s.replay_away && s.updates >= away.updates + 50
+    });
+    wait_until("the actor's buffer drained", Duration::from_secs(60), || {
+        c.status().actors.iter().all(|a| a.transitions_buffered == 0 && a.transitions_acked > 0)
+    });
+    let s = c.status();
+    let a = &s.actors[0];
+    assert_eq!(a.transitions_dropped, 0, "{a:?}");
+    // At most the batch in flight when the replay stopped is lost, and it is counted.
+    assert!(a.transitions_lost_unacked <= 2 * 150, "{a:?}");
+    assert!(learner.child.try_wait().unwrap().is_none() && actor.child.try_wait().unwrap().is_none());
+    learner.signal("-TERM");
+    assert!(learner.wait(Duration::from_secs(60)).success());
+    assert!(actor.wait(Duration::from_secs(30)).success());
+}

@@ -58,6 +58,8 @@ pub fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::LearnerS
         critic_loss_take_off: u.phase(Phase::TakeOff).critic_loss as f64,
         critic_loss_flight_landing: u.phase(Phase::FlightLanding).critic_loss as f64,
         curiosity_reward: u.curiosity_reward as f64,
+        replay_away: shared.replay_away.as_ref().is_some_and(|a| a.is_away()),
+        replay_outages: shared.replay_away.as_ref().map_or(0, |a| a.outages.load(Ordering::Relaxed)),
     }
 }
 

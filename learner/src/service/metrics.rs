@@ -88,6 +88,18 @@ pub fn render(s: &pb::LearnerStatus) -> String {
         "Mean r_c of the last take-off batch (eq. 22).",
         &one(s.curiosity_reward),
     );
+    metric(
+        "tgpo_replay_away",
+        "gauge",
+        "1 while a standalone replay does not answer (training waits).",
+        &one(s.replay_away as u8 as f64),
+    );
+    metric(
+        "tgpo_replay_outages_total",
+        "counter",
+        "Times the standalone replay went away.",
+        &one(s.replay_outages as f64),
+    );
     if let Some(r) = &s.replay {
         let rows: Vec<(String, f64)> =
             r.tables.iter().map(|t| (format!("{{table=\"{}\"}}", t.name), t.size as f64)).collect();
@@ -102,6 +114,15 @@ pub fn render(s: &pb::LearnerStatus) -> String {
         .map(|a| (format!("{{actor=\"{}\"}}", a.actor_id), a.seconds_since_heartbeat))
         .collect();
     metric("tgpo_actor_heartbeat_age_seconds", "gauge", "Seconds since each actor's last report.", &actors);
+    let lost: Vec<(String, f64)> = s
+        .actors
+        .iter()
+        .flat_map(|a| {
+            [("lost_unacked", a.transitions_lost_unacked), ("dropped", a.transitions_dropped)]
+                .map(|(why, n)| (format!("{{actor=\"{}\",reason=\"{why}\"}}", a.actor_id), n as f64))
+        })
+        .collect();
+    metric("tgpo_actor_transitions_lost_total", "counter", "Transitions an actor lost, by reason.", &lost);
     out
 }
 

@@ -30,7 +30,7 @@ use crate::agent::Agent;
 use crate::checkpoint;
 use crate::run_dir::{RunDir, RunPaths};
 use best::Best;
-use source::Source;
+use source::{ReplayAway, Source};
 use state::{LastUpdate, RunCounters, Shared};
 use train::Trainer;
 
@@ -96,13 +96,20 @@ impl LocalActors {
                     )
                 })
         };
+        // A standalone replay serves no shared memory: local actors reach it over gRPC.
+        let transport = if !cfg.training.replay_url.is_empty() && o.actor_transport == "shm" {
+            info!("a standalone replay (training.replay_url): local actors send over gRPC");
+            "grpc".to_string()
+        } else {
+            o.actor_transport.clone()
+        };
         let mut children = Vec::new();
         for i in 0..o.local_actors {
             let args = vec![
                 "--envs".into(),
                 cfg.training.envs_per_actor.to_string(),
                 "--transport".into(),
-                o.actor_transport.clone(),
+                transport.clone(),
             ];
             children.push(start(args, paths.actor_log(i))?);
         }
@@ -136,6 +143,8 @@ struct ReplaySide {
     /// Where actors send transitions (gRPC), and the shared-memory service ("" for none).
     grpc_url: String,
     shm_service: String,
+    /// A standalone replay's availability.
+    away: Option<Arc<ReplayAway>>,
 }
 
 impl ReplaySide {
@@ -148,9 +157,16 @@ impl ReplaySide {
     ) -> anyhow::Result<(Self, Source)> {
         let t = &cfg.training;
         if !t.replay_url.is_empty() {
-            let client = rt
-                .block_on(tgpo_proto::pb::replay_client::ReplayClient::connect(t.replay_url.clone()))
-                .with_context(|| format!("[training] replay_url {}", t.replay_url))?
+            let away = Arc::new(ReplayAway::default());
+            // Connected on first use: a replay that is not up yet (or restarting) is waited
+            // for by the training loop, not an error at start.
+            let channel = {
+                let _guard = rt.enter();
+                tonic::transport::Endpoint::from_shared(t.replay_url.clone())
+                    .with_context(|| format!("[training] replay_url {}", t.replay_url))?
+                    .connect_lazy()
+            };
+            let client = tgpo_proto::pb::replay_client::ReplayClient::new(channel)
                 .max_decoding_message_size(cfg.replay.max_message_bytes);
             // A standalone replay is told to actors by its gRPC address only.
             let side = Self {
@@ -158,8 +174,9 @@ impl ReplaySide {
                 ingest: None,
                 grpc_url: t.replay_url.clone(),
                 shm_service: String::new(),
+                away: Some(away.clone()),
             };
-            return Ok((side, Source::Remote { client, rt: rt.handle().clone() }));
+            return Ok((side, Source::Remote { client, rt: rt.handle().clone(), away }));
         }
         let rcfg = ReplayConfig { checkpoint: Some(paths.replay()), ..cfg.replay.clone() };
         let replay = Arc::new(Replay::new(rcfg)?);
@@ -174,6 +191,7 @@ impl ReplaySide {
             ingest,
             grpc_url: learner_url.to_string(),
             shm_service: cfg.replay.shm_service.clone(),
+            away: None,
         };
         Ok((side, source))
     }
@@ -310,6 +328,7 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
         counters,
         blob,
         cancel.clone(),
+        replay.away.clone(),
     ));
     let best = Arc::new(Mutex::new(Best::open(run_dir.clone(), &cfg)));
     let validating = t.validate_every_s > 0.0;
@@ -460,6 +479,11 @@ pub fn status_text(s: &tgpo_proto::pb::LearnerStatus) -> String {
         "alpha take-off {:.4} flight-landing {:.4} | r_c {:.4} | mean policy lag {:.0} updates",
         s.alpha_take_off, s.alpha_flight_landing, s.curiosity_reward, s.mean_policy_lag_updates
     );
+    if s.replay_away {
+        let _ = writeln!(o, "replay: AWAY (training waits for it; {} outages so far)", s.replay_outages);
+    } else if s.replay_outages > 0 {
+        let _ = writeln!(o, "replay: back ({} outages so far)", s.replay_outages);
+    }
     if let Some(r) = &s.replay {
         for t in &r.tables {
             let _ = writeln!(
@@ -472,7 +496,7 @@ pub fn status_text(s: &tgpo_proto::pb::LearnerStatus) -> String {
     for a in &s.actors {
         let _ = writeln!(
             o,
-            "actor {} ({}) {}:{} {} acting v{} (lag {} updates) episodes {} heartbeat {:.1} s ago",
+            "actor {} ({}) {}:{} {} acting v{} (lag {} updates) episodes {} heartbeat {:.1} s ago | transitions acked {} lost {} dropped {} buffered {}",
             a.actor_id,
             a.role,
             a.hostname,
@@ -481,7 +505,11 @@ pub fn status_text(s: &tgpo_proto::pb::LearnerStatus) -> String {
             a.acting_version,
             a.policy_lag_updates,
             a.episodes,
-            a.seconds_since_heartbeat
+            a.seconds_since_heartbeat,
+            a.transitions_acked,
+            a.transitions_lost_unacked,
+            a.transitions_dropped,
+            a.transitions_buffered
         );
     }
     o

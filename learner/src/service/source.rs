@@ -15,8 +15,44 @@ use crate::sac::Batch;
 
 pub enum Source {
     Embedded { replay: Arc<Replay>, rng: rand_chacha::ChaCha8Rng, rows: Vec<ShmTransition> },
-    Remote { client: ReplayClient<Channel>, rt: tokio::runtime::Handle },
+    Remote { client: ReplayClient<Channel>, rt: tokio::runtime::Handle, away: Arc<ReplayAway> },
 }
+
+/// Whether a standalone replay answers: set while it is away (restarting, unreachable), so that
+/// status and metrics can say so; the training loop waits for it instead of ending the run.
+#[derive(Debug, Default)]
+pub struct ReplayAway {
+    away: std::sync::atomic::AtomicBool,
+    /// Times it went away.
+    pub outages: std::sync::atomic::AtomicU64,
+}
+
+impl ReplayAway {
+    pub fn is_away(&self) -> bool {
+        self.away.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    fn set(&self, away: bool, why: &str) {
+        use std::sync::atomic::Ordering::Relaxed;
+        let was = self.away.swap(away, Relaxed);
+        if away && !was {
+            self.outages.fetch_add(1, Relaxed);
+            tracing::warn!("replay unavailable ({why}); training waits for it");
+        } else if !away && was {
+            tracing::info!("replay back; training goes on");
+        }
+    }
+}
+
+/// Sample errors that mean "the replay is not there right now" (restarting, unreachable), as
+/// opposed to a refusal of the request itself.
+fn replay_is_away(s: &tonic::Status) -> bool {
+    use tonic::Code::*;
+    matches!(s.code(), Unavailable | Unknown | Cancelled | Aborted | ResourceExhausted)
+}
+
+/// How long the training loop waits before it asks an unavailable replay again.
+const REPLAY_RETRY: Duration = Duration::from_millis(200);
 
 impl Source {
     /// A batch of `n` of a phase, or `None` when the rate limiter holds sampling for `wait`.
@@ -49,7 +85,7 @@ impl Source {
                     dev,
                 )?))
             }
-            Source::Remote { client, rt } => {
+            Source::Remote { client, rt, away } => {
                 let req = pb::SampleRequest {
                     phase: pb::Phase::from(phase) as i32,
                     batch_size: n as u32,
@@ -57,6 +93,7 @@ impl Source {
                 };
                 match rt.block_on(client.sample(req)) {
                     Ok(r) => {
+                        away.set(false, "");
                         let r = r.into_inner();
                         Ok(Some(Batch::from_slices(
                             &r.obs,
@@ -67,7 +104,16 @@ impl Source {
                             dev,
                         )?))
                     }
-                    Err(s) if s.code() == tonic::Code::DeadlineExceeded => Ok(None),
+                    Err(s) if s.code() == tonic::Code::DeadlineExceeded => {
+                        away.set(false, "");
+                        Ok(None)
+                    }
+                    Err(s) if replay_is_away(&s) => {
+                        away.set(true, s.message());
+                        // The channel reconnects on the next call; this wait bounds the retries.
+                        std::thread::sleep(REPLAY_RETRY);
+                        Ok(None)
+                    }
                     Err(s) => Err(anyhow::anyhow!("replay sample: {}", s.message())),
                 }
             }

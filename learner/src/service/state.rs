@@ -30,6 +30,8 @@ pub struct ActorEntry {
     pub last_heartbeat_unix_ms: u64,
     /// "train" or "evaluate".
     pub role: &'static str,
+    /// The transition accounting of its last report.
+    pub transitions: [u64; 4],
     /// Has been answered `stop` (the run is over).
     pub told_stop: bool,
 }
@@ -116,6 +118,8 @@ pub struct Shared {
     pub seed: u64,
     pub weights_every: u64,
     pub run_dir: String,
+    /// A standalone replay's availability (`None`: the tables are in this process).
+    pub replay_away: Option<Arc<super::source::ReplayAway>>,
     pub next_actor_id: AtomicU32,
     pub updates: AtomicU64,
     pub episodes: AtomicU64,
@@ -156,6 +160,7 @@ impl Shared {
         counters: RunCounters,
         blob: Vec<u8>,
         cancel: CancellationToken,
+        replay_away: Option<Arc<super::source::ReplayAway>>,
     ) -> Self {
         let (policy, _) = tokio::sync::watch::channel(Arc::new((counters.policy_version, blob)));
         Self {
@@ -167,6 +172,7 @@ impl Shared {
             seed,
             weights_every,
             run_dir,
+            replay_away,
             next_actor_id: AtomicU32::new(counters.next_actor_id),
             updates: AtomicU64::new(counters.updates),
             episodes: AtomicU64::new(counters.episodes),
@@ -236,6 +242,12 @@ impl Shared {
             a.episodes += n;
             a.env_steps += r.env_steps;
             a.transport = r.transport.clone();
+            a.transitions = [
+                r.transitions_acked,
+                r.transitions_lost_unacked,
+                r.transitions_dropped,
+                r.transitions_buffered,
+            ];
             a.last_heartbeat = Some(Instant::now());
             a.last_heartbeat_unix_ms = unix_ms();
             a.told_stop = self.stopping();
@@ -314,6 +326,10 @@ impl Shared {
                 last_heartbeat_unix_ms: a.last_heartbeat_unix_ms,
                 seconds_since_heartbeat: a.last_heartbeat.map_or(-1.0, |t| t.elapsed().as_secs_f64()),
                 role: a.role.into(),
+                transitions_acked: a.transitions[0],
+                transitions_lost_unacked: a.transitions[1],
+                transitions_dropped: a.transitions[2],
+                transitions_buffered: a.transitions[3],
             })
             .collect();
         out.sort_by_key(|a| a.actor_id);
