@@ -461,3 +461,61 @@ fn a_replay_restart_pauses_training_and_loses_no_buffered_episode() {
     assert!(learner.wait(Duration::from_secs(60)).success());
     assert!(actor.wait(Duration::from_secs(30)).success());
 }
+
+#[test]
+fn a_failed_checkpoint_and_a_silent_actor_do_not_stop_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(dir.path(), "faults");
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("checkpoint_every_s = 0.0", "checkpoint_every_s = 1.0")
+        + "actor_timeout_s = 2.0\n";
+    std::fs::write(&cfg, text).unwrap();
+    let run = dir.path().join("run");
+    let (mut learner, url, metrics) = start_learner(&run_args(&cfg, &run), &dir.path().join("learner.log"));
+    let mut a = actor(&url, "grpc", &dir.path().join("actor-a.log"));
+    let mut b = actor(&url, "shm", &dir.path().join("actor-b.log"));
+    let mut c = Client::connect(&url);
+    wait_until("training and a first checkpoint", Duration::from_secs(120), || {
+        let s = c.status();
+        s.updates >= 30 && s.seconds_since_checkpoint >= 0.0
+    });
+
+    // The checkpoint folder is gone (a file in its place, as a full or failed disk would):
+    // training goes on, and status and metrics say so.
+    let ck = run.join("checkpoints");
+    let hidden = dir.path().join("checkpoints-moved");
+    std::fs::rename(&ck, &hidden).unwrap();
+    std::fs::write(&ck, b"not a folder").unwrap();
+    wait_until("a failed checkpoint", Duration::from_secs(30), || c.status().checkpoint_failures >= 1);
+    let failing = c.status();
+    assert!(!failing.last_checkpoint_error.is_empty(), "{failing:?}");
+    wait_until("training on after the failure", Duration::from_secs(60), || {
+        c.status().updates >= failing.updates + 30
+    });
+    assert!(learner.child.try_wait().unwrap().is_none(), "the learner goes on");
+    assert!(http_get(&metrics).contains("tgpo_checkpoint_failures_total "));
+    // The disk is back: the next interval checkpoints again.
+    std::fs::remove_file(&ck).unwrap();
+    std::fs::rename(&hidden, &ck).unwrap();
+    let failures = c.status().checkpoint_failures;
+    wait_until("a good checkpoint again", Duration::from_secs(30), || {
+        let s = c.status();
+        s.seconds_since_checkpoint >= 0.0
+            && s.seconds_since_checkpoint < 0.9
+            && s.checkpoint_failures == failures
+    });
+
+    // An actor dies without a word: after the heartbeat timeout it leaves the status, counted.
+    b.child.kill().unwrap();
+    b.wait(Duration::from_secs(5));
+    wait_until("the silent actor counted lost", Duration::from_secs(30), || {
+        let s = c.status();
+        s.actors_lost == 1 && s.actors.len() == 1
+    });
+    let before = c.status().updates;
+    wait_until("training on with one actor", Duration::from_secs(60), || c.status().updates >= before + 30);
+    learner.signal("-TERM");
+    assert!(learner.wait(Duration::from_secs(60)).success());
+    assert!(a.wait(Duration::from_secs(30)).success());
+}

@@ -40,6 +40,7 @@ pub fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::LearnerS
         actors.iter().map(|a| a.policy_lag_updates as f64).sum::<f64>() / actors.len() as f64
     };
     let u = *shared.last_update.lock().unwrap_or_else(|e| e.into_inner());
+    let ck = shared.checkpoints.lock().unwrap_or_else(|e| e.into_inner());
     pb::LearnerStatus {
         updates: shared.updates.load(Ordering::Relaxed),
         updates_per_s: ups,
@@ -60,6 +61,10 @@ pub fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::LearnerS
         curiosity_reward: u.curiosity_reward as f64,
         replay_away: shared.replay_away.as_ref().is_some_and(|a| a.is_away()),
         replay_outages: shared.replay_away.as_ref().map_or(0, |a| a.outages.load(Ordering::Relaxed)),
+        checkpoint_failures: ck.failures,
+        actors_lost: shared.actors_lost.load(Ordering::Relaxed),
+        last_checkpoint_error: ck.last_error.clone(),
+        seconds_since_checkpoint: ck.last_ok.map_or(-1.0, |t| t.elapsed().as_secs_f64()),
     }
 }
 

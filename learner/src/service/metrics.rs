@@ -89,6 +89,18 @@ pub fn render(s: &pb::LearnerStatus) -> String {
         &one(s.curiosity_reward),
     );
     metric(
+        "tgpo_actors_lost_total",
+        "counter",
+        "Actors dropped after a heartbeat timeout.",
+        &one(s.actors_lost as f64),
+    );
+    metric(
+        "tgpo_checkpoint_failures_total",
+        "counter",
+        "Scheduled checkpoints that failed (training went on).",
+        &one(s.checkpoint_failures as f64),
+    );
+    metric(
         "tgpo_replay_away",
         "gauge",
         "1 while a standalone replay does not answer (training waits).",

@@ -349,7 +349,8 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
     let progress = {
         let (sh, rd) = (shared.clone(), run_dir.clone());
         let window = (!validating).then(|| best.clone());
-        std::thread::spawn(move || progress_loop(&sh, &rd, t.max_episodes, window))
+        let t = t.clone();
+        std::thread::spawn(move || progress_loop(&sh, &rd, &t, window))
     };
 
     let mut trainer = Trainer {
@@ -379,7 +380,13 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
 }
 
 /// Progress bar, episode log and figures; with the training-window judge, the best policy.
-fn progress_loop(shared: &Shared, run_dir: &RunDir, max_episodes: u64, window: Option<Arc<Mutex<Best>>>) {
+fn progress_loop(
+    shared: &Shared,
+    run_dir: &RunDir,
+    t: &tgpo_proto::config::TrainingConfig,
+    window: Option<Arc<Mutex<Best>>>,
+) {
+    let max_episodes = t.max_episodes;
     let bar = indicatif::ProgressBar::new_spinner();
     bar.set_style(
         indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}")
@@ -406,6 +413,7 @@ fn progress_loop(shared: &Shared, run_dir: &RunDir, max_episodes: u64, window: O
             shared.policy_version()
         ));
         bar.tick();
+        shared.drop_silent_actors(t.actor_timeout_s);
         match window.as_ref().map(|b| b.lock().unwrap_or_else(|e| e.into_inner()).offer_window(shared)) {
             Some(Ok(Some(score))) => {
                 info!(score, "best policy so far ({})", run_dir.paths.best_policy().display())
@@ -479,6 +487,13 @@ pub fn status_text(s: &tgpo_proto::pb::LearnerStatus) -> String {
         "alpha take-off {:.4} flight-landing {:.4} | r_c {:.4} | mean policy lag {:.0} updates",
         s.alpha_take_off, s.alpha_flight_landing, s.curiosity_reward, s.mean_policy_lag_updates
     );
+    if s.actors_lost > 0 {
+        let _ = writeln!(o, "actors lost (no report within training.actor_timeout_s): {}", s.actors_lost);
+    }
+    if s.checkpoint_failures > 0 {
+        let _ =
+            writeln!(o, "checkpoints: {} failed, last: {}", s.checkpoint_failures, s.last_checkpoint_error);
+    }
     if s.replay_away {
         let _ = writeln!(o, "replay: AWAY (training waits for it; {} outages so far)", s.replay_outages);
     } else if s.replay_outages > 0 {

@@ -98,6 +98,25 @@ impl LastUpdate {
     }
 }
 
+/// The scheduled checkpoints' record: the last good one, and failures since the run started.
+#[derive(Debug, Default)]
+pub struct CheckpointLog {
+    pub last_ok: Option<Instant>,
+    pub failures: u64,
+    pub last_error: String,
+}
+
+impl CheckpointLog {
+    pub fn ok(&mut self) {
+        self.last_ok = Some(Instant::now());
+    }
+
+    pub fn failed(&mut self, e: &anyhow::Error) {
+        self.failures += 1;
+        self.last_error = format!("{e:#}");
+    }
+}
+
 /// What a resumed learner needs besides the networks and the tables (`state.json`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct RunCounters {
@@ -121,6 +140,8 @@ pub struct Shared {
     /// A standalone replay's availability (`None`: the tables are in this process).
     pub replay_away: Option<Arc<super::source::ReplayAway>>,
     pub next_actor_id: AtomicU32,
+    /// Actors dropped after a heartbeat timeout.
+    pub actors_lost: AtomicU64,
     pub updates: AtomicU64,
     pub episodes: AtomicU64,
     pub env_steps: AtomicU64,
@@ -138,6 +159,8 @@ pub struct Shared {
     /// validation is accepted only for weights this learner published.
     published: Mutex<VecDeque<(u64, u32)>>,
     pub started: Instant,
+    /// How the scheduled checkpoints went.
+    pub checkpoints: Mutex<CheckpointLog>,
     /// (time, updates, env steps) marks for rates.
     marks: Mutex<VecDeque<(Instant, u64, u64)>>,
 }
@@ -174,6 +197,7 @@ impl Shared {
             run_dir,
             replay_away,
             next_actor_id: AtomicU32::new(counters.next_actor_id),
+            actors_lost: AtomicU64::new(0),
             updates: AtomicU64::new(counters.updates),
             episodes: AtomicU64::new(counters.episodes),
             env_steps: AtomicU64::new(counters.env_steps),
@@ -185,6 +209,7 @@ impl Shared {
             cancel,
             published: Mutex::default(),
             started: Instant::now(),
+            checkpoints: Mutex::default(),
             marks: Mutex::default(),
         }
     }
@@ -264,6 +289,23 @@ impl Shared {
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .extend(r.episodes.iter().map(|e| (r.actor_id, *e)));
+    }
+
+    /// Drops the actors not heard from in `timeout` seconds (SIGKILLed, partitioned, their
+    /// host gone) and counts them; returns how many went now.
+    pub fn drop_silent_actors(&self, timeout: f64) -> usize {
+        let mut actors = self.actors.lock().unwrap_or_else(|e| e.into_inner());
+        let before = actors.len();
+        actors.retain(|id, a| {
+            let silent = a.last_heartbeat.is_none_or(|t| t.elapsed().as_secs_f64() > timeout);
+            if silent {
+                tracing::warn!(actor_id = id, host = %a.hostname, pid = a.pid, "no report for {timeout} s: actor counted lost");
+            }
+            !silent
+        });
+        let gone = before - actors.len();
+        self.actors_lost.fetch_add(gone as u64, Ordering::Relaxed);
+        gone
     }
 
     /// Actors heard from in the last `recent` seconds that have not yet been told to stop.

@@ -96,7 +96,18 @@ impl Trainer {
                     .log_update(last.row(self.agent.updates, self.shared.started.elapsed().as_secs_f64()));
             }
             if self.checkpoint_every.is_some_and(|e| last_ckpt.elapsed() >= e) {
-                checkpoint(&mut self.agent)?;
+                // A failed checkpoint (disk full, folder gone) does not end the run: status and
+                // metrics show it, and the next interval tries again.
+                match checkpoint(&mut self.agent) {
+                    Ok(()) => self.shared.checkpoints.lock().unwrap_or_else(|e| e.into_inner()).ok(),
+                    Err(e) => {
+                        warn!(
+                            "checkpoint failed (training goes on; retried in {:?}): {e:#}",
+                            self.checkpoint_every
+                        );
+                        self.shared.checkpoints.lock().unwrap_or_else(|e| e.into_inner()).failed(&e);
+                    }
+                }
                 last_ckpt = Instant::now();
             }
         }

@@ -29,6 +29,9 @@ pub struct TrainingConfig {
     pub replay_url: String,
     /// Environments per local actor (`--local-actors`), 1..=64. Default 1.
     pub envs_per_actor: usize,
+    /// Seconds without a report after which the learner counts an actor as lost and drops it
+    /// from the status, 1..=3600. Default 30.
+    pub actor_timeout_s: f64,
     /// Finished episodes an actor keeps for a replay that is away (restarting, unreachable),
     /// 0..=100000; beyond it the oldest are dropped and counted. Default 256 (~3 MB).
     pub actor_buffer_episodes: usize,
@@ -55,6 +58,7 @@ impl Default for TrainingConfig {
             metrics_addr: "127.0.0.1:9091".into(),
             replay_url: String::new(),
             envs_per_actor: 1,
+            actor_timeout_s: 30.0,
             actor_buffer_episodes: 256,
             validate_every_s: 5.0,
             validate_jumps: 10,
@@ -181,6 +185,7 @@ pub(super) fn validate(s: &SacConfig, i: &IcmConfig, t: &TrainingConfig) -> Resu
         ("training.validate_jumps", t.validate_jumps as f64, 1.0, 1000.0),
         ("training.envs_per_actor", t.envs_per_actor as f64, 1.0, 64.0),
         ("training.actor_buffer_episodes", t.actor_buffer_episodes as f64, 0.0, 1e5),
+        ("training.actor_timeout_s", t.actor_timeout_s, 1.0, 3600.0),
     ];
     for (key, v, lo, hi) in checks {
         in_range(key, v, lo, hi)?;
