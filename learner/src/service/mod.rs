@@ -308,8 +308,9 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
         .block_on(tokio::net::TcpListener::bind(&t.addr))
         .with_context(|| format!("binding [training] addr {}", t.addr))?;
     let addr = listener.local_addr()?;
-    let url = format!("http://{addr}");
-    let (mut replay, source) = ReplaySide::start(&cfg, &paths, o.resume, &rt, &url)?;
+    // Remote actors are told `advertised`; local ones use `url`.
+    let (advertised, url) = t.urls(addr, &tgpo_proto::host::hostname());
+    let (mut replay, source) = ReplaySide::start(&cfg, &paths, o.resume, &rt, &advertised)?;
 
     let blob = checkpoint::policy_blob(&agent, agent.updates)?;
     let weights_service = format!("{}/weights", cfg.replay.shm_service);

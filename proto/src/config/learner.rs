@@ -22,6 +22,10 @@ pub struct TrainingConfig {
     pub max_episodes: u64,
     /// The learner's gRPC address (actors, status, health, reflection). Default 127.0.0.1:50051.
     pub addr: String,
+    /// The learner's URL as actors elsewhere reach it (told to them for the embedded replay),
+    /// e.g. "http://learner:50051" on a compose network; "" = from `addr`, with this host's name
+    /// in place of an unspecified address (0.0.0.0, [::]). Default "".
+    pub advertise_url: String,
     /// Prometheus metrics over HTTP, e.g. 127.0.0.1:9091; "" = off. Default "127.0.0.1:9091".
     pub metrics_addr: String,
     /// A standalone replay server (`replay serve`), e.g. http://10.0.0.2:50052; "" = the
@@ -55,6 +59,7 @@ impl Default for TrainingConfig {
             max_updates: 0,
             max_episodes: 0,
             addr: "127.0.0.1:50051".into(),
+            advertise_url: String::new(),
             metrics_addr: "127.0.0.1:9091".into(),
             replay_url: String::new(),
             envs_per_actor: 1,
@@ -114,6 +119,26 @@ impl Default for SacConfig {
             backup_entropy: false,
             critic_layer_norm: true,
         }
+    }
+}
+
+impl TrainingConfig {
+    /// The URL actors elsewhere are told (`advertise_url`, else from the bound address), and the
+    /// one local actors use (loopback when bound to an unspecified address).
+    pub fn urls(&self, bound: std::net::SocketAddr, hostname: &str) -> (String, String) {
+        let local = if bound.ip().is_unspecified() {
+            format!("http://127.0.0.1:{}", bound.port())
+        } else {
+            format!("http://{bound}")
+        };
+        let advertised = if !self.advertise_url.is_empty() {
+            self.advertise_url.clone()
+        } else if bound.ip().is_unspecified() && !hostname.is_empty() {
+            format!("http://{hostname}:{}", bound.port())
+        } else {
+            local.clone()
+        };
+        (advertised, local)
     }
 }
 
@@ -219,4 +244,20 @@ pub(super) fn validate(s: &SacConfig, i: &IcmConfig, t: &TrainingConfig) -> Resu
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn actors_are_told_a_reachable_url() {
+        let mut t = TrainingConfig::default();
+        let any: std::net::SocketAddr = "0.0.0.0:50051".parse().unwrap();
+        let lo: std::net::SocketAddr = "127.0.0.1:7".parse().unwrap();
+        assert_eq!(t.urls(lo, "h"), ("http://127.0.0.1:7".into(), "http://127.0.0.1:7".into()));
+        assert_eq!(t.urls(any, "node-3"), ("http://node-3:50051".into(), "http://127.0.0.1:50051".into()));
+        t.advertise_url = "http://learner:50051".into();
+        assert_eq!(t.urls(any, "node-3").0, "http://learner:50051");
+    }
 }
