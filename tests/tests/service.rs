@@ -519,3 +519,33 @@ fn a_failed_checkpoint_and_a_silent_actor_do_not_stop_the_run() {
     assert!(learner.wait(Duration::from_secs(60)).success());
     assert!(a.wait(Duration::from_secs(30)).success());
 }
+
+#[test]
+fn a_dead_local_actor_is_started_again() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(dir.path(), "restart-local");
+    let text = std::fs::read_to_string(&cfg).unwrap() + "validate_every_s = 0.0\n";
+    std::fs::write(&cfg, text).unwrap();
+    let run = dir.path().join("run");
+    let mut args = run_args(&cfg, &run);
+    args.extend(["--local-actors", "1"]);
+    let (mut learner, url, _) = start_learner(&args, &dir.path().join("learner.log"));
+    let mut c = Client::connect(&url);
+    wait_until("the local actor acting", Duration::from_secs(120), || {
+        c.status().actors.iter().any(|a| a.episodes > 0)
+    });
+    let first = c.status().actors[0].clone();
+    let killed = Command::new("kill").args(["-KILL", &first.pid.to_string()]).status().unwrap();
+    assert!(killed.success());
+    wait_until("a new local actor acting", Duration::from_secs(60), || {
+        let s = c.status();
+        s.local_actor_restarts == 1 && s.actors.iter().any(|a| a.pid != first.pid && a.episodes > 0)
+    });
+    let s = c.status();
+    assert!(
+        s.actors.iter().all(|a| a.actor_id != first.actor_id || a.pid == first.pid),
+        "ids are not reused"
+    );
+    learner.signal("-TERM");
+    assert!(learner.wait(Duration::from_secs(60)).success());
+}

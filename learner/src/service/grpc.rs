@@ -63,6 +63,7 @@ pub fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::LearnerS
         replay_outages: shared.replay_away.as_ref().map_or(0, |a| a.outages.load(Ordering::Relaxed)),
         checkpoint_failures: ck.failures,
         actors_lost: shared.actors_lost.load(Ordering::Relaxed),
+        local_actor_restarts: shared.local_actor_restarts.load(Ordering::Relaxed),
         last_checkpoint_error: ck.last_error.clone(),
         seconds_since_checkpoint: ck.last_ok.map_or(-1.0, |t| t.elapsed().as_secs_f64()),
     }

@@ -95,6 +95,12 @@ pub fn render(s: &pb::LearnerStatus) -> String {
         &one(s.actors_lost as f64),
     );
     metric(
+        "tgpo_local_actor_restarts_total",
+        "counter",
+        "Local actor processes started again after they died.",
+        &one(s.local_actor_restarts as f64),
+    );
+    metric(
         "tgpo_checkpoint_failures_total",
         "counter",
         "Scheduled checkpoints that failed (training went on).",

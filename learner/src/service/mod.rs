@@ -10,7 +10,7 @@ pub mod source;
 pub mod state;
 pub mod train;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
@@ -75,26 +75,52 @@ impl RunConfig {
     }
 }
 
+/// One local actor process: how to start it, the process, and its restarts.
+struct LocalActor {
+    args: Vec<String>,
+    log: PathBuf,
+    child: Child,
+    restarts: u32,
+    /// When a dead one may be started again (backoff 1 s, 2 s, … 60 s).
+    restart_at: Option<Instant>,
+}
+
 /// The local actor processes: `n` training actors and, with the validation judge, one
-/// evaluator, each logging to the run folder.
-struct LocalActors(Vec<Child>);
+/// evaluator, each logging to the run folder. One that dies is started again with backoff
+/// (as RLlib restarts failed env runners); a restarted actor registers anew and gets the
+/// current weights.
+struct LocalActors {
+    exe: PathBuf,
+    url: String,
+    actors: Vec<LocalActor>,
+}
 
 impl LocalActors {
+    fn start_one(&self, args: &[String], log: &Path) -> anyhow::Result<Child> {
+        let stderr = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(log)
+            .with_context(|| log.display().to_string())?;
+        Command::new(&self.exe)
+            .args(["--learner-addr", &self.url])
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(stderr)
+            .spawn()
+            .with_context(|| {
+                format!(
+                    "starting local actor {} (build it: cargo build --release -p tgpo-actor)",
+                    self.exe.display()
+                )
+            })
+    }
+
     fn spawn(o: &RunOptions, url: &str, cfg: &Config, paths: &RunPaths) -> anyhow::Result<Self> {
-        let exe = std::env::current_exe()?.with_file_name("actor");
-        let start = |args: Vec<String>, log: PathBuf| -> anyhow::Result<Child> {
-            Command::new(&exe)
-                .args(["--learner-addr", url])
-                .args(args)
-                .stdout(Stdio::null())
-                .stderr(std::fs::File::create(&log).with_context(|| log.display().to_string())?)
-                .spawn()
-                .with_context(|| {
-                    format!(
-                        "starting local actor {} (build it: cargo build --release -p tgpo-actor)",
-                        exe.display()
-                    )
-                })
+        let mut me = Self {
+            exe: std::env::current_exe()?.with_file_name("actor"),
+            url: url.to_string(),
+            actors: Vec::new(),
         };
         // A standalone replay serves no shared memory: local actors reach it over gRPC.
         let transport = if !cfg.training.replay_url.is_empty() && o.actor_transport == "shm" {
@@ -103,32 +129,73 @@ impl LocalActors {
         } else {
             o.actor_transport.clone()
         };
-        let mut children = Vec::new();
-        for i in 0..o.local_actors {
-            let args = vec![
-                "--envs".into(),
-                cfg.training.envs_per_actor.to_string(),
-                "--transport".into(),
-                transport.clone(),
-            ];
-            children.push(start(args, paths.actor_log(i))?);
-        }
+        let mut wanted: Vec<(Vec<String>, PathBuf)> = (0..o.local_actors)
+            .map(|i| {
+                let args = vec![
+                    "--envs".to_string(),
+                    cfg.training.envs_per_actor.to_string(),
+                    "--transport".into(),
+                    transport.clone(),
+                ];
+                (args, paths.actor_log(i))
+            })
+            .collect();
         if o.local_actors > 0 && cfg.training.validate_every_s > 0.0 {
-            children.push(start(vec!["--evaluator".into()], paths.evaluator_log())?);
+            wanted.push((vec!["--evaluator".into()], paths.evaluator_log()));
         }
-        Ok(Self(children))
+        for (args, log) in wanted {
+            let child = me.start_one(&args, &log)?;
+            me.actors.push(LocalActor { args, log, child, restarts: 0, restart_at: None });
+        }
+        Ok(me)
+    }
+
+    /// Starts again the ones that died, once their backoff has passed; returns how many.
+    fn restart_dead(&mut self, stopping: bool) -> u32 {
+        let mut restarted = 0;
+        for i in 0..self.actors.len() {
+            let a = &mut self.actors[i];
+            if stopping || !matches!(a.child.try_wait(), Ok(Some(_))) {
+                continue;
+            }
+            let now = Instant::now();
+            match a.restart_at {
+                None => {
+                    let wait = Duration::from_secs(1 << a.restarts.min(6)).min(Duration::from_secs(60));
+                    warn!(log = %a.log.display(), "local actor exited; starting it again in {wait:?}");
+                    a.restart_at = Some(now + wait);
+                }
+                Some(t) if now >= t => {
+                    let (args, log) = (a.args.clone(), a.log.clone());
+                    match self.start_one(&args, &log) {
+                        Ok(child) => {
+                            let a = &mut self.actors[i];
+                            (a.child, a.restarts, a.restart_at) = (child, a.restarts + 1, None);
+                            restarted += 1;
+                        }
+                        Err(e) => {
+                            warn!("restarting a local actor: {e:#}");
+                            self.actors[i].restart_at = Some(now + Duration::from_secs(60));
+                        }
+                    }
+                }
+                Some(_) => {}
+            }
+        }
+        restarted
     }
 
     /// Waits for every one to exit until `deadline`, then kills the rest.
     fn wait_or_kill(&mut self, deadline: Instant) -> anyhow::Result<()> {
-        for a in &mut self.0 {
-            while Instant::now() < deadline && a.try_wait()?.is_none() {
+        for a in &mut self.actors {
+            let c = &mut a.child;
+            while Instant::now() < deadline && c.try_wait()?.is_none() {
                 std::thread::sleep(Duration::from_millis(20));
             }
-            if a.try_wait()?.is_none() {
-                let _ = a.kill();
+            if c.try_wait()?.is_none() {
+                let _ = c.kill();
             }
-            let _ = a.wait();
+            let _ = c.wait();
         }
         Ok(())
     }
@@ -269,7 +336,7 @@ fn start_agent(cfg: &Config, paths: &RunPaths, resume: bool) -> anyhow::Result<(
 fn finish(
     trainer: &mut Trainer,
     replay: &mut ReplaySide,
-    actors: &mut LocalActors,
+    actors: &Mutex<LocalActors>,
     run_dir: &RunDir,
 ) -> anyhow::Result<()> {
     let shared = trainer.shared.clone();
@@ -285,7 +352,7 @@ fn finish(
     while Instant::now() < deadline && shared.actors_not_told(5.0) > 0 {
         std::thread::sleep(Duration::from_millis(20));
     }
-    actors.wait_or_kill(deadline)?;
+    actors.lock().unwrap_or_else(|e| e.into_inner()).wait_or_kill(deadline)?;
     // Then the final state: the weights as trained, the tables (closed above: an insert still
     // in flight is refused, not half-stored), one checkpoint of all of it.
     trainer.publish()?;
@@ -346,12 +413,12 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
         serve(&rt, svc, tables.as_ref(), listener, &t.metrics_addr, stop_serving.clone())?;
     // One line on stdout for scripts and tests.
     println!("learner listening on {addr} (metrics {metrics_addr}, run dir {})", root.display());
-    let mut actors = LocalActors::spawn(&o, &url, &cfg, &paths)?;
+    let actors = Arc::new(Mutex::new(LocalActors::spawn(&o, &url, &cfg, &paths)?));
     let progress = {
-        let (sh, rd) = (shared.clone(), run_dir.clone());
+        let (sh, rd, la) = (shared.clone(), run_dir.clone(), actors.clone());
         let window = (!validating).then(|| best.clone());
         let t = t.clone();
-        std::thread::spawn(move || progress_loop(&sh, &rd, &t, window))
+        std::thread::spawn(move || progress_loop(&sh, &rd, &t, window, &la))
     };
 
     let mut trainer = Trainer {
@@ -365,7 +432,7 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
     };
     trainer.publish()?;
     let result = trainer.run(&|a: &mut Agent| checkpoint_all(a, &shared, &run_dir, tables.as_ref()));
-    finish(&mut trainer, &mut replay, &mut actors, &run_dir)?;
+    finish(&mut trainer, &mut replay, &actors, &run_dir)?;
     result?;
     let _ = progress.join();
     stop_serving.cancel();
@@ -386,6 +453,7 @@ fn progress_loop(
     run_dir: &RunDir,
     t: &tgpo_proto::config::TrainingConfig,
     window: Option<Arc<Mutex<Best>>>,
+    local: &Mutex<LocalActors>,
 ) {
     let max_episodes = t.max_episodes;
     let bar = indicatif::ProgressBar::new_spinner();
@@ -415,6 +483,8 @@ fn progress_loop(
         ));
         bar.tick();
         shared.drop_silent_actors(t.actor_timeout_s);
+        let restarted = local.lock().unwrap_or_else(|e| e.into_inner()).restart_dead(stopping);
+        shared.local_actor_restarts.fetch_add(restarted as u64, Ordering::Relaxed);
         match window.as_ref().map(|b| b.lock().unwrap_or_else(|e| e.into_inner()).offer_window(shared)) {
             Some(Ok(Some(score))) => {
                 info!(score, "best policy so far ({})", run_dir.paths.best_policy().display())
@@ -488,6 +558,9 @@ pub fn status_text(s: &tgpo_proto::pb::LearnerStatus) -> String {
         "alpha take-off {:.4} flight-landing {:.4} | r_c {:.4} | mean policy lag {:.0} updates",
         s.alpha_take_off, s.alpha_flight_landing, s.curiosity_reward, s.mean_policy_lag_updates
     );
+    if s.local_actor_restarts > 0 {
+        let _ = writeln!(o, "local actors restarted: {}", s.local_actor_restarts);
+    }
     if s.actors_lost > 0 {
         let _ = writeln!(o, "actors lost (no report within training.actor_timeout_s): {}", s.actors_lost);
     }

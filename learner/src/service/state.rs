@@ -142,6 +142,8 @@ pub struct Shared {
     pub next_actor_id: AtomicU32,
     /// Actors dropped after a heartbeat timeout.
     pub actors_lost: AtomicU64,
+    /// Local actor processes started again after they died.
+    pub local_actor_restarts: AtomicU64,
     pub updates: AtomicU64,
     pub episodes: AtomicU64,
     pub env_steps: AtomicU64,
@@ -198,6 +200,7 @@ impl Shared {
             replay_away,
             next_actor_id: AtomicU32::new(counters.next_actor_id),
             actors_lost: AtomicU64::new(0),
+            local_actor_restarts: AtomicU64::new(0),
             updates: AtomicU64::new(counters.updates),
             episodes: AtomicU64::new(counters.episodes),
             env_steps: AtomicU64::new(counters.env_steps),
