@@ -34,7 +34,7 @@ pub struct LearnerLink {
 }
 
 async fn connect(url: &str) -> anyhow::Result<LearnerClient<Channel>> {
-    let ch = Channel::from_shared(url.to_string()).with_context(|| format!("learner address {url:?}"))?;
+    let ch = tgpo_proto::net::endpoint(url).with_context(|| format!("learner address {url:?}"))?;
     Ok(LearnerClient::new(ch.connect().await?).max_decoding_message_size(1 << 30))
 }
 
@@ -56,7 +56,7 @@ impl LearnerLink {
         })?;
         let hello = retry(&rt, &cancel, "hello", || {
             let (mut c, req) = (client.clone(), req.clone());
-            async move { c.hello(req).await.map(|r| r.into_inner()) }
+            async move { tgpo_proto::net::call(c.hello(req)).await }
         })?;
         client = client.max_decoding_message_size(1 << 30);
         let cfg = Config::from_toml(&hello.config_toml, Path::new("<the learner's config>"))?;
@@ -83,7 +83,7 @@ impl LearnerLink {
 
     /// One report; on failure the connection is made anew for the next call.
     pub fn report(&mut self, req: pb::ReportRequest) -> Result<pb::ReportReply, tonic::Status> {
-        let r = self.rt.block_on(self.client.report(req)).map(|r| r.into_inner());
+        let r = self.rt.block_on(tgpo_proto::net::call(self.client.report(req)));
         if r.is_err() {
             self.reconnect();
         }
@@ -95,7 +95,7 @@ impl LearnerLink {
         &mut self,
         req: pb::ValidationReport,
     ) -> Result<pb::ValidationReply, tonic::Status> {
-        let r = self.rt.block_on(self.client.report_validation(req)).map(|r| r.into_inner());
+        let r = self.rt.block_on(tgpo_proto::net::call(self.client.report_validation(req)));
         if r.is_err() {
             self.reconnect();
         }

@@ -100,7 +100,7 @@ impl Policies {
 async fn watch_policy(url: String, actor_id: u32, mut have: u64, slot: Slot) {
     let mut wait = Duration::from_millis(100);
     loop {
-        if let Ok(endpoint) = tonic::transport::Channel::from_shared(url.clone()) {
+        if let Ok(endpoint) = tgpo_proto::net::endpoint(&url) {
             if let Ok(ch) = endpoint.connect().await {
                 let mut c = pb::learner_client::LearnerClient::new(ch).max_decoding_message_size(1 << 30);
                 if let Ok(resp) =

@@ -12,7 +12,8 @@
 //! - [`config`]: the one config schema (a TOML file the learner hands to actors).
 //! - [`policy`]: the policy weights blob and the policies' forward pass, as actors run them.
 //! - [`weights`]: the iceoryx2 channel that carries weights to same-host actors.
-//! - [`writer`]: the writers to the replay (shared memory, gRPC).
+//! - [`writer`]: the writers to the replay (shared memory, gRPC); [`net`]: every channel's
+//!   timeouts and keepalives.
 //! - [`run_paths`]: the files of a run folder, by name.
 //! - [`fsx`]: atomic, durable file writes; [`host`]: host identity, peak memory, signals, logs.
 
@@ -21,6 +22,7 @@ pub mod config;
 pub mod convert;
 pub mod fsx;
 pub mod host;
+pub mod net;
 pub mod policy;
 pub mod run_paths;
 pub mod shm;

@@ -256,7 +256,7 @@ pub async fn serve(
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<ReplayServer<ReplayGrpc>>().await;
     let (reflection, reflection_alpha) = reflection_services()?;
-    tonic::transport::Server::builder()
+    tgpo_proto::net::server()
         .initial_stream_window_size(STREAM_WINDOW)
         .initial_connection_window_size(CONNECTION_WINDOW)
         .tcp_nodelay(true)

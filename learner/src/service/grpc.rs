@@ -191,7 +191,7 @@ pub async fn serve(
             .set_serving::<tgpo_proto::pb::replay_server::ReplayServer<tgpo_replay::grpc::ReplayGrpc>>()
             .await;
     }
-    tonic::transport::Server::builder()
+    tgpo_proto::net::server()
         .initial_stream_window_size(tgpo_proto::writer::STREAM_WINDOW)
         .initial_connection_window_size(tgpo_proto::writer::CONNECTION_WINDOW)
         .add_service(health_service)

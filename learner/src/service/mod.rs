@@ -229,7 +229,7 @@ impl ReplaySide {
             // for by the training loop, not an error at start.
             let channel = {
                 let _guard = rt.enter();
-                tonic::transport::Endpoint::from_shared(t.replay_url.clone())
+                tgpo_proto::net::endpoint(&t.replay_url)
                     .with_context(|| format!("[training] replay_url {}", t.replay_url))?
                     .connect_lazy()
             };

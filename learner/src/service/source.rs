@@ -91,7 +91,14 @@ impl Source {
                     batch_size: n as u32,
                     timeout_ms: wait.as_millis().max(1) as u32,
                 };
-                match rt.block_on(client.sample(req)) {
+                // A replay that neither answers nor drops the connection is away too.
+                let deadline = wait + tgpo_proto::net::CALL_TIMEOUT;
+                let answer = rt
+                    .block_on(async { tokio::time::timeout(deadline, client.sample(req)).await })
+                    .unwrap_or_else(|_| {
+                        Err(tonic::Status::unavailable(format!("no answer to a sample within {deadline:?}")))
+                    });
+                match answer {
                     Ok(r) => {
                         away.set(false, "");
                         let r = r.into_inner();

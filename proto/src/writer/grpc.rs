@@ -23,11 +23,10 @@ impl GrpcWriter {
     /// Opens an `Insert` stream on `url` (e.g. `http://127.0.0.1:50052`).
     pub async fn connect(url: &str, max_message_bytes: usize) -> Result<Self, Status> {
         let bad = |e: &dyn std::fmt::Display| Status::unavailable(format!("replay {url}: {e}"));
-        let channel = Channel::from_shared(url.to_string())
+        let channel = crate::net::endpoint(url)
             .map_err(|e| Status::invalid_argument(format!("replay address {url:?}: {e}")))?
             .initial_stream_window_size(STREAM_WINDOW)
             .initial_connection_window_size(CONNECTION_WINDOW)
-            .tcp_nodelay(true)
             .connect()
             .await
             .map_err(|e| bad(&e))?;
