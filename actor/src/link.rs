@@ -51,14 +51,13 @@ impl LearnerLink {
             envs: envs as u32,
             evaluator: role == Role::Evaluate,
         };
-        let mut client = retry(&rt, &cancel, "connecting to the learner", || async {
+        let client = retry(&rt, &cancel, "connecting to the learner", || async {
             connect(url).await.map_err(|e| tonic::Status::unavailable(e.to_string()))
         })?;
         let hello = retry(&rt, &cancel, "hello", || {
             let (mut c, req) = (client.clone(), req.clone());
             async move { tgpo_proto::net::call(c.hello(req)).await }
         })?;
-        client = client.max_decoding_message_size(1 << 30);
         let cfg = Config::from_toml(&hello.config_toml, Path::new("<the learner's config>"))?;
         Ok(Self { rt, url: url.to_string(), client, hello, cfg, cancel })
     }

@@ -47,17 +47,8 @@ impl RateLimiter {
         min_size_to_sample: u64,
         error_buffer: f64,
     ) -> Result<Self> {
-        if !(samples_per_insert.is_finite() && samples_per_insert > 0.0) {
-            return Err(ReplayError::Limiter(format!(
-                "samples_per_insert must be finite and > 0 (got {samples_per_insert})"
-            )));
-        }
-        if !(error_buffer.is_finite() && error_buffer >= samples_per_insert.max(1.0)) {
-            return Err(ReplayError::Limiter(format!(
-                "error_buffer must be at least max(1, samples_per_insert) = {} or inserts and samples \
-                 can block each other forever (got {error_buffer})",
-                samples_per_insert.max(1.0)
-            )));
+        if let Some(why) = tgpo_proto::config::ratio_problem(samples_per_insert, error_buffer) {
+            return Err(ReplayError::Limiter(why));
         }
         let offset = samples_per_insert * min_size_to_sample as f64;
         Ok(Self {

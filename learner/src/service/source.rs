@@ -48,7 +48,7 @@ impl ReplayAway {
 /// opposed to a refusal of the request itself.
 fn replay_is_away(s: &tonic::Status) -> bool {
     use tonic::Code::*;
-    matches!(s.code(), Unavailable | Unknown | Cancelled | Aborted | ResourceExhausted)
+    matches!(s.code(), Unavailable | Unknown | Cancelled | Aborted)
 }
 
 /// How long the training loop waits before it asks an unavailable replay again.

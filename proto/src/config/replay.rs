@@ -51,6 +51,24 @@ impl Default for ReplayConfig {
     }
 }
 
+/// Why a sample-to-insert ratio cannot work, if it cannot: `samples_per_insert` must be finite
+/// and > 0, and (Reverb's rule) the band must fit one insert's worth, `error_buffer` ≥
+/// max(1, samples_per_insert), or inserts and samples can block each other forever. The one
+/// check, for the config and for `tgpo_replay::rate_limiter`.
+pub fn ratio_problem(samples_per_insert: f64, error_buffer: f64) -> Option<String> {
+    if !(samples_per_insert.is_finite() && samples_per_insert > 0.0) {
+        return Some(format!("samples_per_insert must be finite and > 0 (got {samples_per_insert})"));
+    }
+    let floor = samples_per_insert.max(1.0);
+    if !(error_buffer.is_finite() && error_buffer >= floor) {
+        return Some(format!(
+            "error_buffer must be at least max(1, samples_per_insert) = {floor} or inserts and samples \
+             can block each other forever (got {error_buffer})"
+        ));
+    }
+    None
+}
+
 impl ReplayConfig {
     /// Every value in range, and a rate limiter that cannot deadlock.
     pub fn validate(&self) -> Result<(), Invalid> {
@@ -73,18 +91,11 @@ impl ReplayConfig {
                 format!("{:?} is not a socket address such as 127.0.0.1:50052", self.addr),
             ));
         }
-        // Reverb's rule: the band must fit one insert's worth, or inserts and samples can
-        // block each other forever.
-        let floor = self.samples_per_insert.max(1.0);
-        if self.samples_per_insert > 0.0 && !(self.error_buffer.is_finite() && self.error_buffer >= floor) {
-            return Err(Invalid::new(
-                "replay.error_buffer",
-                format!(
-                    "{} must be at least max(1, samples_per_insert) = {floor}, or inserts and samples \
-                     can block each other forever",
-                    self.error_buffer
-                ),
-            ));
+        if let Some(why) = (self.samples_per_insert > 0.0)
+            .then(|| ratio_problem(self.samples_per_insert, self.error_buffer))
+            .flatten()
+        {
+            return Err(Invalid::new("replay.error_buffer", why));
         }
         Ok(())
     }
