@@ -82,6 +82,9 @@ impl Evaluator {
             actor_id: self.link.actor_id(),
             acting_version: self.validated,
             transport: "eval".into(),
+            hostname: tgpo_proto::host::hostname(),
+            pid: std::process::id(),
+            evaluator: true,
             ..Default::default()
         };
         match self.link.report(req) {
@@ -100,7 +103,7 @@ pub fn run(learner_addr: &str, cancel: CancellationToken) -> anyhow::Result<()> 
     anyhow::ensure!(every > 0.0, "the run keeps its best policy by training window (training.validate_every_s = 0): no evaluator needed");
     let every = Duration::from_secs_f64(every);
     let first = link.first_policies()?;
-    let source = weights::source(&link, link.same_host(), first.version, cancel.clone());
+    let source = weights::source(&link, link.same_host(), first.stamp(), cancel.clone());
     info!(actor_id = link.actor_id(), every_s = every.as_secs_f64(), "evaluator running");
     let mut e = Evaluator { link, source, newest: None, validated: 0 };
     let heartbeat = Duration::from_millis(500);

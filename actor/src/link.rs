@@ -33,9 +33,8 @@ pub struct LearnerLink {
     cancel: CancellationToken,
 }
 
-async fn connect(url: &str) -> anyhow::Result<LearnerClient<Channel>> {
-    let ch = tgpo_proto::net::endpoint(url).with_context(|| format!("learner address {url:?}"))?;
-    Ok(LearnerClient::new(ch.connect().await?).max_decoding_message_size(1 << 30))
+async fn connect(url: &str) -> Result<LearnerClient<Channel>, tonic::Status> {
+    Ok(LearnerClient::new(tgpo_proto::net::connect(url).await?).max_decoding_message_size(1 << 30))
 }
 
 impl LearnerLink {
@@ -51,9 +50,7 @@ impl LearnerLink {
             envs: envs as u32,
             evaluator: role == Role::Evaluate,
         };
-        let client = retry(&rt, &cancel, "connecting to the learner", || async {
-            connect(url).await.map_err(|e| tonic::Status::unavailable(e.to_string()))
-        })?;
+        let client = retry(&rt, &cancel, "connecting to the learner", || connect(url))?;
         let hello = retry(&rt, &cancel, "hello", || {
             let (mut c, req) = (client.clone(), req.clone());
             async move { tgpo_proto::net::call(c.hello(req)).await }
@@ -80,9 +77,11 @@ impl LearnerLink {
         self.hello.host_id == host_id()
     }
 
-    /// One report; on failure the connection is made anew for the next call.
+    /// One report (deadline `REPORT_TIMEOUT`); on failure the connection is made anew for the
+    /// next call.
     pub fn report(&mut self, req: pb::ReportRequest) -> Result<pb::ReportReply, tonic::Status> {
-        let r = self.rt.block_on(tgpo_proto::net::call(self.client.report(req)));
+        let deadline = tgpo_proto::net::REPORT_TIMEOUT;
+        let r = self.rt.block_on(tgpo_proto::net::call_within(deadline, self.client.report(req)));
         if r.is_err() {
             self.reconnect();
         }

@@ -109,16 +109,20 @@ pub fn run_episode(
     env.take_episode().context("a finished episode")
 }
 
-/// Episode reports not yet taken by the learner, sent every 0.5 s or 32 episodes.
+/// Episode reports not yet taken by the learner, sent every 0.5 s or 32 episodes; after a
+/// failed report, the next waits 1 s, 2 s, … 8 s (each try may cost the loop its deadline).
 struct Reports {
     pending: Vec<pb::EpisodeReport>,
     steps: u64,
     last: Instant,
+    every: Duration,
 }
+
+const REPORT_EVERY: Duration = Duration::from_millis(500);
 
 impl Reports {
     fn due(&self) -> bool {
-        self.last.elapsed() > Duration::from_millis(500) || self.pending.len() >= 32
+        self.last.elapsed() > self.every || (self.pending.len() >= 32 && self.every == REPORT_EVERY)
     }
 
     /// Sends what is pending; true if the learner ends the run. A failed report keeps its
@@ -134,16 +138,22 @@ impl Reports {
             transitions_lost_unacked: delivery.lost_unacked,
             transitions_dropped: delivery.dropped,
             transitions_buffered: delivery.buffered(),
+            hostname: tgpo_proto::host::hostname(),
+            pid: std::process::id(),
+            evaluator: false,
         };
         match link.report(req) {
             Ok(r) => {
                 self.pending.clear();
                 self.steps = 0;
                 self.last = Instant::now();
+                self.every = REPORT_EVERY;
                 r.stop
             }
             Err(s) => {
-                warn!("report: {}", s.message());
+                self.last = Instant::now();
+                self.every = (self.every * 2).clamp(Duration::from_secs(1), Duration::from_secs(8));
+                warn!("report: {} (next try in {:?})", s.message(), self.every);
                 if self.pending.len() > 1000 {
                     self.pending.drain(..self.pending.len() - 1000);
                 }
@@ -160,7 +170,7 @@ pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> 
     let buffer = link.cfg.training.actor_buffer_episodes;
     let mut delivery = Delivery::connect(opts.transport, addr, actor_id, link.rt.handle().clone(), buffer)?;
     let first = link.first_policies()?;
-    let source = weights::source(&link, delivery.transport() == "shm", first.version, cancel.clone());
+    let source = weights::source(&link, delivery.transport() == "shm", first.stamp(), cancel.clone());
     let mut policies = Policies::new(first, source);
     info!(
         actor_id,
@@ -177,7 +187,7 @@ pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> 
     let seed = link.hello.seed;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut episode_id = 0u64;
-    let mut reports = Reports { pending: Vec::new(), steps: 0, last: Instant::now() };
+    let mut reports = Reports { pending: Vec::new(), steps: 0, last: Instant::now(), every: REPORT_EVERY };
     'run: loop {
         for (env_id, env) in envs.iter_mut().enumerate() {
             // Weights switch between episodes only.

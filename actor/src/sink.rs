@@ -19,6 +19,9 @@ use tgpo_proto::writer::{GrpcWriter, ShmWriter};
 use tokio::runtime::Handle;
 use tracing::warn;
 
+/// The largest message an actor sends or takes from the replay.
+const MAX_MESSAGE: usize = 64 << 20;
+
 /// One way to the replay.
 pub trait TransitionSink {
     /// `shm` or `grpc`, as reported to the learner.
@@ -118,6 +121,9 @@ pub struct Delivery {
     max_buffered: usize,
     backoff: Duration,
     retry_at: Instant,
+    /// A gRPC connection being made in the background: episodes go on meanwhile (a partition
+    /// makes each attempt last its whole deadline).
+    connecting: Option<tokio::task::JoinHandle<Result<GrpcWriter, tonic::Status>>>,
 }
 
 impl Delivery {
@@ -142,34 +148,82 @@ impl Delivery {
             max_buffered,
             backoff: Duration::from_millis(100),
             retry_at: Instant::now(),
+            connecting: None,
         };
-        d.sink = Some(d.open()?);
+        d.sink = Some(match d.open_shm() {
+            Some(s) => s?,
+            None => d.grpc_sink(d.rt.block_on(GrpcWriter::connect(&d.addr.grpc_url, MAX_MESSAGE))?),
+        });
         Ok(d)
     }
 
-    fn open(&self) -> anyhow::Result<Box<dyn TransitionSink>> {
+    fn grpc_sink(&self, writer: GrpcWriter) -> Box<dyn TransitionSink> {
+        Box::new(GrpcSink { writer, rt: self.rt.clone(), acked: 0 })
+    }
+
+    /// The shared-memory sink if this actor should use one (`None`: gRPC).
+    fn open_shm(&self) -> Option<anyhow::Result<Box<dyn TransitionSink>>> {
         let shm = match self.want {
             TransportChoice::Shm => true,
             TransportChoice::Grpc => false,
             TransportChoice::Auto => self.addr.same_host && !self.addr.shm_service.is_empty(),
         };
         if shm && self.addr.shm_service.is_empty() {
-            anyhow::bail!(
+            return Some(Err(anyhow::anyhow!(
                 "--transport shm: this replay serves no shared memory (a standalone replay is reached \
                  over gRPC): use --transport grpc or auto"
-            );
+            )));
         }
         if shm {
             match ShmWriter::connect(&self.addr.shm_service, self.actor_id) {
-                Ok(w) => return Ok(Box::new(ShmSink(w))),
+                Ok(w) => return Some(Ok(Box::new(ShmSink(w)))),
                 Err(e) if self.want == TransportChoice::Auto => {
                     warn!("shared memory unavailable ({e}); using gRPC")
                 }
-                Err(e) => return Err(e.into()),
+                Err(e) => return Some(Err(e.into())),
             }
         }
-        let writer = self.rt.block_on(GrpcWriter::connect(&self.addr.grpc_url, 64 << 20))?;
-        Ok(Box::new(GrpcSink { writer, rt: self.rt.clone(), acked: 0 }))
+        None
+    }
+
+    /// Without a sink: takes a finished background connection, or starts the next attempt
+    /// once the backoff has passed.
+    fn reconnect(&mut self) {
+        let result: anyhow::Result<Box<dyn TransitionSink>> = if let Some(h) = self.connecting.take() {
+            if !h.is_finished() {
+                self.connecting = Some(h);
+                return;
+            }
+            match self.rt.block_on(h) {
+                Ok(Ok(w)) => Ok(self.grpc_sink(w)),
+                Ok(Err(e)) => Err(e.into()),
+                Err(e) => Err(e.into()),
+            }
+        } else {
+            if Instant::now() < self.retry_at {
+                return;
+            }
+            match self.open_shm() {
+                Some(r) => r,
+                None => {
+                    let url = self.addr.grpc_url.clone();
+                    self.connecting =
+                        Some(self.rt.spawn(async move { GrpcWriter::connect(&url, MAX_MESSAGE).await }));
+                    return;
+                }
+            }
+        };
+        match result {
+            Ok(s) => {
+                self.sink = Some(s);
+                self.backoff = Duration::from_millis(100);
+            }
+            Err(e) => {
+                warn!("replay unavailable: {e} (retrying in {:?})", self.backoff);
+                self.retry_at = Instant::now() + self.backoff;
+                self.backoff = (self.backoff * 2).min(Duration::from_secs(5));
+            }
+        }
     }
 
     /// `shm`, `grpc`, or `none` while disconnected.
@@ -200,18 +254,8 @@ impl Delivery {
                 "replay away and the buffer is full: the oldest episode is dropped"
             );
         }
-        if self.sink.is_none() && Instant::now() >= self.retry_at {
-            match self.open() {
-                Ok(s) => {
-                    self.sink = Some(s);
-                    self.backoff = Duration::from_millis(100);
-                }
-                Err(e) => {
-                    warn!("replay unavailable: {e} (retrying in {:?})", self.backoff);
-                    self.retry_at = Instant::now() + self.backoff;
-                    self.backoff = (self.backoff * 2).min(Duration::from_secs(5));
-                }
-            }
+        if self.sink.is_none() {
+            self.reconnect();
         }
         while let Some(sink) = self.sink.as_mut() {
             let Some(rows) = self.buffer.pop_front() else { break };

@@ -42,9 +42,9 @@ impl WeightSource for GrpcWeights {
 }
 
 impl GrpcWeights {
-    /// Starts the stream on the link's runtime, from version `have` on; it reconnects until
-    /// `cancel` fires.
-    pub fn start(link: &LearnerLink, have: u64, cancel: CancellationToken) -> Self {
+    /// Starts the stream on the link's runtime, from weights `have` = (incarnation, version)
+    /// on; it reconnects until `cancel` fires.
+    pub fn start(link: &LearnerLink, have: (u32, u64), cancel: CancellationToken) -> Self {
         let slot = Arc::new(Mutex::new(None));
         let (url, id, s) = (link.url().to_string(), link.actor_id(), slot.clone());
         link.rt.spawn(async move {
@@ -59,7 +59,12 @@ impl GrpcWeights {
 
 /// The weights channel this actor should read: shared memory when `shm` and it opens, else
 /// the learner's stream.
-pub fn source(link: &LearnerLink, shm: bool, have: u64, cancel: CancellationToken) -> Box<dyn WeightSource> {
+pub fn source(
+    link: &LearnerLink,
+    shm: bool,
+    have: (u32, u64),
+    cancel: CancellationToken,
+) -> Box<dyn WeightSource> {
     if shm {
         match WeightsSubscriber::open(&link.hello.weights_shm_service) {
             Ok(s) => return Box::new(ShmWeights(s)),
@@ -80,12 +85,22 @@ impl Policies {
         Self { current, source }
     }
 
-    /// Takes the newest weights if they are newer and well-formed; a malformed blob is refused
+    /// Takes the newest weights if they are newer by (incarnation, version) — a resumed
+    /// learner's are, whatever their version — and well-formed; a malformed blob is refused
     /// (logged) and the current policies stay.
     pub fn refresh(&mut self) {
         if let Some((v, blob)) = self.source.latest() {
             match PolicySet::from_blob(&blob) {
-                Ok(p) if v > self.current.version => self.current = p,
+                Ok(p) if p.stamp() > self.current.stamp() => {
+                    if p.incarnation != self.current.incarnation {
+                        tracing::info!(
+                            incarnation = p.incarnation,
+                            version = p.version,
+                            "weights of a restarted learner"
+                        );
+                    }
+                    self.current = p
+                }
                 Ok(_) => {}
                 Err(e) => warn!("refused weights version {v}: {e}"),
             }
@@ -97,21 +112,24 @@ impl Policies {
     }
 }
 
-async fn watch_policy(url: String, actor_id: u32, mut have: u64, slot: Slot) {
+async fn watch_policy(url: String, actor_id: u32, mut have: (u32, u64), slot: Slot) {
     let mut wait = Duration::from_millis(100);
     loop {
-        if let Ok(endpoint) = tgpo_proto::net::endpoint(&url) {
-            if let Ok(ch) = endpoint.connect().await {
-                let mut c = pb::learner_client::LearnerClient::new(ch).max_decoding_message_size(1 << 30);
-                if let Ok(resp) =
-                    c.watch_policy(pb::WatchPolicyRequest { actor_id, have_version: have }).await
-                {
-                    let mut stream = resp.into_inner();
-                    wait = Duration::from_millis(100);
-                    while let Ok(Some(u)) = stream.message().await {
-                        have = u.version;
-                        *slot.lock().unwrap_or_else(|e| e.into_inner()) = Some((u.version, u.policy_blob));
-                    }
+        if let Ok(ch) = tgpo_proto::net::connect(&url).await {
+            let mut c = pb::learner_client::LearnerClient::new(ch).max_decoding_message_size(1 << 30);
+            if let Ok(resp) = c
+                .watch_policy(pb::WatchPolicyRequest {
+                    actor_id,
+                    have_version: have.1,
+                    have_incarnation: have.0,
+                })
+                .await
+            {
+                let mut stream = resp.into_inner();
+                wait = Duration::from_millis(100);
+                while let Ok(Some(u)) = stream.message().await {
+                    have = (u.incarnation, u.version);
+                    *slot.lock().unwrap_or_else(|e| e.into_inner()) = Some((u.version, u.policy_blob));
                 }
             }
         }

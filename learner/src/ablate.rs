@@ -125,7 +125,7 @@ fn sibling(name: &str) -> anyhow::Result<PathBuf> {
 
 /// Episodes already in a run folder's checkpointed counters (0 when none).
 fn episodes_done(dir: &Path) -> u64 {
-    std::fs::read_to_string(RunPaths::new(dir).state())
+    std::fs::read_to_string(RunPaths::new(dir).latest().state())
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .and_then(|v| v["episodes"].as_u64())
@@ -189,7 +189,7 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
         // run never kept one (no landed jump).
         let eval_dir = dir.join("eval");
         let best = paths.best_policy();
-        let policy = if best.exists() { best } else { paths.policy() };
+        let policy = if best.exists() { best } else { paths.latest().policy() };
         let status = Command::new(&actor)
             .arg("eval")
             .arg("--checkpoint")

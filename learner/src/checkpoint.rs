@@ -80,6 +80,13 @@ fn optimizers(agent: &mut Agent) -> Vec<(String, &mut Adam)> {
 
 /// Writes the whole training state to `path` atomically (`tgpo_proto::fsx::write_atomic`).
 pub fn save(agent: &mut Agent, path: &Path) -> Result<()> {
+    let bytes = agent_bytes(agent)?;
+    tgpo_proto::fsx::write_atomic(path, &bytes)
+        .map_err(|e| LearnerError::Checkpoint { file: path.to_path_buf(), message: e.to_string() })
+}
+
+/// The whole training state as safetensors bytes (what [`load`] reads).
+pub fn agent_bytes(agent: &mut Agent) -> Result<Vec<u8>> {
     let dev = agent.dev.clone();
     let mut map: HashMap<String, Tensor> = HashMap::new();
     for p in params(agent) {
@@ -100,9 +107,7 @@ pub fn save(agent: &mut Agent, path: &Path) -> Result<()> {
             map.insert(format!("{name}/v/{}", p.name), opt.v[i].clone());
         }
     }
-    let err = |e: String| LearnerError::Checkpoint { file: path.to_path_buf(), message: e };
-    let bytes = safetensors::serialize(&map, None).map_err(|e| err(e.to_string()))?;
-    tgpo_proto::fsx::write_atomic(path, &bytes).map_err(|e| err(e.to_string()))
+    safetensors::serialize(&map, None).map_err(|e| LearnerError::Weights(e.to_string()))
 }
 
 /// Restores a checkpoint into an agent of the same shapes. A missing tensor or one of another
@@ -193,7 +198,7 @@ pub fn load(agent: &mut Agent, path: &Path) -> Result<()> {
 
 /// The actors' weights blob: safetensors bytes of the two policies, with the version and
 /// format in its metadata (read by `tgpo_proto::policy::PolicySet::from_blob`).
-pub fn policy_blob(agent: &Agent, version: u64) -> Result<Vec<u8>> {
+pub fn policy_blob(agent: &Agent, version: u64, incarnation: u32) -> Result<Vec<u8>> {
     let mut tensors: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::new();
     for sac in [&agent.take_off, &agent.flight_landing] {
         for p in sac.actor.net.params() {
@@ -214,6 +219,7 @@ pub fn policy_blob(agent: &Agent, version: u64) -> Result<Vec<u8>> {
     let meta = HashMap::from([
         ("format".to_string(), POLICY_FORMAT.to_string()),
         ("version".to_string(), version.to_string()),
+        ("incarnation".to_string(), incarnation.to_string()),
     ]);
     safetensors::serialize(views, Some(meta)).map_err(|e| LearnerError::Weights(e.to_string()))
 }

@@ -22,6 +22,7 @@ pub mod adam;
 pub mod agent;
 pub mod bench;
 pub mod checkpoint;
+pub mod checkpoint_set;
 pub mod error;
 pub mod icm;
 pub mod kernels;

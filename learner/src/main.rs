@@ -49,7 +49,7 @@ struct Cli {
 enum Command {
     /// Write the policies of an agent checkpoint as a weights file for `actor eval`.
     ExportPolicy {
-        /// checkpoints/agent.safetensors of a run.
+        /// An agent checkpoint (RUN/checkpoints/latest/agent.safetensors).
         #[arg(long)]
         checkpoint: PathBuf,
         /// The run's config (network shapes); default: config.toml next to checkpoints/.
@@ -151,14 +151,14 @@ fn main() -> anyhow::Result<()> {
     match command {
         Command::ExportPolicy { checkpoint, config, out } => {
             let config = config
-                .or_else(|| checkpoint.parent().and_then(|d| d.parent()).map(|d| d.join("config.toml")))
+                .or_else(|| tgpo_learner::run_dir::RunPaths::of_checkpoint(&checkpoint).map(|p| p.config()))
                 .context("give --config")?;
             let cfg = Config::load(&config)?;
             let mut agent = tgpo_learner::agent::Agent::new(&cfg, 0)?;
             tgpo_learner::checkpoint::load(&mut agent, &checkpoint)?;
             tgpo_proto::fsx::write_atomic(
                 &out,
-                &tgpo_learner::checkpoint::policy_blob(&agent, agent.updates)?,
+                &tgpo_learner::checkpoint::policy_blob(&agent, agent.updates, 0)?,
             )?;
             println!("{} (version {})", out.display(), agent.updates);
         }

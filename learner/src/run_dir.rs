@@ -12,7 +12,7 @@ use std::sync::Mutex;
 
 use anyhow::Context;
 use tgpo_proto::fsx::write_atomic;
-pub use tgpo_proto::run_paths::{utc_stamp, RunPaths};
+pub use tgpo_proto::run_paths::{utc_stamp, RunPaths, SetPaths};
 
 pub const EPISODE_HEADER: &str = "episode,actor,env,actor_episode,policy_version,steps,x_i,z_i,lifted_off,touched_down,lift_off_pitch,touch_down_pitch,lambda,take_off_factor,return_take_off,return_flight_landing";
 pub const VALIDATION_HEADER: &str =
@@ -44,10 +44,10 @@ impl RunDir {
         let paths = RunPaths::new(root);
         if resume {
             anyhow::ensure!(
-                paths.agent().exists(),
-                "--resume: {} has no checkpoint ({} is missing)",
+                crate::checkpoint_set::newest_complete(&paths).is_some(),
+                "--resume: {} has no complete checkpoint set (none in {})",
                 root.display(),
-                paths.agent().display()
+                paths.checkpoints().display()
             );
         } else if let Some(first) = std::fs::read_dir(root).ok().and_then(|mut d| d.next()) {
             let first = first.map(|e| e.file_name().to_string_lossy().into_owned()).unwrap_or_default();
@@ -95,6 +95,68 @@ impl RunDir {
     }
 }
 
+/// `RUN/run.json`: which start of the run this is, and the actor ids that may have been
+/// handed out. Written (durably) before any id is handed out, so that neither a resumed
+/// learner's weights nor its ids can be mistaken for an earlier start's.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RunRecord {
+    /// 1 for a new run, one more at each `--resume`: part of every weights version
+    /// (`tgpo_proto::policy::PolicySet::incarnation`).
+    pub incarnation: u32,
+    /// Every actor id handed out so far is below this.
+    pub actor_ids_below: u32,
+}
+
+/// Actor ids are reserved in blocks of this many, one durable write a block.
+const ID_BLOCK: u32 = 64;
+
+/// Hands out actor ids, never one twice over the run's starts: each block is recorded in
+/// `run.json` before its first id is given.
+pub struct ActorIds {
+    path: std::path::PathBuf,
+    state: Mutex<(u32, RunRecord)>,
+}
+
+impl ActorIds {
+    /// Starts the run's next incarnation: reads `run.json` (absent: a new run), counts one
+    /// more start and records it.
+    pub fn start(paths: &RunPaths) -> anyhow::Result<Self> {
+        let path = paths.run_record();
+        let mut rec: RunRecord = match std::fs::read_to_string(&path) {
+            Ok(t) => serde_json::from_str(&t).with_context(|| format!("reading {}", path.display()))?,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => RunRecord::default(),
+            Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+        };
+        rec.incarnation += 1;
+        let next = rec.actor_ids_below;
+        write_atomic(&path, serde_json::to_string_pretty(&rec)?.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
+        Ok(Self { path, state: Mutex::new((next, rec)) })
+    }
+
+    pub fn incarnation(&self) -> u32 {
+        self.state.lock().unwrap_or_else(|e| e.into_inner()).1.incarnation
+    }
+
+    /// The next id; an error if its block could not be recorded (nothing is handed out).
+    pub fn next(&self) -> std::io::Result<u32> {
+        let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        let id = s.0;
+        if id >= s.1.actor_ids_below {
+            let rec = RunRecord {
+                actor_ids_below: id
+                    .checked_add(ID_BLOCK)
+                    .ok_or_else(|| std::io::Error::other("actor ids used up"))?,
+                ..s.1
+            };
+            write_atomic(&self.path, serde_json::to_string_pretty(&rec)?.as_bytes())?;
+            s.1 = rec;
+        }
+        s.0 += 1;
+        Ok(id)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -104,12 +166,32 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("tgpo-rundir-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let e = RunDir::open(&dir, "", "h", true).err().expect("resume without a checkpoint").to_string();
-        assert!(e.contains("no checkpoint"), "{e}");
+        assert!(e.contains("no complete checkpoint"), "{e}");
         RunDir::open(&dir, "x = 1\n", "h", false).expect("a new folder");
         let e = RunDir::open(&dir, "", "h", false).err().expect("a folder in use").to_string();
         assert!(e.contains("not empty") && e.contains("--resume"), "{e}");
-        std::fs::write(RunPaths::new(&dir).agent(), b"").unwrap();
+        let paths = RunPaths::new(&dir);
+        let mut set = crate::checkpoint_set::SetWriter::begin(&paths).unwrap();
+        set.write(&set.paths.agent(), b"").unwrap();
+        set.commit(&paths, 0, 3).unwrap();
         RunDir::open(&dir, "x = 1\n", "h", true).expect("resuming");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn no_actor_id_is_handed_out_twice_over_restarts() {
+        let dir = std::env::temp_dir().join(format!("tgpo-ids-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let paths = RunPaths::new(&dir);
+        let first = ActorIds::start(&paths).unwrap();
+        assert_eq!(first.incarnation(), 1);
+        let a: Vec<u32> = (0..70).map(|_| first.next().unwrap()).collect();
+        // A crash: nothing of `first` is saved but what `next` recorded.
+        let second = ActorIds::start(&paths).unwrap();
+        assert_eq!(second.incarnation(), 2);
+        let b = second.next().unwrap();
+        assert!(a.iter().all(|&x| x < b), "{b} after {a:?}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

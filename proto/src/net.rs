@@ -5,14 +5,18 @@ use std::time::Duration;
 
 use tonic::transport::{Endpoint, Server};
 
-/// How long a connection attempt may take.
+/// How long a connection attempt may take, TCP and HTTP/2 handshake together ([`connect`]).
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
 /// HTTP/2 pings on idle and busy connections, and how long an unanswered one may wait before
-/// the connection is closed (calls on it then fail and the caller reconnects).
-pub const KEEPALIVE_INTERVAL: Duration = Duration::from_secs(10);
-pub const KEEPALIVE_TIMEOUT: Duration = Duration::from_secs(20);
-/// The deadline of one unary call (registration, a report, a validation).
+/// the connection is closed (calls and streams on it then fail and the caller reconnects): a
+/// partitioned peer is noticed within 15 s.
+pub const KEEPALIVE_INTERVAL: Duration = Duration::from_secs(5);
+pub const KEEPALIVE_TIMEOUT: Duration = Duration::from_secs(10);
+/// The deadline of one unary call (registration, a validation).
 pub const CALL_TIMEOUT: Duration = Duration::from_secs(15);
+/// The deadline of an actor's report: small, answered at once, and the actor's loop waits on
+/// it (a partition costs the actor this much stepping per try).
+pub const REPORT_TIMEOUT: Duration = Duration::from_secs(3);
 
 /// A client endpoint for `url` with the project's timeouts and keepalives (no per-request
 /// deadline: streams such as WatchPolicy and Insert live long; unary calls use [`call`]).
@@ -23,6 +27,22 @@ pub fn endpoint(url: &str) -> Result<Endpoint, tonic::transport::Error> {
         .keep_alive_timeout(KEEPALIVE_TIMEOUT)
         .keep_alive_while_idle(true)
         .tcp_nodelay(true))
+}
+
+/// Connects to `url` within [`CONNECT_TIMEOUT`] (a peer that accepts TCP but never completes
+/// the HTTP/2 handshake, as behind a partition, is given up on too).
+pub async fn connect(url: &str) -> Result<tonic::transport::Channel, tonic::Status> {
+    let ep = endpoint(url).map_err(|e| tonic::Status::invalid_argument(format!("address {url:?}: {e}")))?;
+    connect_endpoint(ep, url).await
+}
+
+/// [`connect`] for an endpoint already configured (windows, limits).
+pub async fn connect_endpoint(ep: Endpoint, url: &str) -> Result<tonic::transport::Channel, tonic::Status> {
+    match tokio::time::timeout(CONNECT_TIMEOUT, ep.connect()).await {
+        Ok(Ok(ch)) => Ok(ch),
+        Ok(Err(e)) => Err(tonic::Status::unavailable(format!("{url}: {e}"))),
+        Err(_) => Err(tonic::Status::unavailable(format!("{url}: no connection within {CONNECT_TIMEOUT:?}"))),
+    }
 }
 
 /// A server builder with the same keepalives (a client that vanished is dropped).
@@ -37,8 +57,16 @@ pub fn server() -> Server {
 pub async fn call<T>(
     f: impl std::future::Future<Output = Result<tonic::Response<T>, tonic::Status>>,
 ) -> Result<T, tonic::Status> {
-    match tokio::time::timeout(CALL_TIMEOUT, f).await {
+    call_within(CALL_TIMEOUT, f).await
+}
+
+/// [`call`] with another deadline.
+pub async fn call_within<T>(
+    deadline: Duration,
+    f: impl std::future::Future<Output = Result<tonic::Response<T>, tonic::Status>>,
+) -> Result<T, tonic::Status> {
+    match tokio::time::timeout(deadline, f).await {
         Ok(r) => r.map(tonic::Response::into_inner),
-        Err(_) => Err(tonic::Status::deadline_exceeded(format!("no answer within {CALL_TIMEOUT:?}"))),
+        Err(_) => Err(tonic::Status::deadline_exceeded(format!("no answer within {deadline:?}"))),
     }
 }

@@ -100,12 +100,21 @@ impl PolicyNet {
 /// Both phases' policies and their version.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PolicySet {
+    /// The learner's updates when the weights were taken.
     pub version: u64,
+    /// Which start of the run published them (metadata `incarnation`; absent: 0): weights of
+    /// a resumed learner are newer than any of an earlier start, whatever their `version`.
+    pub incarnation: u32,
     pub take_off: PolicyNet,
     pub flight_landing: PolicyNet,
 }
 
 impl PolicySet {
+    /// The order of weights: by incarnation, then version.
+    pub fn stamp(&self) -> (u32, u64) {
+        (self.incarnation, self.version)
+    }
+
     pub fn get(&self, phase: Phase) -> &PolicyNet {
         match phase {
             Phase::TakeOff => &self.take_off,
@@ -127,6 +136,10 @@ impl PolicySet {
             .get("version")
             .and_then(|v| v.parse().ok())
             .ok_or_else(|| err("metadata has no numeric `version`".into()))?;
+        let incarnation = match meta.get("incarnation") {
+            None => 0,
+            Some(v) => v.parse().map_err(|_| err(format!("metadata `incarnation` {v:?} is not a number")))?,
+        };
         let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| err(e.to_string()))?;
         let read = |phase: Phase| -> Result<PolicyNet, PolicyError> {
             let prefix = blob_prefix(phase);
@@ -167,6 +180,11 @@ impl PolicySet {
             }
             Ok(PolicyNet { layers })
         };
-        Ok(Self { version, take_off: read(Phase::TakeOff)?, flight_landing: read(Phase::FlightLanding)? })
+        Ok(Self {
+            version,
+            incarnation,
+            take_off: read(Phase::TakeOff)?,
+            flight_landing: read(Phase::FlightLanding)?,
+        })
     }
 }

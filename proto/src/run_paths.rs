@@ -8,10 +8,14 @@
 //! RUN/validation.csv              every validation of the evaluator actor
 //! RUN/*.svg                       the training figures, redrawn from the logs
 //! RUN/actor-N.log, evaluator.log  local actors' logs
-//! RUN/checkpoints/agent.safetensors    every network, target, optimizer moment, counter
-//! RUN/checkpoints/policy.safetensors   the policies alone (`actor eval --checkpoint`)
-//! RUN/checkpoints/replay.ckpt          the embedded replay's tables
-//! RUN/checkpoints/state.json           the run's counters
+//! RUN/run.json                    the learner's incarnation and the actor ids handed out
+//! RUN/checkpoints/set-NNNNNN/     one checkpoint set, written as a unit:
+//!     agent.safetensors           every network, target, optimizer moment, counter
+//!     policy.safetensors          the policies alone (`actor eval --checkpoint`)
+//!     replay.ckpt                 the embedded replay's tables
+//!     state.json                  the run's counters
+//!     manifest.json               written last: each file's size and CRC-32
+//! RUN/checkpoints/latest          symbolic link to the newest complete set
 //! RUN/checkpoints/best_policy.safetensors, best.json   the best policy so far and its record
 //! ```
 
@@ -52,17 +56,34 @@ impl RunPaths {
     pub fn checkpoints(&self) -> PathBuf {
         self.root.join("checkpoints")
     }
-    pub fn agent(&self) -> PathBuf {
-        self.checkpoints().join("agent.safetensors")
+    pub fn run_record(&self) -> PathBuf {
+        self.root.join("run.json")
     }
-    pub fn policy(&self) -> PathBuf {
-        self.checkpoints().join("policy.safetensors")
+    /// Checkpoint set number `seq`.
+    pub fn set(&self, seq: u64) -> SetPaths {
+        SetPaths { dir: self.checkpoints().join(format!("{SET_PREFIX}{seq:06}")) }
     }
-    pub fn replay(&self) -> PathBuf {
-        self.checkpoints().join("replay.ckpt")
+    /// The link to the newest complete set, and the set seen through it.
+    pub fn latest_link(&self) -> PathBuf {
+        self.checkpoints().join("latest")
     }
-    pub fn state(&self) -> PathBuf {
-        self.checkpoints().join("state.json")
+    pub fn latest(&self) -> SetPaths {
+        SetPaths { dir: self.latest_link() }
+    }
+    /// The sets in `checkpoints/` (complete or not), newest first.
+    pub fn sets(&self) -> Vec<(u64, SetPaths)> {
+        let mut out: Vec<(u64, SetPaths)> = std::fs::read_dir(self.checkpoints())
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter_map(|e| {
+                let name = e.file_name().to_string_lossy().into_owned();
+                let seq = name.strip_prefix(SET_PREFIX)?.parse().ok()?;
+                Some((seq, SetPaths { dir: e.path() }))
+            })
+            .collect();
+        out.sort_by_key(|s| std::cmp::Reverse(s.0));
+        out
     }
     pub fn best_policy(&self) -> PathBuf {
         self.checkpoints().join("best_policy.safetensors")
@@ -71,9 +92,13 @@ impl RunPaths {
         self.checkpoints().join("best.json")
     }
 
-    /// The run a file of `checkpoints/` belongs to (`RUN/checkpoints/F` → `RUN`), if it is in one.
+    /// The run a checkpoint file belongs to (`RUN/checkpoints/F` or `RUN/checkpoints/SET/F` →
+    /// `RUN`), if it is in one.
     pub fn of_checkpoint(file: &Path) -> Option<Self> {
-        let dir = file.parent()?;
+        let mut dir = file.parent()?;
+        if dir.file_name()? != "checkpoints" {
+            dir = dir.parent()?;
+        }
         if dir.file_name()? != "checkpoints" {
             return None;
         }
@@ -84,6 +109,37 @@ impl RunPaths {
     pub fn default_for(config: &Path, seed: u64) -> PathBuf {
         let name = config.file_stem().map_or("run".into(), |s| s.to_string_lossy().into_owned());
         PathBuf::from("runs").join(format!("{name}-s{seed}-{}", utc_stamp(std::time::SystemTime::now())))
+    }
+}
+
+const SET_PREFIX: &str = "set-";
+
+/// The files of one checkpoint set (`RUN/checkpoints/set-NNNNNN/`, or `latest/`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SetPaths {
+    pub dir: PathBuf,
+}
+
+impl SetPaths {
+    pub fn agent(&self) -> PathBuf {
+        self.dir.join("agent.safetensors")
+    }
+    pub fn policy(&self) -> PathBuf {
+        self.dir.join("policy.safetensors")
+    }
+    pub fn replay(&self) -> PathBuf {
+        self.dir.join("replay.ckpt")
+    }
+    pub fn state(&self) -> PathBuf {
+        self.dir.join("state.json")
+    }
+    /// Written last; a set without it is torn.
+    pub fn manifest(&self) -> PathBuf {
+        self.dir.join("manifest.json")
+    }
+    /// The folder's name (`set-000012`).
+    pub fn name(&self) -> String {
+        self.dir.file_name().map_or(String::new(), |n| n.to_string_lossy().into_owned())
     }
 }
 
@@ -120,6 +176,9 @@ mod tests {
     fn a_checkpoint_file_names_its_run() {
         let p = RunPaths::of_checkpoint(Path::new("runs/a/checkpoints/best_policy.safetensors")).unwrap();
         assert_eq!(p.config(), Path::new("runs/a/config.toml"));
+        let p = RunPaths::of_checkpoint(Path::new("runs/b/checkpoints/latest/policy.safetensors")).unwrap();
+        assert_eq!(p.config(), Path::new("runs/b/config.toml"));
+        assert_eq!(p.set(12).name(), "set-000012");
         assert!(RunPaths::of_checkpoint(Path::new("assets/policies/default.safetensors")).is_none());
     }
 }

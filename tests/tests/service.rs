@@ -1,88 +1,14 @@
 //! A learner and actor processes on loopback: both transports, weights reaching every actor,
 //! status, health, reflection and metrics, a killed actor and a new one, stop and resume.
 
-use std::io::{Read, Write};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use tgpo_proto::pb::{self, learner_client::LearnerClient};
-use tgpo_tests::{bin, run_args, start_learner, wait_until, Proc};
-use tonic::transport::Channel;
-
-fn write_config(dir: &Path, name: &str) -> std::path::PathBuf {
-    let cfg = dir.join("run.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            r#"
-[sac]
-hidden = [64, 64]
-batch_size = 64
-[icm]
-hidden = [64, 64]
-[replay]
-capacity = 200000
-min_size_to_sample = 400
-shm_service = "tgpo/test/{}/{name}"
-[training]
-weights_every = 10
-metrics_addr = "127.0.0.1:0"
-checkpoint_every_s = 0.0
-"#,
-            std::process::id()
-        ),
-    )
-    .unwrap();
-    cfg
-}
-
-fn actor(url: &str, transport: &str, log: &Path) -> Proc {
-    let f = std::fs::File::create(log).unwrap();
-    Proc::spawn(
-        "actor",
-        Command::new(bin("actor"))
-            .args(["--learner-addr", url, "--transport", transport])
-            .stdout(Stdio::null())
-            .stderr(f),
-    )
-}
-
-struct Client {
-    rt: tokio::runtime::Runtime,
-    learner: LearnerClient<Channel>,
-    channel: Channel,
-}
-
-impl Client {
-    fn connect(url: &str) -> Self {
-        let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
-        let channel = rt.block_on(Channel::from_shared(url.to_string()).unwrap().connect()).unwrap();
-        let learner = LearnerClient::new(channel.clone()).max_decoding_message_size(1 << 30);
-        Self { rt, learner, channel }
-    }
-
-    fn status(&mut self) -> pb::LearnerStatus {
-        self.rt.block_on(self.learner.status(pb::LearnerStatusRequest {})).unwrap().into_inner()
-    }
-
-    fn hello(&mut self) -> Result<pb::HelloReply, tonic::Status> {
-        let req = pb::HelloRequest {
-            layout: Some(tgpo_proto::layout()),
-            hostname: "test".into(),
-            ..Default::default()
-        };
-        self.rt.block_on(self.learner.hello(req)).map(|r| r.into_inner())
-    }
-}
-
-fn http_get(addr: &str) -> String {
-    let mut s = std::net::TcpStream::connect(addr).unwrap();
-    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n").unwrap();
-    let mut out = String::new();
-    s.read_to_string(&mut out).unwrap();
-    out
-}
+use tgpo_proto::pb;
+use tgpo_tests::{
+    actor, bin, free_port, http_get, run_args, start_learner, wait_until, write_config, Client, Proc,
+};
 
 #[test]
 fn learner_and_actors_train_survive_a_killed_actor_and_resume() {
@@ -157,15 +83,16 @@ fn learner_and_actors_train_survive_a_killed_actor_and_resume() {
         assert!(a.wait(Duration::from_secs(30)).success(), "actors end when the learner says so");
     }
     let state: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoints/state.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoints/latest/state.json")).unwrap())
+            .unwrap();
     let updates = state["updates"].as_u64().unwrap();
     assert!(updates >= before + 50);
     for f in [
         "config.toml",
         "episodes.csv",
         "losses.csv",
-        "checkpoints/agent.safetensors",
-        "checkpoints/replay.ckpt",
+        "checkpoints/latest/agent.safetensors",
+        "checkpoints/latest/replay.ckpt",
     ] {
         assert!(run.join(f).exists(), "{f}");
     }
@@ -175,9 +102,9 @@ fn learner_and_actors_train_survive_a_killed_actor_and_resume() {
     // Resume: the step count, the weights and the replay contents are those of the checkpoint.
     // With `--max-updates` at the saved count the resumed learner trains no further: it loads,
     // serves, and saves again, so what it saves must be what it loaded.
-    let saved = saved_rows(&run.join("checkpoints/replay.ckpt"));
+    let saved = saved_rows(&run.join("checkpoints/latest/replay.ckpt"));
     let old = dir.path().join("agent-before.safetensors");
-    std::fs::copy(run.join("checkpoints/agent.safetensors"), &old).unwrap();
+    std::fs::copy(run.join("checkpoints/latest/agent.safetensors"), &old).unwrap();
     let n = updates.to_string();
     let mut args = args.to_vec();
     args.extend(["--resume", "--max-updates", &n]);
@@ -196,11 +123,11 @@ fn learner_and_actors_train_survive_a_killed_actor_and_resume() {
     let rows: Vec<u64> =
         summary["replay_rows"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
     assert_eq!(rows, saved, "replay contents restored");
-    assert_eq!(saved_rows(&run.join("checkpoints/replay.ckpt")), saved);
+    assert_eq!(saved_rows(&run.join("checkpoints/latest/replay.ckpt")), saved);
     let before = policy_from_checkpoint(&cfg, &old);
     assert_eq!(before.version, updates);
     assert_eq!(
-        policy_from_checkpoint(&cfg, &run.join("checkpoints/agent.safetensors")),
+        policy_from_checkpoint(&cfg, &run.join("checkpoints/latest/agent.safetensors")),
         before,
         "weights restored"
     );
@@ -235,7 +162,7 @@ fn policy_from_checkpoint(cfg: &Path, path: &Path) -> tgpo_proto::policy::Policy
     let lcfg = tgpo_proto::config::Config::load(cfg).unwrap();
     let mut agent = tgpo_learner::agent::Agent::new(&lcfg, 0).unwrap();
     tgpo_learner::checkpoint::load(&mut agent, path).unwrap();
-    let blob = tgpo_learner::checkpoint::policy_blob(&agent, agent.updates).unwrap();
+    let blob = tgpo_learner::checkpoint::policy_blob(&agent, agent.updates, 0).unwrap();
     tgpo_proto::policy::PolicySet::from_blob(&blob).unwrap()
 }
 
@@ -383,11 +310,6 @@ fn a_new_run_refuses_a_used_run_folder() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("not empty") && err.contains("--resume"), "{err}");
     assert_eq!(std::fs::read_to_string(run.join("episodes.csv")).unwrap(), "old run\n", "nothing touched");
-}
-
-/// A free loopback port (bound and released: a restarted server must come back on it).
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
 }
 
 fn start_replay(addr: &str, ckpt: &Path, log: &Path) -> Proc {

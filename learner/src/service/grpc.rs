@@ -66,6 +66,8 @@ pub fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::LearnerS
         local_actor_restarts: shared.local_actor_restarts.load(Ordering::Relaxed),
         last_checkpoint_error: ck.last_error.clone(),
         seconds_since_checkpoint: ck.last_ok.map_or(-1.0, |t| t.elapsed().as_secs_f64()),
+        incarnation: shared.incarnation,
+        last_checkpoint_set: ck.last_set.clone(),
     }
 }
 
@@ -76,7 +78,7 @@ impl LearnerApi for LearnerGrpc {
         let layout = req.layout.ok_or_else(|| Status::invalid_argument("layout: required"))?;
         check_layout(&layout).map_err(|e| Status::invalid_argument(e.to_string()))?;
         let s = &self.shared;
-        let actor_id = s.next_actor_id.fetch_add(1, Ordering::Relaxed);
+        let actor_id = s.ids.next().map_err(|e| Status::unavailable(format!("recording actor ids: {e}")))?;
         s.actors.lock().unwrap_or_else(|e| e.into_inner()).insert(
             actor_id,
             ActorEntry {
@@ -100,6 +102,7 @@ impl LearnerApi for LearnerGrpc {
             policy_blob: policy.1.clone(),
             weights_shm_service: s.weights_shm_service.clone(),
             seed: actor_seed(s.seed, actor_id),
+            incarnation: s.incarnation,
         }))
     }
 
@@ -109,16 +112,19 @@ impl LearnerApi for LearnerGrpc {
         &self,
         request: Request<pb::WatchPolicyRequest>,
     ) -> Result<Response<Self::WatchPolicyStream>, Status> {
-        let have = request.into_inner().have_version;
+        let r = request.into_inner();
+        let incarnation = self.shared.incarnation;
         let mut rx = self.shared.policy.subscribe();
         let (tx, out) = tokio::sync::mpsc::channel(2);
         tokio::spawn(async move {
-            let mut have = have;
+            // Weights are ordered by (incarnation, version): an actor that outlived an earlier
+            // start of this learner takes this one's weights at once.
+            let mut have = (r.have_incarnation, r.have_version);
             loop {
                 let p = rx.borrow_and_update().clone();
-                if p.0 > have {
-                    have = p.0;
-                    let u = pb::PolicyUpdate { version: p.0, policy_blob: p.1.clone() };
+                if (incarnation, p.0) > have {
+                    have = (incarnation, p.0);
+                    let u = pb::PolicyUpdate { version: p.0, policy_blob: p.1.clone(), incarnation };
                     if tx.send(Ok(u)).await.is_err() {
                         return;
                     }
@@ -185,6 +191,25 @@ pub async fn serve(
 ) -> anyhow::Result<()> {
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<LearnerServer<LearnerGrpc>>().await;
+    // "" stays SERVING while the process answers (liveness); `tgpo.v1.Learner` is SERVING only
+    // while training can go on: NOT_SERVING while a standalone replay is away and once the run
+    // is ending (readiness).
+    let (shared, h) = (svc.shared.clone(), health.clone());
+    tokio::spawn(async move {
+        let mut was = true;
+        loop {
+            let ready = !shared.stopping() && !shared.replay_away.as_ref().is_some_and(|a| a.is_away());
+            if ready != was {
+                if ready {
+                    h.set_serving::<LearnerServer<LearnerGrpc>>().await;
+                } else {
+                    h.set_not_serving::<LearnerServer<LearnerGrpc>>().await;
+                }
+                was = ready;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+        }
+    });
     let (v1, v1alpha) = tgpo_replay::grpc::reflection_services()?;
     if replay.is_some() {
         health

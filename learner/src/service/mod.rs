@@ -28,7 +28,8 @@ use tracing::{info, warn};
 
 use crate::agent::Agent;
 use crate::checkpoint;
-use crate::run_dir::{RunDir, RunPaths};
+use crate::checkpoint_set::{self, SetWriter};
+use crate::run_dir::{ActorIds, RunDir, RunPaths, SetPaths};
 use best::Best;
 use source::{ReplayAway, Source};
 use state::{LastUpdate, RunCounters, Shared};
@@ -217,8 +218,7 @@ struct ReplaySide {
 impl ReplaySide {
     fn start(
         cfg: &Config,
-        paths: &RunPaths,
-        resume: bool,
+        resume: Option<&SetPaths>,
         rt: &tokio::runtime::Runtime,
         learner_url: &str,
     ) -> anyhow::Result<(Self, Source)> {
@@ -245,10 +245,11 @@ impl ReplaySide {
             };
             return Ok((side, Source::Remote { client, rt: rt.handle().clone(), away }));
         }
-        let rcfg = ReplayConfig { checkpoint: Some(paths.replay()), ..cfg.replay.clone() };
+        // The embedded tables are saved with the learner's checkpoint sets, not on their own.
+        let rcfg = ReplayConfig { checkpoint: None, ..cfg.replay.clone() };
         let replay = Arc::new(Replay::new(rcfg)?);
-        if resume && paths.replay().exists() {
-            tgpo_replay::checkpoint::restore(&replay, &paths.replay())?;
+        if let Some(set) = resume.filter(|s| s.replay().exists()) {
+            tgpo_replay::checkpoint::restore(&replay, &set.replay())?;
         }
         let ingest = Some(ShmIngest::spawn(replay.clone(), &cfg.replay.shm_service)?);
         let rng = rand_chacha::ChaCha8Rng::seed_from_u64(t.seed ^ 0x7265_706c);
@@ -264,29 +265,35 @@ impl ReplaySide {
     }
 }
 
-/// Writes the checkpoint set: the agent, the policies alone (for `actor eval`), the embedded
-/// replay's tables and the counters.
+/// Writes one checkpoint set (`crate::checkpoint_set`): the agent, the policies alone (for
+/// `actor eval`), the embedded replay's tables and the counters; returns its folder's name.
 fn checkpoint_all(
     agent: &mut Agent,
     shared: &Shared,
     run: &RunDir,
     tables: Option<&Arc<Replay>>,
-) -> anyhow::Result<()> {
+    keep: usize,
+) -> anyhow::Result<String> {
     let t0 = Instant::now();
-    let p = &run.paths;
-    checkpoint::save(agent, &p.agent())?;
-    run.write(&p.policy(), &checkpoint::policy_blob(agent, agent.updates)?)?;
+    let mut set = SetWriter::begin(&run.paths).context("starting a checkpoint set")?;
+    let p = set.paths.clone();
+    let ctx = |f: std::path::PathBuf| move || format!("writing {}", f.display());
+    set.write(&p.agent(), &checkpoint::agent_bytes(agent)?).with_context(ctx(p.agent()))?;
+    let blob = checkpoint::policy_blob(agent, agent.updates, shared.incarnation)?;
+    set.write(&p.policy(), &blob).with_context(ctx(p.policy()))?;
     if let Some(r) = tables {
         tgpo_replay::checkpoint::save(r, &p.replay())?;
+        set.record(&p.replay()).with_context(ctx(p.replay()))?;
     }
     let mut c = shared.counters();
     c.updates = agent.updates;
-    run.write(&p.state(), serde_json::to_string_pretty(&c)?.as_bytes())?;
-    info!(updates = agent.updates, seconds = t0.elapsed().as_secs_f64(), "checkpoint");
-    Ok(())
+    set.write(&p.state(), serde_json::to_string_pretty(&c)?.as_bytes()).with_context(ctx(p.state()))?;
+    let done = set.commit(&run.paths, agent.updates, keep).context("committing the checkpoint set")?;
+    info!(updates = agent.updates, set = %done.name(), seconds = t0.elapsed().as_secs_f64(), "checkpoint");
+    Ok(done.name())
 }
 
-fn load_counters(p: &RunPaths) -> anyhow::Result<RunCounters> {
+fn load_counters(p: &SetPaths) -> anyhow::Result<RunCounters> {
     let path = p.state();
     let text = std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
@@ -317,14 +324,14 @@ fn serve(
     Ok((server, shown))
 }
 
-/// A fresh agent, or the run folder's checkpoint with its counters (`--resume`).
-fn start_agent(cfg: &Config, paths: &RunPaths, resume: bool) -> anyhow::Result<(Agent, RunCounters)> {
+/// A fresh agent, or a checkpoint set's with its counters (`--resume`).
+fn start_agent(cfg: &Config, resume: Option<&SetPaths>) -> anyhow::Result<(Agent, RunCounters)> {
     let mut agent = Agent::new(cfg, cfg.training.seed)?;
     let mut counters = RunCounters::default();
-    if resume {
-        checkpoint::load(&mut agent, &paths.agent())?;
-        counters = load_counters(paths)?;
-        info!(updates = agent.updates, episodes = counters.episodes, "resumed");
+    if let Some(set) = resume {
+        checkpoint::load(&mut agent, &set.agent())?;
+        counters = load_counters(set)?;
+        info!(updates = agent.updates, episodes = counters.episodes, set = %set.name(), "resumed");
     }
     counters.updates = agent.updates;
     counters.policy_version = agent.updates;
@@ -338,6 +345,7 @@ fn finish(
     replay: &mut ReplaySide,
     actors: &Mutex<LocalActors>,
     run_dir: &RunDir,
+    keep: usize,
 ) -> anyhow::Result<()> {
     let shared = trainer.shared.clone();
     shared.cancel.cancel();
@@ -359,7 +367,9 @@ fn finish(
     if let Some(i) = replay.ingest.take() {
         i.stop()?;
     }
-    checkpoint_all(&mut trainer.agent, &shared, run_dir, replay.tables.as_ref())
+    let set = checkpoint_all(&mut trainer.agent, &shared, run_dir, replay.tables.as_ref(), keep)?;
+    shared.checkpoints.lock().unwrap_or_else(|e| e.into_inner()).ok(set);
+    Ok(())
 }
 
 pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
@@ -368,7 +378,11 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
     let root = o.run_dir.clone().unwrap_or_else(|| RunPaths::default_for(&o.config, t.seed));
     let run_dir = Arc::new(RunDir::open(&root, &text, &LastUpdate::header(), o.resume)?);
     let paths = run_dir.paths.clone();
-    let (agent, counters) = start_agent(&cfg, &paths, o.resume)?;
+    // The newest complete checkpoint set (torn ones skipped); RunDir::open made sure there is one.
+    let resume_from = if o.resume { checkpoint_set::newest_complete(&paths) } else { None };
+    let (agent, counters) = start_agent(&cfg, resume_from.as_ref())?;
+    let ids = ActorIds::start(&paths)?;
+    let incarnation = ids.incarnation();
 
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
     let listener = rt
@@ -377,9 +391,9 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
     let addr = listener.local_addr()?;
     // Remote actors are told `advertised`; local ones use `url`.
     let (advertised, url) = t.urls(addr, &tgpo_proto::host::hostname());
-    let (mut replay, source) = ReplaySide::start(&cfg, &paths, o.resume, &rt, &advertised)?;
+    let (mut replay, source) = ReplaySide::start(&cfg, resume_from.as_ref(), &rt, &advertised)?;
 
-    let blob = checkpoint::policy_blob(&agent, agent.updates)?;
+    let blob = checkpoint::policy_blob(&agent, agent.updates, incarnation)?;
     let weights_service = format!("{}/weights", cfg.replay.shm_service);
     let weights = WeightsPublisher::open(&weights_service, blob.len())
         .map_err(|e| warn!("weights over shared memory off: {e}"))
@@ -397,6 +411,7 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
         blob,
         cancel.clone(),
         replay.away.clone(),
+        ids,
     ));
     let best = Arc::new(Mutex::new(Best::open(run_dir.clone(), &cfg)));
     let validating = t.validate_every_s > 0.0;
@@ -431,8 +446,9 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
         checkpoint_every: (t.checkpoint_every_s > 0.0).then(|| Duration::from_secs_f64(t.checkpoint_every_s)),
     };
     trainer.publish()?;
-    let result = trainer.run(&|a: &mut Agent| checkpoint_all(a, &shared, &run_dir, tables.as_ref()));
-    finish(&mut trainer, &mut replay, &actors, &run_dir)?;
+    let keep = t.checkpoints_kept;
+    let result = trainer.run(&|a: &mut Agent| checkpoint_all(a, &shared, &run_dir, tables.as_ref(), keep));
+    finish(&mut trainer, &mut replay, &actors, &run_dir, keep)?;
     result?;
     let _ = progress.join();
     stop_serving.cancel();

@@ -2,7 +2,7 @@
 //! current weights (and a checksum of each published version), and the run's cancellation.
 
 use std::collections::{HashMap, VecDeque};
-use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
@@ -102,13 +102,16 @@ impl LastUpdate {
 #[derive(Debug, Default)]
 pub struct CheckpointLog {
     pub last_ok: Option<Instant>,
+    /// The newest complete set's folder name.
+    pub last_set: String,
     pub failures: u64,
     pub last_error: String,
 }
 
 impl CheckpointLog {
-    pub fn ok(&mut self) {
+    pub fn ok(&mut self, set: String) {
         self.last_ok = Some(Instant::now());
+        self.last_set = set;
     }
 
     pub fn failed(&mut self, e: &anyhow::Error) {
@@ -123,7 +126,6 @@ pub struct RunCounters {
     pub updates: u64,
     pub episodes: u64,
     pub env_steps: u64,
-    pub next_actor_id: u32,
     pub policy_version: u64,
 }
 
@@ -139,7 +141,9 @@ pub struct Shared {
     pub run_dir: String,
     /// A standalone replay's availability (`None`: the tables are in this process).
     pub replay_away: Option<Arc<super::source::ReplayAway>>,
-    pub next_actor_id: AtomicU32,
+    /// This start of the run and its actor ids (`RUN/run.json`).
+    pub ids: crate::run_dir::ActorIds,
+    pub incarnation: u32,
     /// Actors dropped after a heartbeat timeout.
     pub actors_lost: AtomicU64,
     /// Local actor processes started again after they died.
@@ -186,6 +190,7 @@ impl Shared {
         blob: Vec<u8>,
         cancel: CancellationToken,
         replay_away: Option<Arc<super::source::ReplayAway>>,
+        ids: crate::run_dir::ActorIds,
     ) -> Self {
         let (policy, _) = tokio::sync::watch::channel(Arc::new((counters.policy_version, blob)));
         Self {
@@ -198,7 +203,8 @@ impl Shared {
             weights_every,
             run_dir,
             replay_away,
-            next_actor_id: AtomicU32::new(counters.next_actor_id),
+            incarnation: ids.incarnation(),
+            ids,
             actors_lost: AtomicU64::new(0),
             local_actor_restarts: AtomicU64::new(0),
             updates: AtomicU64::new(counters.updates),
@@ -226,7 +232,6 @@ impl Shared {
             updates: self.updates.load(Ordering::Relaxed),
             episodes: self.episodes.load(Ordering::Relaxed),
             env_steps: self.env_steps.load(Ordering::Relaxed),
-            next_actor_id: self.next_actor_id.load(Ordering::Relaxed),
             policy_version: self.policy_version(),
         }
     }
@@ -265,7 +270,15 @@ impl Shared {
         self.env_steps.fetch_add(r.env_steps, Ordering::Relaxed);
         {
             let mut actors = self.actors.lock().unwrap_or_else(|e| e.into_inner());
-            let a = actors.entry(r.actor_id).or_default();
+            let a = actors.entry(r.actor_id).or_insert_with(|| {
+                tracing::info!(actor_id = r.actor_id, host = %r.hostname, pid = r.pid, "actor back (lost, or registered with an earlier start)");
+                ActorEntry {
+                    hostname: r.hostname.clone(),
+                    pid: r.pid,
+                    role: if r.evaluator { "evaluate" } else { "train" },
+                    ..Default::default()
+                }
+            });
             a.acting_version = r.acting_version;
             a.episodes += n;
             a.env_steps += r.env_steps;

@@ -33,7 +33,7 @@ impl Trainer {
     /// Publishes the current policies (version = updates so far).
     pub fn publish(&mut self) -> anyhow::Result<()> {
         let version = self.agent.updates;
-        let blob = checkpoint::policy_blob(&self.agent, version)?;
+        let blob = checkpoint::policy_blob(&self.agent, version, self.shared.incarnation)?;
         if let Some(w) = &self.weights {
             if let Err(e) = w.publish(version, &blob) {
                 warn!("weights over shared memory: {e}");
@@ -45,7 +45,8 @@ impl Trainer {
 
     /// Trains until the run is cancelled (reaching `max_updates` cancels it).
     /// Checkpoints on schedule; the caller checkpoints at the end.
-    pub fn run(&mut self, checkpoint: &dyn Fn(&mut Agent) -> anyhow::Result<()>) -> anyhow::Result<()> {
+    /// `checkpoint` writes one set and names it.
+    pub fn run(&mut self, checkpoint: &dyn Fn(&mut Agent) -> anyhow::Result<String>) -> anyhow::Result<()> {
         let batch = self.agent.cfg.sac.batch_size;
         let every = self.shared.weights_every;
         let dev = self.agent.dev.clone();
@@ -99,7 +100,7 @@ impl Trainer {
                 // A failed checkpoint (disk full, folder gone) does not end the run: status and
                 // metrics show it, and the next interval tries again.
                 match checkpoint(&mut self.agent) {
-                    Ok(()) => self.shared.checkpoints.lock().unwrap_or_else(|e| e.into_inner()).ok(),
+                    Ok(set) => self.shared.checkpoints.lock().unwrap_or_else(|e| e.into_inner()).ok(set),
                     Err(e) => {
                         warn!(
                             "checkpoint failed (training goes on; retried in {:?}): {e:#}",

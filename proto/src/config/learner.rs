@@ -16,6 +16,9 @@ pub struct TrainingConfig {
     /// Seconds between checkpoints (and on SIGINT/SIGTERM); 0 = only at exit, else 1..=1e6.
     /// Default 120.
     pub checkpoint_every_s: f64,
+    /// Complete checkpoint sets kept in `RUN/checkpoints/` (older ones are removed), 1..=1000.
+    /// Default 3.
+    pub checkpoints_kept: usize,
     /// End the run after this many updates (0: no limit). Default 0.
     pub max_updates: u64,
     /// End the run after this many episodes (0: no limit). Default 0.
@@ -56,6 +59,7 @@ impl Default for TrainingConfig {
             seed: 0,
             weights_every: 10,
             checkpoint_every_s: 120.0,
+            checkpoints_kept: 3,
             max_updates: 0,
             max_episodes: 0,
             addr: "127.0.0.1:50051".into(),
@@ -207,6 +211,7 @@ pub(super) fn validate(s: &SacConfig, i: &IcmConfig, t: &TrainingConfig) -> Resu
         ("icm.w_c", i.w_c, 0.0, 1e4),
         ("icm.reward_scale", i.reward_scale, 0.0, 1.0),
         ("training.weights_every", t.weights_every as f64, 1.0, 1e6),
+        ("training.checkpoints_kept", t.checkpoints_kept as f64, 1.0, 1000.0),
         ("training.validate_jumps", t.validate_jumps as f64, 1.0, 1000.0),
         ("training.envs_per_actor", t.envs_per_actor as f64, 1.0, 64.0),
         ("training.actor_buffer_episodes", t.actor_buffer_episodes as f64, 0.0, 1e5),

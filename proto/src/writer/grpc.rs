@@ -22,15 +22,16 @@ pub struct GrpcWriter {
 impl GrpcWriter {
     /// Opens an `Insert` stream on `url` (e.g. `http://127.0.0.1:50052`).
     pub async fn connect(url: &str, max_message_bytes: usize) -> Result<Self, Status> {
-        let bad = |e: &dyn std::fmt::Display| Status::unavailable(format!("replay {url}: {e}"));
-        let channel = crate::net::endpoint(url)
+        let ep = crate::net::endpoint(url)
             .map_err(|e| Status::invalid_argument(format!("replay address {url:?}: {e}")))?
             .initial_stream_window_size(STREAM_WINDOW)
-            .initial_connection_window_size(CONNECTION_WINDOW)
-            .connect()
-            .await
-            .map_err(|e| bad(&e))?;
-        Self::on(channel, max_message_bytes).await
+            .initial_connection_window_size(CONNECTION_WINDOW);
+        let channel = crate::net::connect_endpoint(ep, &format!("replay {url}")).await?;
+        // Opening the stream is one round trip; bounded like a connection.
+        match tokio::time::timeout(crate::net::CONNECT_TIMEOUT, Self::on(channel, max_message_bytes)).await {
+            Ok(r) => r,
+            Err(_) => Err(Status::unavailable(format!("replay {url}: the insert stream did not open"))),
+        }
     }
 
     pub async fn on(channel: Channel, max_message_bytes: usize) -> Result<Self, Status> {

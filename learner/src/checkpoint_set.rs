@@ -1,0 +1,205 @@
+//! Checkpoint sets: the agent, its policies, the embedded replay's tables and the run's
+//! counters, written as one unit so that a crash at any moment leaves a set that `--resume`
+//! can read (docs/DESIGN.md, "Faults").
+//!
+//! A set is a new folder `checkpoints/set-NNNNNN/`. Each file is written and fsynced
+//! (`tgpo_proto::fsx::write_atomic`), then `manifest.json` with every file's size and CRC-32,
+//! then the link `checkpoints/latest` is switched to the folder with one rename. A set without
+//! a manifest, or whose files do not match it, is torn: resuming skips it with a warning and
+//! takes the newest complete one. The newest `training.checkpoints_kept` complete sets are
+//! kept; older and torn ones are removed after each commit.
+
+use std::io;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use tgpo_proto::fsx::write_atomic;
+use tgpo_proto::run_paths::{RunPaths, SetPaths};
+use tracing::warn;
+
+/// One file of a set as written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FileEntry {
+    pub name: String,
+    pub bytes: u64,
+    pub crc32: u32,
+}
+
+/// `manifest.json`: what a complete set holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub seq: u64,
+    pub updates: u64,
+    pub written_unix_ms: u64,
+    pub files: Vec<FileEntry>,
+}
+
+/// A set being written: nothing reads it until [`SetWriter::commit`].
+pub struct SetWriter {
+    pub paths: SetPaths,
+    seq: u64,
+    files: Vec<FileEntry>,
+}
+
+fn name_of(path: &Path) -> String {
+    path.file_name().map_or(String::new(), |n| n.to_string_lossy().into_owned())
+}
+
+impl SetWriter {
+    /// Starts set number (newest in the folder, torn ones included) + 1.
+    pub fn begin(run: &RunPaths) -> io::Result<Self> {
+        let seq = run.sets().first().map_or(1, |(s, _)| s + 1);
+        let paths = run.set(seq);
+        std::fs::create_dir_all(&paths.dir)?;
+        Ok(Self { paths, seq, files: Vec::new() })
+    }
+
+    /// Writes one file of the set (durably).
+    pub fn write(&mut self, path: &Path, bytes: &[u8]) -> io::Result<()> {
+        write_atomic(path, bytes)?;
+        self.files.push(FileEntry {
+            name: name_of(path),
+            bytes: bytes.len() as u64,
+            crc32: crc32fast::hash(bytes),
+        });
+        Ok(())
+    }
+
+    /// Records a file that another writer put into the set (durably), read back for its size
+    /// and CRC-32.
+    pub fn record(&mut self, path: &Path) -> io::Result<()> {
+        let bytes = std::fs::read(path)?;
+        self.files.push(FileEntry {
+            name: name_of(path),
+            bytes: bytes.len() as u64,
+            crc32: crc32fast::hash(&bytes),
+        });
+        Ok(())
+    }
+
+    /// Writes the manifest, switches `latest` to this set and removes all but the newest
+    /// `keep` complete sets.
+    pub fn commit(self, run: &RunPaths, updates: u64, keep: usize) -> io::Result<SetPaths> {
+        let m = Manifest { seq: self.seq, updates, written_unix_ms: unix_ms(), files: self.files };
+        write_atomic(&self.paths.manifest(), serde_json::to_string_pretty(&m)?.as_bytes())?;
+        switch_latest(run, &self.paths)?;
+        prune(run, keep);
+        Ok(self.paths)
+    }
+}
+
+fn unix_ms() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64)
+}
+
+/// Points `checkpoints/latest` at `set` with one rename of a new link over the old one.
+fn switch_latest(run: &RunPaths, set: &SetPaths) -> io::Result<()> {
+    let link = run.latest_link();
+    let tmp: PathBuf = run.checkpoints().join(format!(".latest.tmp.{}", std::process::id()));
+    let _ = std::fs::remove_file(&tmp);
+    std::os::unix::fs::symlink(set.name(), &tmp)?;
+    std::fs::rename(&tmp, &link)?;
+    std::fs::File::open(run.checkpoints())?.sync_all()
+}
+
+/// Removes every set but the newest `keep` complete ones (torn ones too).
+fn prune(run: &RunPaths, keep: usize) {
+    let mut complete = 0;
+    for (_, set) in run.sets() {
+        let keep_this = complete < keep && verify(&set).is_ok();
+        if keep_this {
+            complete += 1;
+        } else if let Err(e) = std::fs::remove_dir_all(&set.dir) {
+            warn!("removing old checkpoint set {}: {e}", set.dir.display());
+        }
+    }
+}
+
+/// The set's manifest if every file it lists is there with its size and CRC-32.
+pub fn verify(set: &SetPaths) -> Result<Manifest, String> {
+    let path = set.manifest();
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let m: Manifest = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    for f in &m.files {
+        let p = set.dir.join(&f.name);
+        let bytes = std::fs::read(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+        if bytes.len() as u64 != f.bytes || crc32fast::hash(&bytes) != f.crc32 {
+            return Err(format!(
+                "{}: {} bytes, CRC-32 {:08x}; the manifest says {} bytes, {:08x}",
+                p.display(),
+                bytes.len(),
+                crc32fast::hash(&bytes),
+                f.bytes,
+                f.crc32
+            ));
+        }
+    }
+    Ok(m)
+}
+
+/// The newest complete set of a run, skipping torn ones with a warning; for a run folder of
+/// an older layout (the files directly in `checkpoints/`), that folder.
+pub fn newest_complete(run: &RunPaths) -> Option<SetPaths> {
+    for (_, set) in run.sets() {
+        match verify(&set) {
+            Ok(_) => return Some(set),
+            Err(e) => warn!("checkpoint set {} is torn, skipped: {e}", set.name()),
+        }
+    }
+    let legacy = SetPaths { dir: run.checkpoints() };
+    legacy.agent().exists().then_some(legacy)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run_dir(name: &str) -> RunPaths {
+        let dir = std::env::temp_dir().join(format!("tgpo-sets-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("checkpoints")).unwrap();
+        RunPaths::new(&dir)
+    }
+
+    fn write_set(run: &RunPaths, content: &[u8], keep: usize) -> SetPaths {
+        let mut w = SetWriter::begin(run).unwrap();
+        let (a, s) = (w.paths.agent(), w.paths.state());
+        w.write(&a, content).unwrap();
+        w.write(&s, b"{}").unwrap();
+        // A file another writer made (the replay's tables).
+        std::fs::write(w.paths.replay(), [content, b"tables"].concat()).unwrap();
+        w.record(&w.paths.replay()).unwrap();
+        w.commit(run, 7, keep).unwrap()
+    }
+
+    #[test]
+    fn the_newest_complete_set_is_resumed_and_a_torn_one_skipped() {
+        let run = run_dir("torn");
+        assert!(newest_complete(&run).is_none());
+        let first = write_set(&run, b"first", 3);
+        assert_eq!(std::fs::read(run.latest().agent()).unwrap(), b"first");
+        let second = write_set(&run, b"second", 3);
+        assert_eq!(newest_complete(&run), Some(second.clone()));
+        assert_eq!(std::fs::read(run.latest().agent()).unwrap(), b"second");
+        // A crash while writing the third set: files but no manifest.
+        let torn = SetWriter::begin(&run).unwrap();
+        std::fs::write(torn.paths.agent(), b"half").unwrap();
+        assert_eq!(newest_complete(&run), Some(second.clone()));
+        // A file changed after its manifest (a disk that lost a write).
+        std::fs::write(second.agent(), b"sec0nd").unwrap();
+        assert_eq!(newest_complete(&run), Some(first));
+        let _ = std::fs::remove_dir_all(&run.root);
+    }
+
+    #[test]
+    fn only_the_newest_sets_are_kept() {
+        let run = run_dir("keep");
+        for i in 0..5u8 {
+            write_set(&run, &[i], 2);
+        }
+        let seqs: Vec<u64> = run.sets().iter().map(|(s, _)| *s).collect();
+        assert_eq!(seqs, vec![5, 4]);
+        assert_eq!(std::fs::read(run.latest().agent()).unwrap(), [4u8]);
+        let _ = std::fs::remove_dir_all(&run.root);
+    }
+}
