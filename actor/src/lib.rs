@@ -26,6 +26,7 @@ pub mod error;
 pub mod eval;
 pub mod evaluator;
 pub mod link;
+pub mod reporter;
 pub mod reward;
 pub mod robot;
 pub mod scripted;

@@ -1,11 +1,10 @@
 //! `actor --learner-addr URL`: the training role. Registers with the learner, runs
 //! environments with the current policies, streams each finished episode's transitions to the
-//! replay ([`crate::sink`]) and reports the episodes. Stops when the learner ends the run or on
-//! SIGINT/SIGTERM, after the episode in progress: its rows are delivered, the reports sent and
-//! every answer from the replay awaited.
+//! replay ([`crate::sink`]) and reports the episodes ([`crate::reporter`], on its own thread).
+//! Stops when the learner ends the run or on SIGINT/SIGTERM, after the episode in progress: its
+//! rows are delivered, the reports sent and every answer from the replay awaited.
 
 use std::sync::Arc;
-use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use rand::{Rng, SeedableRng};
@@ -14,11 +13,12 @@ use tgpo_proto::pb;
 use tgpo_proto::policy::PolicySet;
 use tgpo_proto::shm::ShmTransition;
 use tokio_util::sync::CancellationToken;
-use tracing::{info, warn};
+use tracing::info;
 
 use crate::config::Config;
 use crate::env::{Episode, JumpEnv, Transition};
 use crate::link::{LearnerLink, Role};
+use crate::reporter::{Figures, Reporter};
 use crate::robot::RobotModel;
 use crate::sink::{Delivery, ReplayAddress, TransportChoice};
 use crate::spaces::{Action, Observation};
@@ -109,68 +109,17 @@ pub fn run_episode(
     env.take_episode().context("a finished episode")
 }
 
-/// Episode reports not yet taken by the learner, sent every 0.5 s or 32 episodes; after a
-/// failed report, the next waits 1 s, 2 s, … 8 s (each try may cost the loop its deadline).
-struct Reports {
-    pending: Vec<pb::EpisodeReport>,
-    steps: u64,
-    last: Instant,
-    every: Duration,
-}
-
-const REPORT_EVERY: Duration = Duration::from_millis(500);
-
-impl Reports {
-    fn due(&self) -> bool {
-        self.last.elapsed() > self.every || (self.pending.len() >= 32 && self.every == REPORT_EVERY)
-    }
-
-    /// Sends what is pending; true if the learner ends the run. A failed report keeps its
-    /// episodes for the next (bounded: the oldest go first).
-    fn send(&mut self, link: &mut LearnerLink, acting_version: u64, delivery: &Delivery) -> bool {
-        let req = pb::ReportRequest {
-            actor_id: link.actor_id(),
-            acting_version,
-            env_steps: self.steps,
-            episodes: self.pending.clone(),
-            transitions_acked: delivery.acked(),
-            transport: delivery.transport().into(),
-            transitions_lost_unacked: delivery.lost_unacked,
-            transitions_dropped: delivery.dropped,
-            transitions_buffered: delivery.buffered(),
-            hostname: tgpo_proto::host::hostname(),
-            pid: std::process::id(),
-            evaluator: false,
-        };
-        match link.report(req) {
-            Ok(r) => {
-                self.pending.clear();
-                self.steps = 0;
-                self.last = Instant::now();
-                self.every = REPORT_EVERY;
-                r.stop
-            }
-            Err(s) => {
-                self.last = Instant::now();
-                self.every = (self.every * 2).clamp(Duration::from_secs(1), Duration::from_secs(8));
-                warn!("report: {} (next try in {:?})", s.message(), self.every);
-                if self.pending.len() > 1000 {
-                    self.pending.drain(..self.pending.len() - 1000);
-                }
-                false
-            }
-        }
-    }
-}
-
 pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> {
-    let mut link = LearnerLink::connect(&opts.learner_addr, opts.envs, Role::Train, cancel.clone())?;
+    let link = LearnerLink::connect(&opts.learner_addr, opts.envs, Role::Train, cancel.clone())?;
     let actor_id = link.actor_id();
     let addr = ReplayAddress::from_hello(&link.hello, link.same_host());
     let buffer = link.cfg.training.actor_buffer_episodes;
     let mut delivery = Delivery::connect(opts.transport, addr, actor_id, link.rt.handle().clone(), buffer)?;
     let first = link.first_policies()?;
-    let source = weights::source(&link, delivery.transport() == "shm", first.stamp(), cancel.clone());
+    // Weights over shared memory come from the learner's host only (transitions may go over
+    // shared memory to a standalone replay on another host, e.g. a container sharing its IPC).
+    let shm_weights = delivery.transport() == "shm" && link.same_host();
+    let source = weights::source(&link, shm_weights, first.stamp(), cancel.clone());
     let mut policies = Policies::new(first, source);
     info!(
         actor_id,
@@ -187,7 +136,15 @@ pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> 
     let seed = link.hello.seed;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut episode_id = 0u64;
-    let mut reports = Reports { pending: Vec::new(), steps: 0, last: Instant::now(), every: REPORT_EVERY };
+    let figures = |d: &Delivery, version: u64| Figures {
+        acting_version: version,
+        acked: d.acked(),
+        lost_unacked: d.lost_unacked,
+        dropped: d.dropped,
+        buffered: d.buffered(),
+        transport: d.transport(),
+    };
+    let reporter = Reporter::start(link);
     'run: loop {
         for (env_id, env) in envs.iter_mut().enumerate() {
             // Weights switch between episodes only.
@@ -195,27 +152,24 @@ pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> 
             let version = policies.version();
             let ep = run_episode(env, &policies.current, seed.wrapping_add(episode_id), &mut rng)?;
             delivery.deliver(episode_id, episode_rows(&ep, (actor_id, env_id as u32, episode_id), version));
-            reports.steps += ep.summary.steps as u64;
-            reports.pending.push(report(&ep, env_id as u32, episode_id, version));
+            let r = report(&ep, env_id as u32, episode_id, version);
+            reporter.episode(r, ep.summary.steps as u64, figures(&delivery, version));
             episode_id += 1;
             if cancel.is_cancelled() {
                 info!(actor_id, episodes = episode_id, "signal: stopping after this episode");
                 break 'run;
             }
         }
-        let done = opts.max_episodes > 0 && episode_id >= opts.max_episodes;
-        if (done || reports.due()) && reports.send(&mut link, policies.version(), &delivery) {
+        if reporter.stop_heard() {
             info!(actor_id, episodes = episode_id, "the learner ends the run");
             break;
         }
-        if done {
+        if opts.max_episodes > 0 && episode_id >= opts.max_episodes {
             break;
         }
     }
     delivery.flush();
-    if !reports.pending.is_empty() || delivery.dropped > 0 {
-        reports.send(&mut link, policies.version(), &delivery);
-    }
+    reporter.finish(figures(&delivery, policies.version()));
     info!(
         actor_id,
         acked = delivery.acked(),

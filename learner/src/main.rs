@@ -28,9 +28,14 @@ struct Cli {
     /// --resume.
     #[arg(long)]
     run_dir: Option<PathBuf>,
-    /// Continue the run in --run-dir from its checkpoint (networks, replay, counters).
+    /// Continue the run in --run-dir from its newest complete checkpoint set (networks,
+    /// replay, counters).
     #[arg(long)]
     resume: bool,
+    /// --resume if --run-dir holds a complete checkpoint set, else start the run there (for
+    /// a service that is restarted with the same command line, e.g. a compose learner).
+    #[arg(long, conflicts_with = "resume")]
+    resume_or_start: bool,
     /// Override `[training] max_updates`.
     #[arg(long)]
     max_updates: Option<u64>,
@@ -92,6 +97,15 @@ enum Command {
         #[arg(long)]
         raw: bool,
     },
+    /// Exit 0 if a learner answers grpc.health.v1 SERVING (container health checks).
+    Health {
+        #[arg(long, default_value = "http://127.0.0.1:50051")]
+        addr: String,
+        /// "" = the process; "tgpo.v1.Learner" = training can go on (NOT_SERVING while a
+        /// standalone replay is away or the run is ending).
+        #[arg(long, default_value = "")]
+        service: String,
+    },
     /// Combined updates per second (both SAC phases + ICM) on random data: one JSON line.
     Bench {
         /// Config (TOML; its [sac] and [icm] tables); the built-in default when omitted.
@@ -130,16 +144,23 @@ fn main() -> anyhow::Result<()> {
             cli.actor_transport
         );
         anyhow::ensure!(
-            !cli.resume || cli.run_dir.is_some(),
-            "--resume needs --run-dir DIR (the run to continue)"
+            !(cli.resume || cli.resume_or_start) || cli.run_dir.is_some(),
+            "--resume and --resume-or-start need --run-dir DIR (the run to continue)"
         );
+        let resume = cli.resume
+            || (cli.resume_or_start
+                && cli.run_dir.as_ref().is_some_and(|d| {
+                    tgpo_learner::checkpoint_set::newest_complete(&tgpo_learner::run_dir::RunPaths::new(d))
+                        .is_some()
+                }));
         let cancel = tgpo_proto::host::cancel_on_signal()?;
         return tgpo_learner::service::run(
             tgpo_learner::service::RunOptions {
                 config,
                 local_actors: cli.local_actors,
                 run_dir: cli.run_dir,
-                resume: cli.resume,
+                resume,
+                reuse_folder: cli.resume_or_start,
                 max_updates: cli.max_updates,
                 max_episodes: cli.max_episodes,
                 addr: cli.addr,
@@ -190,6 +211,7 @@ fn main() -> anyhow::Result<()> {
                 print!("{}", tgpo_learner::service::status_text(&s));
             }
         }
+        Command::Health { addr, service } => tgpo_proto::net::health_command(&addr, &service),
         Command::Bench { config, paper, seconds, warmup } => {
             let cfg = match (config, paper) {
                 (Some(p), _) => Config::load(&p)?,

@@ -38,9 +38,15 @@ pub struct RunDir {
 }
 
 impl RunDir {
-    /// Creates the folder of a new run (refusing one that holds anything) or, with `resume`,
-    /// reopens one that has a checkpoint; writes the config as run.
-    pub fn open(root: &Path, config_text: &str, losses_header: &str, resume: bool) -> anyhow::Result<Self> {
+    /// Creates the folder of a new run (refusing one that holds anything, unless `reuse`) or,
+    /// with `resume`, reopens one that has a complete checkpoint set; writes the config as run.
+    pub fn open(
+        root: &Path,
+        config_text: &str,
+        losses_header: &str,
+        resume: bool,
+        reuse: bool,
+    ) -> anyhow::Result<Self> {
         let paths = RunPaths::new(root);
         if resume {
             anyhow::ensure!(
@@ -49,7 +55,8 @@ impl RunDir {
                 root.display(),
                 paths.checkpoints().display()
             );
-        } else if let Some(first) = std::fs::read_dir(root).ok().and_then(|mut d| d.next()) {
+        } else if let Some(first) = std::fs::read_dir(root).ok().and_then(|mut d| d.next()).filter(|_| !reuse)
+        {
             let first = first.map(|e| e.file_name().to_string_lossy().into_owned()).unwrap_or_default();
             anyhow::bail!(
                 "run folder {} is not empty (it holds {first}, …): continue that run with --resume, \
@@ -165,16 +172,18 @@ mod tests {
     fn a_new_run_refuses_a_folder_in_use_and_resume_needs_a_checkpoint() {
         let dir = std::env::temp_dir().join(format!("tgpo-rundir-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let e = RunDir::open(&dir, "", "h", true).err().expect("resume without a checkpoint").to_string();
+        let e =
+            RunDir::open(&dir, "", "h", true, false).err().expect("resume without a checkpoint").to_string();
         assert!(e.contains("no complete checkpoint"), "{e}");
-        RunDir::open(&dir, "x = 1\n", "h", false).expect("a new folder");
-        let e = RunDir::open(&dir, "", "h", false).err().expect("a folder in use").to_string();
+        RunDir::open(&dir, "x = 1\n", "h", false, false).expect("a new folder");
+        let e = RunDir::open(&dir, "", "h", false, false).err().expect("a folder in use").to_string();
         assert!(e.contains("not empty") && e.contains("--resume"), "{e}");
+        RunDir::open(&dir, "x = 1\n", "h", false, true).expect("reusing a folder without a set");
         let paths = RunPaths::new(&dir);
         let mut set = crate::checkpoint_set::SetWriter::begin(&paths).unwrap();
         set.write(&set.paths.agent(), b"").unwrap();
         set.commit(&paths, 0, 3).unwrap();
-        RunDir::open(&dir, "x = 1\n", "h", true).expect("resuming");
+        RunDir::open(&dir, "x = 1\n", "h", true, false).expect("resuming");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

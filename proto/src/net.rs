@@ -70,3 +70,39 @@ pub async fn call_within<T>(
         Err(_) => Err(tonic::Status::deadline_exceeded(format!("no answer within {deadline:?}"))),
     }
 }
+
+/// A grpc.health.v1 check of `service` ("" = the whole server) at `url`, as container health
+/// checks run it (`learner health`, `replay health`): Ok when SERVING, else what was found.
+pub async fn check_health(url: &str, service: &str) -> Result<(), String> {
+    use tonic_health::pb::{
+        health_check_response::ServingStatus, health_client::HealthClient, HealthCheckRequest,
+    };
+    let ch = connect(url).await.map_err(|s| s.message().to_string())?;
+    let req = HealthCheckRequest { service: service.to_string() };
+    let r = call(HealthClient::new(ch).check(req)).await.map_err(|s| format!("{url}: {}", s.message()))?;
+    match ServingStatus::try_from(r.status) {
+        Ok(ServingStatus::Serving) => Ok(()),
+        Ok(other) => Err(format!("{url} {service:?}: {}", other.as_str_name())),
+        Err(_) => Err(format!("{url} {service:?}: unknown status {}", r.status)),
+    }
+}
+
+/// The `health` subcommand of the binaries: exits 0 when SERVING, 1 otherwise (with the
+/// reason on stderr).
+pub fn health_command(url: &str, service: &str) -> ! {
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build();
+    let r = match rt {
+        Ok(rt) => rt.block_on(check_health(url, service)),
+        Err(e) => Err(e.to_string()),
+    };
+    match r {
+        Ok(()) => {
+            println!("SERVING");
+            std::process::exit(0)
+        }
+        Err(e) => {
+            eprintln!("not serving: {e}");
+            std::process::exit(1)
+        }
+    }
+}

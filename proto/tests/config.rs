@@ -87,3 +87,23 @@ fn an_out_of_range_value_names_the_key_and_the_range() {
     let msg = Config::load(Path::new("/nonexistent/tgpo.toml")).unwrap_err().to_string();
     assert!(msg.contains("/nonexistent/tgpo.toml"), "{msg}");
 }
+
+#[test]
+fn the_cluster_config_is_the_default_with_cluster_addresses() {
+    let default =
+        Config::load(&resolve_asset(Path::new("assets/configs/default.toml"))).expect("default.toml");
+    let mut cluster =
+        Config::load(&resolve_asset(Path::new("deploy/cluster.toml"))).expect("deploy/cluster.toml");
+    assert_eq!(cluster.training.replay_url, "http://replay:50052");
+    assert_eq!(cluster.training.advertise_url, "http://learner:50051");
+    // Addresses and checkpoint pacing are the cluster's; everything else is default.toml's.
+    let (t, r) = (&default.training, &default.replay);
+    cluster.training.addr = t.addr.clone();
+    cluster.training.advertise_url = t.advertise_url.clone();
+    cluster.training.replay_url = t.replay_url.clone();
+    cluster.training.metrics_addr = t.metrics_addr.clone();
+    cluster.training.checkpoint_every_s = t.checkpoint_every_s;
+    cluster.replay.addr = r.addr.clone();
+    cluster.replay.checkpoint_every_s = r.checkpoint_every_s;
+    assert_eq!(cluster, default);
+}

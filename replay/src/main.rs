@@ -39,6 +39,19 @@ enum Command {
         #[arg(long)]
         no_shm: bool,
     },
+    /// Print one JSON line about a checkpoint file: each table's rows and counters, and the
+    /// rows of each actor (what a cluster's accounting compares with actors' acknowledgements).
+    Inspect {
+        #[arg(long)]
+        checkpoint: PathBuf,
+    },
+    /// Exit 0 if a replay server answers grpc.health.v1 SERVING (container health checks).
+    Health {
+        #[arg(long, default_value = "http://127.0.0.1:50052")]
+        addr: String,
+        #[arg(long, default_value = "")]
+        service: String,
+    },
     /// Send synthetic transitions to a replay server; prints one JSON line of what was sent.
     Publish {
         /// `shm` (iceoryx2, same host) or `grpc`.
@@ -79,6 +92,23 @@ fn main() -> anyhow::Result<()> {
             );
             let line = tgpo_replay::bench::run(&BenchOptions { runs, seconds, batch })?;
             println!("{line}");
+            Ok(())
+        }
+        Command::Health { addr, service } => tgpo_proto::net::health_command(&addr, &service),
+        Command::Inspect { checkpoint } => {
+            let (tables, _) = checkpoint::load(&checkpoint)?;
+            let mut per_actor = std::collections::BTreeMap::<u32, u64>::new();
+            let mut out = Vec::new();
+            for t in &tables {
+                for r in &t.rows {
+                    *per_actor.entry(r.actor_id).or_default() += 1;
+                }
+                out.push(serde_json::json!({"name": t.name, "rows": t.rows.len(),
+                    "inserted": t.counts.inserted, "evicted": t.counts.evicted}));
+            }
+            let per_actor: serde_json::Map<String, serde_json::Value> =
+                per_actor.into_iter().map(|(k, v)| (k.to_string(), v.into())).collect();
+            println!("{}", serde_json::json!({"tables": out, "rows_per_actor": per_actor}));
             Ok(())
         }
         Command::Publish { transport, target, actor_id, batches, batch, bad_every } => {

@@ -22,7 +22,7 @@ use crate::error::{ReplayError, Result};
 use crate::rate_limiter::RateLimiter;
 
 /// The limiter's counters.
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Default, Clone, PartialEq, Eq)]
 struct Counts {
     /// Rows stored since the table began (restored from checkpoints).
     inserts: u64,
@@ -33,6 +33,11 @@ struct Counts {
     inserts_blocked: u64,
     samples_blocked: u64,
     closed: bool,
+    /// Inserts waiting for the limiter, in arrival order: admitted first come, first served,
+    /// so that no writer starves (one shared-memory server thread against many gRPC streams
+    /// did, for minutes, when samples came slowly).
+    queue: std::collections::VecDeque<u64>,
+    next_ticket: u64,
 }
 
 #[derive(Debug, Default)]
@@ -109,12 +114,12 @@ impl Table {
     }
 
     pub fn counts(&self) -> TableCounts {
-        let c = *self.lock_counts();
-        self.counts_of(c, self.len())
+        let c = self.counts_of(&self.lock_counts(), 0);
+        TableCounts { size: self.len(), ..c }
     }
 
     /// The public view of the limiter's counters with `size` rows held.
-    fn counts_of(&self, c: Counts, size: usize) -> TableCounts {
+    fn counts_of(&self, c: &Counts, size: usize) -> TableCounts {
         TableCounts {
             size,
             inserted: c.inserts,
@@ -164,9 +169,15 @@ impl Table {
                     g.inserts_blocked += 1;
                     blocked = true;
                 }
+                let ticket = g.next_ticket;
+                g.next_ticket += 1;
+                g.queue.push_back(ticket);
                 let (mut g, ok) = self.wait(g, &self.can_insert, deadline, |c| {
-                    l.can_insert(c.inserts + c.pending, c.samples, n)
+                    c.queue.front() == Some(&ticket) && l.can_insert(c.inserts + c.pending, c.samples, n)
                 });
+                g.queue.retain(|&t| t != ticket);
+                // The next in line may go now (or, after a timeout, instead of this one).
+                self.can_insert.notify_all();
                 if g.closed {
                     return Err(ReplayError::Closed { table: self.name.clone(), stored });
                 }
@@ -265,7 +276,7 @@ impl Table {
         let ring = self.ring.read().unwrap_or_else(|e| e.into_inner());
         // Not `counts()`: it would take the ring's read lock a second time, which deadlocks
         // when a writer queues in between.
-        let counts = self.counts_of(*self.lock_counts(), ring.rows.len());
+        let counts = self.counts_of(&self.lock_counts(), ring.rows.len());
         let mut rows = Vec::with_capacity(ring.rows.len());
         if ring.rows.len() == self.capacity {
             rows.extend_from_slice(&ring.rows[ring.next..]);

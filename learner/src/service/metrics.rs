@@ -107,6 +107,18 @@ pub fn render(s: &pb::LearnerStatus) -> String {
         &one(s.checkpoint_failures as f64),
     );
     metric(
+        "tgpo_incarnation",
+        "gauge",
+        "Which start of the run this learner is (1, then one more per resume).",
+        &one(s.incarnation as f64),
+    );
+    metric(
+        "tgpo_seconds_since_checkpoint",
+        "gauge",
+        "Age of the newest complete checkpoint set (-1: none yet).",
+        &one(s.seconds_since_checkpoint),
+    );
+    metric(
         "tgpo_replay_away",
         "gauge",
         "1 while a standalone replay does not answer (training waits).",

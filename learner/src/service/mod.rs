@@ -42,6 +42,9 @@ pub struct RunOptions {
     /// `None`: a new folder named after the config, the seed and the time.
     pub run_dir: Option<PathBuf>,
     pub resume: bool,
+    /// A new run may use a folder that holds files but no complete checkpoint set (a start
+    /// killed before its first checkpoint; its logs are appended to).
+    pub reuse_folder: bool,
     /// Overrides of `[training]`.
     pub max_updates: Option<u64>,
     pub max_episodes: Option<u64>,
@@ -235,12 +238,14 @@ impl ReplaySide {
             };
             let client = tgpo_proto::pb::replay_client::ReplayClient::new(channel)
                 .max_decoding_message_size(cfg.replay.max_message_bytes);
-            // A standalone replay is told to actors by its gRPC address only.
+            // Actors are told the standalone replay's gRPC address, and its shared-memory
+            // service (`replay.shm_service` of the same config) for those on the replay's host
+            // or in its IPC namespace (`actor --transport shm`).
             let side = Self {
                 tables: None,
                 ingest: None,
                 grpc_url: t.replay_url.clone(),
-                shm_service: String::new(),
+                shm_service: cfg.replay.shm_service.clone(),
                 away: Some(away.clone()),
             };
             return Ok((side, Source::Remote { client, rt: rt.handle().clone(), away }));
@@ -376,7 +381,7 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
     let RunConfig { text, cfg } = RunConfig::load(&o)?;
     let t = cfg.training.clone();
     let root = o.run_dir.clone().unwrap_or_else(|| RunPaths::default_for(&o.config, t.seed));
-    let run_dir = Arc::new(RunDir::open(&root, &text, &LastUpdate::header(), o.resume)?);
+    let run_dir = Arc::new(RunDir::open(&root, &text, &LastUpdate::header(), o.resume, o.reuse_folder)?);
     let paths = run_dir.paths.clone();
     // The newest complete checkpoint set (torn ones skipped); RunDir::open made sure there is one.
     let resume_from = if o.resume { checkpoint_set::newest_complete(&paths) } else { None };
@@ -574,6 +579,14 @@ pub fn status_text(s: &tgpo_proto::pb::LearnerStatus) -> String {
         "alpha take-off {:.4} flight-landing {:.4} | r_c {:.4} | mean policy lag {:.0} updates",
         s.alpha_take_off, s.alpha_flight_landing, s.curiosity_reward, s.mean_policy_lag_updates
     );
+    let set = if s.last_checkpoint_set.is_empty() { "none yet" } else { s.last_checkpoint_set.as_str() };
+    let age = if s.seconds_since_checkpoint >= 0.0 {
+        format!(", {:.0} s ago", s.seconds_since_checkpoint)
+    } else {
+        String::new()
+    };
+    let _ =
+        writeln!(o, "start {} of this run | checkpoint {set}{age} | run dir {}", s.incarnation, s.run_dir);
     if s.local_actor_restarts > 0 {
         let _ = writeln!(o, "local actors restarted: {}", s.local_actor_restarts);
     }

@@ -1,0 +1,134 @@
+//! The training actor's reports to the learner, on a thread of their own: finished episodes,
+//! steps and the delivery figures every 0.5 s (or at 32 episodes), so that the heartbeat goes
+//! on while the main loop waits on the replay (the rate limiter holding an insert, a replay
+//! away). A failed report keeps its episodes for the next (at most 1,000, the oldest dropped)
+//! and the next try waits 1 s, 2 s, … 8 s.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use tgpo_proto::pb;
+use tracing::warn;
+
+use crate::link::LearnerLink;
+
+const EVERY: Duration = Duration::from_millis(500);
+const MAX_PENDING: usize = 1000;
+
+/// What the actor's delivery and policies stand at (sent with every report).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Figures {
+    pub acting_version: u64,
+    pub acked: u64,
+    pub lost_unacked: u64,
+    pub dropped: u64,
+    pub buffered: u64,
+    pub transport: &'static str,
+}
+
+#[derive(Default)]
+struct State {
+    pending: Vec<pb::EpisodeReport>,
+    steps: u64,
+    figures: Figures,
+    done: bool,
+}
+
+pub struct Reporter {
+    state: Arc<(Mutex<State>, Condvar)>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Reporter {
+    /// Takes over the link: from now on only this thread talks to the learner.
+    pub fn start(mut link: LearnerLink) -> Self {
+        let state: Arc<(Mutex<State>, Condvar)> = Arc::default();
+        let stop = Arc::new(AtomicBool::new(false));
+        let (st, sp) = (state.clone(), stop.clone());
+        let thread = std::thread::spawn(move || {
+            let (lock, cv) = &*st;
+            let mut every = EVERY;
+            loop {
+                let (req, done) = {
+                    let g = lock.lock().unwrap_or_else(|e| e.into_inner());
+                    let (mut g, _) = cv
+                        .wait_timeout_while(g, every, |s| !s.done && (s.pending.len() < 32 || every > EVERY))
+                        .unwrap_or_else(|e| e.into_inner());
+                    let f = g.figures;
+                    let req = pb::ReportRequest {
+                        actor_id: link.actor_id(),
+                        acting_version: f.acting_version,
+                        env_steps: std::mem::take(&mut g.steps),
+                        episodes: std::mem::take(&mut g.pending),
+                        transitions_acked: f.acked,
+                        transport: f.transport.into(),
+                        transitions_lost_unacked: f.lost_unacked,
+                        transitions_dropped: f.dropped,
+                        transitions_buffered: f.buffered,
+                        hostname: tgpo_proto::host::hostname(),
+                        pid: std::process::id(),
+                        evaluator: false,
+                    };
+                    (req, g.done)
+                };
+                match link.report(req.clone()) {
+                    Ok(r) => {
+                        every = EVERY;
+                        if r.stop {
+                            sp.store(true, Ordering::Release);
+                        }
+                    }
+                    Err(s) => {
+                        every = (every * 2).clamp(Duration::from_secs(1), Duration::from_secs(8));
+                        warn!("report: {} (next try in {every:?})", s.message());
+                        let mut g = lock.lock().unwrap_or_else(|e| e.into_inner());
+                        let mut back = req.episodes;
+                        back.append(&mut g.pending);
+                        let over = back.len().saturating_sub(MAX_PENDING);
+                        back.drain(..over);
+                        g.pending = back;
+                        g.steps += req.env_steps;
+                    }
+                }
+                if done {
+                    return;
+                }
+            }
+        });
+        Self { state, stop, thread: Some(thread) }
+    }
+
+    /// One finished episode (sent with the next report).
+    pub fn episode(&self, e: pb::EpisodeReport, steps: u64, figures: Figures) {
+        let (lock, cv) = &*self.state;
+        let mut g = lock.lock().unwrap_or_else(|e| e.into_inner());
+        g.pending.push(e);
+        g.steps += steps;
+        g.figures = figures;
+        if g.pending.len() >= 32 {
+            cv.notify_one();
+        }
+    }
+
+    /// Whether the learner has ended the run.
+    pub fn stop_heard(&self) -> bool {
+        self.stop.load(Ordering::Acquire)
+    }
+
+    /// Sends the last report (one try) with the final figures and ends the thread.
+    pub fn finish(mut self, figures: Figures) {
+        {
+            let (lock, cv) = &*self.state;
+            let mut g = lock.lock().unwrap_or_else(|e| e.into_inner());
+            g.figures = figures;
+            g.done = true;
+            cv.notify_one();
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
