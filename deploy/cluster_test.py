@@ -190,23 +190,26 @@ def main():
     before = containers()
     cut = f"{PROJECT}_actor_2"
     net = f"{PROJECT}_default"
-    pre = {a.get("actorId", 0): a for a in training_actors(c.status())}
+    host = run("docker", "inspect", "-f", "{{.Config.Hostname}}", before[cut][0])
+    cut_of = lambda q: next((a for a in training_actors(q) if a.get("hostname") == host), None)  # noqa: E731
+    pre = cut_of(c.wait("the actor to cut off in the status", 60, lambda q: cut_of(q) is not None))
     run("docker", "network", "disconnect", net, before[cut][0])
     time.sleep(30)  # the partition's length, not a wait for anything
     run("docker", "network", "connect", net, before[cut][0])
     t = time.time()
     recovery["partition_end_s"] = c.advancing(t, "partition over")
 
+    # It delivers what it kept, in order, at the pace the rate limiter admits (its share of
+    # what the learner samples), then new episodes.
     def cut_back(q):
-        for a in training_actors(q):
-            p = pre.get(a.get("actorId", 0))
-            if p and p.get("transport") == "grpc" and int(a.get("transitionsAcked", 0)) > int(p.get("transitionsAcked", 0)) \
-                    and float(a.get("secondsSinceHeartbeat", 99)) < 3 and int(a.get("transitionsBuffered", 0)) == 0:
-                return True
-        return False
+        a = cut_of(q)
+        return a is not None and int(a.get("transitionsAcked", 0)) > int(pre.get("transitionsAcked", 0)) \
+            and float(a.get("secondsSinceHeartbeat", 99)) < 3 and int(a.get("transitionsBuffered", 0)) == 0 \
+            and a.get("transport") == "grpc"
 
-    c.wait("the cut-off actor delivering again", 120, cut_back)
-    recovery["partition_end_to_actor_delivering_s"] = round(time.time() - t, 1)
+    a = cut_of(c.wait("the cut-off actor delivering again, its buffer drained", 300, cut_back))
+    recovery["partition_end_to_buffer_drained_s"] = round(time.time() - t, 1)
+    log(f"cut-off actor: {a}")
     untouched(before, cut, "partition")
 
     final = c.status()["status"]
