@@ -12,7 +12,7 @@
 #
 # Health checks use the binaries themselves (grpc.health.v1). Actors on other hosts join with
 # `actor --learner-addr http://LEARNER_HOST:50051` once the advertised URL is one they reach
-# (TGPO_ADVERTISE / [training] advertise_url).
+# (`[training] advertise_url` in deploy/cluster.toml) and the replay's port is published.
 
 x-tgpo: &tgpo
   image: ${TGPO_IMAGE:-tgpo:latest}
