@@ -65,16 +65,10 @@ impl SetWriter {
         Ok(())
     }
 
-    /// Records a file that another writer put into the set (durably), read back for its size
-    /// and CRC-32.
-    pub fn record(&mut self, path: &Path) -> io::Result<()> {
-        let bytes = std::fs::read(path)?;
-        self.files.push(FileEntry {
-            name: name_of(path),
-            bytes: bytes.len() as u64,
-            crc32: crc32fast::hash(&bytes),
-        });
-        Ok(())
+    /// Records a file that another writer put into the set (durably): its size and the
+    /// CRC-32 of all its bytes, as that writer computed them.
+    pub fn record(&mut self, path: &Path, bytes: u64, crc32: u32) {
+        self.files.push(FileEntry { name: name_of(path), bytes, crc32 });
     }
 
     /// Writes the manifest, switches `latest` to this set and removes all but the newest
@@ -167,8 +161,9 @@ mod tests {
         w.write(&a, content).unwrap();
         w.write(&s, b"{}").unwrap();
         // A file another writer made (the replay's tables).
-        std::fs::write(w.paths.replay(), [content, b"tables"].concat()).unwrap();
-        w.record(&w.paths.replay()).unwrap();
+        let tables = [content, b"tables"].concat();
+        std::fs::write(w.paths.replay(), &tables).unwrap();
+        w.record(&w.paths.replay(), tables.len() as u64, crc32fast::hash(&tables));
         w.commit(run, 7, keep).unwrap()
     }
 

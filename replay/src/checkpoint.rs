@@ -31,6 +31,8 @@ pub struct CheckpointInfo {
     pub bytes: u64,
     /// CRC-32 of the file: equal table contents and counters give equal digests.
     pub digest: u32,
+    /// CRC-32 of every byte of the file, the digest included (what a manifest lists).
+    pub file_crc32: u32,
     pub seconds: f64,
 }
 
@@ -73,7 +75,7 @@ pub fn save(replay: &Replay, path: &Path) -> Result<CheckpointInfo> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io)?;
     }
-    let (bytes, digest) = tgpo_proto::fsx::write_atomic_with(path, |file| {
+    let (bytes, digest, file_crc32) = tgpo_proto::fsx::write_atomic_with(path, |file| {
         let mut w = Crc {
             inner: std::io::BufWriter::with_capacity(1 << 20, file),
             hasher: Default::default(),
@@ -99,13 +101,16 @@ pub fn save(replay: &Replay, path: &Path) -> Result<CheckpointInfo> {
             w.write_all(bytemuck::cast_slice(&rows))?;
         }
         let digest = w.hasher.clone().finalize();
+        let mut whole = w.hasher;
+        whole.update(&digest.to_le_bytes());
         let mut buf = w.inner;
         buf.write_all(&digest.to_le_bytes())?;
         buf.flush()?;
-        Ok((w.bytes + 4, digest))
+        Ok((w.bytes + 4, digest, whole.finalize()))
     })
     .map_err(io)?;
-    Ok(CheckpointInfo { path: path.to_path_buf(), bytes, digest, seconds: t0.elapsed().as_secs_f64() })
+    let seconds = t0.elapsed().as_secs_f64();
+    Ok(CheckpointInfo { path: path.to_path_buf(), bytes, digest, file_crc32, seconds })
 }
 
 /// Reads a checkpoint: both tables, or an error naming what is wrong with the file.

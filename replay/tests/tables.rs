@@ -188,6 +188,12 @@ fn checkpoint_restores_the_same_contents_and_counters() {
     let a = filled_replay(100);
     let info = checkpoint::save(&a, &path).unwrap();
     assert!(!path.with_file_name("replay.ckpt.tmp").exists(), "the temporary file is renamed");
+    let file = std::fs::read(&path).unwrap();
+    assert_eq!(
+        (info.bytes, info.file_crc32),
+        (file.len() as u64, crc32fast::hash(&file)),
+        "what a manifest lists"
+    );
     let b = Replay::new(a.config().clone()).unwrap();
     let digest = checkpoint::restore(&b, &path).unwrap();
     assert_eq!(digest, info.digest);

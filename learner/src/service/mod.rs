@@ -287,8 +287,8 @@ fn checkpoint_all(
     let blob = checkpoint::policy_blob(agent, agent.updates, shared.incarnation)?;
     set.write(&p.policy(), &blob).with_context(ctx(p.policy()))?;
     if let Some(r) = tables {
-        tgpo_replay::checkpoint::save(r, &p.replay())?;
-        set.record(&p.replay()).with_context(ctx(p.replay()))?;
+        let i = tgpo_replay::checkpoint::save(r, &p.replay())?;
+        set.record(&p.replay(), i.bytes, i.file_crc32);
     }
     let mut c = shared.counters();
     c.updates = agent.updates;
