@@ -27,6 +27,7 @@ import status as status_client  # noqa: E402
 PROJECT = "tgpo-test"
 PORT = os.environ.get("TGPO_TEST_PORT", "50061")
 ENV = dict(os.environ, TGPO_LEARNER_PORT=f"127.0.0.1:{PORT}", TGPO_METRICS_PORT="127.0.0.1:0")
+SECRETS = pathlib.Path(os.environ.get("TGPO_SECRETS", ROOT / "deploy" / "secrets"))
 COMPOSE = ["docker-compose", "-p", PROJECT, "-f", str(ROOT / "deploy" / "compose.yaml")]
 failures = []
 
@@ -61,7 +62,15 @@ class Cluster:
         """The learner's status and health, or None while it does not answer."""
         try:
             if self.client is None:
-                self.client = status_client.Learner(f"127.0.0.1:{PORT}")
+                # Mutual TLS and the cluster token, as every client of the cluster.
+                s = SECRETS
+                self.client = status_client.Learner(
+                    f"127.0.0.1:{PORT}",
+                    token=(s / "token").read_text().strip(),
+                    ca=str(s / "ca.pem"),
+                    cert=str(s / "actor.pem"),
+                    key=str(s / "actor.key"),
+                )
             q = self.client.query(timeout=5)
         except Exception:  # the learner restarting, the port not yet published
             return None
@@ -125,6 +134,24 @@ def main():
     )
     transports = sorted(a.get("transport") for a in training_actors(q))
     check(transports == ["grpc", "grpc", "shm"], f"transports {transports}")
+    # The cluster's port refuses a client without the cluster token, and one without a
+    # client certificate (mutual TLS).
+    import grpc
+
+    def refused(**kw):
+        try:
+            status_client.Learner(f"127.0.0.1:{PORT}", **kw).query(timeout=5)
+            return "answered"
+        except grpc.RpcError as e:
+            return e.code().name
+
+    ca = str(SECRETS / "ca.pem")
+    mtls = dict(ca=ca, cert=str(SECRETS / "actor.pem"), key=str(SECRETS / "actor.key"))
+    no_token = refused(token="wrong-token-wrong-token", **mtls)
+    no_cert = refused(token=(SECRETS / "token").read_text().strip(), ca=ca)
+    check(no_token == "UNAUTHENTICATED", f"a wrong token: {no_token}")
+    check(no_cert == "UNAVAILABLE", f"no client certificate: {no_cert}")
+    log(f"refused: wrong token {no_token}, no client certificate {no_cert}")
     first = c.advancing(t0, "start", by=50)
     episodes = int(c.status()["status"].get("episodes", 0))
     check(episodes > 0, f"episodes advance ({episodes})")

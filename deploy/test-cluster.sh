@@ -8,6 +8,7 @@
 #   deploy/test-cluster.sh            TGPO_KEEP_CLUSTER=1 leaves the cluster up afterwards
 set -euo pipefail
 cd "$(dirname "$0")/.."
+deploy/make-certs.sh >/dev/null   # deploy/secrets: CA, certificates, tokens (kept if present)
 deploy/build-images.sh
 python3 -c 'import grpc, grpc_tools, grpc_health' 2>/dev/null \
   || python3 -m pip install -q -r tests/python/requirements.txt

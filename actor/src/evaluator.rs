@@ -97,8 +97,12 @@ impl Evaluator {
     }
 }
 
-pub fn run(learner_addr: &str, cancel: CancellationToken) -> anyhow::Result<()> {
-    let link = LearnerLink::connect(learner_addr, 0, Role::Evaluate, cancel.clone())?;
+pub fn run(
+    learner_addr: &str,
+    creds: tgpo_proto::net::ClientCreds,
+    cancel: CancellationToken,
+) -> anyhow::Result<()> {
+    let link = LearnerLink::connect(learner_addr, creds, 0, Role::Evaluate, cancel.clone())?;
     let every = link.cfg.training.validate_every_s;
     anyhow::ensure!(every > 0.0, "the run keeps its best policy by training window (training.validate_every_s = 0): no evaluator needed");
     let every = Duration::from_secs_f64(every);

@@ -7,11 +7,11 @@ use std::time::Duration;
 use anyhow::Context;
 use tgpo_proto::config::Config;
 use tgpo_proto::host::{host_id, hostname};
+use tgpo_proto::net::{AuthChannel, ClientCreds};
 use tgpo_proto::pb::{self, learner_client::LearnerClient};
 use tgpo_proto::policy::PolicySet;
 use tokio::runtime::Runtime;
 use tokio_util::sync::CancellationToken;
-use tonic::transport::Channel;
 use tracing::warn;
 
 /// What an actor is to the learner.
@@ -26,21 +26,29 @@ pub enum Role {
 pub struct LearnerLink {
     pub rt: Runtime,
     url: String,
-    client: LearnerClient<Channel>,
+    /// The token and TLS of every call to the learner and the replay.
+    pub creds: ClientCreds,
+    client: LearnerClient<AuthChannel>,
     pub hello: pb::HelloReply,
     /// The run's config, as the learner read it.
     pub cfg: Config,
     cancel: CancellationToken,
 }
 
-async fn connect(url: &str) -> Result<LearnerClient<Channel>, tonic::Status> {
-    Ok(LearnerClient::new(tgpo_proto::net::connect(url).await?).max_decoding_message_size(1 << 30))
+async fn connect(url: &str, creds: &ClientCreds) -> Result<LearnerClient<AuthChannel>, tonic::Status> {
+    Ok(LearnerClient::new(tgpo_proto::net::connect(url, creds).await?).max_decoding_message_size(1 << 30))
 }
 
 impl LearnerLink {
     /// Registers with the learner at `url`, retrying until it answers (or the process is
     /// cancelled); a refusal (INVALID_ARGUMENT, e.g. another layout) is final.
-    pub fn connect(url: &str, envs: usize, role: Role, cancel: CancellationToken) -> anyhow::Result<Self> {
+    pub fn connect(
+        url: &str,
+        creds: ClientCreds,
+        envs: usize,
+        role: Role,
+        cancel: CancellationToken,
+    ) -> anyhow::Result<Self> {
         let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
         let req = pb::HelloRequest {
             layout: Some(tgpo_proto::layout()),
@@ -50,13 +58,13 @@ impl LearnerLink {
             envs: envs as u32,
             evaluator: role == Role::Evaluate,
         };
-        let client = retry(&rt, &cancel, "connecting to the learner", || connect(url))?;
+        let client = retry(&rt, &cancel, "connecting to the learner", || connect(url, &creds))?;
         let hello = retry(&rt, &cancel, "hello", || {
             let (mut c, req) = (client.clone(), req.clone());
             async move { tgpo_proto::net::call(c.hello(req)).await }
         })?;
         let cfg = Config::from_toml(&hello.config_toml, Path::new("<the learner's config>"))?;
-        Ok(Self { rt, url: url.to_string(), client, hello, cfg, cancel })
+        Ok(Self { rt, url: url.to_string(), creds, client, hello, cfg, cancel })
     }
 
     pub fn actor_id(&self) -> u32 {
@@ -101,7 +109,7 @@ impl LearnerLink {
     }
 
     fn reconnect(&mut self) {
-        if let Ok(c) = self.rt.block_on(connect(&self.url)) {
+        if let Ok(c) = self.rt.block_on(connect(&self.url, &self.creds)) {
             self.client = c;
         }
     }
@@ -119,7 +127,8 @@ impl LearnerLink {
 }
 
 /// Calls `f` until it succeeds, backing off 0.1 s → 5 s; an INVALID_ARGUMENT answer is final,
-/// and so is the cancellation of the process.
+/// and so are refused credentials (UNAUTHENTICATED, PERMISSION_DENIED: retrying cannot help)
+/// and the cancellation of the process.
 fn retry<T, F, Fut>(rt: &Runtime, cancel: &CancellationToken, what: &str, mut f: F) -> anyhow::Result<T>
 where
     F: FnMut() -> Fut,
@@ -131,6 +140,12 @@ where
             Ok(v) => return Ok(v),
             Err(s) if s.code() == tonic::Code::InvalidArgument => {
                 anyhow::bail!("{what}: the learner refused: {}", s.message())
+            }
+            Err(s) if matches!(s.code(), tonic::Code::Unauthenticated | tonic::Code::PermissionDenied) => {
+                anyhow::bail!(
+                    "{what}: the learner refused our credentials: {} (set TGPO_TOKEN or --token-file)",
+                    s.message()
+                )
             }
             Err(s) => {
                 warn!("{what}: {} (retrying in {wait:?})", s.message());

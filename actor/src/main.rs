@@ -33,6 +33,20 @@ struct Cli {
     /// the scores, instead of training episodes.
     #[arg(long)]
     evaluator: bool,
+    /// File holding the cluster token (or give the token itself in TGPO_TOKEN).
+    #[arg(long, env = "TGPO_TOKEN_FILE")]
+    token_file: Option<PathBuf>,
+    /// CA certificate (PEM) to trust for https:// learner and replay URLs.
+    #[arg(long, env = "TGPO_TLS_CA")]
+    tls_ca: Option<PathBuf>,
+    /// Client certificate and key (PEM) for servers that require mutual TLS.
+    #[arg(long, env = "TGPO_TLS_CERT")]
+    tls_cert: Option<PathBuf>,
+    #[arg(long, env = "TGPO_TLS_KEY")]
+    tls_key: Option<PathBuf>,
+    /// The name the servers' certificates carry, when it is not the URL's host.
+    #[arg(long, env = "TGPO_TLS_DOMAIN")]
+    tls_domain: Option<String>,
 }
 
 #[derive(Subcommand)]
@@ -88,15 +102,24 @@ fn main() -> anyhow::Result<()> {
         let Some(learner_addr) = cli.learner_addr else {
             anyhow::bail!("give --learner-addr URL (run episodes for a learner) or a subcommand; see --help")
         };
+        let creds = tgpo_proto::net::ClientCreds::from_files(
+            cli.token_file.as_deref(),
+            cli.tls_ca.as_deref(),
+            cli.tls_cert.as_deref(),
+            cli.tls_key.as_deref(),
+            cli.tls_domain.as_deref(),
+        )
+        .map_err(anyhow::Error::msg)?;
         let cancel = tgpo_proto::host::cancel_on_signal()?;
         if cli.evaluator {
-            return tgpo_actor::evaluator::run(&learner_addr, cancel);
+            return tgpo_actor::evaluator::run(&learner_addr, creds, cancel);
         }
         let opts = ActorOptions {
             learner_addr,
             envs: cli.envs,
             transport: cli.transport,
             max_episodes: cli.max_episodes,
+            creds,
         };
         return tgpo_actor::service::run(opts, cancel);
     };

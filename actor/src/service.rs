@@ -31,6 +31,7 @@ pub struct ActorOptions {
     pub transport: TransportChoice,
     /// Stop after this many episodes (0: when the learner says so).
     pub max_episodes: u64,
+    pub creds: tgpo_proto::net::ClientCreds,
 }
 
 /// The wire row of an environment transition (observations scaled as the networks see them).
@@ -110,9 +111,10 @@ pub fn run_episode(
 }
 
 pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> {
-    let link = LearnerLink::connect(&opts.learner_addr, opts.envs, Role::Train, cancel.clone())?;
+    let link =
+        LearnerLink::connect(&opts.learner_addr, opts.creds.clone(), opts.envs, Role::Train, cancel.clone())?;
     let actor_id = link.actor_id();
-    let addr = ReplayAddress::from_hello(&link.hello, link.same_host());
+    let addr = ReplayAddress::from_hello(&link.hello, link.same_host(), link.creds.clone());
     let buffer = link.cfg.training.actor_buffer_episodes;
     let mut delivery = Delivery::connect(opts.transport, addr, actor_id, link.rt.handle().clone(), buffer)?;
     let first = link.first_policies()?;
@@ -120,7 +122,7 @@ pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> 
     // shared memory to a standalone replay on another host, e.g. a container sharing its IPC).
     let shm_weights = delivery.transport() == "shm" && link.same_host();
     let source = weights::source(&link, shm_weights, first.stamp(), cancel.clone());
-    let mut policies = Policies::new(first, source);
+    let mut policies = Policies::new(first, source, &link.hello.run_id);
     info!(
         actor_id,
         transport = delivery.transport(),

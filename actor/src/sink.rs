@@ -95,11 +95,17 @@ pub struct ReplayAddress {
     /// Empty when the replay serves no shared memory here (a standalone replay).
     pub shm_service: String,
     pub same_host: bool,
+    pub creds: tgpo_proto::net::ClientCreds,
 }
 
 impl ReplayAddress {
-    pub fn from_hello(h: &pb::HelloReply, same_host: bool) -> Self {
-        Self { grpc_url: h.replay_grpc_url.clone(), shm_service: h.replay_shm_service.clone(), same_host }
+    pub fn from_hello(h: &pb::HelloReply, same_host: bool, creds: tgpo_proto::net::ClientCreds) -> Self {
+        Self {
+            grpc_url: h.replay_grpc_url.clone(),
+            shm_service: h.replay_shm_service.clone(),
+            same_host,
+            creds,
+        }
     }
 }
 
@@ -152,7 +158,11 @@ impl Delivery {
         };
         d.sink = Some(match d.open_shm() {
             Some(s) => s?,
-            None => d.grpc_sink(d.rt.block_on(GrpcWriter::connect(&d.addr.grpc_url, MAX_MESSAGE))?),
+            None => d.grpc_sink(d.rt.block_on(GrpcWriter::connect(
+                &d.addr.grpc_url,
+                &d.addr.creds,
+                MAX_MESSAGE,
+            ))?),
         });
         Ok(d)
     }
@@ -206,9 +216,10 @@ impl Delivery {
             match self.open_shm() {
                 Some(r) => r,
                 None => {
-                    let url = self.addr.grpc_url.clone();
-                    self.connecting =
-                        Some(self.rt.spawn(async move { GrpcWriter::connect(&url, MAX_MESSAGE).await }));
+                    let (url, creds) = (self.addr.grpc_url.clone(), self.addr.creds.clone());
+                    self.connecting = Some(
+                        self.rt.spawn(async move { GrpcWriter::connect(&url, &creds, MAX_MESSAGE).await }),
+                    );
                     return;
                 }
             }

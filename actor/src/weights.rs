@@ -47,9 +47,10 @@ impl GrpcWeights {
     pub fn start(link: &LearnerLink, have: (u32, u64), cancel: CancellationToken) -> Self {
         let slot = Arc::new(Mutex::new(None));
         let (url, id, s) = (link.url().to_string(), link.actor_id(), slot.clone());
+        let creds = link.creds.clone();
         link.rt.spawn(async move {
             tokio::select! {
-                _ = watch_policy(url, id, have, s) => {}
+                _ = watch_policy(url, creds, id, have, s) => {}
                 _ = cancel.cancelled() => {}
             }
         });
@@ -78,19 +79,30 @@ pub fn source(
 pub struct Policies {
     pub current: PolicySet,
     source: Box<dyn WeightSource>,
+    /// The learner's run (HelloReply.run_id): weights of any other run are refused.
+    run_id: String,
+    /// Weights refused for another run's id (the first is logged).
+    pub foreign: u64,
 }
 
 impl Policies {
-    pub fn new(current: PolicySet, source: Box<dyn WeightSource>) -> Self {
-        Self { current, source }
+    pub fn new(current: PolicySet, source: Box<dyn WeightSource>, run_id: &str) -> Self {
+        Self { current, source, run_id: run_id.to_string(), foreign: 0 }
     }
 
-    /// Takes the newest weights if they are newer by (incarnation, version) — a resumed
-    /// learner's are, whatever their version — and well-formed; a malformed blob is refused
+    /// Takes the newest weights if they are this run's (on shared memory any process of the
+    /// host may publish: docs/SECURITY.md), newer by (incarnation, version) — a resumed
+    /// learner's are, whatever their version — and well-formed; anything else is refused
     /// (logged) and the current policies stay.
     pub fn refresh(&mut self) {
         if let Some((v, blob)) = self.source.latest() {
             match PolicySet::from_blob(&blob) {
+                Ok(p) if p.run_id != self.run_id => {
+                    self.foreign += 1;
+                    if self.foreign.is_power_of_two() {
+                        warn!(run_id = %p.run_id, version = v, refused = self.foreign, "refused weights of another run");
+                    }
+                }
                 Ok(p) if p.stamp() > self.current.stamp() => {
                     if p.incarnation != self.current.incarnation {
                         tracing::info!(
@@ -112,10 +124,16 @@ impl Policies {
     }
 }
 
-async fn watch_policy(url: String, actor_id: u32, mut have: (u32, u64), slot: Slot) {
+async fn watch_policy(
+    url: String,
+    creds: tgpo_proto::net::ClientCreds,
+    actor_id: u32,
+    mut have: (u32, u64),
+    slot: Slot,
+) {
     let mut wait = Duration::from_millis(100);
     loop {
-        if let Ok(ch) = tgpo_proto::net::connect(&url).await {
+        if let Ok(ch) = tgpo_proto::net::connect(&url, &creds).await {
             let mut c = pb::learner_client::LearnerClient::new(ch).max_decoding_message_size(1 << 30);
             if let Ok(resp) = c
                 .watch_policy(pb::WatchPolicyRequest {

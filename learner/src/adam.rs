@@ -4,7 +4,7 @@
 use candle_core::backprop::GradStore;
 use candle_core::{Tensor, Var};
 
-use crate::error::Result;
+use crate::error::{LearnerError, Result};
 use crate::kernels::with_slice;
 use crate::nn::Param;
 
@@ -37,8 +37,17 @@ impl Adam {
         self.step_grads(&g)
     }
 
-    /// One step with one gradient per parameter, in `params` order.
+    /// One step with one gradient per parameter, in `params` order. A gradient with a NaN or
+    /// an infinity refuses the whole step ([`LearnerError::NonFinite`]): no parameter, moment
+    /// or step count changes, so the weights never become non-finite (docs/SECURITY.md).
     pub fn step_grads(&mut self, grads: &[Option<Tensor>]) -> Result<()> {
+        for (i, g) in grads.iter().enumerate() {
+            if let Some(g) = g {
+                if !with_slice(g, |v| v.iter().all(|x| x.is_finite()))? {
+                    return Err(LearnerError::NonFinite(format!("gradient of parameter {i}")));
+                }
+            }
+        }
         self.t += 1;
         let t = self.t as f64;
         let (b1, b2) = (self.beta1, self.beta2);

@@ -113,8 +113,16 @@ pub fn agent_bytes(agent: &mut Agent) -> Result<Vec<u8>> {
 /// Restores a checkpoint into an agent of the same shapes. A missing tensor or one of another
 /// shape is an error naming the tensor (and both shapes); nothing is changed then.
 pub fn load(agent: &mut Agent, path: &Path) -> Result<()> {
+    let data = std::fs::read(path)
+        .map_err(|e| LearnerError::Checkpoint { file: path.to_path_buf(), message: e.to_string() })?;
+    load_bytes(agent, &data, path)
+}
+
+/// [`load`] of a checkpoint's bytes (`path` names it in errors). Any bytes restore the agent
+/// or give an error, never a panic (the `agent_checkpoint` fuzz target).
+pub fn load_bytes(agent: &mut Agent, data: &[u8], path: &Path) -> Result<()> {
     let file = path.to_path_buf();
-    let map = candle_core::safetensors::load(path, &agent.dev)
+    let map = candle_core::safetensors::load_buffer(data, &agent.dev)
         .map_err(|e| LearnerError::Checkpoint { file: file.clone(), message: e.to_string() })?;
     let get = |name: &str, expected: &[usize]| -> Result<Tensor> {
         let t =
@@ -197,8 +205,9 @@ pub fn load(agent: &mut Agent, path: &Path) -> Result<()> {
 }
 
 /// The actors' weights blob: safetensors bytes of the two policies, with the version and
-/// format in its metadata (read by `tgpo_proto::policy::PolicySet::from_blob`).
-pub fn policy_blob(agent: &Agent, version: u64, incarnation: u32) -> Result<Vec<u8>> {
+/// format, the run's start and the run's id in its metadata (read by
+/// `tgpo_proto::policy::PolicySet::from_blob`).
+pub fn policy_blob(agent: &Agent, version: u64, incarnation: u32, run_id: &str) -> Result<Vec<u8>> {
     let mut tensors: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::new();
     for sac in [&agent.take_off, &agent.flight_landing] {
         for p in sac.actor.net.params() {
@@ -220,6 +229,7 @@ pub fn policy_blob(agent: &Agent, version: u64, incarnation: u32) -> Result<Vec<
         ("format".to_string(), POLICY_FORMAT.to_string()),
         ("version".to_string(), version.to_string()),
         ("incarnation".to_string(), incarnation.to_string()),
+        ("run_id".to_string(), run_id.to_string()),
     ]);
     safetensors::serialize(views, Some(meta)).map_err(|e| LearnerError::Weights(e.to_string()))
 }

@@ -11,6 +11,9 @@ pub enum LearnerError {
     Missing { file: PathBuf, tensor: String },
     #[error("checkpoint {file}: {message}")]
     Checkpoint { file: PathBuf, message: String },
+    /// A loss or gradient with a NaN or an infinity: the step was not taken.
+    #[error("not finite: {0} (the step was not taken)")]
+    NonFinite(String),
     #[error("weights blob: {0}")]
     Weights(String),
     #[error(transparent)]

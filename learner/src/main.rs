@@ -48,6 +48,10 @@ struct Cli {
     /// Transport of the local actors: auto, shm or grpc.
     #[arg(long, default_value = "shm")]
     actor_transport: String,
+    /// Serve a non-loopback address without a token: anyone who reaches the port may
+    /// register, insert, sample and stop the run.
+    #[arg(long)]
+    insecure: bool,
 }
 
 #[derive(Subcommand)]
@@ -89,13 +93,20 @@ enum Command {
         #[arg(long, default_value_t = 50)]
         jumps: usize,
     },
-    /// Print a running learner's status (gRPC `tgpo.v1.Learner/Status`).
+    /// Print a running learner's status (gRPC `tgpo.v1.Learner/Status`). Token and TLS from
+    /// the environment: TGPO_TOKEN (or TGPO_TOKEN_FILE), TGPO_TLS_CA, TGPO_TLS_CERT/KEY.
     Status {
         #[arg(long, default_value = "http://127.0.0.1:50051")]
         addr: String,
         /// Every field of the status message (debug form) instead of a summary.
         #[arg(long)]
         raw: bool,
+    },
+    /// End a running learner's run as SIGTERM does (gRPC `tgpo.v1.Learner/Stop`, an admin
+    /// call: the admin token in TGPO_TOKEN or TGPO_TOKEN_FILE; TLS from TGPO_TLS_*).
+    Stop {
+        #[arg(long, default_value = "http://127.0.0.1:50051")]
+        addr: String,
     },
     /// Exit 0 if a learner answers grpc.health.v1 SERVING (container health checks).
     Health {
@@ -165,6 +176,7 @@ fn main() -> anyhow::Result<()> {
                 max_episodes: cli.max_episodes,
                 addr: cli.addr,
                 actor_transport: cli.actor_transport,
+                insecure: cli.insecure,
             },
             cancel,
         );
@@ -179,7 +191,7 @@ fn main() -> anyhow::Result<()> {
             tgpo_learner::checkpoint::load(&mut agent, &checkpoint)?;
             tgpo_proto::fsx::write_atomic(
                 &out,
-                &tgpo_learner::checkpoint::policy_blob(&agent, agent.updates, 0)?,
+                &tgpo_learner::checkpoint::policy_blob(&agent, agent.updates, 0, "")?,
             )?;
             println!("{} (version {})", out.display(), agent.updates);
         }
@@ -199,17 +211,32 @@ fn main() -> anyhow::Result<()> {
         }
         Command::Status { addr, raw } => {
             let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-            let s = rt.block_on(async {
-                let mut c = tgpo_proto::pb::learner_client::LearnerClient::connect(addr.clone())
-                    .await
-                    .with_context(|| format!("connecting to {addr}"))?;
-                anyhow::Ok(c.status(tgpo_proto::pb::LearnerStatusRequest {}).await?.into_inner())
-            })?;
+            let creds = tgpo_proto::net::ClientCreds::from_env().map_err(anyhow::Error::msg)?;
+            let s = rt
+                .block_on(async {
+                    let ch = tgpo_proto::net::connect(&addr, &creds).await?;
+                    let mut c = tgpo_proto::pb::learner_client::LearnerClient::new(ch)
+                        .max_decoding_message_size(1 << 30);
+                    tgpo_proto::net::call(c.status(tgpo_proto::pb::LearnerStatusRequest {})).await
+                })
+                .map_err(|s| anyhow::anyhow!("{addr}: {}", s.message()))?;
             if raw {
                 println!("{s:?}");
             } else {
                 print!("{}", tgpo_learner::service::status_text(&s));
             }
+        }
+        Command::Stop { addr } => {
+            let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+            let creds = tgpo_proto::net::ClientCreds::from_env().map_err(anyhow::Error::msg)?;
+            let r = rt
+                .block_on(async {
+                    let ch = tgpo_proto::net::connect(&addr, &creds).await?;
+                    let mut c = tgpo_proto::pb::learner_client::LearnerClient::new(ch);
+                    tgpo_proto::net::call(c.stop(tgpo_proto::pb::StopRequest {})).await
+                })
+                .map_err(|s| anyhow::anyhow!("{addr}: {}", s.message()))?;
+            println!("{}", if r.already { "the run was already stopping" } else { "stopping" });
         }
         Command::Health { addr, service } => tgpo_proto::net::health_command(&addr, &service),
         Command::Bench { config, paper, seconds, warmup } => {

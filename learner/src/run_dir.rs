@@ -112,6 +112,10 @@ pub struct RunRecord {
     pub incarnation: u32,
     /// Every actor id handed out so far is below this.
     pub actor_ids_below: u32,
+    /// The run's random id, the same over its starts (absent in older folders: made at the
+    /// next start): in every weights blob's metadata, so actors take only this run's weights.
+    #[serde(default)]
+    pub run_id: u64,
 }
 
 /// Actor ids are reserved in blocks of this many, one durable write a block.
@@ -135,6 +139,9 @@ impl ActorIds {
             Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
         };
         rec.incarnation += 1;
+        if rec.run_id == 0 {
+            rec.run_id = rand::random::<u64>() | 1;
+        }
         let next = rec.actor_ids_below;
         write_atomic(&path, serde_json::to_string_pretty(&rec)?.as_bytes())
             .with_context(|| format!("writing {}", path.display()))?;
@@ -143,6 +150,11 @@ impl ActorIds {
 
     pub fn incarnation(&self) -> u32 {
         self.state.lock().unwrap_or_else(|e| e.into_inner()).1.incarnation
+    }
+
+    /// The run's id, as hex (HelloReply.run_id, the blobs' `run_id`).
+    pub fn run_id(&self) -> String {
+        format!("{:016x}", self.state.lock().unwrap_or_else(|e| e.into_inner()).1.run_id)
     }
 
     /// The next id; an error if its block could not be recorded (nothing is handed out).
@@ -199,6 +211,7 @@ mod tests {
         // A crash: nothing of `first` is saved but what `next` recorded.
         let second = ActorIds::start(&paths).unwrap();
         assert_eq!(second.incarnation(), 2);
+        assert_eq!(second.run_id(), first.run_id(), "one id over the run's starts");
         let b = second.next().unwrap();
         assert!(a.iter().all(|&x| x < b), "{b} after {a:?}");
         std::fs::remove_dir_all(&dir).unwrap();

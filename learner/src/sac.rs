@@ -168,6 +168,9 @@ impl Sac {
         let (q2, t2) = self.q2.net.forward_tape(&x)?;
         let (e1, e2) = ((&q1 - &y)?, (&q2 - &y)?);
         let critic_loss = (e1.sqr()?.mean_all()? + e2.sqr()?.mean_all()?)?;
+        if !scalar(&critic_loss)?.is_finite() {
+            return Err(crate::error::LearnerError::NonFinite("critic loss".into()));
+        }
         let (g1, _) = self.q1.net.backward(&t1, &(&e1 * (2.0 / n))?, true, false)?;
         let (g2, _) = self.q2.net.backward(&t2, &(&e2 * (2.0 / n))?, true, false)?;
         let grads: Vec<Option<Tensor>> =

@@ -119,7 +119,7 @@ fn the_weights_blob_carries_both_policies_and_nothing_else() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut agent = Agent::new(&small(vec![32, 32]), 2).unwrap();
     train(&mut agent, &mut rng, 2);
-    let blob = checkpoint::policy_blob(&agent, 42, 0).unwrap();
+    let blob = checkpoint::policy_blob(&agent, 42, 0, "").unwrap();
     let set = PolicySet::from_blob(&blob).unwrap();
     assert_eq!(set.version, 42);
     // The actors' evaluation (plain loops) and the learner's (candle) are the same function.
@@ -149,7 +149,7 @@ fn the_weights_blob_carries_both_policies_and_nothing_else() {
     assert!(PolicySet::from_blob(b"not a blob").is_err());
     // Networks of another observation layout are refused.
     let other = Agent::with_dims(OBS_DIM + 1, ACT_DIM, &small(vec![32, 32]), 2).unwrap();
-    let e = PolicySet::from_blob(&checkpoint::policy_blob(&other, 1, 0).unwrap()).unwrap_err();
+    let e = PolicySet::from_blob(&checkpoint::policy_blob(&other, 1, 0, "").unwrap()).unwrap_err();
     assert!(e.to_string().contains("takes 18 inputs"), "{e}");
 }
 

@@ -16,6 +16,7 @@ pub enum Reason {
     UnknownPhase,
     BadFlag,
     WrongLayout,
+    TooLarge,
 }
 
 impl Reason {
@@ -26,6 +27,7 @@ impl Reason {
             Reason::UnknownPhase => "unknown phase",
             Reason::BadFlag => "flag not 0 or 1",
             Reason::WrongLayout => "wrong layout",
+            Reason::TooLarge => "beyond replay.max_abs_value",
         }
     }
 }
@@ -75,6 +77,12 @@ impl ShmTransition {
     /// Values the C struct can hold but a transition must not: a NaN or infinity, an unknown
     /// phase, a flag other than 0 or 1.
     pub fn check(&self) -> Result<(), FieldError> {
+        self.check_within(f32::MAX)
+    }
+
+    /// [`ShmTransition::check`], and every value's magnitude at most `max_abs`
+    /// (`replay.max_abs_value`): a poisoned 1e30 is refused like a NaN.
+    pub fn check_within(&self, max_abs: f32) -> Result<(), FieldError> {
         if Phase::try_from(self.phase as i32).map_or(true, |p| p == Phase::Unspecified) {
             return Err(err("phase".into(), Reason::UnknownPhase, format!("value {}", self.phase)));
         }
@@ -90,6 +98,10 @@ impl ShmTransition {
                 let field = if vals.len() == 1 { name.to_string() } else { format!("{name}[{i}]") };
                 return Err(err(field, Reason::NotFinite, format!("{}", vals[i])));
             }
+            if let Some(i) = vals.iter().position(|v| v.abs() > max_abs) {
+                let field = if vals.len() == 1 { name.to_string() } else { format!("{name}[{i}]") };
+                return Err(err(field, Reason::TooLarge, format!("{} > {max_abs}", vals[i])));
+            }
         }
         for (name, v) in [("terminal", self.terminal), ("truncated", self.truncated)] {
             if v > 1 {
@@ -99,8 +111,8 @@ impl ShmTransition {
         Ok(())
     }
 
-    /// The row of a wire transition, checked (lengths, then [`ShmTransition::check`]).
-    pub fn from_pb(t: &pb::Transition) -> Result<Self, FieldError> {
+    /// The row of a wire transition, checked (lengths, then [`ShmTransition::check_within`]).
+    pub fn from_pb(t: &pb::Transition, max_abs: f32) -> Result<Self, FieldError> {
         let terms = t.terms.unwrap_or_default();
         let row = ShmTransition {
             obs: copy_exact::<OBS_DIM>("obs", &t.obs)?,
@@ -118,7 +130,7 @@ impl ShmTransition {
             policy_version: t.policy_version,
             ..Default::default()
         };
-        row.check()?;
+        row.check_within(max_abs)?;
         Ok(row)
     }
 
@@ -156,23 +168,23 @@ mod tests {
         row.obs[3] = 0.5;
         row.episode_id = 7;
         row.terms[6] = -1.0;
-        assert_eq!(ShmTransition::from_pb(&row.to_pb()).unwrap(), row);
+        assert_eq!(ShmTransition::from_pb(&row.to_pb(), 1e6).unwrap(), row);
 
         let mut t = row.to_pb();
         t.obs.pop();
-        let e = ShmTransition::from_pb(&t).unwrap_err();
+        let e = ShmTransition::from_pb(&t, 1e6).unwrap_err();
         assert_eq!((e.field.as_str(), e.reason), ("obs", Reason::WrongLength));
 
         let mut t = row.to_pb();
         t.next_obs[4] = f32::NAN;
-        let e = ShmTransition::from_pb(&t).unwrap_err();
+        let e = ShmTransition::from_pb(&t, 1e6).unwrap_err();
         assert_eq!((e.field.as_str(), e.reason), ("next_obs[4]", Reason::NotFinite));
 
         let mut t = row.to_pb();
         t.phase = 9;
-        assert_eq!(ShmTransition::from_pb(&t).unwrap_err().reason, Reason::UnknownPhase);
+        assert_eq!(ShmTransition::from_pb(&t, 1e6).unwrap_err().reason, Reason::UnknownPhase);
         t.phase = 0;
-        assert_eq!(ShmTransition::from_pb(&t).unwrap_err().reason, Reason::UnknownPhase);
+        assert_eq!(ShmTransition::from_pb(&t, 1e6).unwrap_err().reason, Reason::UnknownPhase);
 
         let mut r = good();
         r.truncated = 2;
@@ -180,6 +192,11 @@ mod tests {
         let mut r = good();
         r.reward = f32::INFINITY;
         assert_eq!(r.check().unwrap_err().field, "reward");
+        let mut t = good().to_pb();
+        t.obs[2] = 2e6;
+        let e = ShmTransition::from_pb(&t, 1e6).unwrap_err();
+        assert_eq!((e.field.as_str(), e.reason), ("obs[2]", Reason::TooLarge));
+        assert!(ShmTransition::from_pb(&t, 1e7).is_ok());
     }
 
     #[test]

@@ -13,10 +13,12 @@
 //! - [`policy`]: the policy weights blob and the policies' forward pass, as actors run them.
 //! - [`weights`]: the iceoryx2 channel that carries weights to same-host actors.
 //! - [`writer`]: the writers to the replay (shared memory, gRPC); [`net`]: every channel's
-//!   timeouts and keepalives.
+//!   timeouts, keepalives, credentials and bounds; [`auth`]: tokens and roles; [`tls`]: TLS
+//!   from PEM files.
 //! - [`run_paths`]: the files of a run folder, by name.
 //! - [`fsx`]: atomic, durable file writes; [`host`]: host identity, peak memory, signals, logs.
 
+pub mod auth;
 pub mod codec;
 pub mod config;
 pub mod convert;
@@ -28,6 +30,7 @@ pub mod run_paths;
 pub mod shm;
 pub mod spaces;
 pub mod terms;
+pub mod tls;
 pub mod weights;
 pub mod writer;
 

@@ -1,9 +1,25 @@
-//! Every gRPC channel's and server's timeouts and keepalives, defined once, so that a dead or
-//! black-holed peer is noticed instead of waited on forever.
+//! Every gRPC channel's and server's timeouts, keepalives, credentials and bounds, defined
+//! once, so that a dead or black-holed peer is noticed instead of waited on forever and a
+//! hostile one holds no more than its share (docs/SECURITY.md).
 
+use std::collections::HashMap;
+use std::net::{IpAddr, SocketAddr};
+use std::path::{Path, PathBuf};
+use std::pin::Pin;
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex};
+use std::task::{Context, Poll};
 use std::time::Duration;
 
-use tonic::transport::{Endpoint, Server};
+use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
+use tokio::net::TcpStream;
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::server::{Connected, TcpConnectInfo};
+use tonic::transport::{Channel, ClientTlsConfig, Endpoint, Server};
+
+use crate::auth::{Bearer, Guard, Refusals, Token, TOKEN_ENV};
+use crate::config::SecurityConfig;
+use crate::tls;
 
 /// How long a connection attempt may take, TCP and HTTP/2 handshake together ([`connect`]).
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
@@ -18,38 +34,319 @@ pub const CALL_TIMEOUT: Duration = Duration::from_secs(15);
 /// it (a partition costs the actor this much stepping per try).
 pub const REPORT_TIMEOUT: Duration = Duration::from_secs(3);
 
-/// A client endpoint for `url` with the project's timeouts and keepalives (no per-request
-/// deadline: streams such as WatchPolicy and Insert live long; unary calls use [`call`]).
-pub fn endpoint(url: &str) -> Result<Endpoint, tonic::transport::Error> {
-    Ok(Endpoint::from_shared(url.to_string())?
+/// A client's credentials: the token its calls carry and the TLS it speaks to `https://` URLs.
+#[derive(Clone, Default)]
+pub struct ClientCreds {
+    pub token: Option<Token>,
+    pub tls: Option<ClientTlsConfig>,
+}
+
+impl std::fmt::Debug for ClientCreds {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ClientCreds").field("token", &self.token).field("tls", &self.tls.is_some()).finish()
+    }
+}
+
+fn env_path(k: &str) -> Option<PathBuf> {
+    std::env::var_os(k).filter(|v| !v.is_empty()).map(PathBuf::from)
+}
+
+impl ClientCreds {
+    /// No token, no TLS (loopback).
+    pub fn none() -> Self {
+        Self::default()
+    }
+
+    /// The token (`TGPO_TOKEN`, or `token_file`) and TLS files given.
+    pub fn from_files(
+        token_file: Option<&Path>,
+        ca: Option<&Path>,
+        cert: Option<&Path>,
+        key: Option<&Path>,
+        domain: Option<&str>,
+    ) -> Result<Self, String> {
+        Ok(Self {
+            token: Token::read(TOKEN_ENV, token_file)?,
+            tls: tls::client_config(ca, cert, key, domain)?,
+        })
+    }
+
+    /// Everything from the environment: `TGPO_TOKEN` or `TGPO_TOKEN_FILE`, `TGPO_TLS_CA`,
+    /// `TGPO_TLS_CERT`, `TGPO_TLS_KEY`, `TGPO_TLS_DOMAIN` (health checks, tools).
+    pub fn from_env() -> Result<Self, String> {
+        let domain = std::env::var(tls::DOMAIN_ENV).ok().filter(|d| !d.is_empty());
+        Self::from_files(
+            env_path("TGPO_TOKEN_FILE").as_deref(),
+            env_path(tls::CA_ENV).as_deref(),
+            env_path(tls::CERT_ENV).as_deref(),
+            env_path(tls::KEY_ENV).as_deref(),
+            domain.as_deref(),
+        )
+    }
+
+    /// A server's own calls to its peers (the learner to a standalone replay): its cluster
+    /// token, `security.tls_ca` to trust and its certificate to present.
+    pub fn of_server(sec: &SecurityConfig, guard: &Guard) -> Result<Self, String> {
+        Ok(Self {
+            token: guard.cluster_token().cloned(),
+            tls: tls::client_config(
+                sec.tls_ca.as_deref(),
+                sec.tls_cert.as_deref(),
+                sec.tls_key.as_deref(),
+                None,
+            )?,
+        })
+    }
+}
+
+/// A channel whose every call carries the token.
+pub type AuthChannel = InterceptedService<Channel, Bearer>;
+
+/// A client endpoint for `url` with the project's timeouts, keepalives and TLS (no
+/// per-request deadline: streams such as WatchPolicy and Insert live long; unary calls use
+/// [`call`]). An `https://` URL needs a CA to trust.
+pub fn endpoint(url: &str, creds: &ClientCreds) -> Result<Endpoint, tonic::Status> {
+    let bad = |e: String| tonic::Status::invalid_argument(format!("address {url:?}: {e}"));
+    let mut ep = Endpoint::from_shared(url.to_string())
+        .map_err(|e| bad(e.to_string()))?
         .connect_timeout(CONNECT_TIMEOUT)
         .http2_keep_alive_interval(KEEPALIVE_INTERVAL)
         .keep_alive_timeout(KEEPALIVE_TIMEOUT)
         .keep_alive_while_idle(true)
-        .tcp_nodelay(true))
+        .tcp_nodelay(true);
+    if url.starts_with("https://") {
+        let Some(t) = &creds.tls else {
+            return Err(bad(
+                "an https:// URL needs a CA certificate to trust (--tls-ca or TGPO_TLS_CA)".into()
+            ));
+        };
+        ep = ep.tls_config(t.clone()).map_err(|e| bad(e.to_string()))?;
+    }
+    Ok(ep)
 }
 
 /// Connects to `url` within [`CONNECT_TIMEOUT`] (a peer that accepts TCP but never completes
 /// the HTTP/2 handshake, as behind a partition, is given up on too).
-pub async fn connect(url: &str) -> Result<tonic::transport::Channel, tonic::Status> {
-    let ep = endpoint(url).map_err(|e| tonic::Status::invalid_argument(format!("address {url:?}: {e}")))?;
-    connect_endpoint(ep, url).await
+pub async fn connect(url: &str, creds: &ClientCreds) -> Result<AuthChannel, tonic::Status> {
+    connect_endpoint(endpoint(url, creds)?, url, creds).await
 }
 
 /// [`connect`] for an endpoint already configured (windows, limits).
-pub async fn connect_endpoint(ep: Endpoint, url: &str) -> Result<tonic::transport::Channel, tonic::Status> {
+pub async fn connect_endpoint(
+    ep: Endpoint,
+    url: &str,
+    creds: &ClientCreds,
+) -> Result<AuthChannel, tonic::Status> {
     match tokio::time::timeout(CONNECT_TIMEOUT, ep.connect()).await {
-        Ok(Ok(ch)) => Ok(ch),
-        Ok(Err(e)) => Err(tonic::Status::unavailable(format!("{url}: {e}"))),
+        Ok(Ok(ch)) => Ok(InterceptedService::new(ch, Bearer::new(creds.token.as_ref()))),
+        Ok(Err(e)) => Err(tonic::Status::unavailable(format!("{url}: {}", error_chain(&e)))),
         Err(_) => Err(tonic::Status::unavailable(format!("{url}: no connection within {CONNECT_TIMEOUT:?}"))),
     }
 }
 
-/// A server builder with the same keepalives (a client that vanished is dropped).
-pub fn server() -> Server {
-    Server::builder()
-        .http2_keepalive_interval(Some(KEEPALIVE_INTERVAL))
-        .http2_keepalive_timeout(Some(KEEPALIVE_TIMEOUT))
+/// An error with its sources ("transport error: invalid peer certificate: UnknownIssuer").
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut src = e.source();
+    while let Some(c) = src {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        src = c.source();
+    }
+    s
+}
+
+/// What a server checks and bounds: its tokens, its TLS, its limits.
+#[derive(Clone, Debug)]
+pub struct ServerSecurity {
+    pub guard: Guard,
+    pub tls: Option<tonic::transport::ServerTlsConfig>,
+    pub limits: SecurityConfig,
+}
+
+impl ServerSecurity {
+    /// From `[security]` for a server bound to `bound`. Without a cluster token a server
+    /// bound to anything but a loopback address refuses to start, unless `insecure`.
+    pub fn new(sec: &SecurityConfig, bound: SocketAddr, insecure: bool) -> Result<Self, String> {
+        let guard = Guard::from_config(sec)?;
+        if !guard.requires_token() && !bound.ip().is_loopback() && !insecure {
+            return Err(format!(
+                "{bound} is not a loopback address and no token is set: anyone who reaches it could                  insert, sample and stop the run. Set {TOKEN_ENV} or security.token_file (and TLS:                  security.tls_cert, security.tls_key), or start with --insecure to accept that"
+            ));
+        }
+        if insecure && !guard.requires_token() {
+            tracing::warn!(%bound, "--insecure: serving without a token; anyone who reaches this port controls the run");
+        }
+        Ok(Self { guard, tls: tls::server_config(sec)?, limits: sec.clone() })
+    }
+
+    /// No tokens, no TLS, default bounds (tests and loopback servers).
+    pub fn open() -> Self {
+        Self { guard: Guard::open(), tls: None, limits: SecurityConfig::default() }
+    }
+
+    /// The URL scheme clients must use.
+    pub fn scheme(&self) -> &'static str {
+        if self.tls.is_some() {
+            "https"
+        } else {
+            "http"
+        }
+    }
+
+    /// The server builder: keepalives (a client that vanished is dropped), TLS, streams per
+    /// connection, a cap on every call's deadline, small headers, and the token check in front
+    /// of every service.
+    pub fn server(
+        &self,
+    ) -> Result<Server<tower::layer::util::Stack<Guard, tower::layer::util::Identity>>, String> {
+        let l = &self.limits;
+        let mut b = Server::builder()
+            .http2_keepalive_interval(Some(KEEPALIVE_INTERVAL))
+            .http2_keepalive_timeout(Some(KEEPALIVE_TIMEOUT))
+            .max_concurrent_streams(l.max_streams_per_connection as u32)
+            .concurrency_limit_per_connection(l.max_streams_per_connection)
+            .timeout(Duration::from_secs_f64(l.max_wait_s) + CALL_GRACE)
+            .http2_max_header_list_size(MAX_HEADER_BYTES)
+            .http2_max_pending_accept_reset_streams(Some(64));
+        if let Some(t) = &self.tls {
+            b = b.tls_config(t.clone()).map_err(|e| format!("TLS: {}", error_chain(&e)))?;
+        }
+        Ok(b.layer(self.guard.clone()))
+    }
+
+    /// Accepted connections within `max_connections` in all and `max_connections_per_ip`
+    /// from one address; one beyond them is closed at once and counted.
+    pub fn incoming(
+        &self,
+        listener: tokio::net::TcpListener,
+    ) -> impl tokio_stream::Stream<Item = std::io::Result<BoundedConn>> + Send + 'static {
+        let limits = Arc::new(ConnLimits {
+            max: self.limits.max_connections,
+            per_ip: self.limits.max_connections_per_ip,
+            open: Mutex::default(),
+            refusals: self.guard.refusals.clone(),
+        });
+        async_stream(listener, limits)
+    }
+}
+
+/// Headers one call may carry (a token is small).
+pub const MAX_HEADER_BYTES: u32 = 16 << 10;
+/// What a server adds to `security.max_wait_s` before it cuts a call off (the handler's own
+/// deadline fires first and says more).
+pub const CALL_GRACE: Duration = Duration::from_secs(5);
+
+struct ConnLimits {
+    max: usize,
+    per_ip: usize,
+    /// Open connections by peer address, and their sum under key `None`.
+    open: Mutex<HashMap<Option<IpAddr>, usize>>,
+    refusals: Arc<Refusals>,
+}
+
+impl ConnLimits {
+    fn admit(self: &Arc<Self>, peer: IpAddr) -> Option<ConnPermit> {
+        let mut open = self.open.lock().unwrap_or_else(|e| e.into_inner());
+        let (all, one) = (open.get(&None).copied().unwrap_or(0), open.get(&Some(peer)).copied().unwrap_or(0));
+        if all >= self.max || one >= self.per_ip {
+            self.refusals.connections_refused.fetch_add(1, Ordering::Relaxed);
+            return None;
+        }
+        *open.entry(None).or_default() += 1;
+        *open.entry(Some(peer)).or_default() += 1;
+        Some(ConnPermit { limits: self.clone(), peer })
+    }
+}
+
+struct ConnPermit {
+    limits: Arc<ConnLimits>,
+    peer: IpAddr,
+}
+
+impl Drop for ConnPermit {
+    fn drop(&mut self) {
+        let mut open = self.limits.open.lock().unwrap_or_else(|e| e.into_inner());
+        for k in [None, Some(self.peer)] {
+            if let Some(n) = open.get_mut(&k) {
+                *n = n.saturating_sub(1);
+                if *n == 0 {
+                    open.remove(&k);
+                }
+            }
+        }
+    }
+}
+
+fn async_stream(
+    listener: tokio::net::TcpListener,
+    limits: Arc<ConnLimits>,
+) -> impl tokio_stream::Stream<Item = std::io::Result<BoundedConn>> + Send + 'static {
+    futures_util::stream::unfold((listener, limits), |(listener, limits)| async move {
+        loop {
+            match listener.accept().await {
+                Ok((stream, peer)) => {
+                    let Some(permit) = limits.admit(peer.ip()) else {
+                        drop(stream);
+                        continue;
+                    };
+                    let _ = stream.set_nodelay(true);
+                    return Some((Ok(BoundedConn { stream, _permit: permit }), (listener, limits)));
+                }
+                // Out of file descriptors and the like: the server goes on (tonic logs it).
+                Err(e) => return Some((Err(e), (listener, limits))),
+            }
+        }
+    })
+}
+
+/// A TCP connection that holds its place within the connection limits until dropped.
+pub struct BoundedConn {
+    stream: TcpStream,
+    _permit: ConnPermit,
+}
+
+impl Connected for BoundedConn {
+    type ConnectInfo = TcpConnectInfo;
+    fn connect_info(&self) -> Self::ConnectInfo {
+        self.stream.connect_info()
+    }
+}
+
+impl AsyncRead for BoundedConn {
+    fn poll_read(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &mut ReadBuf<'_>,
+    ) -> Poll<std::io::Result<()>> {
+        Pin::new(&mut self.stream).poll_read(cx, buf)
+    }
+}
+
+impl AsyncWrite for BoundedConn {
+    fn poll_write(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &[u8],
+    ) -> Poll<std::io::Result<usize>> {
+        Pin::new(&mut self.stream).poll_write(cx, buf)
+    }
+    fn poll_flush(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
+        Pin::new(&mut self.stream).poll_flush(cx)
+    }
+    fn poll_shutdown(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
+        Pin::new(&mut self.stream).poll_shutdown(cx)
+    }
+    fn poll_write_vectored(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        bufs: &[std::io::IoSlice<'_>],
+    ) -> Poll<std::io::Result<usize>> {
+        Pin::new(&mut self.stream).poll_write_vectored(cx, bufs)
+    }
+    fn is_write_vectored(&self) -> bool {
+        self.stream.is_write_vectored()
+    }
 }
 
 /// Runs one unary call with [`CALL_TIMEOUT`]: a peer that does not answer in time gives
@@ -73,11 +370,11 @@ pub async fn call_within<T>(
 
 /// A grpc.health.v1 check of `service` ("" = the whole server) at `url`, as container health
 /// checks run it (`learner health`, `replay health`): Ok when SERVING, else what was found.
-pub async fn check_health(url: &str, service: &str) -> Result<(), String> {
+pub async fn check_health(url: &str, service: &str, creds: &ClientCreds) -> Result<(), String> {
     use tonic_health::pb::{
         health_check_response::ServingStatus, health_client::HealthClient, HealthCheckRequest,
     };
-    let ch = connect(url).await.map_err(|s| s.message().to_string())?;
+    let ch = connect(url, creds).await.map_err(|s| s.message().to_string())?;
     let req = HealthCheckRequest { service: service.to_string() };
     let r = call(HealthClient::new(ch).check(req)).await.map_err(|s| format!("{url}: {}", s.message()))?;
     match ServingStatus::try_from(r.status) {
@@ -88,12 +385,14 @@ pub async fn check_health(url: &str, service: &str) -> Result<(), String> {
 }
 
 /// The `health` subcommand of the binaries: exits 0 when SERVING, 1 otherwise (with the
-/// reason on stderr).
+/// reason on stderr). TLS from the environment ([`ClientCreds::from_env`]); health needs no
+/// token.
 pub fn health_command(url: &str, service: &str) -> ! {
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build();
-    let r = match rt {
-        Ok(rt) => rt.block_on(check_health(url, service)),
-        Err(e) => Err(e.to_string()),
+    let r = match (rt, ClientCreds::from_env()) {
+        (Ok(rt), Ok(creds)) => rt.block_on(check_health(url, service, &creds)),
+        (Err(e), _) => Err(e.to_string()),
+        (_, Err(e)) => Err(e),
     };
     match r {
         Ok(()) => {

@@ -105,6 +105,9 @@ pub struct PolicySet {
     /// Which start of the run published them (metadata `incarnation`; absent: 0): weights of
     /// a resumed learner are newer than any of an earlier start, whatever their `version`.
     pub incarnation: u32,
+    /// The run that published them (metadata `run_id`; absent: ""): an actor takes only its
+    /// learner's run's weights.
+    pub run_id: String,
     pub take_off: PolicyNet,
     pub flight_landing: PolicyNet,
 }
@@ -140,6 +143,7 @@ impl PolicySet {
             None => 0,
             Some(v) => v.parse().map_err(|_| err(format!("metadata `incarnation` {v:?} is not a number")))?,
         };
+        let run_id = meta.get("run_id").cloned().unwrap_or_default();
         let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| err(e.to_string()))?;
         let read = |phase: Phase| -> Result<PolicyNet, PolicyError> {
             let prefix = blob_prefix(phase);
@@ -183,6 +187,7 @@ impl PolicySet {
         Ok(Self {
             version,
             incarnation,
+            run_id,
             take_off: read(Phase::TakeOff)?,
             flight_landing: read(Phase::FlightLanding)?,
         })

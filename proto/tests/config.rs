@@ -94,8 +94,12 @@ fn the_cluster_config_is_the_default_with_cluster_addresses() {
         Config::load(&resolve_asset(Path::new("assets/configs/default.toml"))).expect("default.toml");
     let mut cluster =
         Config::load(&resolve_asset(Path::new("deploy/cluster.toml"))).expect("deploy/cluster.toml");
-    assert_eq!(cluster.training.replay_url, "http://replay:50052");
-    assert_eq!(cluster.training.advertise_url, "http://learner:50051");
+    assert_eq!(cluster.training.replay_url, "https://replay:50052");
+    assert_eq!(cluster.training.advertise_url, "https://learner:50051");
+    // Tokens and mutual TLS are on (deploy/make-certs.sh makes the files).
+    let s = &cluster.security;
+    assert!(s.token_file.is_some() && s.admin_token_file.is_some() && s.tls_client_ca.is_some());
+    cluster.security = default.security.clone();
     // Addresses and checkpoint pacing are the cluster's; everything else is default.toml's.
     let (t, r) = (&default.training, &default.replay);
     cluster.training.addr = t.addr.clone();

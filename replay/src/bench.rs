@@ -95,13 +95,18 @@ pub fn grpc_rate(clients: usize, opts: &BenchOptions) -> anyhow::Result<f64> {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let url = format!("http://{}", listener.local_addr()?);
         let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-        let server = tokio::spawn(crate::grpc::serve(replay.clone(), listener, async {
-            let _ = stop_rx.await;
-        }));
+        let server = tokio::spawn(crate::grpc::serve(
+            replay.clone(),
+            tgpo_proto::net::ServerSecurity::open(),
+            listener,
+            async {
+                let _ = stop_rx.await;
+            },
+        ));
         let max = replay.config().max_message_bytes;
         let mut writers = Vec::new();
         for _ in 0..clients {
-            writers.push(GrpcWriter::connect(&url, max).await?);
+            writers.push(GrpcWriter::connect(&url, &tgpo_proto::net::ClientCreds::none(), max).await?);
         }
         let t0 = Instant::now();
         let end = t0 + Duration::from_secs_f64(opts.seconds);
@@ -195,7 +200,7 @@ pub fn baselines(batch: usize) -> (f64, f64) {
         let back: tgpo_proto::pb::InsertRequest =
             prost::Message::decode(bytes.as_slice()).expect("own encoding");
         for t in &back.transitions {
-            std::hint::black_box(ShmTransition::from_pb(t).expect("valid rows"));
+            std::hint::black_box(ShmTransition::from_pb(t, 1e6).expect("valid rows"));
         }
         n += back.transitions.len() as u64;
     }

@@ -116,6 +116,12 @@ pub fn save(replay: &Replay, path: &Path) -> Result<CheckpointInfo> {
 /// Reads a checkpoint: both tables, or an error naming what is wrong with the file.
 pub fn load(path: &Path) -> Result<(Vec<TableSnapshot>, u32)> {
     let data = std::fs::read(path).map_err(|e| cerr(path, e.to_string()))?;
+    load_bytes(&data, path)
+}
+
+/// [`load`] of a checkpoint's bytes (`path` names it in errors). Any bytes give tables or an
+/// error, never a panic (the `replay_checkpoint` fuzz target).
+pub fn load_bytes(data: &[u8], path: &Path) -> Result<(Vec<TableSnapshot>, u32)> {
     if data.len() < MAGIC.len() + 4 || &data[..MAGIC.len()] != MAGIC {
         return Err(cerr(path, "not a tgpo replay checkpoint (bad magic)"));
     }

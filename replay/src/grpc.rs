@@ -1,16 +1,21 @@
 //! The replay's gRPC face: the `tgpo.v1.Replay` service, grpc.health.v1 and server reflection
-//! (so `grpcurl -plaintext HOST:PORT list` works), served until a shutdown future resolves.
+//! (so `grpcurl HOST:PORT list` works), behind the server's tokens, TLS and bounds
+//! ([`tgpo_proto::net::ServerSecurity`]), served until a shutdown future resolves.
 
 use std::future::Future;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
+
+use tgpo_proto::auth::Refusals;
+use tgpo_proto::net::ServerSecurity;
 
 use tgpo_proto::convert::{check_layout, Reason};
 use tgpo_proto::pb::replay_server::{Replay as ReplayApi, ReplayServer};
 use tgpo_proto::pb::{self, Phase};
 use tgpo_proto::shm::ShmTransition;
 use tokio::sync::mpsc;
-use tokio_stream::wrappers::{ReceiverStream, TcpListenerStream};
+use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 
 use crate::checkpoint;
@@ -32,15 +37,36 @@ const SAMPLE_ROW_BYTES: usize = 4 * (17 + 12 + 1 + 17) + 2 + 8 + 32;
 /// google.rpc.Code INVALID_ARGUMENT, as carried in `Refusal.code`.
 const INVALID_ARGUMENT: i32 = 3;
 
-/// The service implementation: a handle on the shared state.
+/// The service implementation: a handle on the shared state, and what bounds its callers.
 #[derive(Clone)]
 pub struct ReplayGrpc {
     replay: Arc<Replay>,
+    /// The server's refusals (status).
+    auth: Arc<Refusals>,
+    /// Sample calls waiting now, at most `security.max_pending_samples`; the longest wait.
+    pending_samples: Arc<tokio::sync::Semaphore>,
+    max_wait: Duration,
+    samples_shed: Arc<AtomicU64>,
 }
 
 impl ReplayGrpc {
-    pub fn new(replay: Arc<Replay>) -> Self {
-        Self { replay }
+    pub fn new(replay: Arc<Replay>, sec: &ServerSecurity) -> Self {
+        Self {
+            replay,
+            auth: sec.guard.refusals.clone(),
+            pending_samples: Arc::new(tokio::sync::Semaphore::new(sec.limits.max_pending_samples)),
+            max_wait: Duration::from_secs_f64(sec.limits.max_wait_s),
+            samples_shed: Arc::default(),
+        }
+    }
+
+    /// The tables' status with this server's refusals.
+    pub fn status(&self) -> pb::ReplayStatus {
+        pb::ReplayStatus {
+            auth: Some(self.auth.to_pb()),
+            samples_shed: self.samples_shed.load(Ordering::Relaxed),
+            ..self.replay.status()
+        }
     }
 
     /// The tonic service, with the configured message size limit both ways.
@@ -84,7 +110,7 @@ async fn handle_insert(
     let mut rows = Vec::with_capacity(req.transitions.len());
     let mut refusals = Vec::new();
     for (i, t) in req.transitions.iter().enumerate() {
-        match ShmTransition::from_pb(t) {
+        match ShmTransition::from_pb(t, replay.config().max_abs_value) {
             Ok(r) => rows.push(r),
             Err(e) => {
                 replay.count_refused(Some(e.reason), 1);
@@ -180,9 +206,19 @@ impl ReplayApi for ReplayGrpc {
                 self.replay.config().max_message_bytes
             )));
         }
-        let timeout = Duration::from_millis(if req.timeout_ms == 0 { 1000 } else { req.timeout_ms as u64 });
+        // A peer's wait is capped, and so is the number of waiting samples: held calls cannot
+        // take the blocking pool that inserts need.
+        let timeout = Duration::from_millis(if req.timeout_ms == 0 { 1000 } else { req.timeout_ms as u64 })
+            .min(self.max_wait);
+        let Ok(permit) = self.pending_samples.clone().try_acquire_owned() else {
+            self.samples_shed.fetch_add(1, Ordering::Relaxed);
+            return Err(Status::resource_exhausted(
+                "as many Sample calls as security.max_pending_samples allows are waiting already",
+            ));
+        };
         let replay = self.replay.clone();
         let rows = tokio::task::spawn_blocking(move || {
+            let _permit = permit;
             let mut rows = Vec::new();
             let table = replay.table(phase).expect("checked above");
             table.sample(req.batch_size as usize, Some(timeout), &mut rand::rng(), &mut rows).map(|()| rows)
@@ -194,7 +230,7 @@ impl ReplayApi for ReplayGrpc {
     }
 
     async fn status(&self, _: Request<pb::StatusRequest>) -> Result<Response<pb::ReplayStatus>, Status> {
-        Ok(Response::new(self.replay.status()))
+        Ok(Response::new(self.status()))
     }
 
     async fn checkpoint(
@@ -248,23 +284,32 @@ pub fn reflection_services() -> anyhow::Result<(
 }
 
 /// Serves the replay service, health and reflection on `listener` until `shutdown` resolves.
+/// Health says NOT_SERVING (the whole server and `tgpo.v1.Replay`) from the moment `shutdown`
+/// resolves, while open calls finish.
 pub async fn serve(
     replay: Arc<Replay>,
+    sec: ServerSecurity,
     listener: tokio::net::TcpListener,
     shutdown: impl Future<Output = ()> + Send,
 ) -> anyhow::Result<()> {
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<ReplayServer<ReplayGrpc>>().await;
     let (reflection, reflection_alpha) = reflection_services()?;
-    tgpo_proto::net::server()
+    let shutdown = async move {
+        shutdown.await;
+        health.set_not_serving::<ReplayServer<ReplayGrpc>>().await;
+        health.set_service_status("", tonic_health::ServingStatus::NotServing).await;
+    };
+    sec.server()
+        .map_err(anyhow::Error::msg)?
         .initial_stream_window_size(STREAM_WINDOW)
         .initial_connection_window_size(CONNECTION_WINDOW)
         .tcp_nodelay(true)
         .add_service(health_service)
         .add_service(reflection)
         .add_service(reflection_alpha)
-        .add_service(ReplayGrpc::new(replay).into_server())
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+        .add_service(ReplayGrpc::new(replay, &sec).into_server())
+        .serve_with_incoming_shutdown(sec.incoming(listener), shutdown)
         .await?;
     Ok(())
 }

@@ -38,6 +38,10 @@ enum Command {
         /// Do not subscribe over shared memory (gRPC only).
         #[arg(long)]
         no_shm: bool,
+        /// Serve a non-loopback address without a token (anyone who reaches it may insert,
+        /// sample and checkpoint).
+        #[arg(long)]
+        insecure: bool,
     },
     /// Print one JSON line about a checkpoint file: each table's rows and counters, and the
     /// rows of each actor (what a cluster's accounting compares with actors' acknowledgements).
@@ -53,6 +57,7 @@ enum Command {
         service: String,
     },
     /// Send synthetic transitions to a replay server; prints one JSON line of what was sent.
+    /// Token and TLS from the environment (TGPO_TOKEN, TGPO_TLS_CA, ...).
     Publish {
         /// `shm` (iceoryx2, same host) or `grpc`.
         #[arg(long, default_value = "grpc")]
@@ -115,19 +120,25 @@ fn main() -> anyhow::Result<()> {
             let o = PublishOptions { actor_id, batches, batch, bad_every };
             let rep = match transport.as_str() {
                 "shm" => publish_shm(&target, &o)?,
-                "grpc" => tokio::runtime::Builder::new_current_thread()
-                    .enable_all()
-                    .build()?
-                    .block_on(publish_grpc(&target, &o))?,
+                "grpc" => tokio::runtime::Builder::new_current_thread().enable_all().build()?.block_on(
+                    publish_grpc(
+                        &target,
+                        &tgpo_proto::net::ClientCreds::from_env().map_err(anyhow::Error::msg)?,
+                        &o,
+                    ),
+                )?,
                 other => anyhow::bail!("--transport {other:?}: expected shm or grpc"),
             };
             println!("{}", serde_json::to_string(&rep)?);
             Ok(())
         }
-        Command::Serve { config, addr, shm_service, checkpoint, no_shm } => {
-            let mut cfg = match &config {
-                Some(p) => tgpo_proto::config::Config::load(p)?.replay,
-                None => ReplayConfig::default(),
+        Command::Serve { config, addr, shm_service, checkpoint, no_shm, insecure } => {
+            let (mut cfg, security) = match &config {
+                Some(p) => {
+                    let c = tgpo_proto::config::Config::load(p)?;
+                    (c.replay, c.security)
+                }
+                None => (ReplayConfig::default(), Default::default()),
             };
             if let Some(a) = addr {
                 cfg.addr = a;
@@ -139,13 +150,19 @@ fn main() -> anyhow::Result<()> {
                 cfg.checkpoint = checkpoint;
             }
             cfg.validate().map_err(|e| anyhow::anyhow!("replay config: `{}`: {}", e.key, e.reason))?;
-            serve(cfg, !no_shm, tgpo_proto::host::cancel_on_signal()?)
+            serve(cfg, &security, insecure, !no_shm, tgpo_proto::host::cancel_on_signal()?)
         }
     }
 }
 
 /// Serves until `cancel` (SIGINT/SIGTERM), then checkpoints.
-fn serve(cfg: ReplayConfig, shm: bool, cancel: tokio_util::sync::CancellationToken) -> anyhow::Result<()> {
+fn serve(
+    cfg: ReplayConfig,
+    security: &tgpo_proto::config::SecurityConfig,
+    insecure: bool,
+    shm: bool,
+    cancel: tokio_util::sync::CancellationToken,
+) -> anyhow::Result<()> {
     let replay = Arc::new(Replay::new(cfg.clone())?);
     if let Some(path) = cfg.checkpoint.as_ref().filter(|p| p.exists()) {
         let digest = checkpoint::restore(&replay, path)?;
@@ -159,10 +176,14 @@ fn serve(cfg: ReplayConfig, shm: bool, cancel: tokio_util::sync::CancellationTok
             .await
             .with_context(|| format!("binding {}", cfg.addr))?;
         let addr = listener.local_addr()?;
+        let sec = tgpo_proto::net::ServerSecurity::new(security, addr, insecure)
+            .map_err(|e| anyhow::anyhow!("replay {addr}: {e}"))?;
         // One line on stdout for scripts and tests: where to connect.
         println!(
-            "replay listening on {addr} (shm service {:?})",
-            if shm { cfg.shm_service.as_str() } else { "off" }
+            "replay listening on {addr} (shm service {:?}, {}, token {})",
+            if shm { cfg.shm_service.as_str() } else { "off" },
+            if sec.tls.is_some() { "TLS" } else { "plaintext" },
+            if sec.guard.requires_token() { "required" } else { "off" },
         );
         info!(%addr, shm, capacity = cfg.capacity, "serving");
         if let (Some(path), true) = (cfg.checkpoint.clone(), cfg.checkpoint_every_s > 0.0) {
@@ -181,7 +202,7 @@ fn serve(cfg: ReplayConfig, shm: bool, cancel: tokio_util::sync::CancellationTok
                 }
             });
         }
-        let server = grpc::serve(replay.clone(), listener, cancel.clone().cancelled_owned());
+        let server = grpc::serve(replay.clone(), sec, listener, cancel.clone().cancelled_owned());
         tokio::select! {
             r = server => r,
             _ = async {

@@ -63,8 +63,12 @@ pub fn publish_shm(service: &str, o: &PublishOptions) -> anyhow::Result<PublishR
     Ok(rep)
 }
 
-pub async fn publish_grpc(url: &str, o: &PublishOptions) -> anyhow::Result<PublishReport> {
-    let mut w = GrpcWriter::connect(url, 64 << 20).await?;
+pub async fn publish_grpc(
+    url: &str,
+    creds: &tgpo_proto::net::ClientCreds,
+    o: &PublishOptions,
+) -> anyhow::Result<PublishReport> {
+    let mut w = GrpcWriter::connect(url, creds, 64 << 20).await?;
     let mut rep = PublishReport::default();
     for b in 0..o.batches {
         let (rows, bad) = batch_rows(o, b);

@@ -64,6 +64,7 @@ struct Refused {
     wrong_layout: AtomicU64,
     malformed: AtomicU64,
     bad_flag: AtomicU64,
+    too_large: AtomicU64,
 }
 
 impl Refused {
@@ -74,6 +75,7 @@ impl Refused {
             Reason::UnknownPhase => &self.unknown_phase,
             Reason::BadFlag => &self.bad_flag,
             Reason::WrongLayout => &self.wrong_layout,
+            Reason::TooLarge => &self.too_large,
         };
         c.fetch_add(n, Ordering::Relaxed);
     }
@@ -87,6 +89,7 @@ impl Refused {
             wrong_layout: l(&self.wrong_layout),
             malformed: l(&self.malformed) + tgpo_proto::codec::malformed_count(),
             bad_flag: l(&self.bad_flag),
+            too_large: l(&self.too_large),
         }
     }
 }
@@ -98,6 +101,9 @@ struct Mark {
     inserted: [u64; 2],
     sampled: [u64; 2],
 }
+
+/// Actors the replay keeps figures for (status); beyond it the longest unseen are forgotten.
+pub const MAX_ACTORS_SEEN: usize = 65_536;
 
 pub struct Replay {
     config: ReplayConfig,
@@ -171,7 +177,7 @@ impl Replay {
         let mut by_phase: [Vec<ShmTransition>; 2] = [Vec::new(), Vec::new()];
         let mut out = InsertOutcome::default();
         for (i, row) in rows.iter().enumerate() {
-            match row.check() {
+            match row.check_within(self.config.max_abs_value) {
                 // Padding zeroed: equal contents give equal checkpoint digests.
                 Ok(()) => {
                     by_phase[(row.phase - 1) as usize].push(ShmTransition { _pad0: [0; 2], _pad1: 0, ..*row })
@@ -220,6 +226,13 @@ impl Replay {
             for r in rows {
                 note(r.actor_id, 1);
             }
+        }
+        // Actor ids come from peers: the longest unseen quarter goes beyond the bound.
+        if actors.len() > MAX_ACTORS_SEEN {
+            let mut seen: Vec<u64> = actors.values().map(|a| a.last_seen_unix_ms).collect();
+            seen.sort_unstable();
+            let cut = seen[seen.len() / 4];
+            actors.retain(|_, a| a.last_seen_unix_ms > cut);
         }
     }
 
@@ -300,6 +313,7 @@ impl Replay {
             grpc_inserted: self.inserted_by(Transport::Grpc),
             uptime_s: self.started.elapsed().as_secs_f64(),
             peak_rss_bytes: tgpo_proto::host::peak_rss_bytes(),
+            ..Default::default()
         }
     }
 }

@@ -44,7 +44,7 @@ fn checkpoint_kill_restart_gives_the_same_contents() {
 
     let (mut a, url) = spawn_server(&ckpt, "kill-a");
     let (before, digest) = rt.block_on(async {
-        let mut w = GrpcWriter::connect(&url, 64 << 20).await.unwrap();
+        let mut w = GrpcWriter::connect(&url, &tgpo_proto::net::ClientCreds::none(), 64 << 20).await.unwrap();
         for b in 0..5u64 {
             let mut rows = synthetic_rows(400, 7);
             rows.iter_mut().for_each(|r| r.episode_id += 100 * b);

@@ -191,7 +191,7 @@ fn bad_input_is_refused_counted_and_the_server_lives() {
         assert_eq!(size(), 6);
 
         // On a stream: refusals in the ack, and the stream goes on.
-        let mut w = GrpcWriter::connect(&url, 1 << 20).await.unwrap();
+        let mut w = GrpcWriter::connect(&url, &tgpo_proto::net::ClientCreds::none(), 1 << 20).await.unwrap();
         let mut bad = rows.clone();
         bad[0].phase = 5;
         w.send(&bad).await.unwrap();

@@ -1,6 +1,8 @@
 //! Helpers for the cross-process tests: the workspace's binaries, processes that are killed
 //! when a test ends, and waiting on conditions with a deadline.
 
+pub mod fuzz;
+
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -63,9 +65,16 @@ impl Drop for Proc {
 
 /// Starts `learner` and returns it with the address and metrics address from its first line.
 pub fn start_learner(args: &[&str], stderr: &Path) -> (Proc, String, String) {
+    start_learner_env(args, &[], stderr)
+}
+
+/// [`start_learner`] with environment variables added (tokens).
+pub fn start_learner_env(args: &[&str], env: &[(&str, &str)], stderr: &Path) -> (Proc, String, String) {
     let log = std::fs::File::create(stderr).expect("log file");
-    let mut p =
-        Proc::spawn("learner", Command::new(bin("learner")).args(args).stdout(Stdio::piped()).stderr(log));
+    let mut p = Proc::spawn(
+        "learner",
+        Command::new(bin("learner")).args(args).envs(env.iter().copied()).stdout(Stdio::piped()).stderr(log),
+    );
     let mut line = String::new();
     let mut out = BufReader::new(p.child.stdout.take().expect("stdout"));
     out.read_line(&mut line).expect("first line");

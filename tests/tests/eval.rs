@@ -11,7 +11,7 @@ fn eval_writes_table_3_and_figures_deterministically() {
     let cfg = tgpo_proto::config::Config::default();
     let agent = tgpo_learner::agent::Agent::new(&cfg, 5).unwrap();
     let policy = dir.path().join("policy.safetensors");
-    std::fs::write(&policy, tgpo_learner::checkpoint::policy_blob(&agent, 7, 0).unwrap()).unwrap();
+    std::fs::write(&policy, tgpo_learner::checkpoint::policy_blob(&agent, 7, 0, "").unwrap()).unwrap();
     let run = |out: &str| {
         let o = Command::new(bin("actor"))
             .args(["eval", "--checkpoint", policy.to_str().unwrap(), "--jumps", "3", "--seed", "11", "--out"])

@@ -91,7 +91,7 @@ fn a_short_run_of_the_default_config_learns_to_jump() {
     let lcfg = tgpo_proto::config::Config::load(&cfg).unwrap();
     let agent = tgpo_learner::agent::Agent::new(&lcfg, 0).unwrap();
     let initial = dir.path().join("initial.safetensors");
-    std::fs::write(&initial, tgpo_learner::checkpoint::policy_blob(&agent, 0, 0).unwrap()).unwrap();
+    std::fs::write(&initial, tgpo_learner::checkpoint::policy_blob(&agent, 0, 0, "").unwrap()).unwrap();
     let before = eval(&initial, &cfg, &dir.path().join("eval-initial"));
     let after =
         eval(&run.join("checkpoints/best_policy.safetensors"), &cfg, &dir.path().join("eval-trained"));

@@ -162,7 +162,7 @@ fn policy_from_checkpoint(cfg: &Path, path: &Path) -> tgpo_proto::policy::Policy
     let lcfg = tgpo_proto::config::Config::load(cfg).unwrap();
     let mut agent = tgpo_learner::agent::Agent::new(&lcfg, 0).unwrap();
     tgpo_learner::checkpoint::load(&mut agent, path).unwrap();
-    let blob = tgpo_learner::checkpoint::policy_blob(&agent, agent.updates, 0).unwrap();
+    let blob = tgpo_learner::checkpoint::policy_blob(&agent, agent.updates, 0, "").unwrap();
     tgpo_proto::policy::PolicySet::from_blob(&blob).unwrap()
 }
 

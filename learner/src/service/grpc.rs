@@ -1,5 +1,7 @@
-//! The learner's gRPC face: `tgpo.v1.Learner` (actors' registration, weights, reports; status),
-//! plus grpc.health.v1 and server reflection on the same address.
+//! The learner's gRPC face: `tgpo.v1.Learner` (actors' registration, weights, reports; status;
+//! Stop), plus grpc.health.v1 and server reflection on the same address, behind the server's
+//! tokens, TLS and bounds ([`tgpo_proto::net::ServerSecurity`]). What a peer sends is bounded
+//! here: string lengths, episodes per report, reports per second, actors tracked.
 
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
@@ -24,6 +26,23 @@ pub struct LearnerGrpc {
     pub replay_status: ReplayStatusFn,
     /// The validation judge (absent when the best policy is judged by training window).
     pub best: Option<Arc<std::sync::Mutex<Best>>>,
+    /// The largest message accepted (`replay.max_message_bytes`).
+    pub max_message_bytes: usize,
+}
+
+/// The longest hostname, host id or transport name accepted (a DNS name is at most 253).
+pub const MAX_NAME_BYTES: usize = 256;
+/// Episodes one report may carry (an actor keeps at most 1,000 unsent).
+pub const MAX_EPISODES_PER_REPORT: usize = 4096;
+
+fn check_name(field: &str, v: &str) -> Result<(), Status> {
+    if v.len() > MAX_NAME_BYTES {
+        return Err(Status::invalid_argument(format!(
+            "{field}: {} bytes, at most {MAX_NAME_BYTES}",
+            v.len()
+        )));
+    }
+    Ok(())
 }
 
 /// Seeds of actor `id`'s episodes start here (distinct per actor and per run seed).
@@ -68,6 +87,11 @@ pub fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::LearnerS
         seconds_since_checkpoint: ck.last_ok.map_or(-1.0, |t| t.elapsed().as_secs_f64()),
         incarnation: shared.incarnation,
         last_checkpoint_set: ck.last_set.clone(),
+        auth: Some(shared.auth.to_pb()),
+        nonfinite_batches: shared.nonfinite_batches.load(Ordering::Relaxed),
+        reports_refused: shared.reports_refused.load(Ordering::Relaxed),
+        actors_evicted: shared.actors_evicted.load(Ordering::Relaxed),
+        cannot_train: shared.cannot_train().unwrap_or_default(),
     }
 }
 
@@ -77,9 +101,11 @@ impl LearnerApi for LearnerGrpc {
         let req = request.into_inner();
         let layout = req.layout.ok_or_else(|| Status::invalid_argument("layout: required"))?;
         check_layout(&layout).map_err(|e| Status::invalid_argument(e.to_string()))?;
+        check_name("hostname", &req.hostname)?;
+        check_name("host_id", &req.host_id)?;
         let s = &self.shared;
         let actor_id = s.ids.next().map_err(|e| Status::unavailable(format!("recording actor ids: {e}")))?;
-        s.actors.lock().unwrap_or_else(|e| e.into_inner()).insert(
+        s.add_actor(
             actor_id,
             ActorEntry {
                 hostname: req.hostname.clone(),
@@ -103,6 +129,7 @@ impl LearnerApi for LearnerGrpc {
             weights_shm_service: s.weights_shm_service.clone(),
             seed: actor_seed(s.seed, actor_id),
             incarnation: s.incarnation,
+            run_id: s.run_id.clone(),
         }))
     }
 
@@ -139,7 +166,15 @@ impl LearnerApi for LearnerGrpc {
 
     async fn report(&self, request: Request<pb::ReportRequest>) -> Result<Response<pb::ReportReply>, Status> {
         let r = request.into_inner();
-        self.shared.report(&r);
+        check_name("hostname", &r.hostname)?;
+        check_name("transport", &r.transport)?;
+        if r.episodes.len() > MAX_EPISODES_PER_REPORT {
+            return Err(Status::invalid_argument(format!(
+                "episodes: {} in one report, at most {MAX_EPISODES_PER_REPORT}",
+                r.episodes.len()
+            )));
+        }
+        self.shared.report(&r).map_err(Status::resource_exhausted)?;
         Ok(Response::new(pb::ReportReply {
             latest_version: self.shared.policy_version(),
             stop: self.shared.stopping(),
@@ -179,6 +214,16 @@ impl LearnerApi for LearnerGrpc {
         let replay = (self.replay_status)();
         Ok(Response::new(status(&self.shared, replay)))
     }
+
+    /// Admin (tgpo_proto::auth::role_of): ends the run as SIGTERM does.
+    async fn stop(&self, _: Request<pb::StopRequest>) -> Result<Response<pb::StopReply>, Status> {
+        let already = self.shared.stopping();
+        if !already {
+            tracing::warn!("stop requested over gRPC (admin token)");
+            self.shared.cancel.cancel();
+        }
+        Ok(Response::new(pb::StopReply { already }))
+    }
 }
 
 /// Serves the learner service, health and reflection — and the embedded replay's service, so
@@ -186,19 +231,23 @@ impl LearnerApi for LearnerGrpc {
 pub async fn serve(
     svc: LearnerGrpc,
     replay: Option<tgpo_proto::pb::replay_server::ReplayServer<tgpo_replay::grpc::ReplayGrpc>>,
+    sec: tgpo_proto::net::ServerSecurity,
     listener: tokio::net::TcpListener,
     shutdown: impl std::future::Future<Output = ()> + Send,
 ) -> anyhow::Result<()> {
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<LearnerServer<LearnerGrpc>>().await;
     // "" stays SERVING while the process answers (liveness); `tgpo.v1.Learner` is SERVING only
-    // while training can go on: NOT_SERVING while a standalone replay is away and once the run
-    // is ending (readiness).
+    // while training can go on: NOT_SERVING while a standalone replay is away, while training
+    // cannot go on (batch after batch not finite, or the loop failed) and once the run is
+    // ending (readiness).
     let (shared, h) = (svc.shared.clone(), health.clone());
     tokio::spawn(async move {
         let mut was = true;
         loop {
-            let ready = !shared.stopping() && !shared.replay_away.as_ref().is_some_and(|a| a.is_away());
+            let ready = !shared.stopping()
+                && !shared.replay_away.as_ref().is_some_and(|a| a.is_away())
+                && shared.cannot_train().is_none();
             if ready != was {
                 if ready {
                     h.set_serving::<LearnerServer<LearnerGrpc>>().await;
@@ -216,15 +265,20 @@ pub async fn serve(
             .set_serving::<tgpo_proto::pb::replay_server::ReplayServer<tgpo_replay::grpc::ReplayGrpc>>()
             .await;
     }
-    tgpo_proto::net::server()
+    // Evaluators send a policy blob back (ReportValidation): decoding allows the replay's size.
+    let max_in = svc.max_message_bytes;
+    sec.server()
+        .map_err(anyhow::Error::msg)?
         .initial_stream_window_size(tgpo_proto::writer::STREAM_WINDOW)
         .initial_connection_window_size(tgpo_proto::writer::CONNECTION_WINDOW)
         .add_service(health_service)
         .add_service(v1)
         .add_service(v1alpha)
-        .add_service(LearnerServer::new(svc).max_encoding_message_size(1 << 30))
+        .add_service(
+            LearnerServer::new(svc).max_encoding_message_size(1 << 30).max_decoding_message_size(max_in),
+        )
         .add_optional_service(replay)
-        .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), shutdown)
+        .serve_with_incoming_shutdown(sec.incoming(listener), shutdown)
         .await?;
     Ok(())
 }

@@ -106,6 +106,36 @@ pub fn render(s: &pb::LearnerStatus) -> String {
         "Scheduled checkpoints that failed (training went on).",
         &one(s.checkpoint_failures as f64),
     );
+    let auth = s.auth.unwrap_or_default();
+    metric(
+        "tgpo_auth_refused_total",
+        "counter",
+        "Calls refused before any handler, and connections closed over the limits, by reason.",
+        &[
+            ("{reason=\"missing_token\"}".into(), auth.missing_token as f64),
+            ("{reason=\"wrong_token\"}".into(), auth.wrong_token as f64),
+            ("{reason=\"not_admin\"}".into(), auth.not_admin as f64),
+            ("{reason=\"connection_limit\"}".into(), auth.connections_refused as f64),
+        ],
+    );
+    metric(
+        "tgpo_nonfinite_batches_total",
+        "counter",
+        "Batches skipped because a loss or gradient was not finite (weights untouched).",
+        &one(s.nonfinite_batches as f64),
+    );
+    metric(
+        "tgpo_reports_refused_total",
+        "counter",
+        "Actor reports refused for coming faster than security.reports_per_s.",
+        &one(s.reports_refused as f64),
+    );
+    metric(
+        "tgpo_can_train",
+        "gauge",
+        "0 while training cannot go on (health NOT_SERVING), else 1.",
+        &one(s.cannot_train.is_empty() as u8 as f64),
+    );
     metric(
         "tgpo_incarnation",
         "gauge",

@@ -51,6 +51,8 @@ pub struct RunOptions {
     pub addr: Option<String>,
     /// `--transport` of the local actors.
     pub actor_transport: String,
+    /// Serve a non-loopback address without a token (`--insecure`).
+    pub insecure: bool,
 }
 
 /// The config file as read (sent to actors as it is) and as checked, with the command line's
@@ -96,6 +98,9 @@ struct LocalActor {
 struct LocalActors {
     exe: PathBuf,
     url: String,
+    /// Their credentials, in their environment: the cluster token, and the CA (and, for
+    /// mutual TLS, the learner's own certificate) when the learner speaks TLS.
+    env: Vec<(&'static str, std::ffi::OsString)>,
     actors: Vec<LocalActor>,
 }
 
@@ -109,6 +114,7 @@ impl LocalActors {
         Command::new(&self.exe)
             .args(["--learner-addr", &self.url])
             .args(args)
+            .envs(self.env.iter().map(|(k, v)| (k, v)))
             .stdout(Stdio::null())
             .stderr(stderr)
             .spawn()
@@ -120,10 +126,32 @@ impl LocalActors {
             })
     }
 
-    fn spawn(o: &RunOptions, url: &str, cfg: &Config, paths: &RunPaths) -> anyhow::Result<Self> {
+    fn spawn(
+        o: &RunOptions,
+        url: &str,
+        cfg: &Config,
+        paths: &RunPaths,
+        sec: &tgpo_proto::net::ServerSecurity,
+    ) -> anyhow::Result<Self> {
+        let mut env = Vec::new();
+        if let Some(t) = sec.guard.cluster_token() {
+            env.push((tgpo_proto::auth::TOKEN_ENV, t.expose().into()));
+        }
+        let s = &cfg.security;
+        if sec.tls.is_some() && o.local_actors > 0 {
+            let ca = s.tls_ca.clone().context(
+                "local actors of a learner with TLS need security.tls_ca (the CA that signed security.tls_cert)",
+            )?;
+            env.push((tgpo_proto::tls::CA_ENV, ca.into()));
+            if s.tls_client_ca.is_some() {
+                env.push((tgpo_proto::tls::CERT_ENV, s.tls_cert.clone().unwrap_or_default().into()));
+                env.push((tgpo_proto::tls::KEY_ENV, s.tls_key.clone().unwrap_or_default().into()));
+            }
+        }
         let mut me = Self {
             exe: std::env::current_exe()?.with_file_name("actor"),
             url: url.to_string(),
+            env,
             actors: Vec::new(),
         };
         // A standalone replay serves no shared memory: local actors reach it over gRPC.
@@ -224,17 +252,25 @@ impl ReplaySide {
         resume: Option<&SetPaths>,
         rt: &tokio::runtime::Runtime,
         learner_url: &str,
+        sec: &tgpo_proto::net::ServerSecurity,
     ) -> anyhow::Result<(Self, Source)> {
         let t = &cfg.training;
         if !t.replay_url.is_empty() {
             let away = Arc::new(ReplayAway::default());
             // Connected on first use: a replay that is not up yet (or restarting) is waited
             // for by the training loop, not an error at start.
+            // The learner calls its replay with its cluster token, `security.tls_ca` to trust
+            // and its own certificate to present (for a replay that asks for one).
+            let creds = tgpo_proto::net::ClientCreds::of_server(&cfg.security, &sec.guard)
+                .map_err(|e| anyhow::anyhow!("[security] for replay_url: {e}"))?;
             let channel = {
                 let _guard = rt.enter();
-                tgpo_proto::net::endpoint(&t.replay_url)
-                    .with_context(|| format!("[training] replay_url {}", t.replay_url))?
-                    .connect_lazy()
+                let ep = tgpo_proto::net::endpoint(&t.replay_url, &creds)
+                    .map_err(|e| anyhow::anyhow!("[training] replay_url: {}", e.message()))?;
+                tonic::service::interceptor::InterceptedService::new(
+                    ep.connect_lazy(),
+                    tgpo_proto::auth::Bearer::new(creds.token.as_ref()),
+                )
             };
             let client = tgpo_proto::pb::replay_client::ReplayClient::new(channel)
                 .max_decoding_message_size(cfg.replay.max_message_bytes);
@@ -284,7 +320,7 @@ fn checkpoint_all(
     let p = set.paths.clone();
     let ctx = |f: std::path::PathBuf| move || format!("writing {}", f.display());
     set.write(&p.agent(), &checkpoint::agent_bytes(agent)?).with_context(ctx(p.agent()))?;
-    let blob = checkpoint::policy_blob(agent, agent.updates, shared.incarnation)?;
+    let blob = checkpoint::policy_blob(agent, agent.updates, shared.incarnation, &shared.run_id)?;
     set.write(&p.policy(), &blob).with_context(ctx(p.policy()))?;
     if let Some(r) = tables {
         let i = tgpo_replay::checkpoint::save(r, &p.replay())?;
@@ -310,13 +346,15 @@ fn serve(
     rt: &tokio::runtime::Runtime,
     svc: grpc::LearnerGrpc,
     tables: Option<&Arc<Replay>>,
+    sec: &tgpo_proto::net::ServerSecurity,
     listener: tokio::net::TcpListener,
     metrics_addr: &str,
     stop_serving: CancellationToken,
 ) -> anyhow::Result<(tokio::task::JoinHandle<anyhow::Result<()>>, String)> {
     let (shared, replay_status) = (svc.shared.clone(), svc.replay_status.clone());
-    let replay_svc = tables.cloned().map(|r| ReplayGrpc::new(r).into_server());
-    let server = rt.spawn(grpc::serve(svc, replay_svc, listener, stop_serving.cancelled_owned()));
+    let replay_svc = tables.cloned().map(|r| ReplayGrpc::new(r, sec).into_server());
+    let server =
+        rt.spawn(grpc::serve(svc, replay_svc, sec.clone(), listener, stop_serving.cancelled_owned()));
     let mut shown = String::from("off");
     if !metrics_addr.is_empty() {
         let l = rt
@@ -394,11 +432,14 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
         .block_on(tokio::net::TcpListener::bind(&t.addr))
         .with_context(|| format!("binding [training] addr {}", t.addr))?;
     let addr = listener.local_addr()?;
+    let sec = tgpo_proto::net::ServerSecurity::new(&cfg.security, addr, o.insecure)
+        .map_err(|e| anyhow::anyhow!("learner {addr}: {e}"))?;
     // Remote actors are told `advertised`; local ones use `url`.
-    let (advertised, url) = t.urls(addr, &tgpo_proto::host::hostname());
-    let (mut replay, source) = ReplaySide::start(&cfg, resume_from.as_ref(), &rt, &advertised)?;
+    let (advertised, url) = t.urls(addr, &tgpo_proto::host::hostname(), sec.scheme());
+    let (mut replay, source) = ReplaySide::start(&cfg, resume_from.as_ref(), &rt, &advertised, &sec)?;
+    let run_id = ids.run_id();
 
-    let blob = checkpoint::policy_blob(&agent, agent.updates, incarnation)?;
+    let blob = checkpoint::policy_blob(&agent, agent.updates, incarnation, &run_id)?;
     let weights_service = format!("{}/weights", cfg.replay.shm_service);
     let weights = WeightsPublisher::open(&weights_service, blob.len())
         .map_err(|e| warn!("weights over shared memory off: {e}"))
@@ -417,6 +458,8 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
         cancel.clone(),
         replay.away.clone(),
         ids,
+        cfg.security.clone(),
+        sec.guard.refusals.clone(),
     ));
     let best = Arc::new(Mutex::new(Best::open(run_dir.clone(), &cfg)));
     let validating = t.validate_every_s > 0.0;
@@ -425,15 +468,26 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
         let tables = tables.clone();
         Arc::new(move || tables.as_ref().map(|r| r.status()))
     };
-    let svc =
-        grpc::LearnerGrpc { shared: shared.clone(), replay_status, best: validating.then(|| best.clone()) };
+    let svc = grpc::LearnerGrpc {
+        shared: shared.clone(),
+        replay_status,
+        best: validating.then(|| best.clone()),
+        max_message_bytes: cfg.replay.max_message_bytes,
+    };
     // The servers outlive the training loop: actors hear "stop" and evaluators report last.
     let stop_serving = CancellationToken::new();
     let (server, metrics_addr) =
-        serve(&rt, svc, tables.as_ref(), listener, &t.metrics_addr, stop_serving.clone())?;
+        serve(&rt, svc, tables.as_ref(), &sec, listener, &t.metrics_addr, stop_serving.clone())?;
     // One line on stdout for scripts and tests.
     println!("learner listening on {addr} (metrics {metrics_addr}, run dir {})", root.display());
-    let actors = Arc::new(Mutex::new(LocalActors::spawn(&o, &url, &cfg, &paths)?));
+    info!(
+        %addr,
+        tls = sec.tls.is_some(),
+        token = sec.guard.requires_token(),
+        mutual_tls = cfg.security.tls_client_ca.is_some(),
+        "serving"
+    );
+    let actors = Arc::new(Mutex::new(LocalActors::spawn(&o, &url, &cfg, &paths, &sec)?));
     let progress = {
         let (sh, rd, la) = (shared.clone(), run_dir.clone(), actors.clone());
         let window = (!validating).then(|| best.clone());
@@ -596,6 +650,28 @@ pub fn status_text(s: &tgpo_proto::pb::LearnerStatus) -> String {
     if s.checkpoint_failures > 0 {
         let _ =
             writeln!(o, "checkpoints: {} failed, last: {}", s.checkpoint_failures, s.last_checkpoint_error);
+    }
+    if !s.cannot_train.is_empty() {
+        let _ = writeln!(o, "TRAINING CANNOT GO ON: {}", s.cannot_train);
+    }
+    if s.nonfinite_batches > 0 {
+        let _ = writeln!(o, "batches skipped (a loss or gradient not finite): {}", s.nonfinite_batches);
+    }
+    if let Some(a) =
+        s.auth.filter(|a| a.missing_token + a.wrong_token + a.not_admin + a.connections_refused > 0)
+    {
+        let _ = writeln!(
+            o,
+            "refused: {} calls without a token, {} with a wrong one, {} admin calls with the cluster token, {} connections over the limits",
+            a.missing_token, a.wrong_token, a.not_admin, a.connections_refused
+        );
+    }
+    if s.reports_refused + s.actors_evicted > 0 {
+        let _ = writeln!(
+            o,
+            "reports refused (over security.reports_per_s): {} | actors evicted (over security.max_actors): {}",
+            s.reports_refused, s.actors_evicted
+        );
     }
     if s.replay_away {
         let _ = writeln!(o, "replay: AWAY (training waits for it; {} outages so far)", s.replay_outages);

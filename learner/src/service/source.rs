@@ -8,14 +8,21 @@ use candle_core::Device;
 use tgpo_proto::pb::{self, replay_client::ReplayClient};
 use tgpo_proto::shm::ShmTransition;
 use tgpo_replay::{Replay, ReplayError};
-use tonic::transport::Channel;
 
 use crate::agent::Phase;
 use crate::sac::Batch;
 
 pub enum Source {
-    Embedded { replay: Arc<Replay>, rng: rand_chacha::ChaCha8Rng, rows: Vec<ShmTransition> },
-    Remote { client: ReplayClient<Channel>, rt: tokio::runtime::Handle, away: Arc<ReplayAway> },
+    Embedded {
+        replay: Arc<Replay>,
+        rng: rand_chacha::ChaCha8Rng,
+        rows: Vec<ShmTransition>,
+    },
+    Remote {
+        client: ReplayClient<tgpo_proto::net::AuthChannel>,
+        rt: tokio::runtime::Handle,
+        away: Arc<ReplayAway>,
+    },
 }
 
 /// Whether a standalone replay answers: set while it is away (restarting, unreachable), so that

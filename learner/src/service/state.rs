@@ -34,6 +34,9 @@ pub struct ActorEntry {
     pub transitions: [u64; 4],
     /// Has been answered `stop` (the run is over).
     pub told_stop: bool,
+    /// Its report budget (a token bucket of `security.reports_per_s`) and when it was filled.
+    pub report_budget: f64,
+    pub budget_at: Option<Instant>,
 }
 
 /// One phase's figures of its last update.
@@ -144,6 +147,18 @@ pub struct Shared {
     /// This start of the run and its actor ids (`RUN/run.json`).
     pub ids: crate::run_dir::ActorIds,
     pub incarnation: u32,
+    /// The run's id (hex; `RUN/run.json`), in every weights blob.
+    pub run_id: String,
+    /// Bounds on what actors may do (`[security]`), and the refusals of this learner's server.
+    pub limits: tgpo_proto::config::SecurityConfig,
+    pub auth: Arc<tgpo_proto::auth::Refusals>,
+    /// Batches skipped for a non-finite loss or gradient; reports refused for their rate;
+    /// actors evicted to keep within `security.max_actors`.
+    pub nonfinite_batches: AtomicU64,
+    pub reports_refused: AtomicU64,
+    pub actors_evicted: AtomicU64,
+    /// Why training cannot go on now (health NOT_SERVING), if it cannot.
+    cannot_train: Mutex<Option<String>>,
     /// Actors dropped after a heartbeat timeout.
     pub actors_lost: AtomicU64,
     /// Local actor processes started again after they died.
@@ -191,6 +206,8 @@ impl Shared {
         cancel: CancellationToken,
         replay_away: Option<Arc<super::source::ReplayAway>>,
         ids: crate::run_dir::ActorIds,
+        limits: tgpo_proto::config::SecurityConfig,
+        auth: Arc<tgpo_proto::auth::Refusals>,
     ) -> Self {
         let (policy, _) = tokio::sync::watch::channel(Arc::new((counters.policy_version, blob)));
         Self {
@@ -204,7 +221,14 @@ impl Shared {
             run_dir,
             replay_away,
             incarnation: ids.incarnation(),
+            run_id: ids.run_id(),
             ids,
+            limits,
+            auth,
+            nonfinite_batches: AtomicU64::new(0),
+            reports_refused: AtomicU64::new(0),
+            actors_evicted: AtomicU64::new(0),
+            cannot_train: Mutex::default(),
             actors_lost: AtomicU64::new(0),
             local_actor_restarts: AtomicU64::new(0),
             updates: AtomicU64::new(counters.updates),
@@ -240,6 +264,37 @@ impl Shared {
         self.cancel.is_cancelled()
     }
 
+    /// Why training cannot go on (None: it can).
+    pub fn cannot_train(&self) -> Option<String> {
+        self.cannot_train.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+
+    pub fn set_cannot_train(&self, why: Option<String>) {
+        if let Some(w) = &why {
+            tracing::error!("training cannot go on: {w}");
+        }
+        *self.cannot_train.lock().unwrap_or_else(|e| e.into_inner()) = why;
+    }
+
+    /// Registers an actor, keeping within `security.max_actors`: beyond it the longest silent
+    /// one is dropped (counted in `actors_evicted`).
+    pub fn add_actor(&self, id: u32, entry: ActorEntry) {
+        let mut actors = self.actors.lock().unwrap_or_else(|e| e.into_inner());
+        self.evict_for_one(&mut actors);
+        actors.insert(id, entry);
+    }
+
+    fn evict_for_one(&self, actors: &mut HashMap<u32, ActorEntry>) {
+        while actors.len() >= self.limits.max_actors {
+            let Some(oldest) = actors.iter().min_by_key(|(_, a)| a.last_heartbeat_unix_ms).map(|(id, _)| *id)
+            else {
+                return;
+            };
+            actors.remove(&oldest);
+            self.actors_evicted.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
     /// Makes `blob` the current weights of `version` (actors' streams pick it up).
     pub fn publish(&self, version: u64, blob: Vec<u8>) {
         {
@@ -264,21 +319,38 @@ impl Shared {
     }
 
     /// Records an actor's report.
-    pub fn report(&self, r: &pb::ReportRequest) {
+    /// Records an actor's report, unless it comes faster than `security.reports_per_s`
+    /// allows (then nothing of it counts: Err with the reason).
+    pub fn report(&self, r: &pb::ReportRequest) -> Result<(), String> {
         let n = r.episodes.len() as u64;
-        self.episodes.fetch_add(n, Ordering::Relaxed);
-        self.env_steps.fetch_add(r.env_steps, Ordering::Relaxed);
         {
             let mut actors = self.actors.lock().unwrap_or_else(|e| e.into_inner());
-            let a = actors.entry(r.actor_id).or_insert_with(|| {
+            if !actors.contains_key(&r.actor_id) {
                 tracing::info!(actor_id = r.actor_id, host = %r.hostname, pid = r.pid, "actor back (lost, or registered with an earlier start)");
-                ActorEntry {
-                    hostname: r.hostname.clone(),
-                    pid: r.pid,
-                    role: if r.evaluator { "evaluate" } else { "train" },
-                    ..Default::default()
-                }
+                self.evict_for_one(&mut actors);
+            }
+            let a = actors.entry(r.actor_id).or_insert_with(|| ActorEntry {
+                hostname: r.hostname.clone(),
+                pid: r.pid,
+                role: if r.evaluator { "evaluate" } else { "train" },
+                ..Default::default()
             });
+            // A token bucket: `reports_per_s`, bursts of 4 s worth.
+            let (rate, now) = (self.limits.reports_per_s, Instant::now());
+            let burst = (4.0 * rate).max(2.0);
+            let filled = a.budget_at.map_or(burst, |t| a.report_budget + rate * t.elapsed().as_secs_f64());
+            a.budget_at = Some(now);
+            a.report_budget = filled.min(burst);
+            if a.report_budget < 1.0 {
+                self.reports_refused.fetch_add(1, Ordering::Relaxed);
+                return Err(format!(
+                    "actor {}: more than {rate} reports/s (security.reports_per_s)",
+                    r.actor_id
+                ));
+            }
+            a.report_budget -= 1.0;
+            self.episodes.fetch_add(n, Ordering::Relaxed);
+            self.env_steps.fetch_add(r.env_steps, Ordering::Relaxed);
             a.acting_version = r.acting_version;
             a.episodes += n;
             a.env_steps += r.env_steps;
@@ -305,6 +377,7 @@ impl Shared {
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .extend(r.episodes.iter().map(|e| (r.actor_id, *e)));
+        Ok(())
     }
 
     /// Drops the actors not heard from in `timeout` seconds (SIGKILLed, partitioned, their

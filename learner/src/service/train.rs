@@ -13,11 +13,15 @@ use super::source::Source;
 use super::state::Shared;
 use crate::agent::{Agent, Phase};
 use crate::checkpoint;
+use crate::error::LearnerError;
 use crate::run_dir::RunDir;
 
 /// How long one sample call may wait for the rate limiter before the loop tries the other
 /// phase (waiting on one table while the other needs samples to admit inserts could stall both).
 const SAMPLE_WAIT: Duration = Duration::from_millis(5);
+
+/// Skipped (non-finite) batches in a row after which the learner reports it cannot train.
+const NONFINITE_RUN_LIMIT: u64 = 100;
 
 pub struct Trainer {
     pub agent: Agent,
@@ -33,7 +37,8 @@ impl Trainer {
     /// Publishes the current policies (version = updates so far).
     pub fn publish(&mut self) -> anyhow::Result<()> {
         let version = self.agent.updates;
-        let blob = checkpoint::policy_blob(&self.agent, version, self.shared.incarnation)?;
+        let blob =
+            checkpoint::policy_blob(&self.agent, version, self.shared.incarnation, &self.shared.run_id)?;
         if let Some(w) = &self.weights {
             if let Err(e) = w.publish(version, &blob) {
                 warn!("weights over shared memory: {e}");
@@ -51,6 +56,7 @@ impl Trainer {
         let every = self.shared.weights_every;
         let dev = self.agent.dev.clone();
         let mut last_ckpt = Instant::now();
+        let mut nonfinite_run = 0u64;
         while !self.shared.stopping() {
             if self.max_updates > 0 && self.agent.updates >= self.max_updates {
                 self.shared.cancel.cancel();
@@ -71,7 +77,32 @@ impl Trainer {
                     continue;
                 }
             }
-            let m = self.agent.update_phases(tf.as_ref(), fl.as_ref())?;
+            // A batch whose loss or gradients are not finite is skipped and counted; the
+            // weights are untouched by it (crate::adam). Many in a row: training cannot go on
+            // (health says so) until good batches come again.
+            let m = match self.agent.update_phases(tf.as_ref(), fl.as_ref()) {
+                Ok(m) => {
+                    if nonfinite_run > 0 {
+                        nonfinite_run = 0;
+                        self.shared.set_cannot_train(None);
+                    }
+                    m
+                }
+                Err(LearnerError::NonFinite(what)) => {
+                    let n = self.shared.nonfinite_batches.fetch_add(1, Ordering::Relaxed) + 1;
+                    nonfinite_run += 1;
+                    if n.is_power_of_two() {
+                        warn!(skipped = n, "a batch was skipped: {what} not finite");
+                    }
+                    if nonfinite_run == NONFINITE_RUN_LIMIT {
+                        self.shared.set_cannot_train(Some(format!(
+                            "{NONFINITE_RUN_LIMIT} batches in a row had a non-finite loss or gradient"
+                        )));
+                    }
+                    continue;
+                }
+                Err(e) => return Err(e.into()),
+            };
             self.shared.updates.store(self.agent.updates, Ordering::Relaxed);
             // A phase without a batch this time keeps its last figures (not zeros).
             let mut last = *self.shared.last_update.lock().unwrap_or_else(|e| e.into_inner());

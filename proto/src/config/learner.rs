@@ -128,17 +128,18 @@ impl Default for SacConfig {
 
 impl TrainingConfig {
     /// The URL actors elsewhere are told (`advertise_url`, else from the bound address), and the
-    /// one local actors use (loopback when bound to an unspecified address).
-    pub fn urls(&self, bound: std::net::SocketAddr, hostname: &str) -> (String, String) {
+    /// one local actors use (loopback when bound to an unspecified address); `scheme` is
+    /// "https" when the server speaks TLS.
+    pub fn urls(&self, bound: std::net::SocketAddr, hostname: &str, scheme: &str) -> (String, String) {
         let local = if bound.ip().is_unspecified() {
-            format!("http://127.0.0.1:{}", bound.port())
+            format!("{scheme}://127.0.0.1:{}", bound.port())
         } else {
-            format!("http://{bound}")
+            format!("{scheme}://{bound}")
         };
         let advertised = if !self.advertise_url.is_empty() {
             self.advertise_url.clone()
         } else if bound.ip().is_unspecified() && !hostname.is_empty() {
-            format!("http://{hostname}:{}", bound.port())
+            format!("{scheme}://{hostname}:{}", bound.port())
         } else {
             local.clone()
         };
@@ -260,9 +261,13 @@ mod tests {
         let mut t = TrainingConfig::default();
         let any: std::net::SocketAddr = "0.0.0.0:50051".parse().unwrap();
         let lo: std::net::SocketAddr = "127.0.0.1:7".parse().unwrap();
-        assert_eq!(t.urls(lo, "h"), ("http://127.0.0.1:7".into(), "http://127.0.0.1:7".into()));
-        assert_eq!(t.urls(any, "node-3"), ("http://node-3:50051".into(), "http://127.0.0.1:50051".into()));
+        assert_eq!(t.urls(lo, "h", "http"), ("http://127.0.0.1:7".into(), "http://127.0.0.1:7".into()));
+        assert_eq!(
+            t.urls(any, "node-3", "http"),
+            ("http://node-3:50051".into(), "http://127.0.0.1:50051".into())
+        );
+        assert_eq!(t.urls(any, "node-3", "https").0, "https://node-3:50051");
         t.advertise_url = "http://learner:50051".into();
-        assert_eq!(t.urls(any, "node-3").0, "http://learner:50051");
+        assert_eq!(t.urls(any, "node-3", "http").0, "http://learner:50051");
     }
 }

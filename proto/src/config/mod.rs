@@ -1,6 +1,6 @@
 //! The one config schema every tgpo process reads: a TOML file with the tables `[sim]`,
 //! `[actuator]`, `[task]`, `[reward]` (the environment), `[sac]`, `[icm]` (the learner),
-//! `[replay]` and `[training]` (the service). The learner hands the file to actors, so it is
+//! `[replay]`, `[training]` (the service) and `[security]` (tokens, TLS, bounds). The learner hands the file to actors, so it is
 //! part of the contract.
 //!
 //! Every field's doc gives unit, range, default and the paper's symbol; fields marked
@@ -13,6 +13,7 @@
 mod env;
 mod learner;
 mod replay;
+mod security;
 
 use std::path::{Path, PathBuf};
 
@@ -22,6 +23,7 @@ use thiserror::Error;
 pub use env::*;
 pub use learner::*;
 pub use replay::*;
+pub use security::*;
 
 /// A whole tgpo config file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -35,6 +37,7 @@ pub struct Config {
     pub icm: IcmConfig,
     pub replay: ReplayConfig,
     pub training: TrainingConfig,
+    pub security: SecurityConfig,
 }
 
 /// A config that cannot be used: the file, the key (when one is to blame) and why.
@@ -92,6 +95,7 @@ impl Config {
             icm: IcmConfig::paper(),
             replay: ReplayConfig::default(),
             training: TrainingConfig::default(),
+            security: SecurityConfig::default(),
         }
     }
 
@@ -124,7 +128,8 @@ impl Config {
     pub fn validate(&self) -> Result<(), Invalid> {
         env::validate(self)?;
         learner::validate(&self.sac, &self.icm, &self.training)?;
-        self.replay.validate()
+        self.replay.validate()?;
+        self.security.validate()
     }
 
     /// One test jump's score, the judge of the best policy (docs/METHOD.md §7): 0 unless it

@@ -33,6 +33,9 @@ pub struct ReplayConfig {
     pub checkpoint_every_s: f64,
     /// Largest gRPC message accepted, bytes, 1 KiB..=1 GiB. Default 64 MiB (~250,000 transitions).
     pub max_message_bytes: usize,
+    /// Largest magnitude a transition's value may have (obs, action, reward, terms); beyond
+    /// it the transition is refused like a NaN. 1..=1e30; default 1e6.
+    pub max_abs_value: f32,
 }
 
 impl Default for ReplayConfig {
@@ -47,6 +50,7 @@ impl Default for ReplayConfig {
             checkpoint: None,
             checkpoint_every_s: 300.0,
             max_message_bytes: 64 << 20,
+            max_abs_value: 1e6,
         }
     }
 }
@@ -84,6 +88,7 @@ impl ReplayConfig {
         }
         in_range("replay.samples_per_insert", self.samples_per_insert, 0.0, f64::MAX)?;
         in_range("replay.max_message_bytes", self.max_message_bytes as f64, 1024.0, (1u64 << 30) as f64)?;
+        in_range("replay.max_abs_value", self.max_abs_value, 1.0, 1e30)?;
         off_or_in_range("replay.checkpoint_every_s", self.checkpoint_every_s, 1.0, 1e7)?;
         if self.addr.parse::<std::net::SocketAddr>().is_err() {
             return Err(Invalid::new(

@@ -1,11 +1,11 @@
 //! The gRPC writer actors on other hosts use: one `Insert` stream to the replay, batches out,
 //! acknowledgements back.
 
+use crate::net::{AuthChannel, ClientCreds};
 use crate::pb::{self, replay_client::ReplayClient};
 use crate::shm::ShmTransition;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
-use tonic::transport::Channel;
 use tonic::{Status, Streaming};
 
 /// HTTP/2 flow-control windows of the transitions stream (server and client alike): large
@@ -20,13 +20,12 @@ pub struct GrpcWriter {
 }
 
 impl GrpcWriter {
-    /// Opens an `Insert` stream on `url` (e.g. `http://127.0.0.1:50052`).
-    pub async fn connect(url: &str, max_message_bytes: usize) -> Result<Self, Status> {
-        let ep = crate::net::endpoint(url)
-            .map_err(|e| Status::invalid_argument(format!("replay address {url:?}: {e}")))?
+    /// Opens an `Insert` stream on `url` (e.g. `http://127.0.0.1:50052`) with `creds`.
+    pub async fn connect(url: &str, creds: &ClientCreds, max_message_bytes: usize) -> Result<Self, Status> {
+        let ep = crate::net::endpoint(url, creds)?
             .initial_stream_window_size(STREAM_WINDOW)
             .initial_connection_window_size(CONNECTION_WINDOW);
-        let channel = crate::net::connect_endpoint(ep, &format!("replay {url}")).await?;
+        let channel = crate::net::connect_endpoint(ep, &format!("replay {url}"), creds).await?;
         // Opening the stream is one round trip; bounded like a connection.
         match tokio::time::timeout(crate::net::CONNECT_TIMEOUT, Self::on(channel, max_message_bytes)).await {
             Ok(r) => r,
@@ -34,7 +33,7 @@ impl GrpcWriter {
         }
     }
 
-    pub async fn on(channel: Channel, max_message_bytes: usize) -> Result<Self, Status> {
+    pub async fn on(channel: AuthChannel, max_message_bytes: usize) -> Result<Self, Status> {
         let mut client = ReplayClient::new(channel)
             .max_encoding_message_size(max_message_bytes)
             .max_decoding_message_size(max_message_bytes);

@@ -25,7 +25,7 @@ pub fn start_replay(name: &str, cfg: ReplayConfig) -> Server {
     let listener = rt.block_on(tokio::net::TcpListener::bind("127.0.0.1:0")).unwrap();
     let url = format!("http://{}", listener.local_addr().unwrap());
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    rt.spawn(grpc::serve(replay.clone(), listener, async {
+    rt.spawn(grpc::serve(replay.clone(), tgpo_proto::net::ServerSecurity::open(), listener, async {
         let _ = rx.await;
     }));
     Server { replay, url, shm_service, rt, stop: Some(tx), ingest: Some(ingest) }
