@@ -54,7 +54,28 @@ pub struct PolicyNet {
     layers: Vec<Dense>,
 }
 
+/// The observations a policy must handle: within ±`replay.max_abs_value`'s default.
+const OBS_BOUND: f64 = 1e6;
+/// The largest output magnitude allowed for such observations (f32 reaches 3.4e38).
+const OUTPUT_BOUND: f64 = 1e30;
+
 impl PolicyNet {
+    /// An upper bound of |output| for observations with |x| ≤ `input` (interval arithmetic,
+    /// in f64: |y_o| ≤ Σ_i |w_oi| · bound + |b_o|, ReLU keeps the bound).
+    fn output_bound(&self, input: f64) -> f64 {
+        let mut bound = input;
+        for l in &self.layers {
+            let mut worst = 0.0f64;
+            for (o, b) in l.b.iter().enumerate() {
+                let row = &l.w[o * l.n_in..(o + 1) * l.n_in];
+                let s: f64 = row.iter().map(|w| w.abs() as f64).sum::<f64>() * bound + b.abs() as f64;
+                worst = worst.max(s);
+            }
+            bound = worst;
+        }
+        bound
+    }
+
     /// `[in, hidden..., out]`.
     pub fn dims(&self) -> Vec<usize> {
         let mut d = vec![self.layers[0].n_in];
@@ -182,7 +203,16 @@ impl PolicySet {
             if let Some(v) = layers.iter().flat_map(|l| l.w.iter().chain(&l.b)).find(|v| !v.is_finite()) {
                 return Err(err(format!("{prefix}: a weight is {v}")));
             }
-            Ok(PolicyNet { layers })
+            let net = PolicyNet { layers };
+            // Finite weights can still overflow: refuse a net whose output could (found by
+            // the policy_blob fuzz target: NaN actions from huge finite weights).
+            let bound = net.output_bound(OBS_BOUND);
+            if bound.is_nan() || bound >= OUTPUT_BOUND {
+                return Err(err(format!(
+                    "{prefix}: outputs could reach {bound:e} for observations within ±{OBS_BOUND:e} (at most {OUTPUT_BOUND:e})"
+                )));
+            }
+            Ok(net)
         };
         Ok(Self {
             version,
