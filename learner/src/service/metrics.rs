@@ -187,14 +187,22 @@ pub fn render(s: &pb::LearnerStatus) -> String {
 }
 
 /// Serves the metrics on `listener` until the process ends.
+/// Metrics connections served at once; more are closed at once.
+const METRICS_CONNECTIONS: usize = 16;
+
 pub async fn serve(
     listener: tokio::net::TcpListener,
     status: Arc<dyn Fn() -> pb::LearnerStatus + Send + Sync>,
 ) {
+    // Read-only and open (Prometheus scrapes without a token: bind it to loopback or a private
+    // network), but bounded: a few connections at once, each closed after 10 s.
+    let open = Arc::new(tokio::sync::Semaphore::new(METRICS_CONNECTIONS));
     loop {
         let Ok((stream, _)) = listener.accept().await else { continue };
+        let Ok(permit) = open.clone().try_acquire_owned() else { continue };
         let status = status.clone();
         tokio::spawn(async move {
+            let _permit = permit;
             let svc = hyper::service::service_fn(move |_req: Request<hyper::body::Incoming>| {
                 let body = render(&status());
                 async move {
@@ -203,8 +211,8 @@ pub async fn serve(
                         .body(Full::new(Bytes::from(body)))
                 }
             });
-            let _ =
-                hyper::server::conn::http1::Builder::new().serve_connection(TokioIo::new(stream), svc).await;
+            let conn = hyper::server::conn::http1::Builder::new().serve_connection(TokioIo::new(stream), svc);
+            let _ = tokio::time::timeout(std::time::Duration::from_secs(10), conn).await;
         });
     }
 }
