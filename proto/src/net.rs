@@ -177,7 +177,11 @@ impl ServerSecurity {
         if insecure && !guard.requires_token() {
             tracing::warn!(%bound, "--insecure: serving without a token; anyone who reaches this port controls the run");
         }
-        Ok(Self { guard, tls: tls::server_config(sec)?, limits: sec.clone() })
+        let tls = tls::server_config(sec)?;
+        if guard.requires_token() && tls.is_none() && !bound.ip().is_loopback() {
+            tracing::warn!(%bound, "no TLS (security.tls_cert): tokens cross the network in plaintext");
+        }
+        Ok(Self { guard, tls, limits: sec.clone() })
     }
 
     /// No tokens, no TLS, default bounds (tests and loopback servers).
