@@ -102,6 +102,19 @@ pub struct AblateOptions {
     pub max_episodes: u64,
     pub local_actors: usize,
     pub jumps: usize,
+    /// Seeds of each variant (`training.seed`); empty: the config's own, one run per variant
+    /// in `OUT/VARIANT/` (else `OUT/VARIANT/sSEED/`).
+    pub seeds: Vec<u64>,
+}
+
+/// The bar a kept policy must pass on the test seeds: forward, height above stance, landed and
+/// standing (issue 15; `actor/tests/shipped_policy.rs` holds the shipped policy to it).
+pub const BAR_DISPLACEMENT_M: f64 = 0.30;
+pub const BAR_HEIGHT_M: f64 = 0.35;
+pub const BAR_SUCCESS: f64 = 0.90;
+
+fn passes(displacement: f64, height: f64, success: f64) -> bool {
+    displacement >= BAR_DISPLACEMENT_M && height >= BAR_HEIGHT_M && success >= BAR_SUCCESS
 }
 
 /// The config text of a variant: `base` with the overrides applied.
@@ -132,6 +145,54 @@ fn episodes_done(dir: &Path) -> u64 {
         .unwrap_or(0)
 }
 
+fn read_json(p: &Path) -> Option<serde_json::Value> {
+    std::fs::read_to_string(p).ok().and_then(|t| serde_json::from_str(&t).ok())
+}
+
+/// An `actor eval` of `policy` into `out`: (displacement m, height m, success rate).
+fn evaluate(actor: &Path, policy: &Path, jumps: usize, out: &Path) -> anyhow::Result<(f64, f64, f64)> {
+    let status = Command::new(actor)
+        .arg("eval")
+        .arg("--checkpoint")
+        .arg(policy)
+        .arg("--jumps")
+        .arg(jumps.to_string())
+        .arg("--out")
+        .arg(out)
+        .stdout(std::process::Stdio::null())
+        .status()?;
+    anyhow::ensure!(status.success(), "actor eval of {} exited with {status}", policy.display());
+    let e = read_json(&out.join("table.json")).with_context(|| format!("{}/table.json", out.display()))?;
+    let f = |k: &str| e[k].as_f64().unwrap_or(f64::NAN);
+    Ok((f("mean_displacement_m"), f("mean_height_m"), f("success_rate")))
+}
+
+/// Minutes from the run's start to its first validation that passed the bar (None: none did).
+/// Validations score fewer jumps than the test: this is when the run first looked good enough.
+fn minutes_to_bar(dir: &Path) -> Option<f64> {
+    let log = crate::plots::Log::read(&RunPaths::new(dir).validation()).ok()?;
+    let (t, d, h, s) = (
+        log.col("seconds").ok()?,
+        log.col("mean_displacement_m").ok()?,
+        log.col("mean_height_m").ok()?,
+        log.col("success_rate").ok()?,
+    );
+    (0..t.len()).find(|&i| passes(d[i] as f64, h[i] as f64, s[i] as f64)).map(|i| t[i] as f64 / 60.0)
+}
+
+/// One trained and evaluated run.
+struct SeedRun {
+    variant: String,
+    seed: Option<u64>,
+    dir: PathBuf,
+    /// The kept (best validated, else final) and the final policy on the test seeds.
+    kept: (f64, f64, f64),
+    last: (f64, f64, f64),
+    minutes: Option<f64>,
+    to_bar: Option<f64>,
+    kept_at_episode: Option<u64>,
+}
+
 pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
     // Resolved once: a rebuild during a long ablation replaces the file, and the running
     // process's own path then reads "(deleted)".
@@ -139,8 +200,10 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
     let actor = sibling("actor")?;
     let base = std::fs::read_to_string(&o.config).with_context(|| format!("{}", o.config.display()))?;
     std::fs::create_dir_all(&o.out)?;
-    let mut runs = Vec::new();
-    let mut rows = Vec::new();
+    let seeds: Vec<Option<u64>> =
+        if o.seeds.is_empty() { vec![None] } else { o.seeds.iter().map(|s| Some(*s)).collect() };
+    let mut runs: Vec<SeedRun> = Vec::new();
+    let mut described = Vec::new();
     for v in &o.variants {
         let (name, what, text) = match v.split_once('=') {
             Some((name, file)) => {
@@ -155,74 +218,183 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
                 (name.to_string(), what.to_string(), variant_config(&base, ov, &o.config)?)
             }
         };
-        let dir = o.out.join(&name);
-        let cfg_path = o.out.join(format!("{name}.toml"));
-        std::fs::write(&cfg_path, &text)?;
-        let done = episodes_done(&dir);
-        let started = std::time::Instant::now();
-        if done < o.max_episodes {
-            eprintln!("== {name}: {what} ({} episodes)", o.max_episodes);
-            let mut cmd = Command::new(&learner);
-            cmd.arg("--config").arg(&cfg_path).arg("--local-actors").arg(o.local_actors.to_string());
-            cmd.arg("--run-dir").arg(&dir).arg("--max-episodes").arg(o.max_episodes.to_string());
-            if done > 0 {
-                cmd.arg("--resume");
+        described.push((name.clone(), what.clone()));
+        for &seed in &seeds {
+            let (dir, cfg_path, text) = match seed {
+                None => (o.out.join(&name), o.out.join(format!("{name}.toml")), text.clone()),
+                Some(s) => (
+                    o.out.join(&name).join(format!("s{s}")),
+                    o.out.join(format!("{name}-s{s}.toml")),
+                    variant_config(&text, &[("training", "seed", &s.to_string())], &o.config)?,
+                ),
+            };
+            let label = seed.map_or(name.clone(), |s| format!("{name} seed {s}"));
+            std::fs::write(&cfg_path, &text)?;
+            let done = episodes_done(&dir);
+            let started = std::time::Instant::now();
+            if done < o.max_episodes {
+                eprintln!("== {label}: {what} ({} episodes)", o.max_episodes);
+                let mut cmd = Command::new(&learner);
+                cmd.arg("--config").arg(&cfg_path).arg("--local-actors").arg(o.local_actors.to_string());
+                cmd.arg("--run-dir").arg(&dir).arg("--max-episodes").arg(o.max_episodes.to_string());
+                // Its own port and no metrics: another run may share the host.
+                cmd.args(["--addr", "127.0.0.1:0", "--metrics-addr", ""]);
+                if done > 0 {
+                    cmd.arg("--resume");
+                }
+                let status = cmd.status().with_context(|| format!("{label}: starting the learner"))?;
+                anyhow::ensure!(status.success(), "{label}: the learner exited with {status}");
+                let minutes = started.elapsed().as_secs_f64() / 60.0;
+                std::fs::write(
+                    dir.join("trained.json"),
+                    serde_json::json!({ "minutes": minutes }).to_string(),
+                )?;
+            } else {
+                eprintln!("== {label}: {} episodes already in {}", done, dir.display());
             }
-            let status = cmd.status().with_context(|| format!("variant {name}: starting the learner"))?;
-            anyhow::ensure!(status.success(), "variant {name}: the learner exited with {status}");
-            let minutes = started.elapsed().as_secs_f64() / 60.0;
-            std::fs::write(dir.join("trained.json"), serde_json::json!({ "minutes": minutes }).to_string())?;
-        } else {
-            eprintln!("== {name}: {} episodes already in {}", done, dir.display());
+            let paths = RunPaths::new(&dir);
+            // The run's best policy, as for the main run (docs/RESULTS.md); the final one if
+            // the run never kept one (no landed jump).
+            let best = paths.best_policy();
+            let last_policy = paths.latest().policy();
+            let kept_policy = if best.exists() { best } else { last_policy.clone() };
+            let kept = evaluate(&actor, &kept_policy, o.jumps, &dir.join("eval"))?;
+            let last = evaluate(&actor, &last_policy, o.jumps, &dir.join("eval-final"))?;
+            runs.push(SeedRun {
+                variant: name.clone(),
+                seed,
+                minutes: read_json(&dir.join("trained.json")).and_then(|v| v["minutes"].as_f64()),
+                to_bar: minutes_to_bar(&dir),
+                kept_at_episode: read_json(&paths.best_record()).and_then(|v| v["episodes"].as_u64()),
+                dir,
+                kept,
+                last,
+            });
         }
-        let read_json = |p: PathBuf| -> Option<serde_json::Value> {
-            std::fs::read_to_string(p).ok().and_then(|t| serde_json::from_str(&t).ok())
-        };
-        let minutes = read_json(dir.join("trained.json"))
-            .and_then(|v| v["minutes"].as_f64())
-            .map_or("–".to_string(), |m| format!("{m:.1}"));
-        let paths = RunPaths::new(&dir);
-        let kept = read_json(paths.best_record())
-            .and_then(|v| v["episodes"].as_u64())
-            .map_or("–".to_string(), |e| e.to_string());
-        // The run's best policy, as for the main run (docs/RESULTS.md); the final one if the
-        // run never kept one (no landed jump).
-        let eval_dir = dir.join("eval");
-        let best = paths.best_policy();
-        let policy = if best.exists() { best } else { paths.latest().policy() };
-        let status = Command::new(&actor)
-            .arg("eval")
-            .arg("--checkpoint")
-            .arg(&policy)
-            .arg("--jumps")
-            .arg(o.jumps.to_string())
-            .arg("--out")
-            .arg(&eval_dir)
-            .status()?;
-        anyhow::ensure!(status.success(), "variant {name}: actor eval exited with {status}");
-        let e: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(eval_dir.join("table.json"))?)?;
-        rows.push(format!(
-            "| {name} | {what} | {:.3} | {:.3} | {:.0} % | {kept} | {minutes} |",
-            e["mean_displacement_m"].as_f64().unwrap_or(f64::NAN),
-            e["mean_height_m"].as_f64().unwrap_or(f64::NAN),
-            100.0 * e["success_rate"].as_f64().unwrap_or(f64::NAN),
-        ));
-        runs.push((name, dir));
     }
     let plot = o.out.join("ablation.svg");
-    crate::plots::draw_comparison(&plot, &runs, Some(o.max_episodes as usize))?;
-    let mut table = String::from(
-        "| variant | what | eval displacement, m | eval height, m | success | best kept at episode | training, min |\n|---|---|---|---|---|---|---|\n",
-    );
-    for r in rows {
-        table.push_str(&r);
-        table.push('\n');
-    }
+    let curves: Vec<(String, PathBuf)> = runs
+        .iter()
+        .map(|r| (r.seed.map_or(r.variant.clone(), |s| format!("{} s{s}", r.variant)), r.dir.clone()))
+        .collect();
+    crate::plots::draw_comparison(&plot, &curves, Some(o.max_episodes as usize))?;
+    let table = if o.seeds.is_empty() {
+        single_table(&runs, &described)
+    } else {
+        seeds_tables(&runs, &described, o)?
+    };
     std::fs::write(o.out.join("ablation.md"), &table)?;
     print!("{table}");
     println!("{}", plot.display());
     Ok(())
+}
+
+fn fmt_opt(v: Option<f64>) -> String {
+    v.map_or("–".into(), |m| format!("{m:.1}"))
+}
+
+/// One run per variant: the table as before seeds.
+fn single_table(runs: &[SeedRun], described: &[(String, String)]) -> String {
+    let mut t = String::from(
+        "| variant | what | eval displacement, m | eval height, m | success | best kept at episode | training, min |\n|---|---|---|---|---|---|---|\n",
+    );
+    for (r, (_, what)) in runs.iter().zip(described) {
+        t.push_str(&format!(
+            "| {} | {what} | {:.3} | {:.3} | {:.0} % | {} | {} |\n",
+            r.variant,
+            r.kept.0,
+            r.kept.1,
+            100.0 * r.kept.2,
+            r.kept_at_episode.map_or("–".into(), |e| e.to_string()),
+            fmt_opt(r.minutes)
+        ));
+    }
+    t
+}
+
+/// Per-seed rows (also `seeds.csv`) and, per variant, the interquartile mean with its 95 %
+/// bootstrap interval of each figure, and how many seeds pass the bar.
+fn seeds_tables(
+    runs: &[SeedRun],
+    described: &[(String, String)],
+    o: &AblateOptions,
+) -> anyhow::Result<String> {
+    let mut csv = String::from(
+        "variant,seed,kept_displacement_m,kept_height_m,kept_success,final_displacement_m,final_height_m,final_success,minutes_to_bar,training_minutes,kept_at_episode\n",
+    );
+    let mut t = String::from(
+        "| variant | seed | kept: displacement, height, success | final: displacement, height, success | kept passes | final passes | min to bar |\n|---|---|---|---|---|---|---|\n",
+    );
+    let opt = |v: Option<f64>| v.map_or(String::new(), |m| format!("{m:.2}"));
+    for r in runs {
+        let s = r.seed.unwrap_or_default();
+        csv.push_str(&format!(
+            "{},{s},{:.4},{:.4},{:.3},{:.4},{:.4},{:.3},{},{},{}\n",
+            r.variant,
+            r.kept.0,
+            r.kept.1,
+            r.kept.2,
+            r.last.0,
+            r.last.1,
+            r.last.2,
+            opt(r.to_bar),
+            opt(r.minutes),
+            r.kept_at_episode.map_or(String::new(), |e| e.to_string())
+        ));
+        let yes = |p: (f64, f64, f64)| if passes(p.0, p.1, p.2) { "yes" } else { "no" };
+        t.push_str(&format!(
+            "| {} | {s} | {:.3} m, {:.3} m, {:.0} % | {:.3} m, {:.3} m, {:.0} % | {} | {} | {} |\n",
+            r.variant,
+            r.kept.0,
+            r.kept.1,
+            100.0 * r.kept.2,
+            r.last.0,
+            r.last.1,
+            100.0 * r.last.2,
+            yes(r.kept),
+            yes(r.last),
+            fmt_opt(r.to_bar)
+        ));
+    }
+    std::fs::write(o.out.join("seeds.csv"), csv)?;
+    t.push_str(
+        "\nInterquartile mean [95 % bootstrap interval] over seeds (runs that never passed the bar count as the whole budget's minutes in the time to bar):\n\n| variant | what | seeds | kept height, m | kept displacement, m | kept success | final height, m | min to bar | kept pass | final pass |\n|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut summary = serde_json::Map::new();
+    for (name, what) in described {
+        let rs: Vec<&SeedRun> = runs.iter().filter(|r| &r.variant == name).collect();
+        let col = |f: &dyn Fn(&SeedRun) -> f64| rs.iter().map(|r| f(r)).collect::<Vec<f64>>();
+        let budget = rs.iter().filter_map(|r| r.minutes).fold(0.0f64, f64::max);
+        let figures = [
+            ("kept_height_m", crate::stats::summarize(&col(&|r| r.kept.1))),
+            ("kept_displacement_m", crate::stats::summarize(&col(&|r| r.kept.0))),
+            ("kept_success", crate::stats::summarize(&col(&|r| r.kept.2))),
+            ("final_height_m", crate::stats::summarize(&col(&|r| r.last.1))),
+            ("minutes_to_bar", crate::stats::summarize(&col(&|r| r.to_bar.unwrap_or(budget)))),
+        ];
+        let cell = |s: &crate::stats::Summary| format!("{:.3} [{:.3}, {:.3}]", s.iqm, s.ci_low, s.ci_high);
+        let kept_pass = rs.iter().filter(|r| passes(r.kept.0, r.kept.1, r.kept.2)).count();
+        let final_pass = rs.iter().filter(|r| passes(r.last.0, r.last.1, r.last.2)).count();
+        t.push_str(&format!(
+            "| {name} | {what} | {} | {} | {} | {} | {} | {} | {kept_pass} of {n} | {final_pass} of {n} |\n",
+            rs.len(),
+            cell(&figures[0].1),
+            cell(&figures[1].1),
+            cell(&figures[2].1),
+            cell(&figures[3].1),
+            cell(&figures[4].1),
+            n = rs.len()
+        ));
+        let mut m = serde_json::Map::new();
+        for (k, s) in figures {
+            m.insert(k.into(), serde_json::to_value(s)?);
+        }
+        m.insert("kept_pass".into(), kept_pass.into());
+        m.insert("final_pass".into(), final_pass.into());
+        summary.insert(name.clone(), m.into());
+    }
+    std::fs::write(o.out.join("seeds.json"), serde_json::to_string_pretty(&summary)?)?;
+    Ok(t)
 }
 
 #[cfg(test)]

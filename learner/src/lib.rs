@@ -12,7 +12,8 @@
 //! - [`service`]: `learner --config`: training loop, gRPC services, metrics, local actors.
 //! - [`run_dir`]: the run folder and every file in it.
 //! - [`plots`]: the training figures, drawn from a run folder's logs.
-//! - [`ablate`]: `learner ablate`, variants trained with the same budget (Fig. 11).
+//! - [`ablate`]: `learner ablate`, variants trained with the same budget (Fig. 11), over
+//!   seeds; [`stats`]: interquartile means and bootstrap intervals over seeds.
 //! - [`bench`]: the `learner bench` figures.
 //!
 //! The config schema is `tgpo_proto::config`, re-exported as [`config`].
@@ -31,5 +32,6 @@ pub mod plots;
 pub mod run_dir;
 pub mod sac;
 pub mod service;
+pub mod stats;
 
 pub use tgpo_proto::config;

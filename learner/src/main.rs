@@ -36,6 +36,13 @@ struct Cli {
     /// a service that is restarted with the same command line, e.g. a compose learner).
     #[arg(long, conflicts_with = "resume")]
     resume_or_start: bool,
+    /// Override `[training] seed` (written into the run's config.toml).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Override `[training] metrics_addr` ("" = off; port 0 picks a free port), so that runs
+    /// can share a host.
+    #[arg(long)]
+    metrics_addr: Option<String>,
     /// Override `[training] max_updates`.
     #[arg(long)]
     max_updates: Option<u64>,
@@ -92,6 +99,10 @@ enum Command {
         /// Evaluation jumps per variant.
         #[arg(long, default_value_t = 50)]
         jumps: usize,
+        /// Train each variant with these seeds (`training.seed`), e.g. 0,1,2,3,4: per-seed
+        /// tables (seeds.csv) and the interquartile mean with its 95 % bootstrap interval.
+        #[arg(long, value_delimiter = ',')]
+        seeds: Vec<u64>,
     },
     /// Print a running learner's status (gRPC `tgpo.v1.Learner/Status`). Token and TLS from
     /// the environment: TGPO_TOKEN (or TGPO_TOKEN_FILE), TGPO_TLS_CA, TGPO_TLS_CERT/KEY.
@@ -174,6 +185,8 @@ fn main() -> anyhow::Result<()> {
                 reuse_folder: cli.resume_or_start,
                 max_updates: cli.max_updates,
                 max_episodes: cli.max_episodes,
+                seed: cli.seed,
+                metrics_addr: cli.metrics_addr,
                 addr: cli.addr,
                 actor_transport: cli.actor_transport,
                 insecure: cli.insecure,
@@ -199,7 +212,7 @@ fn main() -> anyhow::Result<()> {
             tgpo_learner::plots::draw_run(&tgpo_learner::run_dir::RunPaths::new(&run_dir))?;
             println!("{}", run_dir.display());
         }
-        Command::Ablate { config, variants, out, max_episodes, local_actors, jumps } => {
+        Command::Ablate { config, variants, out, max_episodes, local_actors, jumps, seeds } => {
             tgpo_learner::ablate::run(&tgpo_learner::ablate::AblateOptions {
                 config,
                 variants,
@@ -207,6 +220,7 @@ fn main() -> anyhow::Result<()> {
                 max_episodes,
                 local_actors,
                 jumps,
+                seeds,
             })?;
         }
         Command::Status { addr, raw } => {

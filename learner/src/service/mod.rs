@@ -48,6 +48,8 @@ pub struct RunOptions {
     /// Overrides of `[training]`.
     pub max_updates: Option<u64>,
     pub max_episodes: Option<u64>,
+    pub seed: Option<u64>,
+    pub metrics_addr: Option<String>,
     pub addr: Option<String>,
     /// `--transport` of the local actors.
     pub actor_transport: String,
@@ -65,7 +67,12 @@ pub struct RunConfig {
 impl RunConfig {
     pub fn load(o: &RunOptions) -> anyhow::Result<Self> {
         let path = &o.config;
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let mut text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        if let Some(seed) = o.seed {
+            // The run's config.toml (and what actors are handed) says the seed it ran with.
+            text = crate::ablate::variant_config(&text, &[("training", "seed", &seed.to_string())], path)?;
+        }
         let mut cfg = Config::from_toml(&text, path)?;
         let t = &mut cfg.training;
         if let Some(n) = o.max_updates {
@@ -76,6 +83,9 @@ impl RunConfig {
         }
         if let Some(a) = &o.addr {
             t.addr = a.clone();
+        }
+        if let Some(m) = &o.metrics_addr {
+            t.metrics_addr = m.clone();
         }
         Ok(Self { text, cfg })
     }
@@ -253,6 +263,7 @@ impl ReplaySide {
         rt: &tokio::runtime::Runtime,
         learner_url: &str,
         sec: &tgpo_proto::net::ServerSecurity,
+        run_id: &str,
     ) -> anyhow::Result<(Self, Source)> {
         let t = &cfg.training;
         if !t.replay_url.is_empty() {
@@ -292,16 +303,14 @@ impl ReplaySide {
         if let Some(set) = resume.filter(|s| s.replay().exists()) {
             tgpo_replay::checkpoint::restore(&replay, &set.replay())?;
         }
-        let ingest = Some(ShmIngest::spawn(replay.clone(), &cfg.replay.shm_service)?);
+        // The embedded tables' shared-memory service is the run's own (actors learn its name at
+        // Hello), so that runs can share a host.
+        let shm_service = format!("{}/{run_id}", cfg.replay.shm_service);
+        let ingest = Some(ShmIngest::spawn(replay.clone(), &shm_service)?);
         let rng = rand_chacha::ChaCha8Rng::seed_from_u64(t.seed ^ 0x7265_706c);
         let source = Source::Embedded { replay: replay.clone(), rng, rows: Vec::new() };
-        let side = Self {
-            tables: Some(replay),
-            ingest,
-            grpc_url: learner_url.to_string(),
-            shm_service: cfg.replay.shm_service.clone(),
-            away: None,
-        };
+        let side =
+            Self { tables: Some(replay), ingest, grpc_url: learner_url.to_string(), shm_service, away: None };
         Ok((side, source))
     }
 }
@@ -436,11 +445,13 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
         .map_err(|e| anyhow::anyhow!("learner {addr}: {e}"))?;
     // Remote actors are told `advertised`; local ones use `url`.
     let (advertised, url) = t.urls(addr, &tgpo_proto::host::hostname(), sec.scheme());
-    let (mut replay, source) = ReplaySide::start(&cfg, resume_from.as_ref(), &rt, &advertised, &sec)?;
     let run_id = ids.run_id();
+    let (mut replay, source) =
+        ReplaySide::start(&cfg, resume_from.as_ref(), &rt, &advertised, &sec, &run_id)?;
 
     let blob = checkpoint::policy_blob(&agent, agent.updates, incarnation, &run_id)?;
-    let weights_service = format!("{}/weights", cfg.replay.shm_service);
+    // The run's own weights channel (its name goes to actors at Hello): runs can share a host.
+    let weights_service = format!("{}/weights/{run_id}", cfg.replay.shm_service);
     let weights = WeightsPublisher::open(&weights_service, blob.len())
         .map_err(|e| warn!("weights over shared memory off: {e}"))
         .ok();
