@@ -224,16 +224,9 @@ fn main() -> anyhow::Result<()> {
             })?;
         }
         Command::Status { addr, raw } => {
-            let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-            let creds = tgpo_proto::net::ClientCreds::from_env().map_err(anyhow::Error::msg)?;
-            let s = rt
-                .block_on(async {
-                    let ch = tgpo_proto::net::connect(&addr, &creds).await?;
-                    let mut c = tgpo_proto::pb::learner_client::LearnerClient::new(ch)
-                        .max_decoding_message_size(1 << 30);
-                    tgpo_proto::net::call(c.status(tgpo_proto::pb::LearnerStatusRequest {})).await
-                })
-                .map_err(|s| anyhow::anyhow!("{addr}: {}", s.message()))?;
+            let s = learner_call(&addr, |mut c| async move {
+                tgpo_proto::net::call(c.status(tgpo_proto::pb::LearnerStatusRequest {})).await
+            })?;
             if raw {
                 println!("{s:?}");
             } else {
@@ -241,15 +234,9 @@ fn main() -> anyhow::Result<()> {
             }
         }
         Command::Stop { addr } => {
-            let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-            let creds = tgpo_proto::net::ClientCreds::from_env().map_err(anyhow::Error::msg)?;
-            let r = rt
-                .block_on(async {
-                    let ch = tgpo_proto::net::connect(&addr, &creds).await?;
-                    let mut c = tgpo_proto::pb::learner_client::LearnerClient::new(ch);
-                    tgpo_proto::net::call(c.stop(tgpo_proto::pb::StopRequest {})).await
-                })
-                .map_err(|s| anyhow::anyhow!("{addr}: {}", s.message()))?;
+            let r = learner_call(&addr, |mut c| async move {
+                tgpo_proto::net::call(c.stop(tgpo_proto::pb::StopRequest {})).await
+            })?;
             println!("{}", if r.already { "the run was already stopping" } else { "stopping" });
         }
         Command::Health { addr, service } => tgpo_proto::net::health_command(&addr, &service),
@@ -264,4 +251,20 @@ fn main() -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// One call to the learner at `addr`, token and TLS from the environment (`learner status`,
+/// `learner stop`).
+fn learner_call<T, F, Fut>(addr: &str, f: F) -> anyhow::Result<T>
+where
+    F: FnOnce(tgpo_proto::pb::learner_client::LearnerClient<tgpo_proto::net::AuthChannel>) -> Fut,
+    Fut: std::future::Future<Output = Result<T, tonic::Status>>,
+{
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let creds = tgpo_proto::net::ClientCreds::from_env().map_err(anyhow::Error::msg)?;
+    rt.block_on(async {
+        let ch = tgpo_proto::net::connect(addr, &creds).await?;
+        f(tgpo_proto::pb::learner_client::LearnerClient::new(ch).max_decoding_message_size(1 << 30)).await
+    })
+    .map_err(|s| anyhow::anyhow!("{addr}: {}", s.message()))
 }

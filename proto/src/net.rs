@@ -131,6 +131,17 @@ pub async fn connect(url: &str, creds: &ClientCreds) -> Result<AuthChannel, toni
     connect_endpoint(endpoint(url, creds)?, url, creds).await
 }
 
+/// `channel` with `creds`' token on every call.
+fn with_token(channel: Channel, creds: &ClientCreds) -> AuthChannel {
+    InterceptedService::new(channel, Bearer::new(creds.token.as_ref()))
+}
+
+/// A channel that connects on first use (a peer not up yet is waited for by the caller, not
+/// an error now); needs a runtime entered.
+pub fn connect_lazy(ep: Endpoint, creds: &ClientCreds) -> AuthChannel {
+    with_token(ep.connect_lazy(), creds)
+}
+
 /// [`connect`] for an endpoint already configured (windows, limits).
 pub async fn connect_endpoint(
     ep: Endpoint,
@@ -138,7 +149,7 @@ pub async fn connect_endpoint(
     creds: &ClientCreds,
 ) -> Result<AuthChannel, tonic::Status> {
     match tokio::time::timeout(CONNECT_TIMEOUT, ep.connect()).await {
-        Ok(Ok(ch)) => Ok(InterceptedService::new(ch, Bearer::new(creds.token.as_ref()))),
+        Ok(Ok(ch)) => Ok(with_token(ch, creds)),
         Ok(Err(e)) => Err(tonic::Status::unavailable(format!("{url}: {}", error_chain(&e)))),
         Err(_) => Err(tonic::Status::unavailable(format!("{url}: no connection within {CONNECT_TIMEOUT:?}"))),
     }

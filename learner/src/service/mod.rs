@@ -278,10 +278,7 @@ impl ReplaySide {
                 let _guard = rt.enter();
                 let ep = tgpo_proto::net::endpoint(&t.replay_url, &creds)
                     .map_err(|e| anyhow::anyhow!("[training] replay_url: {}", e.message()))?;
-                tonic::service::interceptor::InterceptedService::new(
-                    ep.connect_lazy(),
-                    tgpo_proto::auth::Bearer::new(creds.token.as_ref()),
-                )
+                tgpo_proto::net::connect_lazy(ep, &creds)
             };
             let client = tgpo_proto::pb::replay_client::ReplayClient::new(channel)
                 .max_decoding_message_size(cfg.replay.max_message_bytes);
