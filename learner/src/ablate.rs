@@ -277,7 +277,18 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
         .iter()
         .map(|r| (r.seed.map_or(r.variant.clone(), |s| format!("{} s{s}", r.variant)), r.dir.clone()))
         .collect();
-    crate::plots::draw_comparison(&plot, &curves, Some(o.max_episodes as usize))?;
+    if o.seeds.is_empty() {
+        crate::plots::draw_comparison(&plot, &curves, Some(o.max_episodes as usize))?;
+    } else {
+        let variants: Vec<crate::plots::SeedCurves> = described
+            .iter()
+            .map(|(name, _)| crate::plots::SeedCurves {
+                variant: name.clone(),
+                dirs: runs.iter().filter(|r| &r.variant == name).map(|r| r.dir.clone()).collect(),
+            })
+            .collect();
+        crate::plots::draw_seeds(&plot, &variants, o.max_episodes as usize)?;
+    }
     let table = if o.seeds.is_empty() {
         single_table(&runs, &described)
     } else {
@@ -358,7 +369,7 @@ fn seeds_tables(
     }
     std::fs::write(o.out.join("seeds.csv"), csv)?;
     t.push_str(
-        "\nInterquartile mean [95 % bootstrap interval] over seeds (runs that never passed the bar count as the whole budget's minutes in the time to bar):\n\n| variant | what | seeds | kept height, m | kept displacement, m | kept success | final height, m | min to bar | kept pass | final pass |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "\nInterquartile mean [95 % bootstrap interval] over seeds (runs that never passed the bar count as the whole budget's minutes in the time to bar):\n\n| variant | what | seeds | kept height, m | kept displacement, m | kept success | final height, m | min to bar | kept pass | final pass | median kept: displacement, height | median min to bar |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut summary = serde_json::Map::new();
     for (name, what) in described {
@@ -376,13 +387,16 @@ fn seeds_tables(
         let kept_pass = rs.iter().filter(|r| passes(r.kept.0, r.kept.1, r.kept.2)).count();
         let final_pass = rs.iter().filter(|r| passes(r.last.0, r.last.1, r.last.2)).count();
         t.push_str(&format!(
-            "| {name} | {what} | {} | {} | {} | {} | {} | {} | {kept_pass} of {n} | {final_pass} of {n} |\n",
+            "| {name} | {what} | {} | {} | {} | {} | {} | {} | {kept_pass} of {n} | {final_pass} of {n} | {:.3} m, {:.3} m | {:.1} |\n",
             rs.len(),
             cell(&figures[0].1),
             cell(&figures[1].1),
             cell(&figures[2].1),
             cell(&figures[3].1),
             cell(&figures[4].1),
+            figures[1].1.median,
+            figures[0].1.median,
+            figures[4].1.median,
             n = rs.len()
         ));
         let mut m = serde_json::Map::new();

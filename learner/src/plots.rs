@@ -330,6 +330,101 @@ pub fn draw_comparison(
     Ok(())
 }
 
+/// One variant's runs over seeds, for [`draw_seeds`].
+pub struct SeedCurves {
+    pub variant: String,
+    pub dirs: Vec<PathBuf>,
+}
+
+/// Block means of one column over the first `n` rows of each run, cut to the shortest run.
+fn seed_blocks(dirs: &[PathBuf], column: &str, n: usize) -> anyhow::Result<Vec<Vec<(f32, f32)>>> {
+    let b = block_for(n);
+    let mut out = Vec::new();
+    for dir in dirs {
+        let e = Log::read(&dir.join("episodes.csv"))?;
+        out.push(block_means(&e.col(column)?[..n.min(e.rows)], b));
+    }
+    let len = out.iter().map(Vec::len).min().unwrap_or(0);
+    out.iter_mut().for_each(|v| v.truncate(len));
+    Ok(out)
+}
+
+/// The interquartile mean over seeds at each block, and its 95 % bootstrap interval
+/// (`stats.rs`): (x, iqm, low, high).
+pub fn iqm_band(per_seed: &[Vec<(f32, f32)>]) -> Vec<(f32, f32, f32, f32)> {
+    let len = per_seed.iter().map(Vec::len).min().unwrap_or(0);
+    (0..len)
+        .map(|k| {
+            let v: Vec<f64> = per_seed.iter().map(|s| s[k].1 as f64).collect();
+            let (lo, hi) = crate::stats::bootstrap_ci(&v, crate::stats::iqm, 0.95, 500, k as u64);
+            (per_seed[0][k].0, crate::stats::iqm(&v) as f32, lo as f32, hi as f32)
+        })
+        .collect()
+}
+
+/// Fig. 11 over seeds: per variant, each seed's curve (thin), the interquartile mean over seeds
+/// (thick) and its 95 % bootstrap interval (band), for the take-off return and the jump height.
+pub fn draw_seeds(out: &Path, variants: &[SeedCurves], max_episodes: usize) -> anyhow::Result<()> {
+    let root = SVGBackend::new(out, (900, 760)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let areas = root.split_evenly((2, 1));
+    for (area, (column, title)) in
+        areas.iter().zip([("return_take_off", "take-off return (Fig. 11)"), ("z_i", "jump height z_i, m")])
+    {
+        let mut curves = Vec::new();
+        for v in variants {
+            let n = v
+                .dirs
+                .iter()
+                .map(|d| Log::read(&d.join("episodes.csv")).map(|e| e.rows))
+                .collect::<anyhow::Result<Vec<_>>>()?
+                .into_iter()
+                .min()
+                .unwrap_or(0)
+                .min(max_episodes);
+            curves.push(seed_blocks(&v.dirs, column, n)?);
+        }
+        let all = curves.iter().flatten().flatten();
+        let (mut x_max, mut lo, mut hi) = (1f32, f32::MAX, f32::MIN);
+        for &(x, y) in all {
+            if y.is_finite() {
+                (x_max, lo, hi) = (x_max.max(x), lo.min(y), hi.max(y));
+            }
+        }
+        if lo > hi {
+            (lo, hi) = (0.0, 1.0);
+        }
+        let pad = ((hi - lo) * 0.08).max(1e-3);
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("{title}: IQM over seeds, 95 % bootstrap band"), ("sans-serif", 17))
+            .margin(8)
+            .x_label_area_size(30)
+            .y_label_area_size(55)
+            .build_cartesian_2d(0f32..x_max, (lo - pad)..(hi + pad))?;
+        chart.configure_mesh().x_desc("episode").draw()?;
+        for (k, (v, seeds)) in variants.iter().zip(&curves).enumerate() {
+            let color = COLORS[k % COLORS.len()];
+            let band = iqm_band(seeds);
+            let outline: Vec<(f32, f32)> = band
+                .iter()
+                .map(|&(x, _, l, _)| (x, l))
+                .chain(band.iter().rev().map(|&(x, _, _, h)| (x, h)))
+                .collect();
+            chart.draw_series(std::iter::once(Polygon::new(outline, color.mix(0.18).filled())))?;
+            for s in seeds {
+                chart.draw_series(LineSeries::new(s.iter().copied(), color.mix(0.35).stroke_width(1)))?;
+            }
+            chart
+                .draw_series(LineSeries::new(band.iter().map(|&(x, m, _, _)| (x, m)), color.stroke_width(3)))?
+                .label(format!("{} ({} seeds)", v.variant, seeds.len()))
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], color.stroke_width(3)));
+        }
+        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    }
+    root.present()?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -347,6 +442,11 @@ mod tests {
         let msg = Log::read(&p).err().unwrap().to_string();
         assert!(msg.contains("a.csv:3"), "{msg}");
         assert_eq!(block_means(&[1.0, 3.0, 5.0, 7.0, 9.0], 2), vec![(2.0, 2.0), (4.0, 6.0)]);
+        // Over three seeds: the IQM of (1, 2, 6) is their mean, inside its interval.
+        let band = iqm_band(&[vec![(10.0, 1.0)], vec![(10.0, 2.0)], vec![(10.0, 6.0)]]);
+        let (x, m, lo, hi) = band[0];
+        assert_eq!((x, m), (10.0, 3.0));
+        assert!(lo <= m && m <= hi && lo >= 1.0 && hi <= 6.0, "{band:?}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
