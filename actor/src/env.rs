@@ -612,10 +612,8 @@ impl JumpEnv {
         let p_d = [t.x_d, t.z_d];
         let p_i = match (t.jump_measure, self.lift_off) {
             (JumpMeasure::FromLiftOff, None) => [0.0, 0.0],
-            // Landed: on four feet, level enough to stand (the pitch interval of eq. 17).
-            (JumpMeasure::Landed, _)
-                if !self.touch_down.is_some_and(|td| reward::r_phi_fl(td.pitch, w.pitch_unit) == 0.0) =>
-            {
+            // Landed: on four feet, level enough to stand (`task.landed_pitch_deg`).
+            (JumpMeasure::Landed, _) if !self.touch_down.is_some_and(|td| landed_level(td.pitch, t)) => {
                 [0.0, 0.0]
             }
             _ => self.jump,
@@ -712,4 +710,10 @@ fn rest_pose(cfg: &Config, model: &RobotModel) -> RobotPose {
     }
     let z = -foot_bottom(model, &q);
     RobotPose { trunk: Pose::from_translation(Vector::new(0.0, 0.0, z)), q }
+}
+
+/// A touch-down pitch (rad) inside `task.landed_pitch_deg`: the flight counts as landed.
+fn landed_level(pitch: f32, t: &crate::config::TaskConfig) -> bool {
+    let [lo, hi] = t.landed_pitch_deg;
+    (lo..=hi).contains(&pitch.to_degrees())
 }

@@ -92,7 +92,8 @@ fn take_off_rewards_are_fixed_with_p_i_lambda_and_mu_at_episode_end() {
     }
     // p_i counts a flight only when it touched down level (`landed`).
     let td = s1.touch_down.expect("the scripted jump touches down");
-    if reward::r_phi_fl(td.pitch, w.pitch_unit) == 0.0 {
+    let [lo, hi] = cfg.task.landed_pitch_deg;
+    if (lo..=hi).contains(&td.pitch.to_degrees()) {
         assert_eq!(s1.jump, s1.flight);
     } else {
         assert_eq!(s1.jump, [0.0, 0.0], "landed at {}°: no jump", td.pitch.to_degrees());
@@ -241,4 +242,29 @@ fn r_pos_against_no_jump_is_zero_for_no_jump_and_positive_for_a_jump() {
         * (reward::r_pos(jump.summary.jump, [0.4, 0.4], w.sigma_x, w.sigma_z)
             - reward::r_pos([0.0, 0.0], [0.4, 0.4], w.sigma_x, w.sigma_z));
     assert!(pos > 0.0 && (pos - want).abs() < 1e-4, "r_pos {pos}, expected {want}");
+}
+
+#[test]
+fn a_flight_counts_as_landed_only_inside_the_configured_touch_down_pitch() {
+    let mut cfg = Config::default();
+    cfg.task.reset_joint_noise = 0.0;
+    cfg.task.reset_height_noise = 0.0;
+    let td_pitch = |cfg: &Config| {
+        let mut env = JumpEnv::new(cfg, model(cfg), false);
+        let s = scripted_jump(&mut env).episode.summary;
+        (s.touch_down.expect("the scripted jump touches down").pitch.to_degrees(), s.jump, s.flight)
+    };
+    let (pitch, _, flight) = td_pitch(&cfg);
+    assert!(flight[1] > 0.2, "a real flight: {flight:?}");
+    // An interval around the touch-down pitch: the flight is the jump.
+    cfg.task.landed_pitch_deg = [pitch - 1.0, pitch + 1.0];
+    let (_, jump, flight) = td_pitch(&cfg);
+    assert_eq!(jump, flight, "landed at {pitch:.1}° inside {:?}", cfg.task.landed_pitch_deg);
+    // An interval that ends just below it: no jump.
+    cfg.task.landed_pitch_deg = [pitch - 20.0, pitch - 0.5];
+    assert_eq!(td_pitch(&cfg).1, [0.0, 0.0], "landed at {pitch:.1}° outside {:?}", cfg.task.landed_pitch_deg);
+    // A reversed interval is refused by name.
+    cfg.task.landed_pitch_deg = [30.0, -10.0];
+    let err = cfg.validate().expect_err("a reversed interval");
+    assert_eq!(err.key, "task.landed_pitch_deg", "{err:?}");
 }

@@ -97,7 +97,7 @@ pub enum LiftOffRule {
 #[serde(rename_all = "snake_case")]
 pub enum JumpMeasure {
     /// What happens from lift-off to touch-down, counted only when the robot touches down on
-    /// its four feet with the pitch inside eq. (17)'s interval [−10°, 20°]: a flight that ends
+    /// its four feet with the pitch inside `task.landed_pitch_deg`: a flight that ends
     /// nose-down, in a tumble or on the back is no jump (x_i = z_i = 0).
     Landed,
     /// Only what happens from lift-off on; no lift-off, no jump (x_i = z_i = 0).
@@ -185,6 +185,10 @@ pub struct TaskConfig {
     /// **[reading]** What p_i measures (docs/METHOD.md §6A.5). Default `landed`; the paper:
     /// `paper`.
     pub jump_measure: JumpMeasure,
+    /// **[reading]** The touch-down pitch, degrees, [low, high], that counts a flight as landed
+    /// under `jump_measure = "landed"` (docs/METHOD.md §6A.5). Default [−10, 20], eq. (17)'s
+    /// interval; r_φfl charges a landing outside that interval either way.
+    pub landed_pitch_deg: [f32; 2],
     /// **[reading]** A take-off without lift-off by its deadline (docs/METHOD.md §6A.5).
     /// Default `terminal`; the paper: `truncate`.
     pub take_off_deadline: TakeOffDeadline,
@@ -212,6 +216,7 @@ impl Default for TaskConfig {
             reset_height_noise: 0.005,
             contact_threshold: 0.5,
             action_mapping: ActionMapping::Stance,
+            landed_pitch_deg: [-10.0, 20.0],
             delta_q: 1.0,
             s_v: 0.25,
             s_tau: 1.0,
@@ -455,6 +460,13 @@ pub(super) fn validate(c: &Config) -> Result<(), Invalid> {
     ];
     for (key, value, lo, hi) in checks.into_iter().chain(weights.map(|(k, v)| (k, v, 0.0, 1e4))) {
         in_range(key, value, lo, hi)?;
+    }
+    let [lo, hi] = t.landed_pitch_deg;
+    if !(lo.is_finite() && hi.is_finite() && -90.0 <= lo && lo < hi && hi <= 90.0) {
+        return Err(Invalid::new(
+            "task.landed_pitch_deg",
+            format!("[{lo}, {hi}] is not an interval within [-90, 90] degrees (low < high)"),
+        ));
     }
     if a.tau_sat_ratio != 0.0 && a.tau_sat_ratio < 1.0 {
         return Err(Invalid::new(
