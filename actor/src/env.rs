@@ -303,10 +303,7 @@ impl JumpEnv {
             return StepResult { obs: self.obs, phase: Phase::FlightLanding, done: true };
         };
         let obs_before = self.obs;
-        let cmd = if self.stage == Stage::Settle
-            && self.eval
-            && self.cfg.task.settle_action == SettleAction::Stance
-        {
+        let cmd = if self.stage == Stage::Settle && self.stance_settles() {
             self.amap.stance()
         } else {
             self.amap.from_unit(a)
@@ -416,8 +413,9 @@ impl JumpEnv {
             } else {
                 self.stage = Stage::Done;
             }
-            // In training the landing subphase goes on through the settle window.
-            terminal = self.eval || self.stage == Stage::Done;
+            // In training with π_fl acting the landing subphase goes on through the settle
+            // window; held by the stance command, the phase ends here.
+            terminal = self.eval || self.stance_settles() || self.stage == Stage::Done;
         } else if c.last_step {
             match t.landing_deadline {
                 TakeOffDeadline::Terminal => terminal = true,
@@ -439,7 +437,7 @@ impl JumpEnv {
         if self.settle_left == 0 || (fell && !self.eval) {
             self.stage = Stage::Done;
         }
-        if !self.eval {
+        if !self.eval && !self.stance_settles() {
             // Training's landing subphase: per-step r_traj; a fall ends it, charged
             // r_comx of a tumble; standing through the window ends it.
             let w = &self.cfg.reward;
@@ -452,6 +450,12 @@ impl JumpEnv {
             let tr = self.transition(Phase::FlightLanding, c.obs_before, a, terms, done, false);
             self.flight_landing.push(tr);
         }
+    }
+
+    /// The settle window is held by the stance command (`task.settle_action = "stance"`), in
+    /// evaluation and in training alike; its steps are then no one's transitions.
+    fn stance_settles(&self) -> bool {
+        self.cfg.task.settle_action == SettleAction::Stance
     }
 
     /// The finished episode, once `step` has returned `done`.
@@ -613,7 +617,12 @@ impl JumpEnv {
         let p_i = match (t.jump_measure, self.lift_off) {
             (JumpMeasure::FromLiftOff, None) => [0.0, 0.0],
             // Landed: on four feet, level enough to stand (`task.landed_pitch_deg`).
-            (JumpMeasure::Landed, _) if !self.touch_down.is_some_and(|td| landed_level(td.pitch, t)) => {
+            // In training with a stance-held settle window, also standing through it: the
+            // jump the evaluation counts (docs/METHOD.md §6A.5).
+            (JumpMeasure::Landed, _)
+                if !self.touch_down.is_some_and(|td| landed_level(td.pitch, t))
+                    || (!self.eval && !self.settle_ok) =>
+            {
                 [0.0, 0.0]
             }
             _ => self.jump,
@@ -637,6 +646,14 @@ impl JumpEnv {
             tr.reward = if r < 0.0 { factor * r } else { factor_pos * r };
             terms_tf.add(&tr.terms);
             ret_tf += tr.reward;
+        }
+        if !self.eval && !self.settle_ok && self.stance_settles() {
+            // Fell in the stance-held settle window: the touch-down is charged r_comx of a
+            // tumble, as a fall in π_fl's own landing subphase is.
+            if let Some(last) = self.flight_landing.last_mut() {
+                last.terms.comx = -w.w_comx * w.comx_empty_penalty;
+                last.reward = last.terms.sum();
+            }
         }
         let mut terms_fl = RewardTerms::default();
         let mut ret_fl = 0.0;

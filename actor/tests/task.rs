@@ -268,3 +268,73 @@ fn a_flight_counts_as_landed_only_inside_the_configured_touch_down_pitch() {
     let err = cfg.validate().expect_err("a reversed interval");
     assert_eq!(err.key, "task.landed_pitch_deg", "{err:?}");
 }
+
+/// The scripted jump with another forward thigh torque (`EXTEND`'s entries 8 and 10).
+fn pushed_jump(env: &mut JumpEnv, thigh_torque: f32) -> Episode {
+    let mut extend = scripted::EXTEND;
+    extend[8] = thigh_torque;
+    extend[10] = thigh_torque;
+    let mut step = 0;
+    loop {
+        let a = match env.phase() {
+            Some(Phase::TakeOff) if step < scripted::CROUCH_STEPS => scripted::CROUCH,
+            Some(Phase::TakeOff) => extend,
+            _ => scripted::HOLD,
+        };
+        step += 1;
+        if env.step(&a).done {
+            break;
+        }
+    }
+    env.take_episode().expect("a finished episode")
+}
+
+#[test]
+fn a_stance_held_training_settle_window_counts_only_jumps_that_stand() {
+    let mut cfg = Config::default();
+    cfg.task.reset_joint_noise = 0.0;
+    cfg.task.reset_height_noise = 0.0;
+    cfg.task.train_settle_s = cfg.task.settle_s;
+    let w = cfg.reward.clone();
+    let mut eval = JumpEnv::new(&cfg, model(&cfg), true);
+    let mut train = JumpEnv::new(&cfg, model(&cfg), false);
+    let mut plain_cfg = cfg.clone();
+    plain_cfg.task.train_settle_s = 0.0;
+    let mut plain = JumpEnv::new(&plain_cfg, model(&plain_cfg), false);
+    let (mut stood, mut fell) = (0, 0);
+    for torque in [0.3f32, 0.0, 0.6, 1.0, -0.3, -1.0] {
+        for env in [&mut eval, &mut train, &mut plain] {
+            env.reset(0);
+        }
+        let e = pushed_jump(&mut eval, torque);
+        let t = pushed_jump(&mut train, torque);
+        let p = pushed_jump(&mut plain, torque);
+        let (s, ps) = (&t.summary, &p.summary);
+        let success = e.summary.success.expect("evaluation judges success");
+        println!(
+            "thigh torque {torque}: flight {:?}, touch-down {:?}, stands: {success}",
+            s.flight,
+            s.touch_down.map(|t| t.pitch.to_degrees())
+        );
+        // The same flight; the window held by the stance command is no one's transitions.
+        assert_eq!(s.flight, ps.flight);
+        assert_eq!(t.flight_landing.len(), p.flight_landing.len());
+        assert!(t.flight_landing.last().is_none_or(|tr| tr.terminal));
+        if ps.jump == [0.0, 0.0] {
+            assert_eq!(s.jump, [0.0, 0.0], "no jump without the window: none with it");
+            continue;
+        }
+        let last = t.flight_landing.last().expect("a touch-down transition");
+        if success {
+            stood += 1;
+            assert_eq!(s.jump, ps.jump, "it stood: the jump counts");
+            assert_eq!(last.reward, p.flight_landing.last().expect("touch-down").reward);
+        } else {
+            fell += 1;
+            assert_eq!(s.jump, [0.0, 0.0], "it fell in the window: no jump");
+            assert_eq!(last.terms.comx, -w.w_comx * w.comx_empty_penalty, "charged a tumble");
+            assert!((last.reward - last.terms.sum()).abs() < 1e-6);
+        }
+    }
+    assert!(stood > 0 && fell > 0, "both outcomes seen: {stood} stood, {fell} fell");
+}

@@ -145,14 +145,17 @@ pub struct TaskConfig {
     pub take_off_max_steps: usize,
     /// Evaluation only: settle window after touch-down, seconds, 0..=10. Default 1.0.
     pub settle_s: f32,
-    /// **[reading]** Who acts in the settle window: `policy` (π_fl) or `stance` (the stance
-    /// command, as a stand controller would). Default `stance`; the paper: `policy`
-    /// (docs/METHOD.md §5).
+    /// **[reading]** Who acts in the settle window, in evaluation and in training's
+    /// (`train_settle_s`): `policy` (π_fl) or `stance` (the stance command, as a stand
+    /// controller would). Default `stance`; the paper: `policy` (docs/METHOD.md §5).
     pub settle_action: SettleAction,
-    /// **[reading]** Training's landing subphase, s, 0..=10: after touch-down π_fl keeps acting
-    /// this long (per-step r_traj); falling (trunk below 0.2 m, |pitch| ≥ 30°, or anything but
-    /// the feet on the ground) ends it charged r_comx of a tumble. Default 0 (the paper): the
-    /// phase ends at touch-down (docs/METHOD.md §5).
+    /// **[reading]** Training's settle window, s, 0..=10: after touch-down, whoever
+    /// `settle_action` names acts this long, and falling (trunk below 0.2 m, |pitch| ≥ 30°, or
+    /// anything but the feet on the ground) ends it. Held by the stance command, it is no
+    /// one's transitions: a fall makes the jump not landed (p_i = 0) and charges the
+    /// touch-down r_comx of a tumble. With π_fl acting, it is π_fl's landing subphase
+    /// (per-step r_traj, a fall charged r_comx of a tumble). Default 0 (the paper): the phase
+    /// ends at touch-down and nothing after it is seen (docs/METHOD.md §5).
     pub train_settle_s: f32,
     /// Stance thigh angle, rad, within the thigh's limits (the PD target of a zero action, and
     /// the reset pose's source). Default 0.80 (its loaded equilibrium puts the COM at z_s).
