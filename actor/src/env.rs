@@ -647,14 +647,6 @@ impl JumpEnv {
             terms_tf.add(&tr.terms);
             ret_tf += tr.reward;
         }
-        if !self.eval && !self.settle_ok && self.stance_settles() {
-            // Fell in the stance-held settle window: the touch-down is charged r_comx of a
-            // tumble, as a fall in π_fl's own landing subphase is.
-            if let Some(last) = self.flight_landing.last_mut() {
-                last.terms.comx = -w.w_comx * w.comx_empty_penalty;
-                last.reward = last.terms.sum();
-            }
-        }
         let mut terms_fl = RewardTerms::default();
         let mut ret_fl = 0.0;
         for tr in &self.flight_landing {

@@ -295,7 +295,6 @@ fn a_stance_held_training_settle_window_counts_only_jumps_that_stand() {
     cfg.task.reset_joint_noise = 0.0;
     cfg.task.reset_height_noise = 0.0;
     cfg.task.train_settle_s = cfg.task.settle_s;
-    let w = cfg.reward.clone();
     let mut eval = JumpEnv::new(&cfg, model(&cfg), true);
     let mut train = JumpEnv::new(&cfg, model(&cfg), false);
     let mut plain_cfg = cfg.clone();
@@ -324,16 +323,16 @@ fn a_stance_held_training_settle_window_counts_only_jumps_that_stand() {
             assert_eq!(s.jump, [0.0, 0.0], "no jump without the window: none with it");
             continue;
         }
+        // π_fl's rewards are those without the window: only the take-off pays for a fall.
         let last = t.flight_landing.last().expect("a touch-down transition");
+        assert_eq!(last.reward, p.flight_landing.last().expect("touch-down").reward);
         if success {
             stood += 1;
             assert_eq!(s.jump, ps.jump, "it stood: the jump counts");
-            assert_eq!(last.reward, p.flight_landing.last().expect("touch-down").reward);
         } else {
             fell += 1;
             assert_eq!(s.jump, [0.0, 0.0], "it fell in the window: no jump");
-            assert_eq!(last.terms.comx, -w.w_comx * w.comx_empty_penalty, "charged a tumble");
-            assert!((last.reward - last.terms.sum()).abs() < 1e-6);
+            assert!(s.return_take_off < ps.return_take_off, "the take-off paid for the fall");
         }
     }
     assert!(stood > 0 && fell > 0, "both outcomes seen: {stood} stood, {fell} fell");
