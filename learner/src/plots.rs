@@ -107,26 +107,14 @@ fn panel(
     log_y: bool,
 ) -> anyhow::Result<()> {
     let pts = series.iter().flat_map(|(_, p)| p.iter());
-    let (mut x_max, mut lo, mut hi) = (1f32, f32::MAX, f32::MIN);
-    for &(x, y) in pts {
-        let y = if log_y { y.max(1e-6).log10() } else { y };
-        if y.is_finite() {
-            x_max = x_max.max(x);
-            lo = lo.min(y);
-            hi = hi.max(y);
-        }
-    }
-    if lo > hi {
-        (lo, hi) = (0.0, 1.0);
-    }
-    let pad = ((hi - lo) * 0.08).max(1e-3);
+    let (x_max, lo, hi) = bounds(pts.map(|&(x, y)| (x, if log_y { y.max(1e-6).log10() } else { y })));
     let y_desc = if log_y { "log10" } else { "" };
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 17))
         .margin(8)
         .x_label_area_size(30)
         .y_label_area_size(55)
-        .build_cartesian_2d(0f32..x_max, (lo - pad)..(hi + pad))?;
+        .build_cartesian_2d(0f32..x_max, lo..hi)?;
     chart.configure_mesh().x_desc(x_desc).y_desc(y_desc).draw()?;
     for (k, (label, p)) in series.iter().enumerate() {
         let color = COLORS[k % COLORS.len()];
@@ -336,17 +324,27 @@ pub struct SeedCurves {
     pub dirs: Vec<PathBuf>,
 }
 
-/// Block means of one column over the first `n` rows of each run, cut to the shortest run.
-fn seed_blocks(dirs: &[PathBuf], column: &str, n: usize) -> anyhow::Result<Vec<Vec<(f32, f32)>>> {
+/// Block means of one column of each run, over the rows all runs have (at most
+/// `max_episodes`).
+fn seed_blocks(logs: &[Log], column: &str, max_episodes: usize) -> anyhow::Result<Vec<Vec<(f32, f32)>>> {
+    let n = logs.iter().map(|e| e.rows).min().unwrap_or(0).min(max_episodes);
     let b = block_for(n);
-    let mut out = Vec::new();
-    for dir in dirs {
-        let e = Log::read(&dir.join("episodes.csv"))?;
-        out.push(block_means(&e.col(column)?[..n.min(e.rows)], b));
+    logs.iter().map(|e| Ok(block_means(&e.col(column)?[..n], b))).collect()
+}
+
+/// The y range of a panel's points (padded) and its largest x.
+fn bounds(points: impl Iterator<Item = (f32, f32)>) -> (f32, f32, f32) {
+    let (mut x_max, mut lo, mut hi) = (1f32, f32::MAX, f32::MIN);
+    for (x, y) in points {
+        if y.is_finite() {
+            (x_max, lo, hi) = (x_max.max(x), lo.min(y), hi.max(y));
+        }
     }
-    let len = out.iter().map(Vec::len).min().unwrap_or(0);
-    out.iter_mut().for_each(|v| v.truncate(len));
-    Ok(out)
+    if lo > hi {
+        (lo, hi) = (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.08).max(1e-3);
+    (x_max, lo - pad, hi + pad)
 }
 
 /// The interquartile mean over seeds at each block, and its 95 % bootstrap interval
@@ -365,42 +363,25 @@ pub fn iqm_band(per_seed: &[Vec<(f32, f32)>]) -> Vec<(f32, f32, f32, f32)> {
 /// Fig. 11 over seeds: per variant, each seed's curve (thin), the interquartile mean over seeds
 /// (thick) and its 95 % bootstrap interval (band), for the take-off return and the jump height.
 pub fn draw_seeds(out: &Path, variants: &[SeedCurves], max_episodes: usize) -> anyhow::Result<()> {
+    let logs: Vec<Vec<Log>> = variants
+        .iter()
+        .map(|v| v.dirs.iter().map(|d| Log::read(&d.join("episodes.csv"))).collect())
+        .collect::<anyhow::Result<_>>()?;
     let root = SVGBackend::new(out, (900, 760)).into_drawing_area();
     root.fill(&WHITE)?;
     let areas = root.split_evenly((2, 1));
     for (area, (column, title)) in
         areas.iter().zip([("return_take_off", "take-off return (Fig. 11)"), ("z_i", "jump height z_i, m")])
     {
-        let mut curves = Vec::new();
-        for v in variants {
-            let n = v
-                .dirs
-                .iter()
-                .map(|d| Log::read(&d.join("episodes.csv")).map(|e| e.rows))
-                .collect::<anyhow::Result<Vec<_>>>()?
-                .into_iter()
-                .min()
-                .unwrap_or(0)
-                .min(max_episodes);
-            curves.push(seed_blocks(&v.dirs, column, n)?);
-        }
-        let all = curves.iter().flatten().flatten();
-        let (mut x_max, mut lo, mut hi) = (1f32, f32::MAX, f32::MIN);
-        for &(x, y) in all {
-            if y.is_finite() {
-                (x_max, lo, hi) = (x_max.max(x), lo.min(y), hi.max(y));
-            }
-        }
-        if lo > hi {
-            (lo, hi) = (0.0, 1.0);
-        }
-        let pad = ((hi - lo) * 0.08).max(1e-3);
+        let curves =
+            logs.iter().map(|l| seed_blocks(l, column, max_episodes)).collect::<anyhow::Result<Vec<_>>>()?;
+        let (x_max, lo, hi) = bounds(curves.iter().flatten().flatten().copied());
         let mut chart = ChartBuilder::on(area)
             .caption(format!("{title}: IQM over seeds, 95 % bootstrap band"), ("sans-serif", 17))
             .margin(8)
             .x_label_area_size(30)
             .y_label_area_size(55)
-            .build_cartesian_2d(0f32..x_max, (lo - pad)..(hi + pad))?;
+            .build_cartesian_2d(0f32..x_max, lo..hi)?;
         chart.configure_mesh().x_desc("episode").draw()?;
         for (k, (v, seeds)) in variants.iter().zip(&curves).enumerate() {
             let color = COLORS[k % COLORS.len()];
