@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use tgpo_proto::{ACT_DIM, OBS_DIM};
 
-use crate::config::Config;
+use crate::config::{Config, SacConfig};
 use crate::error::Result;
 use crate::icm::{Icm, IcmMetrics};
 use crate::sac::{Batch, Sac, SacMetrics};
@@ -48,7 +48,7 @@ impl Agent {
             "flight_landing",
             obs_dim,
             act_dim,
-            &cfg.sac,
+            &SacConfig { gamma: cfg.sac.gamma_fl, ..cfg.sac.clone() },
             seed.wrapping_mul(3).wrapping_add(2),
             &dev,
         )?;

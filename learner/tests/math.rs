@@ -163,3 +163,28 @@ fn hand_written_gradients_match_autograd_with(critic_layer_norm: bool) {
     let d2 = max_rel_diff(&fast.inverse_model.params(), &reference.inverse_model.params());
     assert!(d < 1e-4 && d2 < 1e-4, "ICM updates differ by {d}, {d2}");
 }
+
+/// `sac.gamma_fl` is the flight-landing phase's discount; the take-off keeps `sac.gamma`.
+#[test]
+fn each_phase_bootstraps_with_its_own_discount() {
+    use tgpo_learner::agent::Agent;
+    use tgpo_learner::config::Config;
+    let dev = Device::Cpu;
+    let mut cfg = Config::default();
+    cfg.sac.hidden = vec![8, 8];
+    cfg.sac.gamma_fl = 1.0;
+    let mut agent = Agent::with_dims(3, 2, &cfg, 9).unwrap();
+    let obs = vec![0.1f32, 0.2, 0.3];
+    let next = vec![0.3f32, -0.1, 0.2];
+    let b = Batch::from_slices(&obs, &[0.1, 0.2], &[1.5], &next, &[false], &dev).unwrap();
+    for (sac, gamma) in [(&mut agent.take_off, 0.99), (&mut agent.flight_landing, 1.0)] {
+        let mut rng = sac.rng.clone();
+        let eps = normal(&mut rng, 1, 2, &dev).unwrap();
+        let y = v2(&sac.target_value(&b).unwrap())[0][0] as f64;
+        let s = sac.actor.sample(&b.next_obs, &eps).unwrap();
+        let q1 = v2(&sac.q1_target.forward(&b.next_obs, &s.action).unwrap())[0][0];
+        let q2 = v2(&sac.q2_target.forward(&b.next_obs, &s.action).unwrap())[0][0];
+        let want = 1.5 + gamma * q1.min(q2) as f64;
+        assert!((y - want).abs() < 1e-4, "{}: y {y} vs {want} (γ {gamma})", sac.name);
+    }
+}

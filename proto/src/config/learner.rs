@@ -93,6 +93,10 @@ pub struct SacConfig {
     pub lr_alpha: f64,
     /// Discount γ, 0..=1 (**[reading]**, §7). Default 0.99.
     pub gamma: f64,
+    /// **[reading]** The flight-landing phase's own discount, 0..=1 (docs/METHOD.md §7). Every
+    /// reward of that phase is a penalty, so under γ < 1 a touch-down put off, or never made,
+    /// is charged less the later it comes. Default 0.99, the same as `gamma`.
+    pub gamma_fl: f64,
     /// Polyak factor τ of the target critics, 0..=1 (**[reading]**, §7). Default 0.005.
     pub tau: f64,
     /// Target entropy H̄ of the temperature loss, eq. (7), −1000..=1000 (**[reading]**, §7).
@@ -117,6 +121,7 @@ impl Default for SacConfig {
             lr_critic: 3e-4,
             lr_alpha: 3e-4,
             gamma: 0.99,
+            gamma_fl: 0.99,
             tau: 0.005,
             target_entropy: -(Action::DIM as f64),
             init_alpha: 1.0,
@@ -203,6 +208,7 @@ pub(super) fn validate(s: &SacConfig, i: &IcmConfig, t: &TrainingConfig) -> Resu
         ("sac.lr_critic", s.lr_critic, 0.0, 1.0),
         ("sac.lr_alpha", s.lr_alpha, 0.0, 1.0),
         ("sac.gamma", s.gamma, 0.0, 1.0),
+        ("sac.gamma_fl", s.gamma_fl, 0.0, 1.0),
         ("sac.tau", s.tau, 0.0, 1.0),
         ("sac.target_entropy", s.target_entropy, -1e3, 1e3),
         ("sac.init_alpha", s.init_alpha, 1e-8, 1e3),
