@@ -83,19 +83,32 @@ fn soft_bellman_target(backup_entropy: bool) {
     let next = vec![0.3f32, -0.1, 0.2, 0.0, 0.9, -0.6];
     let b =
         Batch::from_slices(&obs, &[0.1, 0.2, 0.3, 0.4], &[1.5, -2.0], &next, &[false, true], &dev).unwrap();
+    let (y, want) = bellman_targets(&mut sac, &b, &[1.5, -2.0]);
+    assert!((y[0] - want[0]).abs() < 1e-4, "y {} vs {}", y[0], want[0]);
+    assert_eq!(y[1], -2.0, "a terminal transition does not bootstrap");
+}
+
+/// `sac`'s Bellman targets of `b`, and eq. (6) recomputed by hand for every row as if none
+/// were terminal: r + γ (min Q′(s′, a′) − α log π(a′|s′) if the config backs up entropy).
+fn bellman_targets(sac: &mut Sac, b: &Batch, reward: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let dev = Device::Cpu;
+    let (n, act_dim) = (reward.len(), sac.actor.act_dim);
     // The same noise the agent will draw.
     let mut rng = sac.rng.clone();
-    let eps = normal(&mut rng, 2, 2, &dev).unwrap();
-    let y = v2(&sac.target_value(&b).unwrap());
+    let eps = normal(&mut rng, n, act_dim, &dev).unwrap();
+    let y = v2(&sac.target_value(b).unwrap()).iter().map(|r| r[0] as f64).collect();
     let s = sac.actor.sample(&b.next_obs, &eps).unwrap();
     let q1 = v2(&sac.q1_target.forward(&b.next_obs, &s.action).unwrap());
     let q2 = v2(&sac.q2_target.forward(&b.next_obs, &s.action).unwrap());
     let logp = v2(&s.log_prob);
     let alpha = sac.alpha().unwrap() as f64;
-    let bonus = if backup_entropy { alpha * logp[0][0] as f64 } else { 0.0 };
-    let want0 = 1.5 + 0.99 * (q1[0][0].min(q2[0][0]) as f64 - bonus);
-    assert!((y[0][0] as f64 - want0).abs() < 1e-4, "y {} vs {want0}", y[0][0]);
-    assert_eq!(y[1][0], -2.0, "a terminal transition does not bootstrap");
+    let want = (0..n)
+        .map(|i| {
+            let bonus = if sac.cfg.backup_entropy { alpha * logp[i][0] as f64 } else { 0.0 };
+            reward[i] + sac.cfg.gamma * (q1[i][0].min(q2[i][0]) as f64 - bonus)
+        })
+        .collect();
+    (y, want)
 }
 
 fn max_rel_diff(a: &[&Param], b: &[&Param]) -> f32 {
@@ -178,13 +191,8 @@ fn each_phase_bootstraps_with_its_own_discount() {
     let next = vec![0.3f32, -0.1, 0.2];
     let b = Batch::from_slices(&obs, &[0.1, 0.2], &[1.5], &next, &[false], &dev).unwrap();
     for (sac, gamma) in [(&mut agent.take_off, 0.99), (&mut agent.flight_landing, 1.0)] {
-        let mut rng = sac.rng.clone();
-        let eps = normal(&mut rng, 1, 2, &dev).unwrap();
-        let y = v2(&sac.target_value(&b).unwrap())[0][0] as f64;
-        let s = sac.actor.sample(&b.next_obs, &eps).unwrap();
-        let q1 = v2(&sac.q1_target.forward(&b.next_obs, &s.action).unwrap())[0][0];
-        let q2 = v2(&sac.q2_target.forward(&b.next_obs, &s.action).unwrap())[0][0];
-        let want = 1.5 + gamma * q1.min(q2) as f64;
-        assert!((y - want).abs() < 1e-4, "{}: y {y} vs {want} (γ {gamma})", sac.name);
+        assert_eq!(sac.cfg.gamma, gamma, "{}", sac.name);
+        let (y, want) = bellman_targets(sac, &b, &[1.5]);
+        assert!((y[0] - want[0]).abs() < 1e-4, "{}: y {} vs {} (γ {gamma})", sac.name, y[0], want[0]);
     }
 }

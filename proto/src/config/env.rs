@@ -153,8 +153,8 @@ pub struct TaskConfig {
     /// `settle_action` names acts this long, and falling (trunk below 0.2 m, |pitch| ≥ 30°, or
     /// anything but the feet on the ground) ends it. Held by the stance command, it is no
     /// one's transitions: a fall makes the jump not landed (p_i = 0), which the take-off
-    /// pays for (π_fl's rewards stay those of the touch-down). With π_fl acting, it is π_fl's landing subphase
-    /// (per-step r_traj, a fall charged r_comx of a tumble). Default 0 (the paper): the phase
+    /// pays for (π_fl's rewards stay those of the touch-down). With π_fl acting, it is π_fl's
+    /// landing subphase (per-step r_traj, a fall charged r_comx of a tumble). Default 0 (the paper): the phase
     /// ends at touch-down and nothing after it is seen (docs/METHOD.md §5).
     pub train_settle_s: f32,
     /// Stance thigh angle, rad, within the thigh's limits (the PD target of a zero action, and
