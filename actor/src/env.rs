@@ -1,6 +1,7 @@
 //! The two-phase jumping task of Algorithm 1: reset, the take-off and flight-landing phases and
 //! their switching rules, rewards (fixed for take-off when the episode ends), episode summaries.
 
+use std::collections::VecDeque;
 use std::sync::Arc;
 
 use rand::{Rng, SeedableRng};
@@ -16,6 +17,7 @@ use crate::reward::{self, Point, TrajErrors, TrajNorm};
 use crate::robot::{Leg, RobotModel};
 use crate::sim::{foot_bottom, JointState, RobotPose, Sim};
 use crate::spaces::{Action, ActionMap, JointGroup, Observation};
+use crate::variation::Variation;
 
 pub use tgpo_proto::spaces::Phase;
 pub use tgpo_proto::terms::RewardTerms;
@@ -84,6 +86,49 @@ pub struct EpisodeSummary {
     pub terms_flight_landing: RewardTerms,
     /// Evaluation only: landed on its feet and stood through the settle window (docs/METHOD.md §5).
     pub success: Option<bool>,
+    /// Evaluation only: why it did not succeed, the first cause seen.
+    pub failure: Option<Failure>,
+}
+
+/// Why a test jump failed (docs/METHOD.md §5): the first cause seen.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Failure {
+    /// The take-off deadline passed without a lift-off.
+    NoLiftOff,
+    /// No touch-down on four feet by step N.
+    NoTouchDown,
+    /// A body other than the feet touched the ground (at touch-down or in the settle window).
+    Contact(String),
+    /// The trunk pitched past ±30° in the settle window, degrees (the value that failed).
+    Pitch(f32),
+    /// The trunk's COM fell below 0.2 m, m.
+    Fell(f32),
+}
+
+impl Failure {
+    /// The cause without its value: `no_lift_off`, `no_touch_down`, `contact`, `pitch`, `fell`.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Failure::NoLiftOff => "no_lift_off",
+            Failure::NoTouchDown => "no_touch_down",
+            Failure::Contact(_) => "contact",
+            Failure::Pitch(_) => "pitch",
+            Failure::Fell(_) => "fell",
+        }
+    }
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Failure::NoLiftOff => write!(f, "no lift-off"),
+            Failure::NoTouchDown => write!(f, "no touch-down"),
+            Failure::Contact(body) => write!(f, "{body} touched the ground"),
+            Failure::Pitch(deg) => write!(f, "pitch {deg:.0}°"),
+            Failure::Fell(z) => write!(f, "fell (trunk at {z:.2} m)"),
+        }
+    }
 }
 
 /// A finished episode: both phases' transitions, rewards fixed, and its summary.
@@ -112,6 +157,9 @@ enum Stage {
     Settle,
     Done,
 }
+
+/// Mixed into the episode seed for its variation's stream.
+const VARIATION_SALT: u64 = 0x9e37_79b9_7f4a_7c15;
 
 /// Success conditions of the settle window (docs/METHOD.md §5).
 pub const SETTLE_MIN_HEIGHT: f32 = 0.2;
@@ -142,12 +190,19 @@ pub struct JumpEnv {
     /// states they were computed from.
     last_torques: [[f32; 3]; 4],
     last_states: [[JointState; 3]; 4],
+    /// This episode's world, and the one every reset uses when set (`set_variation`).
+    variation: Variation,
+    fixed_variation: Option<Variation>,
+    /// Commands not yet acted on (actuation latency, docs/METHOD.md §9).
+    pending: VecDeque<Action>,
     eval: bool,
     seed: u64,
     stage: Stage,
     step: usize,
     settle_left: usize,
     settle_ok: bool,
+    /// The first reason the settle window's standing test failed.
+    fall: Option<Failure>,
     x0: f32,
     obs: Observation,
     lift_off: Option<LiftOff>,
@@ -187,12 +242,16 @@ impl JumpEnv {
             rest,
             last_torques: [[0.0; 3]; 4],
             last_states: [[JointState::default(); 3]; 4],
+            variation: Variation::nominal(cfg),
+            fixed_variation: None,
+            pending: VecDeque::new(),
             eval,
             seed: 0,
             stage: Stage::Done,
             step: 0,
             settle_left: 0,
             settle_ok: true,
+            fall: None,
             x0: 0.0,
             obs: Observation::default(),
             lift_off: None,
@@ -224,6 +283,18 @@ impl JumpEnv {
 
     pub fn action_map(&self) -> &ActionMap {
         &self.amap
+    }
+
+    /// This episode's world (docs/METHOD.md §9).
+    pub fn variation(&self) -> &Variation {
+        &self.variation
+    }
+
+    /// The world of every following episode: `Some` fixes it (evaluation under one
+    /// perturbation), `None` goes back to the config's rule (nominal, or drawn per episode
+    /// with `perturb.train` in training).
+    pub fn set_variation(&mut self, v: Option<Variation>) {
+        self.fixed_variation = v;
     }
 
     /// p_{i−1}, the previous episode's jump of this instance.
@@ -262,27 +333,40 @@ impl JumpEnv {
     /// Starts a new episode from a seeded, slightly randomized stance. The unfinished episode,
     /// if any, is dropped; the λ history is kept.
     pub fn reset(&mut self, seed: u64) -> Observation {
-        let t = &self.cfg.task;
+        self.variation = match self.fixed_variation {
+            Some(v) => v,
+            None if self.cfg.perturb.train && !self.eval => {
+                // Its own stream, so that the reset noise below stays the seed's.
+                Variation::sample(&self.cfg, &mut ChaCha8Rng::seed_from_u64(seed ^ VARIATION_SALT))
+            }
+            None => Variation::nominal(&self.cfg),
+        };
+        let v = self.variation;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut q = self.rest.q;
-        if t.reset_joint_noise > 0.0 {
+        if v.pose_noise_rad > 0.0 {
             for leg in q.iter_mut() {
-                for v in leg.iter_mut() {
-                    *v += rng.random_range(-t.reset_joint_noise..=t.reset_joint_noise);
+                for x in leg.iter_mut() {
+                    *x += rng.random_range(-v.pose_noise_rad..=v.pose_noise_rad);
                 }
             }
         }
-        let lift =
-            if t.reset_height_noise > 0.0 { rng.random_range(0.0..=t.reset_height_noise) } else { 0.0 };
+        let lift = if v.height_noise_m > 0.0 { rng.random_range(0.0..=v.height_noise_m) } else { 0.0 };
         let z = -foot_bottom(&self.model, &q) + lift;
         let pose = RobotPose { trunk: Pose::from_translation(Vector::new(0.0, 0.0, z)), q };
-        self.sim = Sim::new(&self.model, &self.cfg.sim, &pose);
+        self.sim = Sim::with_physics(&self.model, &self.cfg.sim, &pose, &v.physics());
+        self.actuator.strength = v.motor_strength;
+        self.actuator.joint_damping = v.joint_damping;
+        self.actuator.joint_friction = v.joint_friction;
+        self.pending.clear();
+        let t = &self.cfg.task;
         self.x0 = self.sim.trunk_com().x;
         self.seed = seed;
         self.stage = Stage::TakeOff;
         self.step = 0;
         self.settle_left = 0;
         self.settle_ok = true;
+        self.fall = None;
         self.lift_off = None;
         self.touch_down = None;
         self.jump = [0.0; 2];
@@ -308,7 +392,17 @@ impl JumpEnv {
         } else {
             self.amap.from_unit(a)
         };
-        let tau_mean = self.run_physics(&cmd);
+        // Latency: the command acted on is `latency_steps` old; before there is one, the stance.
+        self.pending.push_back(cmd);
+        let acted =
+            if self.pending.len() > self.variation.latency_steps { self.pending.pop_front() } else { None };
+        let acted = acted.unwrap_or_else(|| self.amap.stance());
+        let v = self.variation;
+        if v.push_ns > 0.0 && self.step == v.push_step && self.stage != Stage::Settle {
+            let (s, c) = v.push_dir_rad.sin_cos();
+            self.sim.push_trunk(Vector::new(c, s, 0.0) * v.push_ns);
+        }
+        let tau_mean = self.run_physics(&acted);
         let forces = self.sim.foot_forces();
         self.obs = self.observe(&forces);
         let t = &self.cfg.task;
@@ -409,7 +503,7 @@ impl JumpEnv {
             if settle_s > 0.0 {
                 self.stage = Stage::Settle;
                 self.settle_left = (settle_s / self.cfg.sim.control_dt).round() as usize;
-                self.settle_ok = self.standing();
+                self.judge_standing();
             } else {
                 self.stage = Stage::Done;
             }
@@ -431,7 +525,7 @@ impl JumpEnv {
     /// (training's landing subphase).
     fn step_settle(&mut self, a: &[f32; Action::DIM], c: &StepContext) {
         self.step -= 1; // the settle window is not part of the episode's N steps
-        self.settle_ok &= self.standing();
+        self.judge_standing();
         self.settle_left = self.settle_left.saturating_sub(1);
         let fell = !self.settle_ok;
         if self.settle_left == 0 || (fell && !self.eval) {
@@ -516,7 +610,11 @@ impl JumpEnv {
                     tau_abs[g] += 0.5 * v.abs();
                 }
             }
-            self.sim.set_joint_torques(&tau);
+            // The joints' own losses act besides the motors (zero in the nominal model).
+            let applied: [[f32; 3]; 4] = std::array::from_fn(|l| {
+                std::array::from_fn(|k| tau[l][k] + self.actuator.loss(states[l][k].qd))
+            });
+            self.sim.set_joint_torques(&applied);
             self.sim.step();
             self.last_torques = tau;
             self.last_states = states;
@@ -603,10 +701,20 @@ impl JumpEnv {
     }
 
     /// The settle window's standing test: trunk above 0.2 m, |pitch| < 30°, only feet touching.
-    fn standing(&self) -> bool {
-        self.sim.trunk_com().z > SETTLE_MIN_HEIGHT
-            && self.sim.pitch().abs().to_degrees() < SETTLE_MAX_PITCH_DEG
-            && !self.sim.non_foot_ground_contact()
+    /// A failure is kept (the first one) and ends standing for the episode.
+    fn judge_standing(&mut self) {
+        if !self.settle_ok {
+            return;
+        }
+        let (z, pitch) = (self.sim.trunk_com().z, self.sim.pitch().to_degrees());
+        self.fall = if z <= SETTLE_MIN_HEIGHT {
+            Some(Failure::Fell(z))
+        } else if pitch.abs() >= SETTLE_MAX_PITCH_DEG {
+            Some(Failure::Pitch(pitch))
+        } else {
+            self.sim.non_foot_ground_contact().map(Failure::Contact)
+        };
+        self.settle_ok = self.fall.is_none();
     }
 
     /// Fixes the take-off rewards with p_i, λ and μ (eq. 8, 11, 23, 24) and builds the summary.
@@ -647,6 +755,15 @@ impl JumpEnv {
             terms_tf.add(&tr.terms);
             ret_tf += tr.reward;
         }
+        // r_stand (docs/METHOD.md §5): a training landing that stood through the settle window
+        // pays the flight-landing phase's last transition (its touch-down under the stance
+        // command, the window's end under π_fl).
+        if !self.eval && t.train_settle_s > 0.0 && self.touch_down.is_some() && self.settle_ok {
+            if let Some(last) = self.flight_landing.last_mut() {
+                last.terms.stand = w.w_stand;
+                last.reward = last.terms.sum();
+            }
+        }
         let mut terms_fl = RewardTerms::default();
         let mut ret_fl = 0.0;
         for tr in &self.flight_landing {
@@ -655,6 +772,12 @@ impl JumpEnv {
         }
         self.history = Some(p_i);
         let success = self.eval.then(|| self.touch_down.is_some() && self.settle_ok);
+        let failure = match (success, self.lift_off, self.touch_down) {
+            (Some(false), None, _) => Some(Failure::NoLiftOff),
+            (Some(false), _, None) => Some(Failure::NoTouchDown),
+            (Some(false), ..) => self.fall.clone(),
+            _ => None,
+        };
         let summary = EpisodeSummary {
             seed: self.seed,
             steps: self.step,
@@ -671,6 +794,7 @@ impl JumpEnv {
             terms_take_off: terms_tf,
             terms_flight_landing: terms_fl,
             success,
+            failure,
         };
         self.finished = Some(Episode {
             take_off: std::mem::take(&mut self.take_off),

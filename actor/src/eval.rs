@@ -3,6 +3,7 @@
 //! Markdown and JSON, with COM trajectories (Fig. 13), pitch over control steps (Fig. 14) and
 //! frames of one jump as side-view stick figures (Fig. 12), as SVG.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -13,6 +14,8 @@ use serde::Serialize;
 use crate::config::Config;
 use crate::env::JumpEnv;
 use crate::robot::{Leg, RobotModel};
+use crate::variation::Variation;
+use rand::SeedableRng;
 use tgpo_proto::policy::PolicySet;
 
 #[derive(Debug, Clone)]
@@ -38,6 +41,11 @@ pub struct JumpRecord {
     pub lift_off_pitch_deg: Option<f32>,
     pub landing_pitch_deg: Option<f32>,
     pub success: bool,
+    /// Why it failed (which body touched, the pitch reached, no lift-off, no touch-down).
+    pub failure: Option<String>,
+    /// The failure's kind (`Failure::kind`), for counting.
+    #[serde(skip)]
+    pub failure_kind: Option<&'static str>,
     #[serde(skip)]
     pub com: Vec<(f32, f32)>,
     #[serde(skip)]
@@ -52,6 +60,8 @@ pub struct EvalReport {
     pub mean_height_m: f32,
     pub std_height_m: f32,
     pub success_rate: f32,
+    /// Failed jumps by cause: `no_lift_off`, `no_touch_down`, `contact`, `pitch`, `fell`.
+    pub failures: BTreeMap<&'static str, usize>,
     pub jumps: Vec<JumpRecord>,
 }
 
@@ -77,12 +87,24 @@ fn frame(env: &JumpEnv) -> Frame {
     segs
 }
 
-/// Runs the test jumps; `frames` of the first jump are kept for the strip.
+/// Runs the test jumps on the nominal model; `frames` of the first jump are kept for the strip.
 pub fn evaluate(
     policies: &PolicySet,
     cfg: &Config,
     jumps: usize,
     seed: u64,
+) -> anyhow::Result<(EvalReport, Vec<Frame>)> {
+    evaluate_perturbed(policies, cfg, jumps, seed, None)
+}
+
+/// Runs the test jumps with one perturbation (name, value) or none (docs/METHOD.md §9); a
+/// push's direction and time are drawn per jump from its seed.
+pub fn evaluate_perturbed(
+    policies: &PolicySet,
+    cfg: &Config,
+    jumps: usize,
+    seed: u64,
+    perturb: Option<(&str, f32)>,
 ) -> anyhow::Result<(EvalReport, Vec<Frame>)> {
     let model = Arc::new(RobotModel::load(&cfg.urdf_path())?);
     let mut env = JumpEnv::new(cfg, model, true);
@@ -90,6 +112,11 @@ pub fn evaluate(
     let mut frames = Vec::new();
     for j in 0..jumps {
         let s = seed.wrapping_add(j as u64);
+        if let Some((name, value)) = perturb {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s);
+            let v = Variation::one(cfg, name, value, &mut rng).map_err(anyhow::Error::msg)?;
+            env.set_variation(Some(v));
+        }
         let mut obs = env.reset(s);
         let start = env.sim().trunk_com();
         let (mut com, mut pitch) = (vec![(0.0, start.z)], vec![env.sim().pitch().to_degrees()]);
@@ -115,6 +142,8 @@ pub fn evaluate(
             lift_off_pitch_deg: sm.lift_off.map(|l| l.pitch.to_degrees()),
             landing_pitch_deg: sm.touch_down.map(|t| t.pitch.to_degrees()),
             success: sm.success.unwrap_or(false),
+            failure: sm.failure.as_ref().map(|f| f.to_string()),
+            failure_kind: sm.failure.as_ref().map(|f| f.kind()),
             com,
             pitch_deg: pitch,
         });
@@ -122,6 +151,10 @@ pub fn evaluate(
     let (md, sd) = mean_std(&records.iter().map(|r| r.displacement_m).collect::<Vec<_>>());
     let (mh, sh) = mean_std(&records.iter().map(|r| r.height_m).collect::<Vec<_>>());
     let success_rate = records.iter().filter(|r| r.success).count() as f32 / records.len().max(1) as f32;
+    let mut failures = BTreeMap::new();
+    for kind in records.iter().filter_map(|r| r.failure_kind) {
+        *failures.entry(kind).or_insert(0) += 1;
+    }
     Ok((
         EvalReport {
             policy_version: policies.version,
@@ -130,6 +163,7 @@ pub fn evaluate(
             mean_height_m: mh,
             std_height_m: sh,
             success_rate,
+            failures,
             jumps: records,
         },
         frames,
@@ -152,7 +186,11 @@ pub fn table_markdown(r: &EvalReport) -> String {
             j.height_m,
             deg(j.lift_off_pitch_deg),
             deg(j.landing_pitch_deg),
-            if j.success { "yes" } else { "no" }
+            match (&j.failure, j.success) {
+                (_, true) => "yes".to_string(),
+                (Some(why), false) => format!("no: {why}"),
+                (None, false) => "no".to_string(),
+            }
         );
     }
     s += &format!(
@@ -163,6 +201,10 @@ pub fn table_markdown(r: &EvalReport) -> String {
         r.std_height_m,
         100.0 * r.success_rate
     );
+    if !r.failures.is_empty() {
+        let causes: Vec<String> = r.failures.iter().map(|(k, n)| format!("{k} {n}")).collect();
+        s += &format!("\nFailed jumps by cause: {}.\n", causes.join(", "));
+    }
     s
 }
 
@@ -258,11 +300,16 @@ pub fn config_for(opts: &EvalOptions) -> anyhow::Result<Config> {
     }
 }
 
-pub fn run(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
+/// The checkpoint's policies and the evaluation's config.
+pub fn load(opts: &EvalOptions) -> anyhow::Result<(PolicySet, Config)> {
     let blob =
         std::fs::read(&opts.checkpoint).with_context(|| format!("reading {}", opts.checkpoint.display()))?;
     let policies = PolicySet::from_blob(&blob).with_context(|| opts.checkpoint.display().to_string())?;
-    let cfg = config_for(opts)?;
+    Ok((policies, config_for(opts)?))
+}
+
+pub fn run(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
+    let (policies, cfg) = load(opts)?;
     let (report, frames) = evaluate(&policies, &cfg, opts.jumps, opts.seed)?;
     write(&report, &frames, &opts.out)?;
     Ok(report)

@@ -26,6 +26,7 @@ pub mod error;
 pub mod eval;
 pub mod evaluator;
 pub mod link;
+pub mod perturb_eval;
 pub mod reporter;
 pub mod reward;
 pub mod robot;
@@ -34,6 +35,7 @@ pub mod service;
 pub mod sim;
 pub mod sink;
 pub mod spaces;
+pub mod variation;
 pub mod weights;
 
 pub use tgpo_proto::config;

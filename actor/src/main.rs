@@ -77,6 +77,10 @@ enum Command {
         seed: u64,
         #[arg(long, default_value = "runs/eval")]
         out: PathBuf,
+        /// Test jumps under a perturbation of `[perturb]` (or `all`) at the ends and middle of
+        /// its range, --jumps per level: perturb.md, perturb.json, perturb.svg in --out.
+        #[arg(long, value_name = "NAME|all")]
+        perturb: Option<String>,
     },
     /// One evaluation episode of the hand-written open-loop jump: its summary as JSON.
     Scripted {
@@ -130,7 +134,32 @@ fn main() -> anyhow::Result<()> {
             let report = tgpo_actor::bench::run(&cfg, model, seconds, seed);
             println!("{}", serde_json::to_string(&report).context("serializing the report")?);
         }
-        Command::Eval { checkpoint, config, jumps, seed, out } => {
+        Command::Eval { checkpoint, config, jumps, seed, out, perturb: Some(which) } => {
+            let opts = tgpo_actor::eval::EvalOptions { checkpoint, config, jumps, seed, out: out.clone() };
+            let (policies, cfg) = tgpo_actor::eval::load(&opts)?;
+            let bar = indicatif::ProgressBar::new_spinner();
+            let progress = |what: &str| {
+                bar.set_message(what.to_string());
+                bar.tick();
+            };
+            let r = tgpo_actor::perturb_eval::run(&policies, &cfg, &which, jumps, seed, &progress)?;
+            bar.finish_and_clear();
+            tgpo_actor::perturb_eval::write(&r, &out)?;
+            let summary: serde_json::Map<String, serde_json::Value> = r
+                .perturbations
+                .iter()
+                .map(|(k, v)| {
+                    (k.clone(), serde_json::json!(v.iter().map(|l| l.success_rate).collect::<Vec<_>>()))
+                })
+                .collect();
+            println!(
+                "{}",
+                serde_json::json!({"success_rate": r.success_rate, "mean_displacement_m": r.mean_displacement_m,
+                    "mean_height_m": r.mean_height_m, "nominal_success_rate": r.nominal.success_rate,
+                    "perturbations": summary, "out": out.display().to_string()})
+            );
+        }
+        Command::Eval { checkpoint, config, jumps, seed, out, perturb: None } => {
             let opts = tgpo_actor::eval::EvalOptions { checkpoint, config, jumps, seed, out: out.clone() };
             let r = tgpo_actor::eval::run(&opts)?;
             println!(

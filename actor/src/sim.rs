@@ -18,6 +18,36 @@ const ROBOT_GROUP: Group = Group::GROUP_2;
 /// A non-foot collider closer to the ground than this counts as touching it, m.
 pub const TOUCH_DISTANCE: Real = 1e-3;
 
+/// The contact and mass parameters of one world: the nominal model (`Physics::nominal`) or an
+/// episode's perturbation of it (`crate::variation`, docs/METHOD.md §9).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Physics {
+    /// Coulomb friction of ground and robot (rapier averages the two; both get this).
+    pub friction: Real,
+    pub restitution: Real,
+    /// The ground contact's spring: natural frequency, Hz, and damping ratio.
+    pub contact_hz: Real,
+    pub contact_damping: Real,
+    /// Extra mass on the trunk, kg, at this x offset from the trunk's COM, m.
+    pub payload_kg: Real,
+    pub payload_x_m: Real,
+}
+
+impl Physics {
+    /// The config's world: `sim.friction`, no restitution, rapier's default contacts, no payload.
+    pub fn nominal(cfg: &SimConfig) -> Self {
+        let p = IntegrationParameters::default();
+        Self {
+            friction: cfg.friction,
+            restitution: 0.0,
+            contact_hz: p.static_contact_softness.natural_frequency,
+            contact_damping: p.static_contact_softness.damping_ratio,
+            payload_kg: 0.0,
+            payload_x_m: 0.0,
+        }
+    }
+}
+
 /// Position and rate of one joint.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct JointState {
@@ -51,18 +81,26 @@ pub struct Sim {
 }
 
 impl Sim {
-    /// Builds a new world with the robot placed at `pose`, at rest.
+    /// Builds a new world of the nominal model with the robot placed at `pose`, at rest.
     pub fn new(model: &RobotModel, cfg: &SimConfig, pose: &RobotPose) -> Self {
+        Self::with_physics(model, cfg, pose, &Physics::nominal(cfg))
+    }
+
+    /// Builds a new world with the given contact and mass parameters.
+    pub fn with_physics(model: &RobotModel, cfg: &SimConfig, pose: &RobotPose, ph: &Physics) -> Self {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::new(0.0, 0.0, -cfg.gravity);
-        world.integration_parameters.dt = cfg.dt;
-        world.integration_parameters.num_solver_iterations = cfg.solver_iterations;
+        let ip = &mut world.integration_parameters;
+        ip.dt = cfg.dt;
+        ip.num_solver_iterations = cfg.solver_iterations;
+        // The ground is a fixed collider: its contacts use the static softness.
+        ip.static_contact_softness = SpringCoefficients::new(ph.contact_hz, ph.contact_damping);
 
         let ground = world.colliders.insert(
             ColliderBuilder::cuboid(50.0, 50.0, 0.5)
                 .translation(Vector::new(0.0, 0.0, -0.5))
-                .friction(cfg.friction)
-                .restitution(0.0)
+                .friction(ph.friction)
+                .restitution(ph.restitution)
                 .collision_groups(InteractionGroups::new(
                     GROUND_GROUP,
                     ROBOT_GROUP,
@@ -74,8 +112,8 @@ impl Sim {
         place_links(model, &mut robot, pose);
         for link in &mut robot.links {
             for c in &mut link.colliders {
-                c.collider.set_friction(cfg.friction);
-                c.collider.set_restitution(0.0);
+                c.collider.set_friction(ph.friction);
+                c.collider.set_restitution(ph.restitution);
                 c.collider.set_collision_groups(InteractionGroups::new(
                     ROBOT_GROUP,
                     GROUND_GROUP,
@@ -89,6 +127,20 @@ impl Sim {
             &mut world.impulse_joints,
         );
         let trunk = handles.links[model.trunk_link].body;
+        if ph.payload_kg > 0.0 {
+            // The trunk's mass is the URDF's inertial (the body's additional mass properties,
+            // `RobotModel::load`); a point mass (a 1 cm ball's inertia) is added to it on the
+            // trunk's x axis, offset from its COM.
+            let body = &mut world.bodies[trunk];
+            let urdf = match body.mass_properties().additional_local_mprops.as_deref() {
+                Some(RigidBodyAdditionalMassProps::MassProps(m)) => *m,
+                _ => unreachable!("RobotModel::load gives every link its URDF mass properties"),
+            };
+            let at = urdf.local_com + Vector::new(ph.payload_x_m, 0.0, 0.0);
+            let inertia = 0.4 * ph.payload_kg * 0.01 * 0.01;
+            let payload = MassProperties::new(at, ph.payload_kg, AngVector::splat(inertia));
+            body.set_additional_mass_properties(urdf + payload, true);
+        }
         let legs = model.legs.clone().map(|leg| LegHandles {
             bodies: [
                 trunk,
@@ -209,18 +261,32 @@ impl Sim {
         })
     }
 
-    /// Whether anything but the four feet touches the ground: a contact point closer than
+    /// The first body part other than the four feet that touches the ground, by name
+    /// (`trunk`, `FR_hip`, `FR_thigh`, `FR_calf`, …): a contact point closer than
     /// [`TOUCH_DISTANCE`] or carrying load (speculative contacts further away do not count).
-    pub fn non_foot_ground_contact(&self) -> bool {
+    pub fn non_foot_ground_contact(&self) -> Option<String> {
         let feet = self.legs.each_ref().map(|l| l.foot);
-        self.world.narrow_phase.contact_pairs_with(self.ground).any(|pair| {
+        let pair = self.world.narrow_phase.contact_pairs_with(self.ground).find(|pair| {
             let other = if pair.collider1 == self.ground { pair.collider2 } else { pair.collider1 };
             !feet.contains(&other)
                 && pair
                     .manifolds()
                     .iter()
                     .any(|m| m.points.iter().any(|p| p.dist <= TOUCH_DISTANCE || p.data.impulse > 0.0))
-        })
+        })?;
+        let other = if pair.collider1 == self.ground { pair.collider2 } else { pair.collider1 };
+        let body = self.world.colliders.get(other).and_then(|c| c.parent());
+        Some(self.part_name(body))
+    }
+
+    /// The name of a robot body: `trunk` or `<leg>_<hip|thigh|calf>`.
+    fn part_name(&self, body: Option<RigidBodyHandle>) -> String {
+        for (leg, handles) in Leg::ALL.iter().zip(&self.legs) {
+            if let Some(k) = handles.bodies[1..].iter().position(|b| Some(*b) == body) {
+                return format!("{}_{}", leg.name(), ["hip", "thigh", "calf"][k]);
+            }
+        }
+        "trunk".to_string()
     }
 
     /// World position of a leg's joint (`k`: 0 hip, 1 thigh, 2 calf/knee).
@@ -247,6 +313,11 @@ impl Sim {
                 (a1 - a2).length()
             })
             .fold(0.0, Real::max)
+    }
+
+    /// An impulse on the trunk's centre of mass, N·s (a push).
+    pub fn push_trunk(&mut self, impulse: Vector) {
+        self.world.bodies[self.trunk].apply_impulse(impulse, true);
     }
 
     /// Applies an external force to the trunk's centre of mass for the next steps (tests).

@@ -45,7 +45,7 @@ fn standing_balances_the_weight_at_stance_height() {
     assert!(o.pitch.to_degrees().abs() < 1.0, "pitch {}°", o.pitch.to_degrees());
     assert!(o.v_x.abs() < 0.01 && o.v_z.abs() < 0.01, "still moving: {o:?}");
     assert!(env.contacts().iter().all(|c| *c), "all four feet carry load");
-    assert!(!env.sim().non_foot_ground_contact());
+    assert_eq!(env.sim().non_foot_ground_contact(), None);
 }
 
 #[test]

@@ -3,7 +3,7 @@
 mod common;
 
 use common::*;
-use tgpo_actor::env::{Episode, JumpEnv, Phase};
+use tgpo_actor::env::{Episode, Failure, JumpEnv, Phase};
 use tgpo_actor::{reward, scripted};
 use tgpo_proto::config::Config;
 
@@ -216,10 +216,18 @@ fn evaluation_judges_the_landing_through_the_settle_window() {
     let success = s.success.expect("evaluation judges success");
     println!("scripted jump lands and stands: {success}");
     assert!(success, "the stance command lands the scripted jump on its feet");
+    assert_eq!(s.failure, None, "a success has no failure cause");
 
     // In training mode there is no settle window and no judgement.
     let mut env = quiet_env(false);
-    assert!(scripted_jump(&mut env).episode.summary.success.is_none());
+    let s = scripted_jump(&mut env).episode.summary;
+    assert!(s.success.is_none() && s.failure.is_none());
+
+    // Standing still past the take-off deadline fails for want of a lift-off.
+    let mut env = quiet_env(true);
+    while !env.step(&HOLD).done {}
+    let s = env.take_episode().expect("episode").summary;
+    assert_eq!((s.success, s.failure), (Some(false), Some(Failure::NoLiftOff)));
 }
 
 #[test]
@@ -295,10 +303,13 @@ fn a_stance_held_training_settle_window_counts_only_jumps_that_stand() {
     cfg.task.reset_joint_noise = 0.0;
     cfg.task.reset_height_noise = 0.0;
     cfg.task.train_settle_s = cfg.task.settle_s;
+    cfg.reward.w_stand = 2.0;
+    cfg.validate().expect("a valid config");
     let mut eval = JumpEnv::new(&cfg, model(&cfg), true);
     let mut train = JumpEnv::new(&cfg, model(&cfg), false);
     let mut plain_cfg = cfg.clone();
     plain_cfg.task.train_settle_s = 0.0;
+    plain_cfg.reward.w_stand = 0.0;
     let mut plain = JumpEnv::new(&plain_cfg, model(&plain_cfg), false);
     let (mut stood, mut fell) = (0, 0);
     for torque in [0.3f32, 0.0, 0.6, 1.0, -0.3, -1.0] {
@@ -310,11 +321,25 @@ fn a_stance_held_training_settle_window_counts_only_jumps_that_stand() {
         let p = pushed_jump(&mut plain, torque);
         let (s, ps) = (&t.summary, &p.summary);
         let success = e.summary.success.expect("evaluation judges success");
+        let failure = e.summary.failure.clone();
         println!(
-            "thigh torque {torque}: flight {:?}, touch-down {:?}, stands: {success}",
+            "thigh torque {torque}: flight {:?}, touch-down {:?}, stands: {success}, failure: {failure:?}",
             s.flight,
             s.touch_down.map(|t| t.pitch.to_degrees())
         );
+        // A failed test jump says why; a touch-down that fell names what the window saw.
+        assert_eq!(failure.is_some(), !success, "{failure:?}");
+        if let Some(f) = &failure {
+            if e.summary.touch_down.is_some() {
+                assert!(matches!(f, Failure::Contact(_) | Failure::Pitch(_) | Failure::Fell(_)), "{f:?}");
+            }
+            match f {
+                Failure::Pitch(deg) => assert!(deg.abs() >= 30.0, "{f:?}"),
+                Failure::Fell(z) => assert!(*z <= 0.2, "{f:?}"),
+                Failure::Contact(body) => assert!(body == "trunk" || body.contains('_'), "{f:?}"),
+                _ => {}
+            }
+        }
         // The same flight; the window held by the stance command is no one's transitions.
         assert_eq!(s.flight, ps.flight);
         assert_eq!(t.flight_landing.len(), p.flight_landing.len());
@@ -323,9 +348,13 @@ fn a_stance_held_training_settle_window_counts_only_jumps_that_stand() {
             assert_eq!(s.jump, [0.0, 0.0], "no jump without the window: none with it");
             continue;
         }
-        // π_fl's rewards are those without the window: only the take-off pays for a fall.
+        // π_fl's rewards are those without the window, plus r_stand for a landing that stood:
+        // only the take-off pays for a fall.
         let last = t.flight_landing.last().expect("a touch-down transition");
-        assert_eq!(last.reward, p.flight_landing.last().expect("touch-down").reward);
+        let stand = if success { cfg.reward.w_stand } else { 0.0 };
+        assert_eq!(last.terms.stand, stand, "r_stand is paid exactly when it stood");
+        assert_eq!(last.reward, p.flight_landing.last().expect("touch-down").reward + stand);
+        assert!(e.flight_landing.iter().all(|tr| tr.terms.stand == 0.0), "evaluation pays no r_stand");
         if success {
             stood += 1;
             assert_eq!(s.jump, ps.jump, "it stood: the jump counts");

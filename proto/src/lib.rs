@@ -47,7 +47,8 @@ pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "
 
 /// Version of the transition layout: bump it whenever [`shm::ShmTransition`] or the meaning of a
 /// `Transition` field changes, so that old actors are refused rather than misread.
-pub const LAYOUT_VERSION: u32 = 1;
+/// 2: the reward term `stand` (the row's last padding word).
+pub const LAYOUT_VERSION: u32 = 2;
 
 /// This build's layout, as sent on the wire.
 pub fn layout() -> pb::Layout {

@@ -15,7 +15,7 @@ pub struct ShmTransition {
     pub obs: [f32; OBS_DIM],
     pub action: [f32; ACT_DIM],
     pub reward: f32,
-    /// pos, vel, traj, phi_tf, comx, comz, phi_fl (`tgpo.v1.RewardTerms` order).
+    /// pos, vel, traj, phi_tf, comx, comz, phi_fl, stand (`tgpo.v1.RewardTerms` order).
     pub terms: [f32; N_TERMS],
     pub next_obs: [f32; OBS_DIM],
     pub phase: u32,
@@ -25,7 +25,6 @@ pub struct ShmTransition {
     pub actor_id: u32,
     pub env_id: u32,
     pub step: u32,
-    pub _pad1: u32,
     pub episode_id: u64,
     pub policy_version: u64,
 }

@@ -23,21 +23,25 @@ pub struct RewardTerms {
     pub comz: f32,
     /// ω_φfl r_φfl, eq. (17).
     pub phi_fl: f32,
+    /// ω_stand r_stand: **[reading]**, not in the paper (docs/METHOD.md §5): paid to the
+    /// landing when it stands through training's settle window.
+    pub stand: f32,
 }
 
 impl RewardTerms {
     /// How many terms there are.
-    pub const N: usize = 7;
+    pub const N: usize = 8;
     /// Their names, in the order of [`Self::to_array`].
-    pub const NAMES: [&'static str; Self::N] = ["pos", "vel", "traj", "phi_tf", "comx", "comz", "phi_fl"];
+    pub const NAMES: [&'static str; Self::N] =
+        ["pos", "vel", "traj", "phi_tf", "comx", "comz", "phi_fl", "stand"];
 
     pub fn to_array(&self) -> [f32; Self::N] {
-        [self.pos, self.vel, self.traj, self.phi_tf, self.comx, self.comz, self.phi_fl]
+        [self.pos, self.vel, self.traj, self.phi_tf, self.comx, self.comz, self.phi_fl, self.stand]
     }
 
     pub fn from_array(a: [f32; Self::N]) -> Self {
-        let [pos, vel, traj, phi_tf, comx, comz, phi_fl] = a;
-        Self { pos, vel, traj, phi_tf, comx, comz, phi_fl }
+        let [pos, vel, traj, phi_tf, comx, comz, phi_fl, stand] = a;
+        Self { pos, vel, traj, phi_tf, comx, comz, phi_fl, stand }
     }
 
     pub fn sum(&self) -> f32 {
@@ -52,15 +56,15 @@ impl RewardTerms {
 
 impl From<RewardTerms> for pb::RewardTerms {
     fn from(t: RewardTerms) -> Self {
-        let RewardTerms { pos, vel, traj, phi_tf, comx, comz, phi_fl } = t;
-        pb::RewardTerms { pos, vel, traj, phi_tf, comx, comz, phi_fl }
+        let RewardTerms { pos, vel, traj, phi_tf, comx, comz, phi_fl, stand } = t;
+        pb::RewardTerms { pos, vel, traj, phi_tf, comx, comz, phi_fl, stand }
     }
 }
 
 impl From<pb::RewardTerms> for RewardTerms {
     fn from(t: pb::RewardTerms) -> Self {
-        let pb::RewardTerms { pos, vel, traj, phi_tf, comx, comz, phi_fl } = t;
-        RewardTerms { pos, vel, traj, phi_tf, comx, comz, phi_fl }
+        let pb::RewardTerms { pos, vel, traj, phi_tf, comx, comz, phi_fl, stand } = t;
+        RewardTerms { pos, vel, traj, phi_tf, comx, comz, phi_fl, stand }
     }
 }
 
@@ -73,9 +77,18 @@ mod tests {
 
     #[test]
     fn the_array_order_is_the_names_order() {
-        let t = RewardTerms { pos: 1.0, vel: 2.0, traj: 3.0, phi_tf: 4.0, comx: 5.0, comz: 6.0, phi_fl: 7.0 };
-        assert_eq!(t.to_array(), [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
+        let t = RewardTerms {
+            pos: 1.0,
+            vel: 2.0,
+            traj: 3.0,
+            phi_tf: 4.0,
+            comx: 5.0,
+            comz: 6.0,
+            phi_fl: 7.0,
+            stand: 8.0,
+        };
+        assert_eq!(t.to_array(), [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
         assert_eq!(RewardTerms::from(pb::RewardTerms::from(t)), t);
-        assert_eq!(t.sum(), 28.0);
+        assert_eq!(t.sum(), 36.0);
     }
 }

@@ -80,6 +80,13 @@ fn an_out_of_range_value_names_the_key_and_the_range() {
     let msg = err("[sac]\ngamma = 1.5\n");
     assert!(msg.contains("sac.gamma") && msg.contains("0..=1"), "{msg}");
     assert!(err("[sac]\nhidden = []\n").contains("sac.hidden"));
+    let msg = err("[reward]\nw_stand = 2.0\n");
+    assert!(msg.contains("reward.w_stand") && msg.contains("task.train_settle_s"), "{msg}");
+    assert!(Config::from_toml(
+        "[task]\ntrain_settle_s = 1.0\n[reward]\nw_stand = 2.0\n",
+        Path::new("c.toml")
+    )
+    .is_ok());
     assert!(err("[training]\ncheckpoint_every_s = 0.5\n").contains("training.checkpoint_every_s"));
     let msg = err("[replay]\nsamples_per_insert = 256.0\nerror_buffer = 10.0\n");
     assert!(msg.contains("error_buffer") && msg.contains("forever"), "{msg}");

@@ -179,9 +179,7 @@ impl Replay {
         for (i, row) in rows.iter().enumerate() {
             match row.check_within(self.config.max_abs_value) {
                 // Padding zeroed: equal contents give equal checkpoint digests.
-                Ok(()) => {
-                    by_phase[(row.phase - 1) as usize].push(ShmTransition { _pad0: [0; 2], _pad1: 0, ..*row })
-                }
+                Ok(()) => by_phase[(row.phase - 1) as usize].push(ShmTransition { _pad0: [0; 2], ..*row }),
                 Err(e) => {
                     self.refused.count(e.reason, 1);
                     out.refused.push((i, e));

@@ -6,6 +6,7 @@
 pub mod best;
 pub mod grpc;
 pub mod metrics;
+pub mod progress;
 pub mod source;
 pub mod state;
 pub mod train;
@@ -539,12 +540,8 @@ fn progress_loop(
     local: &Mutex<LocalActors>,
 ) {
     let max_episodes = t.max_episodes;
-    let bar = indicatif::ProgressBar::new_spinner();
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}")
-            .expect("a valid template"),
-    );
     let mut logged = shared.episodes.load(Ordering::Relaxed);
+    let mut progress = progress::Progress::new(max_episodes, logged, false);
     let mut last_plot = Instant::now();
     loop {
         let stopping = shared.stopping();
@@ -555,16 +552,16 @@ fn progress_loop(
         logged += eps.len() as u64;
         let (ups, sps) = shared.rates();
         let j = shared.jump_stats();
-        bar.set_message(format!(
-            "episodes {} | updates {} ({ups:.0}/s) | env steps/s {sps:.0} | z_i {:.3} x_i {:.3} lift-off {:.0}% | v{}",
-            shared.episodes.load(Ordering::Relaxed),
+        let msg = format!(
+            "updates {} ({ups:.0}/s) | env steps/s {sps:.0} | z_i {:.3} x_i {:.3} lift-off {:.0}% touch-down {:.0}% | v{}",
             shared.updates.load(Ordering::Relaxed),
             j.mean_z_i,
             j.mean_x_i,
             100.0 * j.lift_off_rate,
+            100.0 * j.landed_rate,
             shared.policy_version()
-        ));
-        bar.tick();
+        );
+        progress.update(shared.episodes.load(Ordering::Relaxed), &msg);
         shared.drop_silent_actors(t.actor_timeout_s);
         let restarted = local.lock().unwrap_or_else(|e| e.into_inner()).restart_dead(stopping);
         shared.local_actor_restarts.fetch_add(restarted as u64, Ordering::Relaxed);
@@ -585,7 +582,7 @@ fn progress_loop(
             shared.cancel.cancel();
         }
         if stopping {
-            bar.finish();
+            progress.finish();
             return;
         }
         std::thread::sleep(Duration::from_millis(500));

@@ -316,6 +316,10 @@ pub struct RewardConfig {
     pub w_comz: f32,
     /// ω_φfl, weight of r_φfl (eq. 17). Default 1.
     pub w_phi_fl: f32,
+    /// ω_stand: **[reading]**, not in the paper (docs/METHOD.md §5). Paid to the flight-landing
+    /// phase when its landing stands through training's settle window (`task.train_settle_s`),
+    /// the one positive reward that phase has. Default 0 (off).
+    pub w_stand: f32,
     /// ε_q of the flight-landing r_traj. Default 2.
     pub eps_q_fl: f32,
     /// ε_q̇ of the flight-landing r_traj. Default 1.
@@ -361,6 +365,7 @@ impl Default for RewardConfig {
             w_comx: 2.0,
             w_comz: 1.0,
             w_phi_fl: 1.0,
+            w_stand: 0.0,
             eps_q_fl: 2.0,
             eps_qd_fl: 1.0,
             eps_tau_fl: 0.5,
@@ -457,6 +462,7 @@ pub(super) fn validate(c: &Config) -> Result<(), Invalid> {
         ("reward.w_comx", r.w_comx),
         ("reward.w_comz", r.w_comz),
         ("reward.w_phi_fl", r.w_phi_fl),
+        ("reward.w_stand", r.w_stand),
         ("reward.eps_q_fl", r.eps_q_fl),
         ("reward.eps_qd_fl", r.eps_qd_fl),
         ("reward.eps_tau_fl", r.eps_tau_fl),
@@ -482,6 +488,12 @@ pub(super) fn validate(c: &Config) -> Result<(), Invalid> {
         return Err(Invalid::new(
             "reward.pos_baseline",
             "\"no_jump\" needs reward.lambda = \"signed\" or \"off\" (or pos_baseline = \"none\")",
+        ));
+    }
+    if r.w_stand > 0.0 && t.train_settle_s <= 0.0 {
+        return Err(Invalid::new(
+            "reward.w_stand",
+            "pays a landing that stands through training's settle window: it needs task.train_settle_s > 0",
         ));
     }
     let ratio = s.control_dt / s.dt;

@@ -1,5 +1,5 @@
 //! The one config schema every tgpo process reads: a TOML file with the tables `[sim]`,
-//! `[actuator]`, `[task]`, `[reward]` (the environment), `[sac]`, `[icm]` (the learner),
+//! `[actuator]`, `[task]`, `[reward]`, `[perturb]` (the environment), `[sac]`, `[icm]` (the learner),
 //! `[replay]`, `[training]` (the service) and `[security]` (tokens, TLS, bounds). The learner hands the file to actors, so it is
 //! part of the contract.
 //!
@@ -12,6 +12,7 @@
 
 mod env;
 mod learner;
+mod perturb;
 mod replay;
 mod security;
 
@@ -22,6 +23,7 @@ use thiserror::Error;
 
 pub use env::*;
 pub use learner::*;
+pub use perturb::*;
 pub use replay::*;
 pub use security::*;
 
@@ -33,6 +35,7 @@ pub struct Config {
     pub actuator: ActuatorConfig,
     pub task: TaskConfig,
     pub reward: RewardConfig,
+    pub perturb: PerturbConfig,
     pub sac: SacConfig,
     pub icm: IcmConfig,
     pub replay: ReplayConfig,
@@ -91,6 +94,7 @@ impl Config {
             actuator: ActuatorConfig::default(),
             task: TaskConfig::paper(),
             reward: RewardConfig::paper(),
+            perturb: PerturbConfig::default(),
             sac: SacConfig::paper(),
             icm: IcmConfig::paper(),
             replay: ReplayConfig::default(),
@@ -127,6 +131,7 @@ impl Config {
     /// Checks every value (ranges, and combinations that cannot work).
     pub fn validate(&self) -> Result<(), Invalid> {
         env::validate(self)?;
+        perturb::validate(self)?;
         learner::validate(&self.sac, &self.icm, &self.training)?;
         self.replay.validate()?;
         self.security.validate()
