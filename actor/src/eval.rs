@@ -94,17 +94,29 @@ pub fn evaluate(
     jumps: usize,
     seed: u64,
 ) -> anyhow::Result<(EvalReport, Vec<Frame>)> {
-    evaluate_perturbed(policies, cfg, jumps, seed, None)
+    evaluate_perturbed(policies, cfg, jumps, seed, World::Nominal)
 }
 
-/// Runs the test jumps with one perturbation (name, value) or none (docs/METHOD.md §9); a
-/// push's direction and time are drawn per jump from its seed.
+/// The world of each test jump (docs/METHOD.md §9).
+#[derive(Debug, Clone, Copy)]
+pub enum World<'a> {
+    /// The config's own model.
+    Nominal,
+    /// The nominal model with one perturbation (name, value) (`actor eval --perturb`).
+    One(&'a str, f32),
+    /// Every perturbation drawn from `[perturb]`'s ranges, per jump from its seed (the
+    /// validation's perturbed jumps, `training.validate_perturbed_jumps`).
+    Drawn,
+}
+
+/// Runs the test jumps in `world`; a push's direction and time, and a drawn world, come from
+/// each jump's seed.
 pub fn evaluate_perturbed(
     policies: &PolicySet,
     cfg: &Config,
     jumps: usize,
     seed: u64,
-    perturb: Option<(&str, f32)>,
+    world: World,
 ) -> anyhow::Result<(EvalReport, Vec<Frame>)> {
     let model = Arc::new(RobotModel::load(&cfg.urdf_path())?);
     let mut env = JumpEnv::new(cfg, model, true);
@@ -112,10 +124,14 @@ pub fn evaluate_perturbed(
     let mut frames = Vec::new();
     for j in 0..jumps {
         let s = seed.wrapping_add(j as u64);
-        if let Some((name, value)) = perturb {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s);
-            let v = Variation::one(cfg, name, value, &mut rng).map_err(anyhow::Error::msg)?;
-            env.set_variation(Some(v));
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s);
+        match world {
+            World::Nominal => {}
+            World::One(name, value) => {
+                let v = Variation::one(cfg, name, value, &mut rng).map_err(anyhow::Error::msg)?;
+                env.set_variation(Some(v));
+            }
+            World::Drawn => env.set_variation(Some(Variation::sample(cfg, &mut rng))),
         }
         let mut obs = env.reset(s);
         let start = env.sim().trunk_com();
@@ -148,26 +164,30 @@ pub fn evaluate_perturbed(
             pitch_deg: pitch,
         });
     }
-    let (md, sd) = mean_std(&records.iter().map(|r| r.displacement_m).collect::<Vec<_>>());
-    let (mh, sh) = mean_std(&records.iter().map(|r| r.height_m).collect::<Vec<_>>());
-    let success_rate = records.iter().filter(|r| r.success).count() as f32 / records.len().max(1) as f32;
-    let mut failures = BTreeMap::new();
-    for kind in records.iter().filter_map(|r| r.failure_kind) {
-        *failures.entry(kind).or_insert(0) += 1;
-    }
-    Ok((
-        EvalReport {
-            policy_version: policies.version,
+    Ok((EvalReport::of(policies.version, records), frames))
+}
+
+impl EvalReport {
+    /// The figures of `jumps` made by policy `policy_version`.
+    pub fn of(policy_version: u64, jumps: Vec<JumpRecord>) -> Self {
+        let (md, sd) = mean_std(&jumps.iter().map(|r| r.displacement_m).collect::<Vec<_>>());
+        let (mh, sh) = mean_std(&jumps.iter().map(|r| r.height_m).collect::<Vec<_>>());
+        let success_rate = jumps.iter().filter(|r| r.success).count() as f32 / jumps.len().max(1) as f32;
+        let mut failures = BTreeMap::new();
+        for kind in jumps.iter().filter_map(|r| r.failure_kind) {
+            *failures.entry(kind).or_insert(0) += 1;
+        }
+        Self {
+            policy_version,
             mean_displacement_m: md,
             std_displacement_m: sd,
             mean_height_m: mh,
             std_height_m: sh,
             success_rate,
             failures,
-            jumps: records,
-        },
-        frames,
-    ))
+            jumps,
+        }
+    }
 }
 
 pub fn table_markdown(r: &EvalReport) -> String {

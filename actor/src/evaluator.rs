@@ -14,7 +14,7 @@ use tgpo_proto::policy::PolicySet;
 use tokio_util::sync::CancellationToken;
 use tracing::{info, warn};
 
-use crate::eval::{self, EvalReport};
+use crate::eval::{self, EvalReport, World};
 use crate::link::{LearnerLink, Role};
 use crate::weights::{self, WeightSource};
 
@@ -33,6 +33,19 @@ pub fn validation(cfg: &Config, report: &EvalReport) -> (f64, pb::ValidationRepo
         ..Default::default()
     };
     (score, v)
+}
+
+/// One validation's jumps: `validate_jumps` on the nominal model, then
+/// `validate_perturbed_jumps` each in a world drawn from `[perturb]` (docs/METHOD.md §7, §9).
+pub fn validate(policies: &PolicySet, cfg: &Config) -> anyhow::Result<EvalReport> {
+    let t = &cfg.training;
+    let (nominal, _) = eval::evaluate(policies, cfg, t.validate_jumps, t.validate_seed)?;
+    if t.validate_perturbed_jumps == 0 {
+        return Ok(nominal);
+    }
+    let seed = t.validate_seed + t.validate_jumps as u64;
+    let (drawn, _) = eval::evaluate_perturbed(policies, cfg, t.validate_perturbed_jumps, seed, World::Drawn)?;
+    Ok(EvalReport::of(policies.version, nominal.jumps.into_iter().chain(drawn.jumps).collect()))
 }
 
 struct Evaluator {
@@ -56,8 +69,7 @@ impl Evaluator {
         };
         self.validated = *version;
         let policies = PolicySet::from_blob(blob)?;
-        let t = &self.link.cfg.training;
-        let (report, _) = eval::evaluate(&policies, &self.link.cfg, t.validate_jumps, t.validate_seed)?;
+        let report = validate(&policies, &self.link.cfg)?;
         let (score, mut req) = validation(&self.link.cfg, &report);
         req.actor_id = self.link.actor_id();
         req.policy_blob = blob.clone();

@@ -9,7 +9,7 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use crate::config::{Config, PerturbConfig};
-use crate::eval::{evaluate, evaluate_perturbed, EvalReport};
+use crate::eval::{evaluate, evaluate_perturbed, EvalReport, World};
 use tgpo_proto::policy::PolicySet;
 
 /// The test jumps at one value of one perturbation.
@@ -87,7 +87,7 @@ pub fn run(
         let mut rows = Vec::new();
         for value in levels(spec.name, spec.range) {
             progress(&format!("{} = {value}", spec.name));
-            let (r, _) = evaluate_perturbed(policies, cfg, jumps, seed, Some((spec.name, value)))?;
+            let (r, _) = evaluate_perturbed(policies, cfg, jumps, seed, World::One(spec.name, value))?;
             let k = r.jumps.len() as f32;
             n += r.jumps.len();
             ok += r.success_rate * k;

@@ -191,3 +191,31 @@ fn a_bad_range_or_name_is_refused_by_name() {
     assert!(err.contains("gravity") && err.contains("friction"), "{err}");
     assert_eq!(PerturbConfig::NAMES.len(), cfg.perturb.specs().len());
 }
+
+#[test]
+fn a_validation_adds_jumps_in_drawn_worlds_after_the_nominal_ones() {
+    use tgpo_proto::config::resolve_asset;
+    let mut cfg = Config::load(&resolve_asset(std::path::Path::new("assets/configs/default.toml"))).unwrap();
+    let blob =
+        std::fs::read(resolve_asset(std::path::Path::new("assets/policies/default.safetensors"))).unwrap();
+    let policies = tgpo_proto::policy::PolicySet::from_blob(&blob).unwrap();
+    cfg.training.validate_jumps = 3;
+    let nominal = tgpo_actor::evaluator::validate(&policies, &cfg).unwrap();
+    assert_eq!(nominal.jumps.len(), 3, "no perturbed jumps unless asked");
+    // Half the motor in every drawn world: those jumps fall short of the nominal ones.
+    cfg.training.validate_perturbed_jumps = 3;
+    cfg.perturb.motor_strength = [0.5, 0.5];
+    let r = tgpo_actor::evaluator::validate(&policies, &cfg).unwrap();
+    let seeds: Vec<u64> = r.jumps.iter().map(|j| j.seed).collect();
+    let v = cfg.training.validate_seed;
+    assert_eq!(seeds, (v..v + 6).collect::<Vec<_>>());
+    for (a, b) in nominal.jumps.iter().zip(&r.jumps) {
+        assert_eq!((a.displacement_m, a.height_m), (b.displacement_m, b.height_m), "nominal jumps unchanged");
+    }
+    let mean_h =
+        |js: &[tgpo_actor::eval::JumpRecord]| js.iter().map(|j| j.height_m).sum::<f32>() / js.len() as f32;
+    let (h_nominal, h_drawn) = (mean_h(&r.jumps[..3]), mean_h(&r.jumps[3..]));
+    assert!(h_drawn < h_nominal - 0.1, "drawn {h_drawn:.3} m, nominal {h_nominal:.3} m");
+    let all = r.jumps.iter().map(|j| j.height_m).sum::<f32>() / 6.0;
+    assert!((r.mean_height_m - all).abs() < 1e-6, "the report's figures cover every jump");
+}

@@ -17,25 +17,13 @@ fn the_shipped_default_policy_jumps_and_lands() {
     let (r, _) = evaluate(&policies, &cfg, 50, 1_000_000).unwrap();
     let table = table_markdown(&r);
     eprintln!("{table}");
+    // The config's bar (0.30 m forward, 0.35 m high, 90 % success); shipped: 0.443 m, 0.409 m, 96 %.
+    let bar = cfg.training.bar;
     assert!(
-        r.mean_height_m >= MIN_HEIGHT_M,
-        "mean height {:.3} m < {MIN_HEIGHT_M}\n{table}",
-        r.mean_height_m
-    );
-    assert!(
-        r.mean_displacement_m >= MIN_DISPLACEMENT_M,
-        "mean displacement {:.3} m < {MIN_DISPLACEMENT_M}\n{table}",
-        r.mean_displacement_m
-    );
-    assert!(
-        r.success_rate >= MIN_SUCCESS,
-        "success {:.0} % < {:.0} %\n{table}",
-        100.0 * r.success_rate,
-        100.0 * MIN_SUCCESS
+        bar.passes(r.mean_displacement_m as f64, r.mean_height_m as f64, r.success_rate as f64),
+        "{:.3} m forward, {:.3} m high, {:.0} % standing: under the bar {bar:?}\n{table}",
+        r.mean_displacement_m,
+        r.mean_height_m,
+        100.0 * r.success_rate
     );
 }
-
-// The bar (0.30 m forward, 0.35 m high, 90 % success); shipped: 0.443 m, 0.409 m, 96 %.
-const MIN_HEIGHT_M: f32 = 0.35;
-const MIN_DISPLACEMENT_M: f32 = 0.30;
-const MIN_SUCCESS: f32 = 0.9;

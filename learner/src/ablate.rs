@@ -13,6 +13,7 @@ use crate::run_dir::RunPaths;
 use std::process::Command;
 
 use anyhow::Context;
+use tgpo_proto::config::{Bar, Config};
 
 /// (name, what it is, overrides as (table, key, TOML value)).
 pub type Variant = (&'static str, &'static str, &'static [(&'static str, &'static str, &'static str)]);
@@ -107,16 +108,6 @@ pub struct AblateOptions {
     pub seeds: Vec<u64>,
 }
 
-/// The bar a kept policy must pass on the test seeds: forward, height above stance, landed and
-/// standing (issue 15; `actor/tests/shipped_policy.rs` holds the shipped policy to it).
-pub const BAR_DISPLACEMENT_M: f64 = 0.30;
-pub const BAR_HEIGHT_M: f64 = 0.35;
-pub const BAR_SUCCESS: f64 = 0.90;
-
-fn passes(displacement: f64, height: f64, success: f64) -> bool {
-    displacement >= BAR_DISPLACEMENT_M && height >= BAR_HEIGHT_M && success >= BAR_SUCCESS
-}
-
 /// The config text of a variant: `base` with the overrides applied.
 pub fn variant_config(base: &str, overrides: &[(&str, &str, &str)], file: &Path) -> anyhow::Result<String> {
     let mut doc: toml::Table = toml::from_str(base).with_context(|| format!("{}", file.display()))?;
@@ -169,7 +160,7 @@ fn evaluate(actor: &Path, policy: &Path, jumps: usize, out: &Path) -> anyhow::Re
 
 /// Minutes from the run's start to its first validation that passed the bar (None: none did).
 /// Validations score fewer jumps than the test: this is when the run first looked good enough.
-fn minutes_to_bar(dir: &Path) -> Option<f64> {
+fn minutes_to_bar(dir: &Path, bar: &Bar) -> Option<f64> {
     let log = crate::plots::Log::read(&RunPaths::new(dir).validation()).ok()?;
     let (t, d, h, s) = (
         log.col("seconds").ok()?,
@@ -177,7 +168,7 @@ fn minutes_to_bar(dir: &Path) -> Option<f64> {
         log.col("mean_height_m").ok()?,
         log.col("success_rate").ok()?,
     );
-    (0..t.len()).find(|&i| passes(d[i] as f64, h[i] as f64, s[i] as f64)).map(|i| t[i] as f64 / 60.0)
+    (0..t.len()).find(|&i| bar.passes(d[i] as f64, h[i] as f64, s[i] as f64)).map(|i| t[i] as f64 / 60.0)
 }
 
 /// One trained and evaluated run.
@@ -199,6 +190,8 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
     let learner = std::env::current_exe()?;
     let actor = sibling("actor")?;
     let base = std::fs::read_to_string(&o.config).with_context(|| format!("{}", o.config.display()))?;
+    // The base config's bar judges every variant's runs alike.
+    let bar = Config::from_toml(&base, &o.config)?.training.bar;
     std::fs::create_dir_all(&o.out)?;
     let seeds: Vec<Option<u64>> =
         if o.seeds.is_empty() { vec![None] } else { o.seeds.iter().map(|s| Some(*s)).collect() };
@@ -264,7 +257,7 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
                 variant: name.clone(),
                 seed,
                 minutes: read_json(&dir.join("trained.json")).and_then(|v| v["minutes"].as_f64()),
-                to_bar: minutes_to_bar(&dir),
+                to_bar: minutes_to_bar(&dir, &bar),
                 kept_at_episode: read_json(&paths.best_record()).and_then(|v| v["episodes"].as_u64()),
                 dir,
                 kept,
@@ -292,7 +285,7 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
     let table = if o.seeds.is_empty() {
         single_table(&runs, &described)
     } else {
-        seeds_tables(&runs, &described, o)?
+        seeds_tables(&runs, &described, o, &bar)?
     };
     std::fs::write(o.out.join("ablation.md"), &table)?;
     print!("{table}");
@@ -329,6 +322,7 @@ fn seeds_tables(
     runs: &[SeedRun],
     described: &[(String, String)],
     o: &AblateOptions,
+    bar: &Bar,
 ) -> anyhow::Result<String> {
     let mut csv = String::from(
         "variant,seed,kept_displacement_m,kept_height_m,kept_success,final_displacement_m,final_height_m,final_success,minutes_to_bar,training_minutes,kept_at_episode\n",
@@ -352,7 +346,7 @@ fn seeds_tables(
             opt(r.minutes),
             r.kept_at_episode.map_or(String::new(), |e| e.to_string())
         ));
-        let yes = |p: (f64, f64, f64)| if passes(p.0, p.1, p.2) { "yes" } else { "no" };
+        let yes = |p: (f64, f64, f64)| if bar.passes(p.0, p.1, p.2) { "yes" } else { "no" };
         t.push_str(&format!(
             "| {} | {s} | {:.3} m, {:.3} m, {:.0} % | {:.3} m, {:.3} m, {:.0} % | {} | {} | {} |\n",
             r.variant,
@@ -384,8 +378,8 @@ fn seeds_tables(
             ("minutes_to_bar", crate::stats::summarize(&col(&|r| r.to_bar.unwrap_or(budget)))),
         ];
         let cell = |s: &crate::stats::Summary| format!("{:.3} [{:.3}, {:.3}]", s.iqm, s.ci_low, s.ci_high);
-        let kept_pass = rs.iter().filter(|r| passes(r.kept.0, r.kept.1, r.kept.2)).count();
-        let final_pass = rs.iter().filter(|r| passes(r.last.0, r.last.1, r.last.2)).count();
+        let kept_pass = rs.iter().filter(|r| bar.passes(r.kept.0, r.kept.1, r.kept.2)).count();
+        let final_pass = rs.iter().filter(|r| bar.passes(r.last.0, r.last.1, r.last.2)).count();
         t.push_str(&format!(
             "| {name} | {what} | {} | {} | {} | {} | {} | {} | {kept_pass} of {n} | {final_pass} of {n} | {:.3} m, {:.3} m | {:.1} |\n",
             rs.len(),

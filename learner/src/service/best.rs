@@ -4,7 +4,8 @@
 //! Two judges ([training] `validate_every_s`):
 //! - **validation** (default): the evaluator actor's reports (`ReportValidation`): the newest
 //!   policy's mean-action test jumps every few seconds; each goes to `validation.csv`, and the
-//!   best mean score is kept.
+//!   best is kept: under `judge = "bar_first"` (default) one that passes `[training.bar]` beats
+//!   one that does not, then the higher mean score wins; under `"score"` the score alone.
 //! - **training window** (`validate_every_s = 0`): the last [`RECENT`] training episodes (all
 //!   from trained policies) score higher than any window before.
 //!
@@ -14,7 +15,7 @@ use std::sync::atomic::Ordering;
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
-use tgpo_proto::config::Config;
+use tgpo_proto::config::{Config, Judge};
 use tgpo_proto::pb;
 
 use super::state::{Shared, RECENT};
@@ -38,6 +39,16 @@ pub struct BestRecord {
     /// Present when a validation chose it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub validation: Option<Validation>,
+    /// Whether the validation passed the bar (ranked first under `judge = "bar_first"`).
+    #[serde(default)]
+    pub passes_bar: bool,
+}
+
+impl BestRecord {
+    /// The judge's order: (passes the bar, score) under `bar_first`, else the score.
+    fn rank(&self, judge: Judge) -> (bool, f64) {
+        (judge == Judge::BarFirst && self.passes_bar, self.score)
+    }
 }
 
 pub struct Best {
@@ -70,7 +81,8 @@ impl Best {
             let p = shared.policy.borrow();
             (p.0, p.1.clone())
         };
-        self.keep_if_best(shared, score, version, &blob, None)
+        let record = self.record_now(shared, score, version, None);
+        self.keep_if_best(record, &blob)
     }
 
     /// Validation judge: logs an evaluator's report and keeps its weights if they score best.
@@ -93,31 +105,70 @@ impl Best {
             mean_height_m: v.mean_height_m,
             success_rate: v.success_rate,
         };
-        Ok(self.keep_if_best(shared, v.score, v.policy_version, &v.policy_blob, Some(figures))?.is_some())
+        let record = self.record_now(shared, v.score, v.policy_version, Some(figures));
+        Ok(self.keep_if_best(record, &v.policy_blob)?.is_some())
     }
 
-    fn keep_if_best(
-        &mut self,
+    fn record_now(
+        &self,
         shared: &Shared,
         score: f64,
         version: u64,
-        blob: &[u8],
         validation: Option<Validation>,
-    ) -> anyhow::Result<Option<f64>> {
-        if self.record.is_some_and(|r| score <= r.score) || score <= 0.0 {
-            return Ok(None);
-        }
-        let record = BestRecord {
+    ) -> BestRecord {
+        let bar = &self.cfg.training.bar;
+        let passes_bar = validation.is_some_and(|v| {
+            bar.passes(v.mean_displacement_m as f64, v.mean_height_m as f64, v.success_rate as f64)
+        });
+        BestRecord {
             score,
             policy_version: version,
             episodes: shared.episodes.load(Ordering::Relaxed),
             seconds: shared.started.elapsed().as_secs_f64(),
             validation,
-        };
+            passes_bar,
+        }
+    }
+
+    /// Keeps `blob` as the best policy when `record` outranks the best so far; returns its score.
+    fn keep_if_best(&mut self, record: BestRecord, blob: &[u8]) -> anyhow::Result<Option<f64>> {
+        let judge = self.cfg.training.judge;
+        if !record.score.is_finite()
+            || record.score <= 0.0
+            || self.record.is_some_and(|r| record.rank(judge) <= r.rank(judge))
+        {
+            return Ok(None);
+        }
+        let score = record.score;
         let paths = &self.run.paths;
         self.run.write(&paths.best_policy(), blob)?;
         self.run.write(&paths.best_record(), serde_json::to_string_pretty(&record)?.as_bytes())?;
         self.record = Some(record);
         Ok(Some(score))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(score: f64, passes_bar: bool) -> BestRecord {
+        BestRecord { score, passes_bar, ..BestRecord::default() }
+    }
+
+    #[test]
+    fn bar_first_ranks_a_passing_validation_above_a_higher_score() {
+        let (passing, closer) = (record(0.6, true), record(0.8, false));
+        assert!(passing.rank(Judge::BarFirst) > closer.rank(Judge::BarFirst));
+        assert!(passing.rank(Judge::Score) < closer.rank(Judge::Score));
+        // Among validations that pass, the score decides.
+        assert!(record(0.7, true).rank(Judge::BarFirst) > passing.rank(Judge::BarFirst));
+    }
+
+    #[test]
+    fn a_best_record_without_the_field_reads_as_under_the_bar() {
+        let r: BestRecord =
+            serde_json::from_str(r#"{"score":0.5,"policy_version":3,"episodes":10,"seconds":1.0}"#).unwrap();
+        assert!(!r.passes_bar);
     }
 }

@@ -51,6 +51,50 @@ pub struct TrainingConfig {
     pub validate_jumps: usize,
     /// The first validation seed. Default 500000 (`actor eval` starts at 1000000).
     pub validate_seed: u64,
+    /// **[reading]** Validation jumps beyond `validate_jumps` made in a world drawn from
+    /// `[perturb]`'s ranges, each from its seed (seeds `validate_seed + validate_jumps…`), so
+    /// that the kept policy is one that lands under variation (docs/METHOD.md §9); 0..=1000.
+    /// Default 0.
+    pub validate_perturbed_jumps: usize,
+    /// **[reading]** How validations are ranked (docs/METHOD.md §7): `"bar_first"` (default):
+    /// a validation that passes `[training.bar]` beats one that does not, then the higher score
+    /// wins; `"score"`: the score alone.
+    pub judge: Judge,
+    /// The bar a validation, an `actor eval` and `learner ablate` hold a policy to.
+    pub bar: Bar,
+}
+
+/// How the validation judge ranks the newest policy against the best so far.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Judge {
+    BarFirst,
+    Score,
+}
+
+/// Jumps good enough to count: mean forward displacement and height above stance over the
+/// test jumps, and the share that landed and stood (the 0.30 m, 0.35 m, 90 %).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Bar {
+    /// Mean forward displacement x_i, 0..=10 m. Default 0.30.
+    pub displacement_m: f64,
+    /// Mean height z_i above stance, 0..=10 m. Default 0.35.
+    pub height_m: f64,
+    /// Share of jumps landed and standing, 0..=1. Default 0.90.
+    pub success: f64,
+}
+
+impl Default for Bar {
+    fn default() -> Self {
+        Self { displacement_m: 0.30, height_m: 0.35, success: 0.90 }
+    }
+}
+
+impl Bar {
+    pub fn passes(&self, displacement_m: f64, height_m: f64, success: f64) -> bool {
+        displacement_m >= self.displacement_m && height_m >= self.height_m && success >= self.success
+    }
 }
 
 impl Default for TrainingConfig {
@@ -72,6 +116,9 @@ impl Default for TrainingConfig {
             validate_every_s: 5.0,
             validate_jumps: 10,
             validate_seed: 500_000,
+            validate_perturbed_jumps: 0,
+            judge: Judge::BarFirst,
+            bar: Bar::default(),
         }
     }
 }
@@ -220,9 +267,13 @@ pub(super) fn validate(s: &SacConfig, i: &IcmConfig, t: &TrainingConfig) -> Resu
         ("training.weights_every", t.weights_every as f64, 1.0, 1e6),
         ("training.checkpoints_kept", t.checkpoints_kept as f64, 1.0, 1000.0),
         ("training.validate_jumps", t.validate_jumps as f64, 1.0, 1000.0),
+        ("training.validate_perturbed_jumps", t.validate_perturbed_jumps as f64, 0.0, 1000.0),
         ("training.envs_per_actor", t.envs_per_actor as f64, 1.0, 64.0),
         ("training.actor_buffer_episodes", t.actor_buffer_episodes as f64, 0.0, 1e5),
         ("training.actor_timeout_s", t.actor_timeout_s, 1.0, 3600.0),
+        ("training.bar.displacement_m", t.bar.displacement_m, 0.0, 10.0),
+        ("training.bar.height_m", t.bar.height_m, 0.0, 10.0),
+        ("training.bar.success", t.bar.success, 0.0, 1.0),
     ];
     for (key, v, lo, hi) in checks {
         in_range(key, v, lo, hi)?;
