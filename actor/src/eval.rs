@@ -28,6 +28,8 @@ pub struct EvalOptions {
     pub jumps: usize,
     pub seed: u64,
     pub out: PathBuf,
+    /// Also draw the first jump as `jump.gif` and its highest moment as `jump.png`.
+    pub gif: bool,
 }
 
 /// One test jump (Table 3's columns) and its trajectory.
@@ -66,7 +68,23 @@ pub struct EvalReport {
 }
 
 /// Side-view segments of one moment: trunk and the two left legs, (x, z) pairs.
-type Frame = Vec<[(f32, f32); 2]>;
+pub type Frame = Vec<[(f32, f32); 2]>;
+
+/// What was recorded of the first jump, every control step.
+#[derive(Debug, Clone, Default)]
+pub struct Recording {
+    /// Side-view stick figures (`frames.svg`).
+    pub frames: Vec<Frame>,
+    /// The colliders where they were (`jump.gif`).
+    pub moments: Vec<crate::render::Moment>,
+}
+
+impl Recording {
+    fn record(&mut self, env: &JumpEnv) {
+        self.frames.push(frame(env));
+        self.moments.push(crate::render::Moment { solids: env.sim().solids(), phase: env.phase() });
+    }
+}
 
 fn mean_std(v: &[f32]) -> (f32, f32) {
     let n = v.len().max(1) as f32;
@@ -87,13 +105,13 @@ fn frame(env: &JumpEnv) -> Frame {
     segs
 }
 
-/// Runs the test jumps on the nominal model; `frames` of the first jump are kept for the strip.
+/// Runs the test jumps on the nominal model; the first jump is recorded for the figures.
 pub fn evaluate(
     policies: &PolicySet,
     cfg: &Config,
     jumps: usize,
     seed: u64,
-) -> anyhow::Result<(EvalReport, Vec<Frame>)> {
+) -> anyhow::Result<(EvalReport, Recording)> {
     evaluate_perturbed(policies, cfg, jumps, seed, World::Nominal)
 }
 
@@ -117,11 +135,11 @@ pub fn evaluate_perturbed(
     jumps: usize,
     seed: u64,
     world: World,
-) -> anyhow::Result<(EvalReport, Vec<Frame>)> {
+) -> anyhow::Result<(EvalReport, Recording)> {
     let model = Arc::new(RobotModel::load(&cfg.urdf_path())?);
     let mut env = JumpEnv::new(cfg, model, true);
     let mut records = Vec::new();
-    let mut frames = Vec::new();
+    let mut rec = Recording::default();
     for j in 0..jumps {
         let s = seed.wrapping_add(j as u64);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s);
@@ -137,7 +155,7 @@ pub fn evaluate_perturbed(
         let start = env.sim().trunk_com();
         let (mut com, mut pitch) = (vec![(0.0, start.z)], vec![env.sim().pitch().to_degrees()]);
         if j == 0 {
-            frames.push(frame(&env));
+            rec.record(&env);
         }
         while let Some(phase) = env.phase() {
             let a = policies.get(phase).mean_action(&obs.scaled());
@@ -146,7 +164,7 @@ pub fn evaluate_perturbed(
             com.push((c.x - start.x, c.z));
             pitch.push(env.sim().pitch().to_degrees());
             if j == 0 {
-                frames.push(frame(&env));
+                rec.record(&env);
             }
         }
         let ep = env.take_episode().context("a finished episode")?;
@@ -164,7 +182,7 @@ pub fn evaluate_perturbed(
             pitch_deg: pitch,
         });
     }
-    Ok((EvalReport::of(policies.version, records), frames))
+    Ok((EvalReport::of(policies.version, records), rec))
 }
 
 impl EvalReport {
@@ -309,11 +327,11 @@ pub fn write(report: &EvalReport, frames: &[Frame], out: &Path) -> anyhow::Resul
 
 /// The environment config of an evaluation: given, or the run's `config.toml`
 /// (`RUN/checkpoints/policy.safetensors` → `RUN/config.toml`), or the defaults.
-pub fn config_for(opts: &EvalOptions) -> anyhow::Result<Config> {
-    if let Some(p) = &opts.config {
+pub fn config_for(checkpoint: &Path, config: Option<&Path>) -> anyhow::Result<Config> {
+    if let Some(p) = config {
         return Ok(Config::load(p)?);
     }
-    let run_cfg = tgpo_proto::run_paths::RunPaths::of_checkpoint(&opts.checkpoint).map(|r| r.config());
+    let run_cfg = tgpo_proto::run_paths::RunPaths::of_checkpoint(checkpoint).map(|r| r.config());
     match run_cfg.filter(|p| p.exists()) {
         Some(p) => Ok(Config::load(&p)?),
         None => Ok(Config::default()),
@@ -325,12 +343,26 @@ pub fn load(opts: &EvalOptions) -> anyhow::Result<(PolicySet, Config)> {
     let blob =
         std::fs::read(&opts.checkpoint).with_context(|| format!("reading {}", opts.checkpoint.display()))?;
     let policies = PolicySet::from_blob(&blob).with_context(|| opts.checkpoint.display().to_string())?;
-    Ok((policies, config_for(opts)?))
+    Ok((policies, config_for(&opts.checkpoint, opts.config.as_deref())?))
 }
 
 pub fn run(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
     let (policies, cfg) = load(opts)?;
-    let (report, frames) = evaluate(&policies, &cfg, opts.jumps, opts.seed)?;
-    write(&report, &frames, &opts.out)?;
+    let (report, rec) = evaluate(&policies, &cfg, opts.jumps, opts.seed)?;
+    write(&report, &rec.frames, &opts.out)?;
+    if opts.gif {
+        let start_x = rec
+            .moments
+            .first()
+            .and_then(|m| m.solids.iter().find(|s| s.trunk))
+            .map_or(0.0, |s| s.pose.translation.x);
+        let marks = crate::render::Marks { start_x, target_x: start_x + cfg.task.x_d };
+        crate::render::write_jump(
+            &rec.moments,
+            marks,
+            &opts.out.join("jump.gif"),
+            &opts.out.join("jump.png"),
+        )?;
+    }
     Ok(report)
 }

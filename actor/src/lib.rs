@@ -16,6 +16,9 @@
 //!   (`TransitionSink`); [`weights`]: where weights come from (`WeightSource`).
 //! - [`service`]: the training role; [`evaluator`]: the evaluation role.
 //! - [`bench`]: the `actor bench` figures.
+//! - [`variation`], [`perturb_eval`]: the perturbed worlds and `actor eval --perturb`.
+//! - [`render`]: the jump in 3D (`actor eval --gif`, the dashboard's frames); [`view`]:
+//!   `actor view`, the dashboard's player for a saved policy.
 //!
 //! The config schema is `tgpo_proto::config`, re-exported as [`config`].
 
@@ -27,6 +30,7 @@ pub mod eval;
 pub mod evaluator;
 pub mod link;
 pub mod perturb_eval;
+pub mod render;
 pub mod reporter;
 pub mod reward;
 pub mod robot;
@@ -36,6 +40,7 @@ pub mod sim;
 pub mod sink;
 pub mod spaces;
 pub mod variation;
+pub mod view;
 pub mod weights;
 
 pub use tgpo_proto::config;

@@ -81,6 +81,25 @@ enum Command {
         /// its range, --jumps per level: perturb.md, perturb.json, perturb.svg in --out.
         #[arg(long, value_name = "NAME|all")]
         perturb: Option<String>,
+        /// Also draw the first test jump in 3D: jump.gif (animated, three-quarter view) and
+        /// jump.png (its highest moment) in --out.
+        #[arg(long, conflicts_with = "perturb")]
+        gif: bool,
+    },
+    /// Serve the dashboard's 3D player for test jumps of a saved policy (no training) on
+    /// http://ADDR/.
+    View {
+        /// A weights file (e.g. assets/policies/default.safetensors).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Environment config; default: the run's config.toml next to checkpoints/, else built-in.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, default_value = "127.0.0.1:8081")]
+        addr: String,
+        /// The first test jump's seed ("another test jump" takes the next).
+        #[arg(long, default_value_t = 1_000_000)]
+        seed: u64,
     },
     /// One evaluation episode of the hand-written open-loop jump: its summary as JSON.
     Scripted {
@@ -134,8 +153,15 @@ fn main() -> anyhow::Result<()> {
             let report = tgpo_actor::bench::run(&cfg, model, seconds, seed);
             println!("{}", serde_json::to_string(&report).context("serializing the report")?);
         }
-        Command::Eval { checkpoint, config, jumps, seed, out, perturb: Some(which) } => {
-            let opts = tgpo_actor::eval::EvalOptions { checkpoint, config, jumps, seed, out: out.clone() };
+        Command::Eval { checkpoint, config, jumps, seed, out, perturb: Some(which), .. } => {
+            let opts = tgpo_actor::eval::EvalOptions {
+                checkpoint,
+                config,
+                jumps,
+                seed,
+                out: out.clone(),
+                gif: false,
+            };
             let (policies, cfg) = tgpo_actor::eval::load(&opts)?;
             let bar = indicatif::ProgressBar::new_spinner();
             let progress = |what: &str| {
@@ -159,8 +185,9 @@ fn main() -> anyhow::Result<()> {
                     "perturbations": summary, "out": out.display().to_string()})
             );
         }
-        Command::Eval { checkpoint, config, jumps, seed, out, perturb: None } => {
-            let opts = tgpo_actor::eval::EvalOptions { checkpoint, config, jumps, seed, out: out.clone() };
+        Command::Eval { checkpoint, config, jumps, seed, out, perturb: None, gif } => {
+            let opts =
+                tgpo_actor::eval::EvalOptions { checkpoint, config, jumps, seed, out: out.clone(), gif };
             let r = tgpo_actor::eval::run(&opts)?;
             println!(
                 "{}",
@@ -168,6 +195,18 @@ fn main() -> anyhow::Result<()> {
                     "success_rate": r.success_rate, "jumps": r.jumps.len(), "policy_version": r.policy_version,
                     "out": out.display().to_string()})
             );
+        }
+        Command::View { checkpoint, config, addr, seed } => {
+            let opts = tgpo_actor::eval::EvalOptions {
+                checkpoint: checkpoint.clone(),
+                config,
+                jumps: 1,
+                seed,
+                out: PathBuf::new(),
+                gif: false,
+            };
+            let (policies, cfg) = tgpo_actor::eval::load(&opts)?;
+            tgpo_actor::view::serve(policies, cfg, checkpoint.display().to_string(), &addr, seed)?;
         }
         Command::Scripted { config, seed } => {
             let cfg = load_config(config.as_ref())?;

@@ -69,6 +69,31 @@ struct LegHandles {
     foot: ColliderHandle,
 }
 
+/// A collider's shape as drawn: the robot description's boxes, cylinders and spheres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SolidShape {
+    Cuboid {
+        half: [Real; 3],
+    },
+    /// Along the collider's local y axis (rapier's cylinder axis).
+    Cylinder {
+        half_height: Real,
+        radius: Real,
+    },
+    Ball {
+        radius: Real,
+    },
+}
+
+/// One robot collider where it is now.
+#[derive(Debug, Clone, Copy)]
+pub struct Solid {
+    pub shape: SolidShape,
+    pub pose: Pose,
+    pub trunk: bool,
+    pub foot: bool,
+}
+
 /// One simulated robot on flat ground.
 pub struct Sim {
     world: PhysicsWorld,
@@ -277,6 +302,34 @@ impl Sim {
         let other = if pair.collider1 == self.ground { pair.collider2 } else { pair.collider1 };
         let body = self.world.colliders.get(other).and_then(|c| c.parent());
         Some(self.part_name(body))
+    }
+
+    /// The robot's colliders and their poses (drawing: `actor eval --gif`).
+    pub fn solids(&self) -> Vec<Solid> {
+        let feet = self.legs.each_ref().map(|l| l.foot);
+        self.world
+            .colliders
+            .iter()
+            .filter(|(h, _)| *h != self.ground)
+            .filter_map(|(h, c)| {
+                let s = c.shape();
+                let shape = if let Some(b) = s.as_cuboid() {
+                    SolidShape::Cuboid { half: [b.half_extents.x, b.half_extents.y, b.half_extents.z] }
+                } else if let Some(b) = s.as_cylinder() {
+                    SolidShape::Cylinder { half_height: b.half_height, radius: b.radius }
+                } else if let Some(b) = s.as_ball() {
+                    SolidShape::Ball { radius: b.radius }
+                } else {
+                    return None;
+                };
+                Some(Solid {
+                    shape,
+                    pose: *c.position(),
+                    trunk: c.parent() == Some(self.trunk),
+                    foot: feet.contains(&h),
+                })
+            })
+            .collect()
     }
 
     /// The name of a robot body: `trunk` or `<leg>_<hip|thigh|calf>`.

@@ -237,3 +237,32 @@ fn impulse_joints_hold_together_through_a_jump_and_landing() {
     println!("largest joint anchor separation over a scripted jump: {:.2} mm", worst * 1e3);
     assert!(worst < 0.005, "anchors drifted {worst} m apart");
 }
+
+#[test]
+fn the_drawn_solids_are_the_descriptions_colliders_where_the_bodies_are() {
+    use tgpo_actor::sim::SolidShape;
+    let mut cfg = Config::default();
+    let env = long_env(&mut cfg);
+    let solids = env.sim().solids();
+    // The trunk box, and per leg a hip cylinder, thigh and calf boxes and a foot sphere.
+    assert_eq!(solids.len(), 17, "{solids:?}");
+    let trunk: Vec<_> = solids.iter().filter(|s| s.trunk).collect();
+    assert_eq!(trunk.len(), 1);
+    match trunk[0].shape {
+        SolidShape::Cuboid { half } => assert!((half[0] - 0.3235).abs() < 1e-4, "{half:?}"),
+        other => panic!("trunk drawn as {other:?}"),
+    }
+    assert_eq!(solids.iter().filter(|s| matches!(s.shape, SolidShape::Cylinder { .. })).count(), 4);
+    let feet: Vec<_> = solids.iter().filter(|s| s.foot).collect();
+    assert_eq!(feet.len(), 4);
+    for f in &feet {
+        assert!(matches!(f.shape, SolidShape::Ball { radius } if (radius - 0.0265).abs() < 1e-4));
+        let at = env
+            .sim()
+            .foot_positions()
+            .iter()
+            .map(|p| (*p - f.pose.translation).length())
+            .fold(f32::MAX, f32::min);
+        assert!(at < 1e-6, "a foot sphere {at} m from every foot");
+    }
+}

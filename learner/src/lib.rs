@@ -1,5 +1,7 @@
 //! tgpo's learner: two-phase SAC plus the ICM in candle (docs/METHOD.md §7), and the training
-//! service around them. It steps no simulation: evaluation is an actor's job.
+//! service around them. Training steps no simulation here (actors do, and validation is the
+//! evaluator actor's job); the dashboard's and `export-onnx`'s single test jumps use
+//! tgpo-actor's environment in this process.
 //!
 //! # Layout
 //! - [`nn`]: the networks, defined once (MLP, tanh-Gaussian policy, Q-network).
@@ -9,14 +11,19 @@
 //! - [`icm`]: the curiosity module, eq. (18)–(22).
 //! - [`agent`]: both phases and the ICM updated together.
 //! - [`checkpoint`]: safetensors save/restore of everything; the policy weights blob for actors.
-//! - [`service`]: `learner --config`: training loop, gRPC services, metrics, local actors.
+//! - [`service`]: `learner --config`: training loop, gRPC services, metrics, the dashboard,
+//!   local actors.
 //! - [`run_dir`]: the run folder and every file in it.
 //! - [`plots`]: the training figures, drawn from a run folder's logs.
 //! - [`ablate`]: `learner ablate`, variants trained with the same budget (Fig. 11), over
 //!   seeds; [`stats`]: interquartile means and bootstrap intervals over seeds.
 //! - [`bench`]: the `learner bench` figures.
+//! - [`onnx`]: `learner export-onnx`, both policies as ONNX graphs.
 //!
 //! The config schema is `tgpo_proto::config`, re-exported as [`config`].
+
+// The dashboard's status object is one `serde_json::json!` literal.
+#![recursion_limit = "256"]
 
 pub mod ablate;
 pub mod adam;
@@ -28,6 +35,7 @@ pub mod error;
 pub mod icm;
 pub mod kernels;
 pub mod nn;
+pub mod onnx;
 pub mod plots;
 pub mod run_dir;
 pub mod sac;

@@ -43,6 +43,9 @@ struct Cli {
     /// can share a host.
     #[arg(long)]
     metrics_addr: Option<String>,
+    /// Override `[training] web_addr`, the live dashboard ("" = off; port 0 picks a free port).
+    #[arg(long)]
+    web_addr: Option<String>,
     /// Override `[training] max_updates`.
     #[arg(long)]
     max_updates: Option<u64>,
@@ -69,6 +72,19 @@ enum Command {
         #[arg(long)]
         checkpoint: PathBuf,
         /// The run's config (network shapes); default: config.toml next to checkpoints/.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Write both phases' policies of a weights file as ONNX graphs (take_off.onnx,
+    /// flight_landing.onnx: observations in physical units → tanh-squashed mean action), with
+    /// the action mapping and phase switch (policy.json) and one test jump (jump.json).
+    ExportOnnx {
+        /// A weights file (RUN/checkpoints/policy.safetensors, assets/policies/*.safetensors).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// The config (action mapping, robot); default: the run's config.toml, else the defaults.
         #[arg(long)]
         config: Option<PathBuf>,
         #[arg(long)]
@@ -187,6 +203,7 @@ fn main() -> anyhow::Result<()> {
                 max_episodes: cli.max_episodes,
                 seed: cli.seed,
                 metrics_addr: cli.metrics_addr,
+                web_addr: cli.web_addr,
                 addr: cli.addr,
                 actor_transport: cli.actor_transport,
                 insecure: cli.insecure,
@@ -207,6 +224,14 @@ fn main() -> anyhow::Result<()> {
                 &tgpo_learner::checkpoint::policy_blob(&agent, agent.updates, 0, "")?,
             )?;
             println!("{} (version {})", out.display(), agent.updates);
+        }
+        Command::ExportOnnx { checkpoint, config, out } => {
+            let cfg = tgpo_actor::eval::config_for(&checkpoint, config.as_deref())?;
+            let e = tgpo_learner::onnx::export(&checkpoint, &cfg, &out)?;
+            for f in &e.files {
+                println!("{}", f.display());
+            }
+            println!("policy version {}; jump.json: {} steps", e.version, e.jump_steps);
         }
         Command::Plot { run_dir } => {
             tgpo_learner::plots::draw_run(&tgpo_learner::run_dir::RunPaths::new(&run_dir))?;

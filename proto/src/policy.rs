@@ -76,6 +76,11 @@ impl PolicyNet {
         bound
     }
 
+    /// Each layer's weight `[out, in]` (row-major) and bias `[out]`, input first (exports).
+    pub fn layers(&self) -> impl Iterator<Item = (&[f32], &[f32])> {
+        self.layers.iter().map(|l| (&l.w[..], &l.b[..]))
+    }
+
     /// `[in, hidden..., out]`.
     pub fn dims(&self) -> Vec<usize> {
         let mut d = vec![self.layers[0].n_in];

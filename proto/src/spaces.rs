@@ -80,6 +80,27 @@ pub struct Observation {
 impl Observation {
     pub const DIM: usize = 17;
 
+    /// The names of `to_array()`'s values, in order (exports, tables).
+    pub const NAMES: [&'static str; Self::DIM] = [
+        "x",
+        "z",
+        "v_x",
+        "v_z",
+        "pitch",
+        "fore_fx",
+        "fore_fz",
+        "rear_fx",
+        "rear_fz",
+        "q_fore_thigh",
+        "q_fore_calf",
+        "q_rear_thigh",
+        "q_rear_calf",
+        "qd_fore_thigh",
+        "qd_fore_calf",
+        "qd_rear_thigh",
+        "qd_rear_calf",
+    ];
+
     /// Fixed scales that bring each value to O(1) for the networks (**[reading]**, §3):
     /// positions per 0.5 m, velocities per 3 m/s, pitch in rad, forces per m·g, joint angles in
     /// rad, joint rates per 20 rad/s (Table 1's thigh limit).
@@ -145,6 +166,22 @@ pub struct Action {
 impl Action {
     /// Layout of the policy output: q_d (4), q̇_d (4), τ_ff (4), each by joint group.
     pub const DIM: usize = 12;
+
+    /// The names of the policy's outputs, in order.
+    pub const NAMES: [&'static str; Self::DIM] = [
+        "q_d_fore_thigh",
+        "q_d_fore_calf",
+        "q_d_rear_thigh",
+        "q_d_rear_calf",
+        "qd_d_fore_thigh",
+        "qd_d_fore_calf",
+        "qd_d_rear_thigh",
+        "qd_d_rear_calf",
+        "tau_ff_fore_thigh",
+        "tau_ff_fore_calf",
+        "tau_ff_rear_thigh",
+        "tau_ff_rear_calf",
+    ];
 }
 
 /// Observation length (the wire's and the networks').

@@ -118,3 +118,13 @@ fn the_cluster_config_is_the_default_with_cluster_addresses() {
     cluster.replay.checkpoint_every_s = r.checkpoint_every_s;
     assert_eq!(cluster, default);
 }
+
+#[test]
+fn the_bar_counts_nine_of_ten_jumps_measured_in_f32() {
+    let bar = tgpo_proto::config::Bar::default();
+    // 9 of 10 as f32 is 0.8999999761 as f64; 0.30 and 0.35 m as f32 are just under too.
+    assert!(bar.passes(0.30f32 as f64, 0.35f32 as f64, (9.0f32 / 10.0) as f64));
+    assert!(!bar.passes(0.30, 0.35, 0.8));
+    assert!(!bar.passes(0.299, 0.40, 1.0));
+    assert!(!bar.passes(0.40, 0.349, 1.0));
+}

@@ -70,6 +70,22 @@ pub fn start_learner(args: &[&str], stderr: &Path) -> (Proc, String, String) {
 
 /// [`start_learner`] with environment variables added (tokens).
 pub fn start_learner_env(args: &[&str], env: &[(&str, &str)], stderr: &Path) -> (Proc, String, String) {
+    let s = launch_learner(args, env, stderr);
+    (s.proc, s.url, s.metrics)
+}
+
+/// A started learner and what its first line says.
+pub struct Started {
+    pub proc: Proc,
+    /// `http://ADDR` of its gRPC services.
+    pub url: String,
+    pub metrics: String,
+    /// host:port of its dashboard, or "off".
+    pub dashboard: String,
+}
+
+/// Starts `learner` (with `env` added) and reads its first line.
+pub fn launch_learner(args: &[&str], env: &[(&str, &str)], stderr: &Path) -> Started {
     let log = std::fs::File::create(stderr).expect("log file");
     let mut p = Proc::spawn(
         "learner",
@@ -86,16 +102,18 @@ pub fn start_learner_env(args: &[&str], env: &[(&str, &str)], stderr: &Path) -> 
             let _ = std::io::copy(&mut out, &mut f);
         }
     });
-    // "learner listening on ADDR (metrics ADDR, run dir DIR)"
+    // "learner listening on ADDR (metrics ADDR, dashboard URL, run dir DIR)"
     let words: Vec<&str> = line.split_whitespace().collect();
     assert!(
-        words.len() > 5 && words[1] == "listening",
+        words.len() > 7 && words[1] == "listening" && words[6] == "dashboard",
         "unexpected first line {line:?}; see {}",
         stderr.display()
     );
     let addr = words[3].to_string();
     let metrics = words[5].trim_end_matches(',').to_string();
-    (p, format!("http://{addr}"), metrics)
+    let dashboard =
+        words[7].trim_end_matches(',').trim_start_matches("http://").trim_end_matches('/').to_string();
+    Started { proc: p, url: format!("http://{addr}"), metrics, dashboard }
 }
 
 /// Polls `cond` until it holds, at most `timeout` (the deadline, not a sleep, decides).

@@ -10,6 +10,7 @@ pub mod progress;
 pub mod source;
 pub mod state;
 pub mod train;
+pub mod web;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -51,6 +52,7 @@ pub struct RunOptions {
     pub max_episodes: Option<u64>,
     pub seed: Option<u64>,
     pub metrics_addr: Option<String>,
+    pub web_addr: Option<String>,
     pub addr: Option<String>,
     /// `--transport` of the local actors.
     pub actor_transport: String,
@@ -87,6 +89,9 @@ impl RunConfig {
         }
         if let Some(m) = &o.metrics_addr {
             t.metrics_addr = m.clone();
+        }
+        if let Some(w) = &o.web_addr {
+            t.web_addr = w.clone();
         }
         Ok(Self { text, cfg })
     }
@@ -374,6 +379,25 @@ fn serve(
     Ok((server, shown))
 }
 
+/// The dashboard on `addr` ("" = off): its URL, or "off". An address in use (another run on
+/// this host) is warned about and skipped: the dashboard is not needed to train.
+fn start_dashboard(rt: &tokio::runtime::Runtime, addr: &str, web: web::Web) -> String {
+    if addr.is_empty() {
+        return "off".into();
+    }
+    match rt.block_on(tokio::net::TcpListener::bind(addr)).and_then(|l| Ok((l.local_addr()?, l))) {
+        Ok((bound, l)) => {
+            rt.spawn(web::serve(l, Arc::new(web)));
+            info!(url = %format!("http://{bound}/"), "dashboard");
+            format!("http://{bound}/")
+        }
+        Err(e) => {
+            warn!(%addr, "dashboard off: binding [training] web_addr: {e} (--web-addr to choose another)");
+            "off".into()
+        }
+    }
+}
+
 /// A fresh agent, or a checkpoint set's with its counters (`--resume`).
 fn start_agent(cfg: &Config, resume: Option<&SetPaths>) -> anyhow::Result<(Agent, RunCounters)> {
     let mut agent = Agent::new(cfg, cfg.training.seed)?;
@@ -477,6 +501,10 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
         let tables = tables.clone();
         Arc::new(move || tables.as_ref().map(|r| r.status()))
     };
+    let web_status: web::StatusFn = {
+        let (sh, rs) = (shared.clone(), replay_status.clone());
+        Arc::new(move || grpc::status(&sh, rs()))
+    };
     let svc = grpc::LearnerGrpc {
         shared: shared.clone(),
         replay_status,
@@ -487,8 +515,22 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
     let stop_serving = CancellationToken::new();
     let (server, metrics_addr) =
         serve(&rt, svc, tables.as_ref(), &sec, listener, &t.metrics_addr, stop_serving.clone())?;
+    let dashboard = start_dashboard(
+        &rt,
+        &t.web_addr,
+        web::Web {
+            shared: shared.clone(),
+            status: web_status,
+            guard: sec.guard.clone(),
+            cfg: cfg.clone(),
+            run: paths.clone(),
+        },
+    );
     // One line on stdout for scripts and tests.
-    println!("learner listening on {addr} (metrics {metrics_addr}, run dir {})", root.display());
+    println!(
+        "learner listening on {addr} (metrics {metrics_addr}, dashboard {dashboard}, run dir {})",
+        root.display()
+    );
     info!(
         %addr,
         tls = sec.tls.is_some(),

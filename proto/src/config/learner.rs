@@ -31,6 +31,10 @@ pub struct TrainingConfig {
     pub advertise_url: String,
     /// Prometheus metrics over HTTP, e.g. 127.0.0.1:9091; "" = off. Default "127.0.0.1:9091".
     pub metrics_addr: String,
+    /// The live dashboard over HTTP (`http://ADDR/`): curves, figures, actors, and the newest
+    /// and best policies' jumps in 3D; its data needs the cluster token when the services do.
+    /// "" = off; an address in use is warned about and skipped. Default "127.0.0.1:8080".
+    pub web_addr: String,
     /// A standalone replay server (`replay serve`), e.g. http://10.0.0.2:50052; "" = the
     /// replay runs inside the learner (default).
     pub replay_url: String,
@@ -91,9 +95,14 @@ impl Default for Bar {
     }
 }
 
+/// Slack for figures measured in f32: 9 of 10 jumps is 0.9f32, which is 0.8999999761 as f64.
+const BAR_SLACK: f64 = 1e-6;
+
 impl Bar {
     pub fn passes(&self, displacement_m: f64, height_m: f64, success: f64) -> bool {
-        displacement_m >= self.displacement_m && height_m >= self.height_m && success >= self.success
+        displacement_m + BAR_SLACK >= self.displacement_m
+            && height_m + BAR_SLACK >= self.height_m
+            && success + BAR_SLACK >= self.success
     }
 }
 
@@ -109,6 +118,7 @@ impl Default for TrainingConfig {
             addr: "127.0.0.1:50051".into(),
             advertise_url: String::new(),
             metrics_addr: "127.0.0.1:9091".into(),
+            web_addr: "127.0.0.1:8080".into(),
             replay_url: String::new(),
             envs_per_actor: 1,
             actor_timeout_s: 30.0,
@@ -290,6 +300,12 @@ pub(super) fn validate(s: &SacConfig, i: &IcmConfig, t: &TrainingConfig) -> Resu
         return Err(Invalid::new(
             "training.metrics_addr",
             format!("{:?} is neither \"\" (off) nor a socket address", t.metrics_addr),
+        ));
+    }
+    if !t.web_addr.is_empty() && t.web_addr.parse::<std::net::SocketAddr>().is_err() {
+        return Err(Invalid::new(
+            "training.web_addr",
+            format!("{:?} is neither \"\" (off) nor a socket address", t.web_addr),
         ));
     }
     if !(t.replay_url.is_empty()
