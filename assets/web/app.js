@@ -292,7 +292,7 @@ async function loadJump(which) {
     $("jump_info").textContent =
       `test seed ${j.seed}: ${fmt(r.displacement_m, 3)} m forward, ${fmt(r.height_m, 3)} m high, ` +
       (r.success ? "landed and standing" : "failed: " + (r.failure || "?")) +
-      ` · target ${j.target[0]} m, ${j.target[1]} m · drag to turn, wheel to zoom`;
+      ` · target ${fmt(j.target[0], 2)} m, ${fmt(j.target[1], 2)} m · drag to turn, wheel to zoom`;
   } catch (e) {
     $("jump_info").textContent = String(e.message || e);
   } finally {
