@@ -175,7 +175,7 @@ function faces(solid, pose) {
 }
 
 const player = {
-  jump: null, frame: 0, playing: true, az: Math.atan2(-1.0, 0.55), el: 0.38, zoom: 1,
+  jump: null, frame: 0, pos: 0, dirty: true, playing: true, az: Math.atan2(-1.0, 0.55), el: 0.38, zoom: 1,
   shadow: document.createElement("canvas"), loadedAt: 0, loadedVersion: -1, bestVersion: -1, loading: false,
 };
 
@@ -281,7 +281,8 @@ async function loadJump(which) {
     const j = await api("/api/jump?policy=" + which + (player.view ? "&seed=" + player.seed : ""));
     j.trunk = j.solids.findIndex((s) => s.part === "trunk");
     player.jump = j;
-    player.frame = 0;
+    player.pos = 0;
+    player.dirty = true;
     player.loadedAt = Date.now();
     player.loadedVersion = j.version;
     player.jumpLabel = player.view ? `saved policy, test seed ${j.seed}` : `${which} policy, version ${j.version}`;
@@ -312,12 +313,24 @@ function maybeReloadJump() {
   }
 }
 
-// Plays at 2/3 speed (one 10 ms control step every 15 ms) and redraws for the camera.
-function tick() {
+// Plays at 2/3 speed (one 10 ms control step every 15 ms of the clock) and draws at most ~30
+// times a second, only when the frame or the camera changed; requestAnimationFrame stops in a
+// hidden tab, so a page left open in the background costs the machine nothing.
+let lastTick = null, lastDraw = -1e9;
+function tick(now) {
+  requestAnimationFrame(tick);
   const j = player.jump;
-  if (j && player.playing) player.frame = player.frame + 1 >= j.frames.length ? 0 : player.frame + 1;
+  if (j && player.playing && lastTick !== null) player.pos = (player.pos + (now - lastTick) / 15) % j.frames.length;
+  lastTick = now;
+  if (now - lastDraw < 33) return;
+  const frame = j ? Math.floor(player.pos) : 0;
+  if (frame === player.frame && !player.dirty) return;
+  player.frame = frame;
+  player.dirty = false;
+  lastDraw = now;
   drawPlayer();
 }
+const redraw = () => { player.dirty = true; };
 
 function setupPlayer() {
   const canvas = $("player");
@@ -327,11 +340,12 @@ function setupPlayer() {
     if (!drag) return;
     player.az = drag[2] - (e.clientX - drag[0]) * 0.01;
     player.el = Math.max(0.02, Math.min(1.5, drag[3] + (e.clientY - drag[1]) * 0.01));
+    redraw();
   });
   canvas.addEventListener("pointerup", () => { drag = null; });
-  canvas.addEventListener("wheel", (e) => { e.preventDefault(); player.zoom = Math.max(0.3, Math.min(4, player.zoom * Math.exp(-e.deltaY * 0.001))); }, { passive: false });
+  canvas.addEventListener("wheel", (e) => { e.preventDefault(); player.zoom = Math.max(0.3, Math.min(4, player.zoom * Math.exp(-e.deltaY * 0.001))); redraw(); }, { passive: false });
   $("play").onclick = () => { player.playing = !player.playing; $("play").textContent = player.playing ? "pause" : "play"; };
-  $("timeline").oninput = (e) => { player.frame = Number(e.target.value); player.playing = false; $("play").textContent = "play"; };
+  $("timeline").oninput = (e) => { player.pos = Number(e.target.value); player.playing = false; $("play").textContent = "play"; };
   $("which").onchange = () => { player.bestVersion = -1; player.loadedAt = 0; loadJump($("which").value); };
   $("next").onclick = () => { player.seed += 1; loadJump("checkpoint"); };
 }
@@ -339,7 +353,7 @@ function setupPlayer() {
 // A learner's page trains live; `actor view` (mode "view") shows a saved policy's test jumps.
 async function start() {
   setupPlayer();
-  setInterval(tick, 15);
+  requestAnimationFrame(tick);
   let s;
   try {
     s = await api("/api/status");
@@ -361,7 +375,7 @@ async function start() {
   loadJump("newest");
   loadCurves();
   setInterval(loadCurves, 10000);
-  window.addEventListener("resize", drawCurves);
+  window.addEventListener("resize", () => { drawCurves(); redraw(); });
 }
 
 start();
