@@ -24,9 +24,19 @@ QD_SCALE = 0.25  # qd_d = a * QD_MAX * QD_SCALE, as ours (`stance` mapping, s_v)
 REPO = pathlib.Path(__file__).resolve().parent.parent
 
 
-def build_model(urdf):
-    """URDF + free root joint + floor plane; the robot's geoms meet only the floor, as ours."""
+def build_model(urdf, builtin=False):
+    """URDF + free root joint + floor plane; the robot's geoms meet only the floor, as ours.
+    `builtin`: a position actuator on each joint (K_p, K_d, force range = the effort limit),
+    MuJoCo's own PD, as a MuJoCo user drives a PD-controlled robot."""
     spec = mujoco.MjSpec.from_file(str(urdf))
+    if builtin:
+        for j, tau in zip([j for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_HINGE], TAU_MAX):
+            act = spec.add_actuator()
+            act.target, act.trntype = j.name, mujoco.mjtTrn.mjTRN_JOINT
+            act.gaintype, act.biastype = mujoco.mjtGain.mjGAIN_FIXED, mujoco.mjtBias.mjBIAS_AFFINE
+            act.gainprm[0] = KP
+            act.biasprm[0:3] = [0.0, -KP, -KD]
+            act.forcelimited, act.forcerange = True, [-tau, tau]
     spec.option.timestep = DT
     spec.option.gravity = [0, 0, -GRAVITY]
     spec.body("trunk").add_freejoint()
@@ -77,12 +87,36 @@ def run(model, rng, random_scale, seconds=np.inf, max_steps=np.inf):
     return steps, time.perf_counter() - start, data
 
 
+def run_builtin(model, rng, seconds):
+    """The built-in actuators: a new position target each control step, then SUBSTEPS
+    physics steps in one call (no Python in between)."""
+    data = mujoco.MjData(model)
+    qpos0 = stance_qpos(model, data)
+    lo, hi = model.jnt_range[1:, 0], model.jnt_range[1:, 1]
+    reset(model, data, qpos0)
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        if steps % EPISODE_STEPS == 0 and steps:
+            reset(model, data, qpos0)
+        data.ctrl[:] = np.clip(STANCE + rng.uniform(-1.0, 1.0, 12), lo, hi)
+        mujoco.mj_step(model, data, nstep=SUBSTEPS)
+        steps += SUBSTEPS
+    return steps, time.perf_counter() - start
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--urdf", default="assets/aliengo.urdf", help="relative paths: to the repo root")
     p.add_argument("--seconds", type=float, default=5.0)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--builtin", action="store_true", help="MuJoCo's position actuators instead of the PD law in Python")
     args = p.parse_args()
+    if args.builtin:
+        model = build_model(REPO / args.urdf, builtin=True)
+        steps, secs = run_builtin(model, np.random.default_rng(args.seed), args.seconds)
+        print(json.dumps({"engine": "mujoco", "actuators": "builtin", "version": mujoco.__version__,
+                          "physics_steps_per_s": steps / secs, "seconds": secs}))
+        return
     model = build_model(REPO / args.urdf)
     # Sanity check: hold the stance (no random part) for 1 s of simulated time.
     _, _, held = run(model, np.random.default_rng(args.seed), 0.0, max_steps=1000)

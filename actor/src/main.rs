@@ -47,6 +47,10 @@ struct Cli {
     /// The name the servers' certificates carry, when it is not the URL's host.
     #[arg(long, env = "TGPO_TLS_DOMAIN")]
     tls_domain: Option<String>,
+    /// Stop, as on SIGTERM, when the process that started this one exits (the learner passes
+    /// it to its local actors, so that a learner killed outright leaves no actor behind).
+    #[arg(long)]
+    exit_with_parent: bool,
 }
 
 #[derive(Subcommand)]
@@ -134,6 +138,9 @@ fn main() -> anyhow::Result<()> {
         )
         .map_err(anyhow::Error::msg)?;
         let cancel = tgpo_proto::host::cancel_on_signal()?;
+        if cli.exit_with_parent {
+            tgpo_proto::host::cancel_when_parent_exits(cancel.clone())?;
+        }
         if cli.evaluator {
             return tgpo_actor::evaluator::run(&learner_addr, creds, cancel);
         }

@@ -57,6 +57,24 @@ pub fn init_logging() {
 
 /// A token cancelled on SIGINT or SIGTERM, watched by a thread of its own: every binary's one
 /// way to stop, handed to its long-running `run`.
+/// Cancels `cancel` once the parent process has exited: this process is then handed to
+/// another parent (init or a subreaper), which is checked for every 0.5 s.
+#[cfg(unix)]
+pub fn cancel_when_parent_exits(cancel: tokio_util::sync::CancellationToken) -> std::io::Result<()> {
+    let parent = std::os::unix::process::parent_id();
+    std::thread::Builder::new().name("parent-watch".into()).spawn(move || {
+        while !cancel.is_cancelled() {
+            if std::os::unix::process::parent_id() != parent {
+                tracing::warn!(parent, "the process that started this one has exited: stopping");
+                cancel.cancel();
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(500));
+        }
+    })?;
+    Ok(())
+}
+
 pub fn cancel_on_signal() -> std::io::Result<tokio_util::sync::CancellationToken> {
     let cancel = tokio_util::sync::CancellationToken::new();
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;

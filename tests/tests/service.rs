@@ -471,3 +471,31 @@ fn a_dead_local_actor_is_started_again() {
     learner.signal("-TERM");
     assert!(learner.wait(Duration::from_secs(60)).success());
 }
+
+/// A process is gone (or a zombie no one has reaped yet: it has exited all the same).
+fn exited(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Err(_) => true,
+        Ok(stat) => stat.rsplit(')').next().and_then(|s| s.split_whitespace().next()) == Some("Z"),
+    }
+}
+
+#[test]
+fn a_killed_learner_leaves_no_local_actor_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(dir.path(), "orphans");
+    let run = dir.path().join("run");
+    let mut args = run_args(&cfg, &run);
+    args.extend(["--local-actors", "2"]);
+    let (learner, url, _) = start_learner(&args, &dir.path().join("learner.log"));
+    let mut c = Client::connect(&url);
+    // Two training actors and the evaluator.
+    wait_until("the local actors registered", Duration::from_secs(120), || c.status().actors.len() == 3);
+    let pids: Vec<u32> = c.status().actors.iter().map(|a| a.pid).collect();
+    assert!(pids.iter().all(|p| !exited(*p)));
+    learner.signal("-KILL");
+    drop(learner);
+    wait_until("the actors of a killed learner exiting", Duration::from_secs(30), || {
+        pids.iter().all(|p| exited(*p))
+    });
+}

@@ -128,7 +128,7 @@ impl LocalActors {
             .open(log)
             .with_context(|| log.display().to_string())?;
         Command::new(&self.exe)
-            .args(["--learner-addr", &self.url])
+            .args(["--learner-addr", &self.url, "--exit-with-parent"])
             .args(args)
             .envs(self.env.iter().map(|(k, v)| (k, v)))
             .stdout(Stdio::null())
