@@ -43,7 +43,7 @@ impl Adam {
     pub fn step_grads(&mut self, grads: &[Option<Tensor>]) -> Result<()> {
         for (i, g) in grads.iter().enumerate() {
             if let Some(g) = g {
-                if !with_slice(g, |v| v.iter().all(|x| x.is_finite()))? {
+                if !with_slice(g, all_finite)? {
                     return Err(LearnerError::NonFinite(format!("gradient of parameter {i}")));
                 }
             }
@@ -62,18 +62,20 @@ impl Adam {
             // One fused pass: m ← β1 m + (1 − β1) g; v ← β2 v + (1 − β2) g²;
             // w ← w − lr · m̂ / (√v̂ + ε), m̂ = m / (1 − β1ᵗ), v̂ = v / (1 − β2ᵗ).
             let n = shape.elem_count();
-            let (mut w_new, mut m_new, mut v_new) =
-                (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+            let (mut w_new, mut m_new, mut v_new) = (vec![0f32; n], vec![0f32; n], vec![0f32; n]);
             with_slice(p.var.as_tensor(), |ws| {
                 with_slice(g, |gs| {
                     with_slice(&self.m[i], |ms| {
                         with_slice(&self.v[i], |vs| {
+                            // Slices of one length: no bounds checks, so the loop vectorizes.
+                            let (ws, gs, ms, vs) = (&ws[..n], &gs[..n], &ms[..n], &vs[..n]);
+                            let (wo, mo, vo) = (&mut w_new[..n], &mut m_new[..n], &mut v_new[..n]);
                             for k in 0..n {
                                 let m = b1 * ms[k] + (1.0 - b1) * gs[k];
                                 let v = b2 * vs[k] + (1.0 - b2) * gs[k] * gs[k];
-                                w_new.push(ws[k] - lr_t * m / ((v * inv_bc2).sqrt() + eps));
-                                m_new.push(m);
-                                v_new.push(v);
+                                wo[k] = ws[k] - lr_t * m / ((v * inv_bc2).sqrt() + eps);
+                                mo[k] = m;
+                                vo[k] = v;
                             }
                         })
                     })
@@ -88,5 +90,39 @@ impl Adam {
 
     pub fn vars(&self) -> Vec<&Var> {
         self.params.iter().map(|p| &p.var).collect()
+    }
+}
+
+/// Whether every value is finite: x · 0 is 0 for a finite x and NaN otherwise, summed in 16
+/// lanes so that the pass vectorizes (an early-exit `all` does not).
+fn all_finite(xs: &[f32]) -> bool {
+    let mut acc = [0f32; 16];
+    let chunks = xs.chunks_exact(16);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (a, x) in acc.iter_mut().zip(c) {
+            *a += x * 0.0;
+        }
+    }
+    acc.iter().chain(rest).all(|a| (a * 0.0) == 0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::all_finite;
+
+    #[test]
+    fn all_finite_finds_a_nan_or_an_infinity_anywhere() {
+        for n in [0, 1, 15, 16, 17, 100] {
+            let xs: Vec<f32> = (0..n).map(|k| k as f32 * 1e30).collect();
+            assert!(all_finite(&xs), "n = {n}");
+            for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+                for at in 0..n {
+                    let mut ys = xs.clone();
+                    ys[at] = bad;
+                    assert!(!all_finite(&ys), "n = {n}, {bad} at {at}");
+                }
+            }
+        }
     }
 }

@@ -88,8 +88,7 @@ impl Agent {
         take_off: Option<&Batch>,
         flight_landing: Option<&Batch>,
     ) -> Result<UpdateMetrics> {
-        let parallel =
-            take_off.is_some() && flight_landing.is_some() && candle_core::utils::get_num_threads() > 1;
+        let parallel = take_off.is_some() && flight_landing.is_some() && crate::kernels::num_threads() > 1;
         let Agent { cfg, take_off: tf_sac, flight_landing: fl_sac, icm, .. } = self;
         let mut take_off_side = |serial: bool| -> Result<(SacMetrics, IcmMetrics)> {
             let _guard = serial.then(crate::kernels::SerialProducts::enter);

@@ -62,7 +62,7 @@ pub fn run(cfg: &Config, seconds: f64, warmup: usize) -> Result<BenchReport> {
         batch_size: b,
         critic_layer_norm: cfg.sac.critic_layer_norm,
         icm: cfg.icm.enabled,
-        threads: candle_core::utils::get_num_threads(),
+        threads: crate::kernels::num_threads(),
         peak_rss_bytes: peak_rss_bytes(),
     })
 }

@@ -5,9 +5,19 @@
 //! single loops over contiguous memory for ReLU masks and bias gradients (splitting those over
 //! rayon's pool measured slower: the allocation dominates).
 
+use std::sync::OnceLock;
+
 use candle_core::{CpuStorage, Storage, Tensor};
 
 use crate::error::{LearnerError, Result};
+
+/// candle's thread count (`CANDLE_NUM_THREADS`, `RAYON_NUM_THREADS`, else the physical cores),
+/// read once: `candle_core::utils::get_num_threads` reads the environment and /proc/cpuinfo at
+/// every call (candle 0.11), which took a quarter of an update at the default shapes.
+pub fn num_threads() -> usize {
+    static N: OnceLock<usize> = OnceLock::new();
+    *N.get_or_init(candle_core::utils::get_num_threads)
+}
 
 /// Runs `f` on a contiguous f32 CPU tensor's data.
 pub fn with_slice<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
@@ -100,7 +110,7 @@ fn gemm(m: usize, n: usize, k: usize, lhs: Operand, rhs: Operand, init: Option<&
             dst.extend_from_slice(row);
         }
     }
-    let threads = candle_core::utils::get_num_threads();
+    let threads = num_threads();
     let parallel = threads > 1 && m * n * k >= PARALLEL_MIN_MACS && !SERIAL.with(|s| s.get());
     let parallelism = if parallel { gemm::Parallelism::Rayon(threads) } else { gemm::Parallelism::None };
     assert!(lhs.data.len() >= lhs.span(m, k), "lhs too short");
@@ -208,14 +218,41 @@ pub struct Norm {
 }
 
 /// ReLU(LayerNorm(z)) over each row of z [B, n] (no learned scale or shift), and the norm.
+/// Sums in 16 lanes: a plain `sum` adds one value after the other (float addition is not
+/// reassociated), which is latency-bound; 16 independent sums vectorize.
+fn lanes(n: usize, term: impl Fn(usize) -> f32) -> f32 {
+    const L: usize = 16;
+    let mut acc = [0f32; L];
+    let full = n / L * L;
+    for base in (0..full).step_by(L) {
+        for (l, a) in acc.iter_mut().enumerate() {
+            *a += term(base + l);
+        }
+    }
+    acc.iter().sum::<f32>() + (full..n).map(term).sum::<f32>()
+}
+
+fn lane_sum(xs: &[f32]) -> f32 {
+    lanes(xs.len(), |k| xs[k])
+}
+
+fn lane_sum_sq_dev(xs: &[f32], mean: f32) -> f32 {
+    lanes(xs.len(), |k| (xs[k] - mean) * (xs[k] - mean))
+}
+
+fn lane_dot(a: &[f32], b: &[f32]) -> f32 {
+    let b = &b[..a.len()];
+    lanes(a.len(), |k| a[k] * b[k])
+}
+
 pub fn layer_norm_relu(z: &Tensor, eps: f32) -> Result<(Tensor, Norm)> {
     let (rows, width) = z.dims2()?;
     let (n, inv_std) = with_slice(z, |zs| {
         let mut n = Vec::with_capacity(zs.len());
         let mut inv_std = Vec::with_capacity(rows);
         for row in zs.chunks_exact(width) {
-            let mean = row.iter().sum::<f32>() / width as f32;
-            let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / width as f32;
+            let mean = lane_sum(row) / width as f32;
+            let var = lane_sum_sq_dev(row, mean) / width as f32;
             let inv = 1.0 / (var + eps).sqrt();
             n.extend(row.iter().map(|v| (v - mean) * inv));
             inv_std.push(inv);
@@ -234,8 +271,8 @@ pub fn layer_norm_grad(g: &Tensor, norm: &Norm) -> Result<Tensor> {
     let out = with_slice(g, |gs| {
         let mut out = Vec::with_capacity(gs.len());
         for ((gr, nr), inv) in gs.chunks_exact(w).zip(norm.n.chunks_exact(w)).zip(&norm.inv_std) {
-            let mg = gr.iter().sum::<f32>() / w as f32;
-            let mgn = gr.iter().zip(nr).map(|(g, n)| g * n).sum::<f32>() / w as f32;
+            let mg = lane_sum(gr) / w as f32;
+            let mgn = lane_dot(gr, nr) / w as f32;
             out.extend(gr.iter().zip(nr).map(|(g, n)| (g - mg - n * mgn) * inv));
         }
         out
