@@ -3,7 +3,8 @@
 # measured in the same run: `learner bench` and bench/torch_learner_baseline.py alternately,
 # 5 times each, S seconds a run.
 # Usage: bench/learner_vs_torch.sh [default] [S]   (no argument: the paper's 3 × 512, batch 1024;
-#        `default`: our 2 × 256, batch 256; S seconds, default 10, or env S). One JSON line.
+#        `default`: the built-in default, 2 × 128, batch 128, LayerNorm critics, ICM 2 × 128;
+#        S seconds, default 10, or env S). One JSON line.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 CFG=paper
@@ -21,7 +22,7 @@ if [[ "$CFG" == paper ]]; then
     theirs=(python3 bench/torch_learner_baseline.py --hidden 512 512 512 --batch 1024 --icm-scale 1.0)
 else  # learner's built-in default config (its ICM reward_scale is 0.01)
     ours=("$LEARNER" bench)
-    theirs=(python3 bench/torch_learner_baseline.py --hidden 256 256 --batch 256 --icm-scale 0.01)
+    theirs=(python3 bench/torch_learner_baseline.py --hidden 128 128 --batch 128 --icm-hidden 128 128 --icm-scale 0.01 --critic-layer-norm)
 fi
 # Same thread count on both sides: the baseline takes the learner's (candle's) count.
 threads="$("${ours[@]}" --seconds 0 --warmup 0 | python3 -c 'import json,sys; print(json.load(sys.stdin)["threads"])')"

@@ -5,7 +5,8 @@ Mirrors learner/src/{sac,icm,agent,nn,adam,bench}.rs. One update = take-off SAC 
 rewards plus the ICM's curiosity reward) + flight-landing SAC update + ICM update, each phase
 on its own batch; 3 fixed random batches cycled as bench.rs does.
 Usage: torch_learner_baseline.py [--hidden 512 512 512] [--batch 1024] [--icm-hidden 256 256]
-                                 [--icm-scale 1.0] [--threads 2] [--seconds 10] [--warmup 2]
+                                 [--icm-scale 1.0] [--critic-layer-norm] [--threads 2]
+                                 [--seconds 10] [--warmup 2]
 """
 import argparse, json, math, resource, time
 
@@ -19,21 +20,25 @@ GAMMA, TAU, TARGET_ENTROPY = 0.99, 0.005, -12.0
 R_CMAX, W_C = 100.0, 1.0              # icm r_cmax, w_c
 
 
-def mlp(dims):
-    """ReLU MLP [in, hidden..., out], nn.Linear's default init (= nn.rs's U(±1/√fan_in))."""
+def mlp(dims, layer_norm=False):
+    """ReLU MLP [in, hidden..., out], nn.Linear's default init (= nn.rs's U(±1/√fan_in));
+    `layer_norm`: LayerNorm without scale or shift before each hidden ReLU (nn.rs, ε 1e-5)."""
     layers = []
     for i in range(len(dims) - 1):
         layers.append(nn.Linear(dims[i], dims[i + 1]))
         if i < len(dims) - 2:
+            if layer_norm:
+                layers.append(nn.LayerNorm(dims[i + 1], eps=1e-5, elementwise_affine=False))
             layers.append(nn.ReLU())
     return nn.Sequential(*layers)
 
 
 class Sac:
-    def __init__(self, hidden):
+    def __init__(self, hidden, ln=False):
         self.actor = mlp([OBS, *hidden, 2 * ACT])
-        self.q1, self.q2 = mlp([OBS + ACT, *hidden, 1]), mlp([OBS + ACT, *hidden, 1])
-        self.q1t, self.q2t = mlp([OBS + ACT, *hidden, 1]), mlp([OBS + ACT, *hidden, 1])
+        q = lambda: mlp([OBS + ACT, *hidden, 1], ln)
+        self.q1, self.q2 = q(), q()
+        self.q1t, self.q2t = q(), q()
         self.q1t.load_state_dict(self.q1.state_dict())
         self.q2t.load_state_dict(self.q2.state_dict())
         for p in [*self.q1t.parameters(), *self.q2t.parameters()]:
@@ -135,6 +140,7 @@ def main():
     ap.add_argument("--batch", type=int, default=1024)
     ap.add_argument("--icm-hidden", type=int, nargs="+", default=[256, 256])
     ap.add_argument("--icm-scale", type=float, default=1.0, help="reward_scale (paper 1.0, default config 0.01)")
+    ap.add_argument("--critic-layer-norm", action="store_true", help="LayerNorm critics (the default config)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--warmup", type=int, default=2)
@@ -142,7 +148,8 @@ def main():
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
 
-    take_off, flight_landing, icm = Sac(args.hidden), Sac(args.hidden), Icm(args.icm_hidden)
+    ln = args.critic_layer_norm
+    take_off, flight_landing, icm = Sac(args.hidden, ln), Sac(args.hidden, ln), Icm(args.icm_hidden)
     gen = torch.Generator().manual_seed(1)
     batches = [random_batch(gen, args.batch) for _ in range(3)]
 
@@ -163,6 +170,7 @@ def main():
     print(json.dumps({"engine": "pytorch", "version": torch.__version__, "updates_per_s": n / secs,
                       "seconds_per_update": secs / n, "updates": n, "hidden": args.hidden,
                       "batch_size": args.batch, "icm_hidden": args.icm_hidden,
+                      "critic_layer_norm": ln,
                       "threads": torch.get_num_threads(),
                       "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))
 
