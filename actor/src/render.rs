@@ -353,18 +353,16 @@ pub fn write_jump(moments: &[Moment], marks: Marks, gif_path: &Path, png_path: &
     let mut enc = gif::Encoder::new(std::io::BufWriter::new(file), W as u16, H as u16, &[])?;
     enc.set_repeat(gif::Repeat::Infinite)?;
     let n = moments.len();
+    // Moment i with the trunk's path up to it.
+    let draw_at = |i: usize| {
+        draw(&moments[i], &view, marks, &trail[..trail.len().min(i + 1)], i as f32 / (n - 1).max(1) as f32)
+    };
     let picked: Vec<usize> = (0..n).step_by(STEPS_PER_FRAME).chain(std::iter::once(n - 1)).collect();
     for (k, &i) in picked.iter().enumerate() {
         if k > 0 && picked[k - 1] == i {
             continue;
         }
-        let px = draw(
-            &moments[i],
-            &view,
-            marks,
-            &trail[..trail.len().min(i + 1)],
-            i as f32 / (n - 1).max(1) as f32,
-        )?;
+        let px = draw_at(i)?;
         let mut rgba = px.data().to_vec();
         let mut frame = gif::Frame::from_rgba_speed(W as u16, H as u16, &mut rgba, 10);
         frame.delay = if i == n - 1 { 150 } else { DELAY_CS };
@@ -376,13 +374,7 @@ pub fn write_jump(moments: &[Moment], marks: Marks, gif_path: &Path, png_path: &
             z(*a).total_cmp(&z(*b))
         })
         .unwrap_or(0);
-    let px = draw(
-        &moments[highest],
-        &view,
-        marks,
-        &trail[..trail.len().min(highest + 1)],
-        highest as f32 / (n - 1).max(1) as f32,
-    )?;
+    let px = draw_at(highest)?;
     px.save_png(png_path).with_context(|| format!("writing {}", png_path.display()))?;
     Ok(())
 }
