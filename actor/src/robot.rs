@@ -112,6 +112,11 @@ pub struct RobotModel {
 }
 
 impl RobotModel {
+    /// The robot as rapier bodies, colliders and joints, before it is placed in a world.
+    pub fn template(&self) -> &UrdfRobot {
+        &self.template
+    }
+
     /// Loads and checks a URDF file. Errors name the file and the offending element.
     pub fn load(file: &Path) -> Result<Self, RobotError> {
         let text = std::fs::read_to_string(file)

@@ -128,7 +128,7 @@ impl Agent {
             Phase::TakeOff => &self.take_off,
             Phase::FlightLanding => &self.flight_landing,
         };
-        sac.actor.mean_action(obs)
+        sac.policy().mean_action(obs)
     }
 }
 

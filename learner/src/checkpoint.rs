@@ -54,6 +54,9 @@ fn params(agent: &Agent) -> Vec<Param> {
         for net in [&sac.actor.net, &sac.q1.net, &sac.q2.net, &sac.q1_target.net, &sac.q2_target.net] {
             out.extend(net.params().into_iter().cloned());
         }
+        if let Some(avg) = &sac.actor_avg {
+            out.extend(avg.net.params().into_iter().cloned());
+        }
         out.push(Param { name: format!("{}/log_alpha", sac.name), var: sac.log_alpha.clone() });
     }
     if let Some(icm) = &agent.icm {
@@ -210,8 +213,9 @@ pub fn load_bytes(agent: &mut Agent, data: &[u8], path: &Path) -> Result<()> {
 pub fn policy_blob(agent: &Agent, version: u64, incarnation: u32, run_id: &str) -> Result<Vec<u8>> {
     let mut tensors: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::new();
     for sac in [&agent.take_off, &agent.flight_landing] {
-        for p in sac.actor.net.params() {
-            let t = p.var.as_detached_tensor();
+        // The policy's values under the actor's names: the layout actors read.
+        for (p, v) in sac.actor.net.params().into_iter().zip(sac.policy().net.params()) {
+            let t = v.var.as_detached_tensor();
             let v = t.flatten_all()?.to_vec1::<f32>()?;
             let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
             tensors.push((p.name.clone(), bytes, t.dims().to_vec()));

@@ -76,6 +76,8 @@ pub struct Sac {
     pub cfg: SacConfig,
     pub name: String,
     pub actor: GaussianPolicy,
+    /// The actor's moving average π̄ (`sac.policy_average_tau` > 0), else `None`.
+    pub actor_avg: Option<GaussianPolicy>,
     pub q1: QNetwork,
     pub q2: QNetwork,
     pub q1_target: QNetwork,
@@ -107,6 +109,17 @@ impl Sac {
         let q2_target = QNetwork::new(&format!("{name}/q2_target"), obs_dim, act_dim, h, ln, &mut rng, dev)?;
         q1_target.net.copy_from(&q1.net)?;
         q2_target.net.copy_from(&q2.net)?;
+        let actor_avg = if cfg.policy_average_tau > 0.0 {
+            // Its initial values are the actor's: a generator of its own leaves the noise
+            // stream as it is without averaging.
+            let mut scratch = ChaCha8Rng::seed_from_u64(seed);
+            let avg =
+                GaussianPolicy::new(&format!("{name}/actor_avg"), obs_dim, h, act_dim, &mut scratch, dev)?;
+            avg.net.copy_from(&actor.net)?;
+            Some(avg)
+        } else {
+            None
+        };
         let log_alpha = Var::from_vec(vec![cfg.init_alpha.ln() as f32], 1, dev)?;
         let owned = |ps: Vec<&Param>| ps.into_iter().cloned().collect::<Vec<_>>();
         let opt_actor = Adam::new(owned(actor.net.params()), cfg.lr_actor)?;
@@ -121,6 +134,7 @@ impl Sac {
             cfg: cfg.clone(),
             name: name.to_string(),
             actor,
+            actor_avg,
             q1,
             q2,
             q1_target,
@@ -133,6 +147,12 @@ impl Sac {
             rng,
             dev: dev.clone(),
         })
+    }
+
+    /// The policy the rest of the system sees: the actor's average with policy averaging on,
+    /// else the actor.
+    pub fn policy(&self) -> &GaussianPolicy {
+        self.actor_avg.as_ref().unwrap_or(&self.actor)
     }
 
     pub fn alpha(&self) -> Result<f32> {
@@ -255,11 +275,15 @@ impl Sac {
         })
     }
 
-    /// θ̄ ← τ θ + (1 − τ) θ̄ for both target critics.
+    /// θ̄ ← τ θ + (1 − τ) θ̄ for both target critics, and π̄ ← τ_π π + (1 − τ_π) π̄ for the
+    /// actor's average when there is one.
     pub fn polyak(&self) -> Result<()> {
         let tau = self.cfg.tau;
         for (online, target) in [(&self.q1, &self.q1_target), (&self.q2, &self.q2_target)] {
             polyak_update(&online.net.params(), &target.net.params(), tau)?;
+        }
+        if let Some(avg) = &self.actor_avg {
+            polyak_update(&self.actor.net.params(), &avg.net.params(), self.cfg.policy_average_tau)?;
         }
         Ok(())
     }

@@ -153,6 +153,58 @@ fn the_weights_blob_carries_both_policies_and_nothing_else() {
     assert!(e.to_string().contains("takes 18 inputs"), "{e}");
 }
 
+#[test]
+fn policy_averaging_exports_the_moving_average_and_resumes_it() {
+    let dir = tempdir();
+    let tau = 0.25;
+    let mut cfg = small(vec![32, 32]);
+    cfg.sac.policy_average_tau = tau;
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut agent = Agent::new(&cfg, 2).unwrap();
+    let first = |a: &Agent, avg: bool| -> Vec<f32> {
+        let net = if avg { &a.take_off.actor_avg.as_ref().unwrap().net } else { &a.take_off.actor.net };
+        net.params()[0].var.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap()
+    };
+    // π̄ starts as π; after one update it is τ_π π + (1 − τ_π) π̄.
+    let before = first(&agent, false);
+    assert_eq!(first(&agent, true), before);
+    train(&mut agent, &mut rng, 1);
+    let (actor, avg) = (first(&agent, false), first(&agent, true));
+    assert!(actor.iter().zip(&before).any(|(a, b)| a != b), "the update moved the actor");
+    for ((p, a), b) in actor.iter().zip(&avg).zip(&before) {
+        let want = tau as f32 * p + (1.0 - tau as f32) * b;
+        assert!((a - want).abs() < 1e-6, "π̄ {a} against {want}");
+    }
+    train(&mut agent, &mut rng, 3);
+    // The weights blob carries π̄ under the actor's names; the agent's mean action is π̄'s.
+    let set = PolicySet::from_blob(&checkpoint::policy_blob(&agent, 1, 0, "").unwrap()).unwrap();
+    let obs = random_batch(&mut rng, 4).unwrap().obs;
+    let rows = obs.to_vec2::<f32>().unwrap();
+    let mean = agent.mean_action(Phase::TakeOff, &obs).unwrap().to_vec2::<f32>().unwrap();
+    let online = agent.take_off.actor.mean_action(&obs).unwrap().to_vec2::<f32>().unwrap();
+    let mut apart = 0.0f32;
+    for i in 0..4 {
+        let o: [f32; OBS_DIM] = rows[i].clone().try_into().unwrap();
+        for ((a, b), c) in set.take_off.mean_action(&o).iter().zip(&mean[i]).zip(&online[i]) {
+            assert!((a - b).abs() < 1e-5, "blob {a} against π̄ {b}");
+            apart = apart.max((a - c).abs());
+        }
+    }
+    assert!(apart > 1e-4, "π̄ should differ from π after 4 updates ({apart})");
+    // A checkpoint holds π̄ and restores it.
+    let path = dir.join("avg.safetensors");
+    checkpoint::save(&mut agent, &path).unwrap();
+    let mut resumed = Agent::new(&cfg, 77).unwrap();
+    checkpoint::load(&mut resumed, &path).unwrap();
+    assert_eq!(first(&resumed, true), first(&agent, true));
+    // Without averaging in the checkpoint, a config that asks for it is refused by name.
+    let mut plain = Agent::new(&small(vec![32, 32]), 2).unwrap();
+    let plain_path = dir.join("plain.safetensors");
+    checkpoint::save(&mut plain, &plain_path).unwrap();
+    let e = checkpoint::load(&mut resumed, &plain_path).unwrap_err();
+    assert!(e.to_string().contains("take_off/actor_avg"), "{e}");
+}
+
 fn tempdir() -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!(
         "tgpo-learner-test-{}-{}",
