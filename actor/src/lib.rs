@@ -29,6 +29,7 @@ pub mod error;
 pub mod eval;
 pub mod evaluator;
 pub mod link;
+pub mod n_step;
 pub mod perturb_eval;
 pub mod render;
 pub mod reporter;

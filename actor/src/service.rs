@@ -153,7 +153,9 @@ pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> 
             policies.refresh();
             let version = policies.version();
             let ep = run_episode(env, &policies.current, seed.wrapping_add(episode_id), &mut rng)?;
-            delivery.deliver(episode_id, episode_rows(&ep, (actor_id, env_id as u32, episode_id), version));
+            let stored = crate::n_step::episode(&ep, &cfg.sac);
+            delivery
+                .deliver(episode_id, episode_rows(&stored, (actor_id, env_id as u32, episode_id), version));
             let r = report(&ep, env_id as u32, episode_id, version);
             reporter.episode(r, ep.summary.steps as u64, figures(&delivery, version));
             episode_id += 1;

@@ -42,13 +42,21 @@ impl Agent {
     /// A fresh agent for other input and output sizes (tests of shape checks).
     pub fn with_dims(obs_dim: usize, act_dim: usize, cfg: &Config, seed: u64) -> Result<Self> {
         let dev = Device::Cpu;
-        let take_off =
-            Sac::new("take_off", obs_dim, act_dim, &cfg.sac, seed.wrapping_mul(3).wrapping_add(1), &dev)?;
+        // Stored transitions span `n_step` steps (the actors' `n_step::episode`): γⁿ.
+        let n = cfg.sac.n_step.max(1) as i32;
+        let take_off = Sac::new(
+            "take_off",
+            obs_dim,
+            act_dim,
+            &SacConfig { gamma: cfg.sac.gamma.powi(n), ..cfg.sac.clone() },
+            seed.wrapping_mul(3).wrapping_add(1),
+            &dev,
+        )?;
         let flight_landing = Sac::new(
             "flight_landing",
             obs_dim,
             act_dim,
-            &SacConfig { gamma: cfg.sac.gamma_fl, ..cfg.sac.clone() },
+            &SacConfig { gamma: cfg.sac.gamma_fl.powi(n), ..cfg.sac.clone() },
             seed.wrapping_mul(3).wrapping_add(2),
             &dev,
         )?;

@@ -88,6 +88,11 @@ fn an_out_of_range_value_names_the_key_and_the_range() {
     )
     .is_ok());
     assert!(err("[training]\ncheckpoint_every_s = 0.5\n").contains("training.checkpoint_every_s"));
+    // n-step returns cannot bootstrap a truncated phase end with γⁿ.
+    let msg = err("[sac]\nn_step = 4\n[task]\nlanding_deadline = \"truncate\"\n");
+    assert!(msg.contains("sac.n_step") && msg.contains("task.landing_deadline"), "{msg}");
+    assert!(Config::from_toml("[sac]\nn_step = 4\n", Path::new("c.toml")).is_ok());
+    assert!(err("[sac]\nn_step = 0\n").contains("sac.n_step"));
     let msg = err("[replay]\nsamples_per_insert = 256.0\nerror_buffer = 10.0\n");
     assert!(msg.contains("error_buffer") && msg.contains("forever"), "{msg}");
     assert!(err("[replay]\naddr = \"localhost\"\n").contains("replay.addr"));

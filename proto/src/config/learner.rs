@@ -173,6 +173,12 @@ pub struct SacConfig {
     /// the checkpoints export. The SAC losses still train the actor itself. Default 0 (off: the
     /// actor is the policy, as in the paper).
     pub policy_average_tau: f64,
+    /// **[reading]** n-step returns, 1..=64 (docs/METHOD.md §7): each stored transition carries
+    /// the discounted sum of its phase's next n rewards and the observation n steps on (fewer at
+    /// the phase's end, which is then terminal), and the critics bootstrap with γⁿ. Needs both
+    /// deadlines `"terminal"` (a truncated phase end would need γ^m for m < n). Default 1 (the
+    /// paper's one-step target, eq. 6).
+    pub n_step: usize,
 }
 
 impl Default for SacConfig {
@@ -191,6 +197,7 @@ impl Default for SacConfig {
             backup_entropy: false,
             critic_layer_norm: true,
             policy_average_tau: 0.0,
+            n_step: 1,
         }
     }
 }
@@ -278,6 +285,7 @@ pub(super) fn validate(s: &SacConfig, i: &IcmConfig, t: &TrainingConfig) -> Resu
         ("sac.target_entropy", s.target_entropy, -1e3, 1e3),
         ("sac.init_alpha", s.init_alpha, 1e-8, 1e3),
         ("sac.batch_size", s.batch_size as f64, 1.0, 65536.0),
+        ("sac.n_step", s.n_step as f64, 1.0, 64.0),
         ("icm.lr", i.lr, 0.0, 1.0),
         ("icm.r_cmax", i.r_cmax, 0.0, 1e6),
         ("icm.w_c", i.w_c, 0.0, 1e4),

@@ -133,6 +133,18 @@ impl Config {
         env::validate(self)?;
         perturb::validate(self)?;
         learner::validate(&self.sac, &self.icm, &self.training)?;
+        let truncating = [
+            ("task.take_off_deadline", self.task.take_off_deadline),
+            ("task.landing_deadline", self.task.landing_deadline),
+        ];
+        if let Some((key, _)) = truncating.iter().find(|(_, d)| *d == env::TakeOffDeadline::Truncate) {
+            if self.sac.n_step > 1 {
+                return Err(Invalid::new(
+                    "sac.n_step",
+                    format!("n-step returns need terminal phase ends, and {key} is \"truncate\""),
+                ));
+            }
+        }
         self.replay.validate()?;
         self.security.validate()
     }
