@@ -1,6 +1,9 @@
 //! What sharing one rapier world between several robots would save (docs/BENCHMARKS.md): N
-//! robots standing side by side in one world (robot–ground contacts only, the joints held by
-//! rapier's joint motors), physics steps/s per robot, against one robot per world.
+//! robots side by side in one world (robot–ground contacts only; every joint held at 0 by a PD
+//! torque applied to its two bodies, as `Sim` drives its joints), physics steps/s per robot,
+//! against one robot per world. rapier 0.36 batches joints in SIMD lanes only within colors
+//! of at least 64 body-disjoint joints, and never joints with motors: hence torques, and
+//! worlds of up to 64 robots.
 //! `cargo run --release -p tgpo-actor --example world_share -- [SECONDS] [N ...]`
 use std::time::Instant;
 
@@ -8,8 +11,12 @@ use rapier3d::prelude::*;
 use tgpo_actor::robot::RobotModel;
 use tgpo_proto::config::Config;
 
-fn world(model: &RobotModel, cfg: &Config, n: usize) -> PhysicsWorld {
+/// A joint as the PD law sees it: its handle and its two bodies.
+type Joint = (ImpulseJointHandle, RigidBodyHandle, RigidBodyHandle);
+
+fn world(model: &RobotModel, cfg: &Config, n: usize) -> (PhysicsWorld, Vec<Joint>) {
     let mut w = PhysicsWorld::new();
+    let mut joints = Vec::new();
     w.gravity = Vector::new(0.0, 0.0, -cfg.sim.gravity);
     w.integration_parameters.dt = cfg.sim.dt;
     w.integration_parameters.num_solver_iterations = cfg.sim.solver_iterations;
@@ -22,8 +29,8 @@ fn world(model: &RobotModel, cfg: &Config, n: usize) -> PhysicsWorld {
     );
     for i in 0..n {
         let mut r = model.template().clone();
-        // Legs straight (every joint at 0): the feet 0.5 m below the trunk; rows 1 m apart.
-        let at = Vector::new(0.0, i as Real * 1.0, 0.52);
+        // Legs straight (every joint at 0): the feet 0.5 m below the trunk; 8 to a row, 1.5 m apart.
+        let at = Vector::new((i / 8) as Real * 1.5, (i % 8) as Real * 1.5, 0.52);
         for link in &mut r.links {
             let p = *link.body.position();
             link.body.set_position(Pose::from_translation(at) * p, false);
@@ -36,13 +43,29 @@ fn world(model: &RobotModel, cfg: &Config, n: usize) -> PhysicsWorld {
             }
         }
         let h = r.insert_using_impulse_joints(&mut w.bodies, &mut w.colliders, &mut w.impulse_joints);
-        for j in &h.joints {
-            if let Some(joint) = w.impulse_joints.get_mut(j.joint, true) {
-                joint.data.set_motor_position(JointAxis::AngX, 0.0, 100.0, 4.0);
-            }
-        }
+        joints.extend(h.joints.iter().map(|j| (j.joint, j.link1, j.link2)));
     }
-    w
+    (w, joints)
+}
+
+/// τ = K_p (0 − q) − K_d q̇ about each joint's axis (its frames' x axis), equal and opposite on
+/// its two bodies.
+fn hold(w: &mut PhysicsWorld, joints: &[Joint]) {
+    for (_, b) in w.bodies.iter_mut() {
+        b.reset_torques(false);
+    }
+    for (h, b1, b2) in joints {
+        let Some(j) = w.impulse_joints.get(*h) else { continue };
+        let (f1, f2) = (j.data.local_frame1.rotation, j.data.local_frame2.rotation);
+        let (r1, r2) = (*w.bodies[*b1].rotation() * f1, *w.bodies[*b2].rotation() * f2);
+        let rel = r1.inverse() * r2;
+        let q = 2.0 * rel.x.atan2(rel.w);
+        let axis = r1 * Vector::X;
+        let qd = (w.bodies[*b2].angvel() - w.bodies[*b1].angvel()).dot(axis);
+        let torque = axis * (100.0 * -q - 4.0 * qd);
+        w.bodies[*b2].add_torque(torque, false);
+        w.bodies[*b1].add_torque(-torque, false);
+    }
 }
 
 fn main() -> anyhow::Result<()> {
@@ -56,13 +79,15 @@ fn main() -> anyhow::Result<()> {
     let cfg = Config::default();
     let model = RobotModel::load(&cfg.urdf_path())?;
     for n in ns {
-        let mut w = world(&model, &cfg, n);
+        let (mut w, joints) = world(&model, &cfg, n);
         for _ in 0..500 {
+            hold(&mut w, &joints);
             w.step();
         }
         let (t0, mut steps) = (Instant::now(), 0u64);
         while t0.elapsed().as_secs_f64() < seconds {
             for _ in 0..100 {
+                hold(&mut w, &joints);
                 w.step();
             }
             steps += 100;
