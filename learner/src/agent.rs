@@ -44,22 +44,12 @@ impl Agent {
         let dev = Device::Cpu;
         // Stored transitions span `n_step` steps (the actors' `n_step::episode`): γⁿ.
         let n = cfg.sac.n_step.max(1) as i32;
-        let take_off = Sac::new(
-            "take_off",
-            obs_dim,
-            act_dim,
-            &SacConfig { gamma: cfg.sac.gamma.powi(n), ..cfg.sac.clone() },
-            seed.wrapping_mul(3).wrapping_add(1),
-            &dev,
-        )?;
-        let flight_landing = Sac::new(
-            "flight_landing",
-            obs_dim,
-            act_dim,
-            &SacConfig { gamma: cfg.sac.gamma_fl.powi(n), ..cfg.sac.clone() },
-            seed.wrapping_mul(3).wrapping_add(2),
-            &dev,
-        )?;
+        let phase = |name: &str, gamma: f64, k: u64| {
+            let sac = SacConfig { gamma: gamma.powi(n), ..cfg.sac.clone() };
+            Sac::new(name, obs_dim, act_dim, &sac, seed.wrapping_mul(3).wrapping_add(k), &dev)
+        };
+        let take_off = phase("take_off", cfg.sac.gamma, 1)?;
+        let flight_landing = phase("flight_landing", cfg.sac.gamma_fl, 2)?;
         let icm = if cfg.icm.enabled {
             Some(Icm::new(obs_dim, act_dim, &cfg.icm, seed.wrapping_mul(3).wrapping_add(3), &dev)?)
         } else {
