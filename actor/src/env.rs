@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::actuator::Actuator;
 use crate::config::{
-    Config, JumpMeasure, LiftOffRule, PosBaseline, SettleAction, TakeOffDeadline, TrajScale,
+    Config, FallCharge, JumpMeasure, LiftOffRule, PosBaseline, SettleAction, TakeOffDeadline, TrajScale,
 };
 use crate::reward::{self, Point, TrajErrors, TrajNorm};
 use crate::robot::{Leg, RobotModel};
@@ -725,11 +725,12 @@ impl JumpEnv {
         let p_i = match (t.jump_measure, self.lift_off) {
             (JumpMeasure::FromLiftOff, None) => [0.0, 0.0],
             // Landed: on four feet, level enough to stand (`task.landed_pitch_deg`).
-            // In training with a stance-held settle window, also standing through it: the
-            // jump the evaluation counts (docs/METHOD.md §6A.5).
+            // In training with a settle window, also standing through it: the jump the
+            // evaluation counts (docs/METHOD.md §6A.5), unless π_fl alone pays for the fall
+            // (`task.train_fall_charges`, §5).
             (JumpMeasure::Landed, _)
                 if !self.touch_down.is_some_and(|td| landed_level(td.pitch, t))
-                    || (!self.eval && !self.settle_ok) =>
+                    || (!self.eval && !self.settle_ok && t.train_fall_charges == FallCharge::TakeOff) =>
             {
                 [0.0, 0.0]
             }

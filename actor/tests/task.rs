@@ -5,7 +5,7 @@ mod common;
 use common::*;
 use tgpo_actor::env::{Episode, Failure, JumpEnv, Phase};
 use tgpo_actor::{reward, scripted};
-use tgpo_proto::config::Config;
+use tgpo_proto::config::{Config, FallCharge};
 
 struct Trace {
     phases: Vec<Phase>,
@@ -311,14 +311,19 @@ fn a_stance_held_training_settle_window_counts_only_jumps_that_stand() {
     plain_cfg.task.train_settle_s = 0.0;
     plain_cfg.reward.w_stand = 0.0;
     let mut plain = JumpEnv::new(&plain_cfg, model(&plain_cfg), false);
+    // The same window with the fall charged to π_fl alone (`task.train_fall_charges`).
+    let mut fl_cfg = cfg.clone();
+    fl_cfg.task.train_fall_charges = FallCharge::FlightLanding;
+    let mut fl = JumpEnv::new(&fl_cfg, model(&fl_cfg), false);
     let (mut stood, mut fell) = (0, 0);
     for torque in [0.3f32, 0.0, 0.6, 1.0, -0.3, -1.0] {
-        for env in [&mut eval, &mut train, &mut plain] {
+        for env in [&mut eval, &mut train, &mut plain, &mut fl] {
             env.reset(0);
         }
         let e = pushed_jump(&mut eval, torque);
         let t = pushed_jump(&mut train, torque);
         let p = pushed_jump(&mut plain, torque);
+        let f = pushed_jump(&mut fl, torque);
         let (s, ps) = (&t.summary, &p.summary);
         let success = e.summary.success.expect("evaluation judges success");
         let failure = e.summary.failure.clone();
@@ -363,6 +368,10 @@ fn a_stance_held_training_settle_window_counts_only_jumps_that_stand() {
             assert_eq!(s.jump, [0.0, 0.0], "it fell in the window: no jump");
             assert!(s.return_take_off < ps.return_take_off, "the take-off paid for the fall");
         }
+        // Charged to π_fl: the take-off keeps the jump either way, π_fl's r_stand as above.
+        assert_eq!(f.summary.jump, ps.jump, "the take-off keeps its jump");
+        assert_eq!(f.summary.return_take_off, ps.return_take_off);
+        assert_eq!(f.flight_landing.last().map(|tr| tr.reward), t.flight_landing.last().map(|tr| tr.reward));
     }
     assert!(stood > 0 && fell > 0, "both outcomes seen: {stood} stood, {fell} fell");
 }

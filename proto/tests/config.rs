@@ -80,6 +80,8 @@ fn an_out_of_range_value_names_the_key_and_the_range() {
     let msg = err("[sac]\ngamma = 1.5\n");
     assert!(msg.contains("sac.gamma") && msg.contains("0..=1"), "{msg}");
     assert!(err("[sac]\nhidden = []\n").contains("sac.hidden"));
+    let msg = err("[task]\ntrain_fall_charges = \"flight_landing\"\n");
+    assert!(msg.contains("task.train_fall_charges") && msg.contains("task.train_settle_s"), "{msg}");
     let msg = err("[reward]\nw_stand = 2.0\n");
     assert!(msg.contains("reward.w_stand") && msg.contains("task.train_settle_s"), "{msg}");
     assert!(Config::from_toml(

@@ -116,6 +116,18 @@ pub enum SettleAction {
     Stance,
 }
 
+/// Who pays for a fall in training's settle window (`task.train_fall_charges`,
+/// docs/METHOD.md §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FallCharge {
+    /// The take-off: the jump is not landed (p_i = 0).
+    TakeOff,
+    /// π_fl alone: the take-off keeps its jump; π_fl loses r_stand (and, acting through the
+    /// window, is charged r_comx of a tumble).
+    FlightLanding,
+}
+
 /// What running out of steps in a phase means (docs/METHOD.md §6A.5; the flight-landing phase by
 /// the same reasoning).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -157,6 +169,11 @@ pub struct TaskConfig {
     /// landing subphase (per-step r_traj, a fall charged r_comx of a tumble). Default 0 (the paper): the phase
     /// ends at touch-down and nothing after it is seen (docs/METHOD.md §5).
     pub train_settle_s: f32,
+    /// **[reading]** Who pays for a fall in training's settle window: `take_off` (the jump is
+    /// not landed, p_i = 0; default) or `flight_landing` (the take-off keeps its jump and only
+    /// π_fl pays: no r_stand, and with π_fl acting a tumble's r_comx), so that a take-off can
+    /// learn a higher jump while π_fl learns to stand it (docs/METHOD.md §5).
+    pub train_fall_charges: FallCharge,
     /// Stance thigh angle, rad, within the thigh's limits (the PD target of a zero action, and
     /// the reset pose's source). Default 0.80 (its loaded equilibrium puts the COM at z_s).
     pub stance_thigh: f32,
@@ -212,6 +229,7 @@ impl Default for TaskConfig {
             settle_s: 1.0,
             settle_action: SettleAction::Stance,
             train_settle_s: 0.0,
+            train_fall_charges: FallCharge::TakeOff,
             stance_thigh: 0.80,
             stance_calf: -1.60,
             stance_hip: 0.0,
@@ -494,6 +512,12 @@ pub(super) fn validate(c: &Config) -> Result<(), Invalid> {
         return Err(Invalid::new(
             "reward.w_stand",
             "pays a landing that stands through training's settle window: it needs task.train_settle_s > 0",
+        ));
+    }
+    if t.train_fall_charges == FallCharge::FlightLanding && t.train_settle_s <= 0.0 {
+        return Err(Invalid::new(
+            "task.train_fall_charges",
+            "\"flight_landing\" charges a fall in training's settle window: it needs task.train_settle_s > 0",
         ));
     }
     let ratio = s.control_dt / s.dt;
