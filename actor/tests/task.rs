@@ -304,6 +304,7 @@ fn a_stance_held_training_settle_window_counts_only_jumps_that_stand() {
     cfg.task.reset_height_noise = 0.0;
     cfg.task.train_settle_s = cfg.task.settle_s;
     cfg.reward.w_stand = 2.0;
+    cfg.task.train_fall_charges = FallCharge::TakeOff;
     cfg.validate().expect("a valid config");
     let mut eval = JumpEnv::new(&cfg, model(&cfg), true);
     let mut train = JumpEnv::new(&cfg, model(&cfg), false);

@@ -53,6 +53,7 @@ pub const VARIANTS: &[Variant] = &[
             ("task", "take_off_deadline", "\"truncate\""),
             ("task", "landing_deadline", "\"truncate\""),
             ("task", "take_off_max_steps", "150"),
+            ("sac", "n_step", "1"),
         ],
     ),
     (
@@ -71,6 +72,16 @@ pub const VARIANTS: &[Variant] = &[
         ],
     ),
     ("paper_critic", "plain MLP critics, no LayerNorm", &[("sac", "critic_layer_norm", "false")]),
+    ("paper_returns", "one-step targets, eq. (6) (§7)", &[("sac", "n_step", "1")]),
+    (
+        "paper_settle",
+        "the phase ends at touch-down: no settle window, no r_stand in training (§5)",
+        &[
+            ("task", "train_settle_s", "0.0"),
+            ("task", "train_fall_charges", "\"take_off\""),
+            ("reward", "w_stand", "0.0"),
+        ],
+    ),
     (
         "paper",
         "every reading literal (paper.toml) at the default's network sizes and pacing",
@@ -82,6 +93,9 @@ pub const VARIANTS: &[Variant] = &[
             ("task", "landing_deadline", "\"truncate\""),
             ("task", "take_off_max_steps", "150"),
             ("task", "train_settle_s", "0.0"),
+            ("task", "train_fall_charges", "\"take_off\""),
+            ("reward", "w_stand", "0.0"),
+            ("sac", "n_step", "1"),
             ("reward", "lambda", "\"paper\""),
             ("reward", "traj_scale", "\"paper\""),
             ("reward", "pitch_unit", "\"deg\""),

@@ -80,9 +80,9 @@ fn an_out_of_range_value_names_the_key_and_the_range() {
     let msg = err("[sac]\ngamma = 1.5\n");
     assert!(msg.contains("sac.gamma") && msg.contains("0..=1"), "{msg}");
     assert!(err("[sac]\nhidden = []\n").contains("sac.hidden"));
-    let msg = err("[task]\ntrain_fall_charges = \"flight_landing\"\n");
+    let msg = err("[task]\ntrain_settle_s = 0.0\n[reward]\nw_stand = 0.0\n");
     assert!(msg.contains("task.train_fall_charges") && msg.contains("task.train_settle_s"), "{msg}");
-    let msg = err("[reward]\nw_stand = 2.0\n");
+    let msg = err("[task]\ntrain_settle_s = 0.0\ntrain_fall_charges = \"take_off\"\n");
     assert!(msg.contains("reward.w_stand") && msg.contains("task.train_settle_s"), "{msg}");
     assert!(Config::from_toml(
         "[task]\ntrain_settle_s = 1.0\n[reward]\nw_stand = 2.0\n",

@@ -164,13 +164,13 @@ pub struct TaskConfig {
     /// **[reading]** Training's settle window, s, 0..=10: after touch-down, whoever
     /// `settle_action` names acts this long, and falling (trunk below 0.2 m, |pitch| ≥ 30°, or
     /// anything but the feet on the ground) ends it. Held by the stance command, it is no
-    /// one's transitions: a fall makes the jump not landed (p_i = 0), which the take-off
-    /// pays for (π_fl's rewards stay those of the touch-down). With π_fl acting, it is π_fl's
-    /// landing subphase (per-step r_traj, a fall charged r_comx of a tumble). Default 0 (the paper): the phase
-    /// ends at touch-down and nothing after it is seen (docs/METHOD.md §5).
+    /// one's transitions; who pays for a fall is `train_fall_charges`. With π_fl acting, it is
+    /// π_fl's landing subphase (per-step r_traj, a fall charged r_comx of a tumble). Default
+    /// 1.0 (held by the stance command as `settle_action` says); the paper: 0, the phase ends at
+    /// touch-down and nothing after it is seen (docs/METHOD.md §5).
     pub train_settle_s: f32,
     /// **[reading]** Who pays for a fall in training's settle window: `take_off` (the jump is
-    /// not landed, p_i = 0; default) or `flight_landing` (the take-off keeps its jump and only
+    /// not landed, p_i = 0) or `flight_landing` (default: the take-off keeps its jump and only
     /// π_fl pays: no r_stand, and with π_fl acting a tumble's r_comx), so that a take-off can
     /// learn a higher jump while π_fl learns to stand it (docs/METHOD.md §5).
     pub train_fall_charges: FallCharge,
@@ -228,8 +228,8 @@ impl Default for TaskConfig {
             take_off_max_steps: 50,
             settle_s: 1.0,
             settle_action: SettleAction::Stance,
-            train_settle_s: 0.0,
-            train_fall_charges: FallCharge::TakeOff,
+            train_settle_s: 1.0,
+            train_fall_charges: FallCharge::FlightLanding,
             stance_thigh: 0.80,
             stance_calf: -1.60,
             stance_hip: 0.0,
@@ -336,7 +336,7 @@ pub struct RewardConfig {
     pub w_phi_fl: f32,
     /// ω_stand: **[reading]**, not in the paper (docs/METHOD.md §5). Paid to the flight-landing
     /// phase when its landing stands through training's settle window (`task.train_settle_s`),
-    /// the one positive reward that phase has. Default 0 (off).
+    /// the one positive reward that phase has. Default 2; 0 = off (the paper).
     pub w_stand: f32,
     /// ε_q of the flight-landing r_traj. Default 2.
     pub eps_q_fl: f32,
@@ -383,7 +383,7 @@ impl Default for RewardConfig {
             w_comx: 2.0,
             w_comz: 1.0,
             w_phi_fl: 1.0,
-            w_stand: 0.0,
+            w_stand: 2.0,
             eps_q_fl: 2.0,
             eps_qd_fl: 1.0,
             eps_tau_fl: 0.5,
@@ -408,6 +408,7 @@ impl TaskConfig {
             take_off_deadline: TakeOffDeadline::Truncate,
             landing_deadline: TakeOffDeadline::Truncate,
             train_settle_s: 0.0,
+            train_fall_charges: FallCharge::TakeOff,
             settle_action: SettleAction::Policy,
             take_off_max_steps: d.max_steps,
             ..d
@@ -423,6 +424,7 @@ impl RewardConfig {
             traj_scale: TrajScale::Paper,
             pitch_unit: AngleUnit::Deg,
             pos_baseline: PosBaseline::None,
+            w_stand: 0.0,
             ..Self::default()
         }
     }

@@ -176,8 +176,8 @@ pub struct SacConfig {
     /// **[reading]** n-step returns, 1..=64 (docs/METHOD.md §7): each stored transition carries
     /// the discounted sum of its phase's next n rewards and the observation n steps on (fewer at
     /// the phase's end, which is then terminal), and the critics bootstrap with γⁿ. Needs both
-    /// deadlines `"terminal"` (a truncated phase end would need γ^m for m < n). Default 1 (the
-    /// paper's one-step target, eq. 6).
+    /// deadlines `"terminal"` (a truncated phase end would need γ^m for m < n). Default 3; the
+    /// paper: 1 (eq. 6's one-step target).
     pub n_step: usize,
 }
 
@@ -197,7 +197,7 @@ impl Default for SacConfig {
             backup_entropy: false,
             critic_layer_norm: true,
             policy_average_tau: 0.0,
-            n_step: 1,
+            n_step: 3,
         }
     }
 }
@@ -234,6 +234,7 @@ impl SacConfig {
             lr_alpha: 5e-4,
             backup_entropy: true,
             critic_layer_norm: false,
+            n_step: 1,
             ..Self::default()
         }
     }
