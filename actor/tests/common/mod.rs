@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use tgpo_actor::env::JumpEnv;
 use tgpo_actor::robot::RobotModel;
-use tgpo_proto::config::Config;
+use tgpo_proto::config::{Config, FallCharge};
 
 pub fn model(cfg: &Config) -> Arc<RobotModel> {
     Arc::new(RobotModel::load(&cfg.urdf_path()).expect("the shipped URDF loads"))
@@ -16,6 +16,11 @@ pub fn quiet_env(eval: bool) -> JumpEnv {
     let mut cfg = Config::default();
     cfg.task.reset_joint_noise = 0.0;
     cfg.task.reset_height_noise = 0.0;
+    // Algorithm 1's phases: training ends at touch-down, no settle window after it (the
+    // window has its own test in task.rs).
+    cfg.task.train_settle_s = 0.0;
+    cfg.reward.w_stand = 0.0;
+    cfg.task.train_fall_charges = FallCharge::TakeOff;
     JumpEnv::new(&cfg, model(&cfg), eval)
 }
 
