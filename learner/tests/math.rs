@@ -177,7 +177,8 @@ fn hand_written_gradients_match_autograd_with(critic_layer_norm: bool) {
     assert!(d < 1e-4 && d2 < 1e-4, "ICM updates differ by {d}, {d2}");
 }
 
-/// `sac.gamma_fl` is the flight-landing phase's discount; the take-off keeps `sac.gamma`.
+/// `sac.gamma_fl` is the flight-landing phase's discount; the take-off keeps `sac.gamma`. Rows
+/// span `sac.n_step` steps, so each bootstraps with its γⁿ.
 #[test]
 fn each_phase_bootstraps_with_its_own_discount() {
     use tgpo_learner::agent::Agent;
@@ -190,7 +191,9 @@ fn each_phase_bootstraps_with_its_own_discount() {
     let obs = vec![0.1f32, 0.2, 0.3];
     let next = vec![0.3f32, -0.1, 0.2];
     let b = Batch::from_slices(&obs, &[0.1, 0.2], &[1.5], &next, &[false], &dev).unwrap();
-    for (sac, gamma) in [(&mut agent.take_off, 0.99), (&mut agent.flight_landing, 1.0)] {
+    let n = cfg.sac.n_step as i32;
+    assert!(n > 1, "the default's n-step returns");
+    for (sac, gamma) in [(&mut agent.take_off, 0.99f64.powi(n)), (&mut agent.flight_landing, 1.0)] {
         assert_eq!(sac.cfg.gamma, gamma, "{}", sac.name);
         let (y, want) = bellman_targets(sac, &b, &[1.5]);
         assert!((y[0] - want[0]).abs() < 1e-4, "{}: y {} vs {} (γ {gamma})", sac.name, y[0], want[0]);
