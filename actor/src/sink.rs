@@ -3,9 +3,10 @@
 //! reconnects with backoff and counts what was acknowledged and what was lost.
 //!
 //! One request per episode. Over shared memory up to 8 are in flight and each is answered once
-//! stored; over gRPC each is acknowledged before the next. A batch that fails is never sent
-//! again (it may have been stored: sending it twice could duplicate it); it is counted in
-//! `lost_unacked` and the sink reconnects. Episodes finished while no replay answers wait in a
+//! stored; over gRPC each is acknowledged before the next. When a sink fails, every batch it
+//! sent and got no answer for is never sent again (it may have been stored: sending it twice
+//! could duplicate it); those rows are counted in `lost_unacked`, rows that never left go back
+//! to the buffer, and the sink reconnects. Episodes finished while no replay answers wait in a
 //! bounded buffer and go out, in order, once one does; beyond the bound the oldest are dropped
 //! and counted in `dropped`. Acknowledged transitions are in the replay's tables.
 
@@ -26,10 +27,16 @@ const MAX_MESSAGE: usize = 64 << 20;
 pub trait TransitionSink {
     /// `shm` or `grpc`, as reported to the learner.
     fn name(&self) -> &'static str;
-    /// Sends one episode's rows; an error means they may or may not have been stored.
+    /// Sends one episode's rows. After an error the sink is done with: what it had sent
+    /// without an answer is [`TransitionSink::unanswered`], and the rows of this call beyond
+    /// what [`TransitionSink::handed`] grew by never left.
     fn send(&mut self, rows: &[ShmTransition]) -> anyhow::Result<()>;
     /// Rows the replay has acknowledged through this sink.
     fn acked(&self) -> u64;
+    /// Rows sent and not answered (stored or not: nobody knows).
+    fn unanswered(&self) -> u64;
+    /// Rows handed to the replay through this sink, answered or not.
+    fn handed(&self) -> u64;
     /// Waits for every answer still owed.
     fn flush(&mut self) -> anyhow::Result<()>;
 }
@@ -46,6 +53,12 @@ impl TransitionSink for ShmSink {
     fn acked(&self) -> u64 {
         self.0.acked().accepted
     }
+    fn unanswered(&self) -> u64 {
+        self.0.unanswered()
+    }
+    fn handed(&self) -> u64 {
+        self.0.handed()
+    }
     fn flush(&mut self) -> anyhow::Result<()> {
         self.0.flush()?;
         Ok(())
@@ -56,6 +69,9 @@ pub struct GrpcSink {
     writer: GrpcWriter,
     rt: Handle,
     acked: u64,
+    handed: u64,
+    /// The rows of the request awaiting its acknowledgement.
+    unanswered: u64,
 }
 
 impl TransitionSink for GrpcSink {
@@ -64,15 +80,22 @@ impl TransitionSink for GrpcSink {
     }
     fn send(&mut self, rows: &[ShmTransition]) -> anyhow::Result<()> {
         let w = &mut self.writer;
-        let ack = self.rt.block_on(async {
-            w.send(rows).await?;
-            w.ack().await
-        })?;
+        self.rt.block_on(w.send(rows))?;
+        self.handed += rows.len() as u64;
+        self.unanswered = rows.len() as u64;
+        let ack = self.rt.block_on(w.ack())?;
+        self.unanswered = 0;
         self.acked += ack.accepted as u64;
         Ok(())
     }
     fn acked(&self) -> u64 {
         self.acked
+    }
+    fn unanswered(&self) -> u64 {
+        self.unanswered
+    }
+    fn handed(&self) -> u64 {
+        self.handed
     }
     fn flush(&mut self) -> anyhow::Result<()> {
         Ok(()) // every batch was acknowledged before the next
@@ -168,7 +191,7 @@ impl Delivery {
     }
 
     fn grpc_sink(&self, writer: GrpcWriter) -> Box<dyn TransitionSink> {
-        Box::new(GrpcSink { writer, rt: self.rt.clone(), acked: 0 })
+        Box::new(GrpcSink { writer, rt: self.rt.clone(), acked: 0, handed: 0, unanswered: 0 })
     }
 
     /// The shared-memory sink if this actor should use one (`None`: gRPC).
@@ -269,10 +292,20 @@ impl Delivery {
             self.reconnect();
         }
         while let Some(sink) = self.sink.as_mut() {
-            let Some(rows) = self.buffer.pop_front() else { break };
+            let Some(mut rows) = self.buffer.pop_front() else { break };
+            let before = sink.handed();
             if let Err(e) = sink.send(&rows) {
-                warn!("episode {episode_id}: {e}; {} transitions not acknowledged, not resent", rows.len());
-                self.lost_unacked += rows.len() as u64;
+                let (unanswered, left) = (sink.unanswered(), (sink.handed() - before) as usize);
+                warn!(
+                    "episode {episode_id}: {e}; {unanswered} transitions sent and not acknowledged \
+                     (not resent), {} kept to send again",
+                    rows.len() - left.min(rows.len())
+                );
+                self.lost_unacked += unanswered;
+                rows.drain(..left.min(rows.len()));
+                if !rows.is_empty() {
+                    self.buffer.push_front(rows);
+                }
                 if let Some(s) = self.sink.take() {
                     self.acked_before += s.acked();
                 }

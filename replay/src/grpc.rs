@@ -76,6 +76,16 @@ impl ReplayGrpc {
     }
 }
 
+/// A blocking task that did not finish: cancelled when the server shuts down (the caller should
+/// come back: Unavailable), or a panic (Internal).
+fn task_status(what: &str, e: tokio::task::JoinError) -> Status {
+    if e.is_cancelled() {
+        Status::unavailable(format!("{what}: the replay server is shutting down"))
+    } else {
+        Status::internal(format!("{what} task: {e}"))
+    }
+}
+
 fn status_of(e: ReplayError) -> Status {
     match e {
         ReplayError::SampleTimeout { .. } | ReplayError::InsertTimeout { .. } => {
@@ -129,7 +139,7 @@ async fn handle_insert(
         let r = replay.clone();
         tokio::task::spawn_blocking(move || r.insert(&rows, Transport::Grpc, Some(INSERT_TIMEOUT)))
             .await
-            .map_err(|e| Status::internal(format!("insert task: {e}")))?
+            .map_err(|e| task_status("insert", e))?
             .map_err(status_of)?;
     }
     Ok(pb::InsertAck { seq: req.seq, accepted, refused: refusals.len() as u32, refusals })
@@ -224,7 +234,7 @@ impl ReplayApi for ReplayGrpc {
             table.sample(req.batch_size as usize, Some(timeout), &mut rand::rng(), &mut rows).map(|()| rows)
         })
         .await
-        .map_err(|e| Status::internal(format!("sample task: {e}")))?
+        .map_err(|e| task_status("sample", e))?
         .map_err(status_of)?;
         Ok(Response::new(sample_reply(&rows)))
     }
@@ -243,7 +253,7 @@ impl ReplayApi for ReplayGrpc {
         let replay = self.replay.clone();
         let info = tokio::task::spawn_blocking(move || checkpoint::save(&replay, &path))
             .await
-            .map_err(|e| Status::internal(format!("checkpoint task: {e}")))?
+            .map_err(|e| task_status("checkpoint", e))?
             .map_err(|e| Status::internal(e.to_string()))?;
         Ok(Response::new(pb::CheckpointReply {
             path: info.path.display().to_string(),

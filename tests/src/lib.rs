@@ -20,16 +20,28 @@ pub fn bin(name: &str) -> PathBuf {
     p
 }
 
-/// A child process that is killed when dropped.
+/// A child process that is killed when dropped. If the test is failing then, the tail of its
+/// log (see [`Proc::logging_to`]) goes to the test's output: the temporary folder holding it is
+/// removed with the test.
 pub struct Proc {
     pub child: Child,
     pub name: String,
+    log: Option<PathBuf>,
 }
+
+/// Lines of a process's log shown when a test fails.
+const LOG_TAIL: usize = 60;
 
 impl Proc {
     pub fn spawn(name: &str, cmd: &mut Command) -> Self {
         let child = cmd.spawn().unwrap_or_else(|e| panic!("starting {name}: {e}"));
-        Self { child, name: name.into() }
+        Self { child, name: name.into(), log: None }
+    }
+
+    /// Names the file its stderr goes to, shown if the test fails.
+    pub fn logging_to(mut self, log: &Path) -> Self {
+        self.log = Some(log.to_path_buf());
+        self
     }
 
     pub fn pid(&self) -> u32 {
@@ -59,6 +71,12 @@ impl Drop for Proc {
         if let Ok(None) = self.child.try_wait() {
             let _ = self.child.kill();
             let _ = self.child.wait();
+        }
+        if let (true, Some(log)) = (std::thread::panicking(), &self.log) {
+            let text = std::fs::read_to_string(log).unwrap_or_else(|e| format!("({e})"));
+            let lines: Vec<&str> = text.lines().collect();
+            let tail = lines[lines.len().saturating_sub(LOG_TAIL)..].join("\n");
+            eprintln!("---- {} ({}), last {LOG_TAIL} lines ----\n{tail}", self.name, log.display());
         }
     }
 }
@@ -90,7 +108,8 @@ pub fn launch_learner(args: &[&str], env: &[(&str, &str)], stderr: &Path) -> Sta
     let mut p = Proc::spawn(
         "learner",
         Command::new(bin("learner")).args(args).envs(env.iter().copied()).stdout(Stdio::piped()).stderr(log),
-    );
+    )
+    .logging_to(stderr);
     let mut line = String::new();
     let mut out = BufReader::new(p.child.stdout.take().expect("stdout"));
     out.read_line(&mut line).expect("first line");
@@ -230,6 +249,7 @@ pub fn actor(url: &str, transport: &str, log: &Path) -> Proc {
             .stdout(Stdio::null())
             .stderr(f),
     )
+    .logging_to(log)
 }
 
 /// A gRPC client of the learner.

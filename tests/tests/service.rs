@@ -313,15 +313,16 @@ fn a_new_run_refuses_a_used_run_folder() {
 }
 
 fn start_replay(addr: &str, ckpt: &Path, log: &Path) -> Proc {
-    let log = std::fs::File::create(log).unwrap();
+    let file = std::fs::File::create(log).unwrap();
     let mut p = Proc::spawn(
         "replay",
         Command::new(bin("replay"))
             .args(["serve", "--addr", addr, "--no-shm", "--checkpoint"])
             .arg(ckpt)
             .stdout(Stdio::piped())
-            .stderr(log),
-    );
+            .stderr(file),
+    )
+    .logging_to(log);
     let mut line = String::new();
     std::io::BufRead::read_line(&mut std::io::BufReader::new(p.child.stdout.take().unwrap()), &mut line)
         .unwrap();

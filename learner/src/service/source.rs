@@ -52,10 +52,16 @@ impl ReplayAway {
 }
 
 /// Sample errors that mean "the replay is not there right now" (restarting, unreachable), as
-/// opposed to a refusal of the request itself.
+/// opposed to a refusal of the request itself. A connection the replay drops mid-call (its
+/// shutdown resets the streams still open) comes back as Internal with tonic's "h2 protocol
+/// error" text; an Internal of the replay's own is a refusal and ends the run.
 fn replay_is_away(s: &tonic::Status) -> bool {
     use tonic::Code::*;
-    matches!(s.code(), Unavailable | Unknown | Cancelled | Aborted)
+    match s.code() {
+        Unavailable | Unknown | Cancelled | Aborted => true,
+        Internal => s.message().starts_with("h2 protocol error"),
+        _ => false,
+    }
 }
 
 /// How long the training loop waits before it asks an unavailable replay again.
@@ -132,5 +138,20 @@ impl Source {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::replay_is_away;
+    use tonic::{Code, Status};
+
+    #[test]
+    fn a_dropped_connection_is_away_and_a_refusal_is_not() {
+        assert!(replay_is_away(&Status::unavailable("tcp connect error")));
+        assert!(replay_is_away(&Status::new(Code::Internal, "h2 protocol error: stream no longer needed")));
+        assert!(!replay_is_away(&Status::internal("rate limiter: broken")));
+        assert!(!replay_is_away(&Status::invalid_argument("phase: unknown value 7")));
+        assert!(!replay_is_away(&Status::resource_exhausted("max_pending_samples")));
     }
 }

@@ -31,7 +31,10 @@ pub struct ShmWriter {
     service: String,
     actor_id: u32,
     seq: u64,
-    in_flight: VecDeque<(u64, Pending)>,
+    /// Sent and not yet answered: (seq, rows, the answer's port).
+    in_flight: VecDeque<(u64, usize, Pending)>,
+    /// Rows handed to the replay so far (answered or not).
+    handed: u64,
     acked: Acked,
     client: Client<Svc, [ShmTransition], ShmHeader, ShmAck, ()>,
     notifier: Notifier<Svc>,
@@ -58,6 +61,7 @@ impl ShmWriter {
             actor_id,
             seq: 0,
             in_flight: VecDeque::new(),
+            handed: 0,
             acked: Acked::default(),
             client,
             notifier,
@@ -69,6 +73,17 @@ impl ShmWriter {
     /// What the replay has answered so far.
     pub fn acked(&self) -> Acked {
         self.acked
+    }
+
+    /// Rows sent and not answered: after an error, the replay may or may not have stored them.
+    pub fn unanswered(&self) -> u64 {
+        self.in_flight.iter().map(|&(_, rows, _)| rows as u64).sum()
+    }
+
+    /// Rows handed to the replay so far, answered or not. After a failed [`ShmWriter::send`],
+    /// the rows of that call beyond what this grew by never left this process.
+    pub fn handed(&self) -> u64 {
+        self.handed
     }
 
     /// Sends `rows` (checked by the replay on arrival), waiting for answers while [`WINDOW`]
@@ -87,7 +102,8 @@ impl ShmWriter {
                 let pending = req.write_from_slice(chunk).send().map_err(|e| shm_err(&self.service, e))?;
                 self.notifier.notify().map_err(|e| shm_err(&self.service, e))?;
                 if pending.number_of_server_connections() > 0 {
-                    self.in_flight.push_back((self.seq, pending));
+                    self.in_flight.push_back((self.seq, chunk.len(), pending));
+                    self.handed += chunk.len() as u64;
                     break;
                 }
                 // No server at all (the replay went away): fail now, the caller reconnects.
@@ -118,7 +134,7 @@ impl ShmWriter {
     }
 
     fn wait_oldest(&mut self) -> Result<()> {
-        let Some((seq, pending)) = self.in_flight.front() else { return Ok(()) };
+        let Some((seq, _, pending)) = self.in_flight.front() else { return Ok(()) };
         let t0 = Instant::now();
         let mut spins = 0u32;
         let ack = loop {
