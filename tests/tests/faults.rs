@@ -72,15 +72,22 @@ fn a_killed_learner_resumes_from_its_newest_complete_set_and_running_actors_take
     let log = std::fs::read_to_string(dir.path().join("learner-2.log")).unwrap();
     assert!(log.contains("torn, skipped"), "{log}");
     // The actors never stopped: they reconnect and act with the resumed learner's weights,
-    // whose version is below what they held.
+    // whose version is below what they held. Each is seen doing so in some report: the resumed
+    // learner may train past `acting` within a second or two, so the two need not be caught in
+    // the same status.
+    let mut seen = std::collections::BTreeSet::new();
     wait_until("the actors on the resumed learner's weights", Duration::from_secs(120), || {
         let s = c.status();
-        s.incarnation == 2
-            && ids.iter().all(|id| {
+        if s.incarnation == 2 {
+            seen.extend(
                 s.actors
                     .iter()
-                    .any(|a| a.actor_id == *id && a.acting_version < acting && a.acting_version >= resumed_at)
-            })
+                    .filter(|a| ids.contains(&a.actor_id))
+                    .filter(|a| a.acting_version < acting && a.acting_version >= resumed_at)
+                    .map(|a| a.actor_id),
+            );
+        }
+        seen.len() == ids.len()
     });
     let s = c.status();
     wait_until("training again", Duration::from_secs(120), || c.status().updates >= s.updates + 30);
