@@ -232,9 +232,14 @@ fn a_learner_trains_from_a_standalone_replay_server() {
     let mut rc = rt.block_on(pb::replay_client::ReplayClient::connect(replay_url.clone())).unwrap();
     let mut c = Client::connect(&url);
     wait_until("updates from the standalone replay", Duration::from_secs(120), || c.status().updates >= 50);
-    let st = rt.block_on(rc.status(pb::StatusRequest {})).unwrap().into_inner();
+    // Each phase's table is sampled once it holds the replay's own min_size_to_sample (its
+    // defaults: this replay has no config file); the phases' tables fill at different rates.
+    let mut st = pb::ReplayStatus::default();
+    wait_until("the learner sampling both tables of the standalone replay", Duration::from_secs(120), || {
+        st = rt.block_on(rc.status(pb::StatusRequest {})).unwrap().into_inner();
+        st.tables.len() == 2 && st.tables.iter().all(|t| t.sampled > 0)
+    });
     assert!(st.grpc_inserted > 0, "the actor wrote to the standalone server");
-    assert!(st.tables.iter().all(|t| t.sampled > 0 || t.size < 400), "the learner sampled from it: {st:?}");
     assert_eq!(c.status().replay, None, "no embedded tables");
     learner.signal("-TERM");
     assert!(learner.wait(Duration::from_secs(60)).success());
