@@ -295,14 +295,15 @@ impl Delivery {
             let Some(mut rows) = self.buffer.pop_front() else { break };
             let before = sink.handed();
             if let Err(e) = sink.send(&rows) {
-                let (unanswered, left) = (sink.unanswered(), (sink.handed() - before) as usize);
+                let unanswered = sink.unanswered();
+                let left = ((sink.handed() - before) as usize).min(rows.len());
                 warn!(
                     "episode {episode_id}: {e}; {unanswered} transitions sent and not acknowledged \
                      (not resent), {} kept to send again",
-                    rows.len() - left.min(rows.len())
+                    rows.len() - left
                 );
                 self.lost_unacked += unanswered;
-                rows.drain(..left.min(rows.len()));
+                rows.drain(..left);
                 if !rows.is_empty() {
                     self.buffer.push_front(rows);
                 }

@@ -41,15 +41,17 @@ fn a_killed_learner_resumes_from_its_newest_complete_set_and_running_actors_take
     ];
     let mut c = Client::connect(&url);
 
-    // Run until three sets are kept and both actors act with weights newer than the
-    // second-oldest set: resumed from the oldest, the learner's weights have a lower version
-    // than the actors hold.
+    // Run until three sets are kept and both actors act with weights newer than the newest
+    // set: resumed from the oldest, the learner's weights have a lower version than the actors
+    // hold, by two sets' worth of updates (an actor switches weights between episodes only,
+    // and episodes last over a second with the settle window: a narrower gap could pass
+    // within one episode).
     let mut acting = 0;
     wait_until("three checkpoint sets and actors ahead of them", Duration::from_secs(180), || {
         let s = c.status();
         let sets = set_updates(&run);
         acting = s.actors.iter().map(|a| a.acting_version).min().unwrap_or(0);
-        s.actors.len() == 2 && sets.len() >= 3 && acting > sets[sets.len() - 2] + 20
+        s.actors.len() == 2 && sets.len() >= 3 && acting > sets.iter().max().copied().unwrap_or(0) + 20
     });
     let ids: Vec<u32> = c.status().actors.iter().map(|a| a.actor_id).collect();
     learner.child.kill().unwrap(); // SIGKILL: no final checkpoint
