@@ -10,10 +10,11 @@
 use std::path::{Path, PathBuf};
 
 use crate::run_dir::RunPaths;
+use crate::service::best::pick_from_log;
 use std::process::Command;
 
 use anyhow::Context;
-use tgpo_proto::config::{Bar, Config};
+use tgpo_proto::config::{Bar, Config, Judge};
 
 /// (name, what it is, overrides as (table, key, TOML value)).
 pub type Variant = (&'static str, &'static str, &'static [(&'static str, &'static str, &'static str)]);
@@ -120,6 +121,10 @@ pub struct AblateOptions {
     /// Seeds of each variant (`training.seed`); empty: the config's own, one run per variant
     /// in `OUT/VARIANT/` (else `OUT/VARIANT/sSEED/`).
     pub seeds: Vec<u64>,
+    /// Judge each run's validations again with this judge: the kept policy is its pick from
+    /// `validation.csv` and `checkpoints/passing/` (every ablation run keeps its passing
+    /// policies), tested into `eval-judge-NAME/`. None: the run's own kept policy.
+    pub judge: Option<Judge>,
 }
 
 /// The config text of a variant: `base` with the overrides applied.
@@ -227,12 +232,18 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
         };
         described.push((name.clone(), what.clone()));
         for &seed in &seeds {
+            // Every run keeps its passing policies, so that it can be judged again (`--judge`).
+            let keep = ("training", "keep_passing", "true");
             let (dir, cfg_path, text) = match seed {
-                None => (o.out.join(&name), o.out.join(format!("{name}.toml")), text.clone()),
+                None => (
+                    o.out.join(&name),
+                    o.out.join(format!("{name}.toml")),
+                    variant_config(&text, &[keep], &o.config)?,
+                ),
                 Some(s) => (
                     o.out.join(&name).join(format!("s{s}")),
                     o.out.join(format!("{name}-s{s}.toml")),
-                    variant_config(&text, &[("training", "seed", &s.to_string())], &o.config)?,
+                    variant_config(&text, &[("training", "seed", &s.to_string()), keep], &o.config)?,
                 ),
             };
             let label = seed.map_or(name.clone(), |s| format!("{name} seed {s}"));
@@ -264,15 +275,43 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
             // the run never kept one (no landed jump).
             let best = paths.best_policy();
             let last_policy = paths.latest().policy();
-            let kept_policy = if best.exists() { best } else { last_policy.clone() };
-            let kept = evaluate(&actor, &kept_policy, o.jumps, &dir.join("eval"))?;
+            let best_record = read_json(&paths.best_record());
+            let (kept_policy, kept_at_episode, eval_dir) = match o.judge {
+                None => (
+                    if best.exists() { best } else { last_policy.clone() },
+                    best_record.and_then(|v| v["episodes"].as_u64()),
+                    dir.join("eval"),
+                ),
+                Some(judge) => {
+                    let cfg = Config::from_toml(&std::fs::read_to_string(&cfg_path)?, &cfg_path)?;
+                    let eval_dir = dir.join(format!("eval-judge-{}", judge.as_str()));
+                    match pick_from_log(&cfg, &paths.validation(), judge)? {
+                        None => (last_policy.clone(), None, eval_dir),
+                        Some(r) => {
+                            let is_best = best_record.and_then(|v| v["policy_version"].as_u64())
+                                == Some(r.policy_version);
+                            let p = if is_best { best } else { paths.passing_policy(r.policy_version) };
+                            anyhow::ensure!(
+                                p.exists(),
+                                "{label}: judge {} keeps policy version {}, which the run did not keep \
+                                 ({} is missing: train with training.keep_passing = true)",
+                                judge.as_str(),
+                                r.policy_version,
+                                p.display()
+                            );
+                            (p, Some(r.episodes), eval_dir)
+                        }
+                    }
+                }
+            };
+            let kept = evaluate(&actor, &kept_policy, o.jumps, &eval_dir)?;
             let last = evaluate(&actor, &last_policy, o.jumps, &dir.join("eval-final"))?;
             runs.push(SeedRun {
                 variant: name.clone(),
                 seed,
                 minutes: read_json(&dir.join("trained.json")).and_then(|v| v["minutes"].as_f64()),
                 to_bar: minutes_to_bar(&dir, &bar),
-                kept_at_episode: read_json(&paths.best_record()).and_then(|v| v["episodes"].as_u64()),
+                kept_at_episode,
                 dir,
                 kept,
                 last,
@@ -301,10 +340,18 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
     } else {
         seeds_tables(&runs, &described, o, &bar)?
     };
-    std::fs::write(o.out.join("ablation.md"), &table)?;
+    std::fs::write(out_file(o, "ablation", "md"), &table)?;
     print!("{table}");
     println!("{}", plot.display());
     Ok(())
+}
+
+/// `OUT/STEM.EXT`, or `OUT/STEM-judge-NAME.EXT` when the runs are judged again.
+fn out_file(o: &AblateOptions, stem: &str, ext: &str) -> PathBuf {
+    match o.judge {
+        None => o.out.join(format!("{stem}.{ext}")),
+        Some(j) => o.out.join(format!("{stem}-judge-{}.{ext}", j.as_str())),
+    }
 }
 
 fn fmt_opt(v: Option<f64>) -> String {
@@ -375,7 +422,7 @@ fn seeds_tables(
             fmt_opt(r.to_bar)
         ));
     }
-    std::fs::write(o.out.join("seeds.csv"), csv)?;
+    std::fs::write(out_file(o, "seeds", "csv"), csv)?;
     t.push_str(
         "\nInterquartile mean [95 % bootstrap interval] over seeds (runs that never passed the bar count as the whole budget's minutes in the time to bar):\n\n| variant | what | seeds | kept height, m | kept displacement, m | kept success | final height, m | min to bar | kept pass | final pass | median kept: displacement, height | median min to bar |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
@@ -415,7 +462,7 @@ fn seeds_tables(
         m.insert("final_pass".into(), final_pass.into());
         summary.insert(name.clone(), m.into());
     }
-    std::fs::write(o.out.join("seeds.json"), serde_json::to_string_pretty(&summary)?)?;
+    std::fs::write(out_file(o, "seeds", "json"), serde_json::to_string_pretty(&summary)?)?;
     Ok(t)
 }
 

@@ -119,6 +119,11 @@ enum Command {
         /// tables (seeds.csv) and the interquartile mean with its 95 % bootstrap interval.
         #[arg(long, value_delimiter = ',')]
         seeds: Vec<u64>,
+        /// Judge the runs' validations again with this judge (bar_first, target_first, score)
+        /// and test its picks instead of the kept policies (runs trained by ablate keep every
+        /// policy that passed the bar): OUT/ablation-judge-NAME.md, seeds-judge-NAME.csv/json.
+        #[arg(long)]
+        judge: Option<tgpo_proto::config::Judge>,
     },
     /// Print a running learner's status (gRPC `tgpo.v1.Learner/Status`). Token and TLS from
     /// the environment: TGPO_TOKEN (or TGPO_TOKEN_FILE), TGPO_TLS_CA, TGPO_TLS_CERT/KEY.
@@ -237,7 +242,7 @@ fn main() -> anyhow::Result<()> {
             tgpo_learner::plots::draw_run(&tgpo_learner::run_dir::RunPaths::new(&run_dir))?;
             println!("{}", run_dir.display());
         }
-        Command::Ablate { config, variants, out, max_episodes, local_actors, jumps, seeds } => {
+        Command::Ablate { config, variants, out, max_episodes, local_actors, jumps, seeds, judge } => {
             tgpo_learner::ablate::run(&tgpo_learner::ablate::AblateOptions {
                 config,
                 variants,
@@ -246,6 +251,7 @@ fn main() -> anyhow::Result<()> {
                 local_actors,
                 jumps,
                 seeds,
+                judge,
             })?;
         }
         Command::Status { addr, raw } => {

@@ -91,6 +91,10 @@ impl RunPaths {
     pub fn best_record(&self) -> PathBuf {
         self.checkpoints().join("best.json")
     }
+    /// A validated policy past the bar (`training.keep_passing`), by its version.
+    pub fn passing_policy(&self, version: u64) -> PathBuf {
+        self.checkpoints().join("passing").join(format!("v{version:08}.safetensors"))
+    }
 
     /// The run a checkpoint file belongs to (`RUN/checkpoints/F` or `RUN/checkpoints/SET/F` →
     /// `RUN`), if it is in one.

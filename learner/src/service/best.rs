@@ -5,7 +5,10 @@
 //! - **validation** (default): the evaluator actor's reports (`ReportValidation`): the newest
 //!   policy's mean-action test jumps every few seconds; each goes to `validation.csv`, and the
 //!   best is kept: under `judge = "bar_first"` (default) one that passes `[training.bar]` beats
-//!   one that does not, then the higher mean score wins; under `"score"` the score alone.
+//!   one that does not, then the higher mean score wins; under `"target_first"`, past the bar,
+//!   the one least short of the target (x_d, z_d) wins, then the score; under `"score"` the
+//!   score alone. With `keep_passing` every validation past the bar is kept
+//!   too (`checkpoints/passing/`), for judging afterwards.
 //! - **training window** (`validate_every_s = 0`): the last [`RECENT`] training episodes (all
 //!   from trained policies) score higher than any window before.
 //!
@@ -14,12 +17,15 @@
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 
+use std::path::Path;
+
+use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use tgpo_proto::config::{Config, Judge};
 use tgpo_proto::pb;
 
 use super::state::{Shared, RECENT};
-use crate::run_dir::RunDir;
+use crate::run_dir::{RunDir, VALIDATION_HEADER};
 
 /// What a validation measured (the `actor eval` figures of its jumps).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -42,12 +48,56 @@ pub struct BestRecord {
     /// Whether the validation passed the bar (ranked first under `judge = "bar_first"`).
     #[serde(default)]
     pub passes_bar: bool,
+    /// How far a validation past the bar is short of the target, in eq. (11)'s weighted metres:
+    /// σ_x·max(0, x_d − x̄) + σ_z·max(0, z_d − z̄), 0 when it reaches (x_d, z_d); the less,
+    /// the higher under `judge = "target_first"`. None under the bar (or in a record from before).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_shortfall: Option<f64>,
 }
 
 impl BestRecord {
-    /// The judge's order: (passes the bar, score) under `bar_first`, else the score.
-    fn rank(&self, judge: Judge) -> (bool, f64) {
-        (judge == Judge::BarFirst && self.passes_bar, self.score)
+    /// A validation's record, held to the config's bar and target (eq. (11)'s x_d, z_d).
+    pub fn of_validation(
+        cfg: &Config,
+        score: f64,
+        policy_version: u64,
+        episodes: u64,
+        seconds: f64,
+        v: Validation,
+    ) -> Self {
+        let bar = &cfg.training.bar;
+        let (x, z, s) = (v.mean_displacement_m as f64, v.mean_height_m as f64, v.success_rate as f64);
+        let passes_bar = bar.passes(x, z, s);
+        let (t, r) = (&cfg.task, &cfg.reward);
+        let short = |have: f64, want: f32| (want as f64 - have).max(0.0);
+        let shortfall = r.sigma_x as f64 * short(x, t.x_d) + r.sigma_z as f64 * short(z, t.z_d);
+        Self {
+            score,
+            policy_version,
+            episodes,
+            seconds,
+            validation: Some(v),
+            passes_bar,
+            target_shortfall: passes_bar.then_some(shortfall),
+        }
+    }
+
+    /// Whether this record replaces `best` as the kept policy under `judge`: a landed score that
+    /// ranks strictly higher (the first of equals stays).
+    pub fn outranks(&self, best: Option<&BestRecord>, judge: Judge) -> bool {
+        self.score.is_finite() && self.score > 0.0 && best.is_none_or(|b| self.rank(judge) > b.rank(judge))
+    }
+
+    /// The judge's order: (passes the bar, the target's shortfall negated, score); each judge
+    /// looks at the parts it names.
+    fn rank(&self, judge: Judge) -> (bool, f64, f64) {
+        match judge {
+            Judge::Score => (false, 0.0, self.score),
+            Judge::BarFirst => (self.passes_bar, 0.0, self.score),
+            Judge::TargetFirst => {
+                (self.passes_bar, -self.target_shortfall.unwrap_or(f64::INFINITY), self.score)
+            }
+        }
     }
 }
 
@@ -106,6 +156,13 @@ impl Best {
             success_rate: v.success_rate,
         };
         let record = self.record_now(shared, v.score, v.policy_version, Some(figures));
+        if self.cfg.training.keep_passing && record.passes_bar {
+            let path = self.run.paths.passing_policy(v.policy_version);
+            if let Some(dir) = path.parent() {
+                std::fs::create_dir_all(dir)?;
+            }
+            self.run.write(&path, &v.policy_blob)?;
+        }
         Ok(self.keep_if_best(record, &v.policy_blob)?.is_some())
     }
 
@@ -116,27 +173,17 @@ impl Best {
         version: u64,
         validation: Option<Validation>,
     ) -> BestRecord {
-        let bar = &self.cfg.training.bar;
-        let passes_bar = validation.is_some_and(|v| {
-            bar.passes(v.mean_displacement_m as f64, v.mean_height_m as f64, v.success_rate as f64)
-        });
-        BestRecord {
-            score,
-            policy_version: version,
-            episodes: shared.episodes.load(Ordering::Relaxed),
-            seconds: shared.started.elapsed().as_secs_f64(),
-            validation,
-            passes_bar,
+        let (episodes, seconds) =
+            (shared.episodes.load(Ordering::Relaxed), shared.started.elapsed().as_secs_f64());
+        match validation {
+            Some(v) => BestRecord::of_validation(&self.cfg, score, version, episodes, seconds, v),
+            None => BestRecord { score, policy_version: version, episodes, seconds, ..BestRecord::default() },
         }
     }
 
     /// Keeps `blob` as the best policy when `record` outranks the best so far; returns its score.
     fn keep_if_best(&mut self, record: BestRecord, blob: &[u8]) -> anyhow::Result<Option<f64>> {
-        let judge = self.cfg.training.judge;
-        if !record.score.is_finite()
-            || record.score <= 0.0
-            || self.record.is_some_and(|r| record.rank(judge) <= r.rank(judge))
-        {
+        if !record.outranks(self.record.as_ref(), self.cfg.training.judge) {
             return Ok(None);
         }
         let score = record.score;
@@ -148,12 +195,74 @@ impl Best {
     }
 }
 
+/// The validation `judge` would have kept, read back from a run's `validation.csv` by the rule
+/// the run applies as it goes, so that a run can be judged again afterwards (`learner ablate
+/// --judge`); None when no validation landed a jump.
+pub fn pick_from_log(cfg: &Config, log: &Path, judge: Judge) -> anyhow::Result<Option<BestRecord>> {
+    let text = std::fs::read_to_string(log).with_context(|| format!("reading {}", log.display()))?;
+    let mut lines = text.lines();
+    let header = lines.next().unwrap_or_default();
+    anyhow::ensure!(
+        header == VALIDATION_HEADER,
+        "{}: header {header:?}, expected {VALIDATION_HEADER:?}",
+        log.display()
+    );
+    let mut best: Option<BestRecord> = None;
+    for (i, line) in lines.enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != 8 {
+            continue; // a last line cut short by a killed run
+        }
+        let num = |k: usize| {
+            f[k].parse::<f64>()
+                .with_context(|| format!("{}:{}: field {} {:?}", log.display(), i + 2, k + 1, f[k]))
+        };
+        let v = Validation {
+            jumps: 0,
+            mean_displacement_m: num(4)? as f32,
+            mean_height_m: num(5)? as f32,
+            success_rate: num(6)? as f32,
+        };
+        let r = BestRecord::of_validation(cfg, num(7)?, num(3)? as u64, num(1)? as u64, num(0)?, v);
+        if r.outranks(best.as_ref(), judge) {
+            best = Some(r);
+        }
+    }
+    Ok(best)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn record(score: f64, passes_bar: bool) -> BestRecord {
         BestRecord { score, passes_bar, ..BestRecord::default() }
+    }
+
+    fn validated(x: f32, z: f32, success: f32, score: f64) -> BestRecord {
+        let v = Validation { jumps: 10, mean_displacement_m: x, mean_height_m: z, success_rate: success };
+        BestRecord::of_validation(&Config::default(), score, 1, 1, 1.0, v)
+    }
+
+    #[test]
+    fn target_first_ranks_a_validation_at_the_target_above_a_closer_one_short_of_it() {
+        let at_target = validated(0.45, 0.41, 1.0, 0.8);
+        let closer = validated(0.40, 0.39, 1.0, 0.95);
+        assert_eq!(at_target.target_shortfall, Some(0.0));
+        assert!((closer.target_shortfall.unwrap() - 0.01).abs() < 1e-6);
+        assert!(at_target.rank(Judge::TargetFirst) > closer.rank(Judge::TargetFirst));
+        assert!(at_target.rank(Judge::BarFirst) < closer.rank(Judge::BarFirst));
+        // Short of the target, the smaller weighted shortfall wins: 1 mm of x_i (σ_x = 1.5)
+        // against 10 mm of z_i.
+        let nearly = validated(0.399, 0.42, 1.0, 0.9);
+        assert!(nearly.rank(Judge::TargetFirst) > closer.rank(Judge::TargetFirst));
+        // The bar still comes first, and at the target the score decides.
+        let under_bar = validated(0.40, 0.34, 1.0, 0.99);
+        assert_eq!(under_bar.target_shortfall, None);
+        assert!(closer.rank(Judge::TargetFirst) > under_bar.rank(Judge::TargetFirst));
+        assert!(
+            validated(0.41, 0.40, 1.0, 0.9).rank(Judge::TargetFirst) > at_target.rank(Judge::TargetFirst)
+        );
     }
 
     #[test]
@@ -163,6 +272,31 @@ mod tests {
         assert!(passing.rank(Judge::Score) < closer.rank(Judge::Score));
         // Among validations that pass, the score decides.
         assert!(record(0.7, true).rank(Judge::BarFirst) > passing.rank(Judge::BarFirst));
+    }
+
+    #[test]
+    fn a_validation_log_is_judged_again_by_the_rule_of_the_run() {
+        let cfg = Config::default();
+        let dir = std::env::temp_dir().join(format!("tgpo-best-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let log = dir.join("validation.csv");
+        // Under the bar but the best score; past the bar, closer; past the target, farther; a
+        // tie with the closer one; a line cut short.
+        let rows = [
+            "1.0,100,10,10,0.39,0.33,1,0.95",
+            "2.0,200,20,20,0.40,0.39,1,0.99",
+            "3.0,300,30,30,0.42,0.41,0.9,0.96",
+            "4.0,400,40,40,0.40,0.39,1,0.99",
+            "5.0,500,50,50,0.4",
+        ];
+        std::fs::write(&log, format!("{VALIDATION_HEADER}\n{}", rows.join("\n"))).unwrap();
+        let pick = |j| pick_from_log(&cfg, &log, j).unwrap().map(|r| r.policy_version);
+        assert_eq!(pick(Judge::Score), Some(20));
+        assert_eq!(pick(Judge::BarFirst), Some(20));
+        assert_eq!(pick(Judge::TargetFirst), Some(30));
+        std::fs::write(&log, "seconds,episodes\n").unwrap();
+        assert!(pick_from_log(&cfg, &log, Judge::BarFirst).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

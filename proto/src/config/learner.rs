@@ -62,8 +62,15 @@ pub struct TrainingConfig {
     pub validate_perturbed_jumps: usize,
     /// **[reading]** How validations are ranked (docs/METHOD.md §7): `"bar_first"` (default):
     /// a validation that passes `[training.bar]` beats one that does not, then the higher score
-    /// wins; `"score"`: the score alone.
+    /// wins; `"target_first"`: past the bar, the smaller shortfall from the target wins
+    /// (σ_x·max(0, x_d − x̄) + σ_z·max(0, z_d − z̄): 0 at or beyond it), then the score;
+    /// `"score"`: the score alone.
     pub judge: Judge,
+    /// Keep every validated policy that passes the bar as
+    /// `RUN/checkpoints/passing/v<VERSION>.safetensors` (~180 KB each), beside the judge's one
+    /// best, so that another judge can be applied afterwards (`validation.csv` has the figures).
+    /// Default false.
+    pub keep_passing: bool,
     /// The bar a validation, an `actor eval` and `learner ablate` hold a policy to.
     pub bar: Bar,
 }
@@ -73,7 +80,31 @@ pub struct TrainingConfig {
 #[serde(rename_all = "snake_case")]
 pub enum Judge {
     BarFirst,
+    TargetFirst,
     Score,
+}
+
+impl Judge {
+    pub const ALL: [Judge; 3] = [Judge::BarFirst, Judge::TargetFirst, Judge::Score];
+
+    /// The config's spelling, e.g. "bar_first".
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Judge::BarFirst => "bar_first",
+            Judge::TargetFirst => "target_first",
+            Judge::Score => "score",
+        }
+    }
+}
+
+impl std::str::FromStr for Judge {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Judge::ALL.into_iter().find(|j| j.as_str() == s).ok_or_else(|| {
+            let names: Vec<_> = Judge::ALL.iter().map(|j| j.as_str()).collect();
+            format!("unknown judge {s:?}: expected one of {}", names.join(", "))
+        })
+    }
 }
 
 /// Jumps good enough to count: mean forward displacement and height above stance over the
@@ -128,6 +159,7 @@ impl Default for TrainingConfig {
             validate_seed: 500_000,
             validate_perturbed_jumps: 0,
             judge: Judge::BarFirst,
+            keep_passing: false,
             bar: Bar::default(),
         }
     }
