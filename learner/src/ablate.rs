@@ -217,17 +217,18 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
     let mut runs: Vec<SeedRun> = Vec::new();
     let mut described = Vec::new();
     for v in &o.variants {
-        let (name, what, text) = match v.split_once('=') {
+        // `src` names the file a config error is in.
+        let (name, what, text, src) = match v.split_once('=') {
             Some((name, file)) => {
                 let t = std::fs::read_to_string(file).with_context(|| format!("variant {name}: {file}"))?;
-                (name.to_string(), format!("config {file}"), t)
+                (name.to_string(), format!("config {file}"), t, PathBuf::from(file))
             }
             None => {
                 let (name, what, ov) = VARIANTS.iter().find(|(n, _, _)| n == v).with_context(|| {
                     let names: Vec<_> = VARIANTS.iter().map(|(n, _, _)| *n).collect();
                     format!("unknown variant {v:?}: expected NAME=FILE or one of {}", names.join(", "))
                 })?;
-                (name.to_string(), what.to_string(), variant_config(&base, ov, &o.config)?)
+                (name.to_string(), what.to_string(), variant_config(&base, ov, &o.config)?, o.config.clone())
             }
         };
         described.push((name.clone(), what.clone()));
@@ -238,12 +239,12 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
                 None => (
                     o.out.join(&name),
                     o.out.join(format!("{name}.toml")),
-                    variant_config(&text, &[keep], &o.config)?,
+                    variant_config(&text, &[keep], &src)?,
                 ),
                 Some(s) => (
                     o.out.join(&name).join(format!("s{s}")),
                     o.out.join(format!("{name}-s{s}.toml")),
-                    variant_config(&text, &[("training", "seed", &s.to_string()), keep], &o.config)?,
+                    variant_config(&text, &[("training", "seed", &s.to_string()), keep], &src)?,
                 ),
             };
             let label = seed.map_or(name.clone(), |s| format!("{name} seed {s}"));
