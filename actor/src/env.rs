@@ -741,10 +741,10 @@ impl JumpEnv {
             * reward::mu_factor(p_d, p_i, w.mu, w.delta, w.lambda);
         let (factor, factor_pos) = reward::take_off_factors(w.lambda, g, p_d, p_i, self.history);
         if let Some(last) = self.take_off.last_mut() {
-            let r_pos = reward::r_pos(p_i, p_d, w.sigma_x, w.sigma_z);
+            let r_pos = reward::r_pos(p_i, p_d, w);
             let baseline = match w.pos_baseline {
                 PosBaseline::None => 0.0,
-                PosBaseline::NoJump => reward::r_pos([0.0, 0.0], p_d, w.sigma_x, w.sigma_z),
+                PosBaseline::NoJump => reward::r_pos([0.0, 0.0], p_d, w),
             };
             last.terms.pos = w.w_pos * (r_pos - baseline);
         }

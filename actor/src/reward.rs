@@ -1,14 +1,15 @@
 //! The reward terms of the paper, one function per symbol (docs/METHOD.md §6). Each returns the term
 //! before its weight; the weights live in [`crate::config::RewardConfig`] (Table 2).
 
-use crate::config::{AngleUnit, LambdaMode};
+use crate::config::{AngleUnit, LambdaMode, RewardConfig};
 
 /// A point or vector in the sagittal plane: (x, z).
 pub type Point = [f32; 2];
 
-/// Eq. (11): r_pos = −(ς_x |x_i − x_d| + ς_z |z_i − z_d|).
-pub fn r_pos(p_i: Point, p_d: Point, sigma_x: f32, sigma_z: f32) -> f32 {
-    -(sigma_x * (p_i[0] - p_d[0]).abs() + sigma_z * (p_i[1] - p_d[1]).abs())
+/// Eq. (11): r_pos = −(ς_x |x_i − x_d| + ς_z |z_i − z_d|), an excess past the target weighted
+/// by `reward.overshoot_weight` ([`RewardConfig::target_distance`]).
+pub fn r_pos(p_i: Point, p_d: Point, w: &RewardConfig) -> f32 {
+    -w.target_distance(p_i, p_d)
 }
 
 /// Eq. (12): r_vel = −(ϱ_x |v_x − v_xd| + ϱ_z |v_z − v_zd|), at lift-off.
@@ -178,11 +179,33 @@ mod tests {
 
     #[test]
     fn r_pos_is_the_weighted_l1_distance_to_the_target() {
+        let w = RewardConfig::default();
         // p_i = (0.1, 0.3): 1.5·0.3 + 1·0.1 = 0.55.
-        assert!((r_pos([0.1, 0.3], P_D, 1.5, 1.0) + 0.55).abs() < EPS);
-        assert_eq!(r_pos(P_D, P_D, 1.5, 1.0), 0.0);
+        assert!((r_pos([0.1, 0.3], P_D, &w) + 0.55).abs() < EPS);
+        assert_eq!(r_pos(P_D, P_D, &w), 0.0);
         // No jump at all: −(1.5·0.4 + 0.4) = −1.0, i.e. −50 with ω_pos = 50.
-        assert!((50.0 * r_pos([0.0, 0.0], P_D, 1.5, 1.0) + 50.0).abs() < 1e-4);
+        assert!((50.0 * r_pos([0.0, 0.0], P_D, &w) + 50.0).abs() < 1e-4);
+        // As written, 0.1 m past the target costs what 0.1 m short of it does.
+        assert!((r_pos([0.5, 0.5], P_D, &w) - r_pos([0.3, 0.3], P_D, &w)).abs() < EPS);
+    }
+
+    #[test]
+    fn overshoot_weight_charges_an_excess_past_the_target_less_than_a_shortfall() {
+        let w = RewardConfig { overshoot_weight: 0.5, ..RewardConfig::default() };
+        // 0.1 m past in both: 0.5·(1.5·0.1 + 1·0.1) = 0.125; 0.1 m short: 0.25, unchanged.
+        assert!((r_pos([0.5, 0.5], P_D, &w) + 0.125).abs() < EPS);
+        assert!((r_pos([0.3, 0.3], P_D, &w) + 0.25).abs() < EPS);
+        // Mixed: 0.1 m long but 0.1 m low.
+        assert!((r_pos([0.5, 0.3], P_D, &w) + (0.075 + 0.1)).abs() < EPS);
+        // No jump is all shortfall: the r_pos baseline of §6A.5 does not move.
+        assert!((r_pos([0.0, 0.0], P_D, &w) + 1.0).abs() < EPS);
+        // On the expected r_pos of a spread of outcomes, the optimum is the 1/(1 + w) quantile:
+        // of jumps 0.38, 0.40, 0.42, 0.44 m high, aiming them 0.02 m higher pays more.
+        let mean = |dz: f32| {
+            [0.38f32, 0.40, 0.42, 0.44].iter().map(|z| r_pos([0.4, z - 0.02 + dz], P_D, &w)).sum::<f32>()
+                / 4.0
+        };
+        assert!(mean(0.02) > mean(0.0), "{} vs {}", mean(0.02), mean(0.0));
     }
 
     #[test]

@@ -79,9 +79,7 @@ fn take_off_rewards_are_fixed_with_p_i_lambda_and_mu_at_episode_end() {
     assert_eq!(s1.lambda, 1.0, "first episode: no history, λ = 1");
     let last = first.take_off.last().expect("take-off transitions");
     // The default reading: r_pos against no jump (docs/METHOD.md §6A.5).
-    let r_pos = w.w_pos
-        * (reward::r_pos(s1.jump, p_d, w.sigma_x, w.sigma_z)
-            - reward::r_pos([0.0, 0.0], p_d, w.sigma_x, w.sigma_z));
+    let r_pos = w.w_pos * (reward::r_pos(s1.jump, p_d, w) - reward::r_pos([0.0, 0.0], p_d, w));
     assert!((last.terms.pos - r_pos).abs() < 1e-5, "r_pos on the take-off step");
     assert!(first.take_off[..first.take_off.len() - 1].iter().all(|tr| tr.terms.pos == 0.0));
     assert!(last.terms.vel < 0.0 && last.terms.vel > -5.0, "r_vel at lift-off: {}", last.terms.vel);
@@ -247,8 +245,7 @@ fn r_pos_against_no_jump_is_zero_for_no_jump_and_positive_for_a_jump() {
     let pos = jump.take_off.last().expect("transitions").terms.pos;
     let w = &cfg.reward;
     let want = w.w_pos
-        * (reward::r_pos(jump.summary.jump, [0.4, 0.4], w.sigma_x, w.sigma_z)
-            - reward::r_pos([0.0, 0.0], [0.4, 0.4], w.sigma_x, w.sigma_z));
+        * (reward::r_pos(jump.summary.jump, [0.4, 0.4], w) - reward::r_pos([0.0, 0.0], [0.4, 0.4], w));
     assert!(pos > 0.0 && (pos - want).abs() < 1e-4, "r_pos {pos}, expected {want}");
 }
 

@@ -73,6 +73,11 @@ pub const VARIANTS: &[Variant] = &[
         ],
     ),
     ("paper_critic", "plain MLP critics, no LayerNorm", &[("sac", "critic_layer_norm", "false")]),
+    (
+        "aim_past",
+        "an excess past the target costs half a shortfall in r_pos (§6)",
+        &[("reward", "overshoot_weight", "0.5")],
+    ),
     ("paper_returns", "one-step targets, eq. (6) (§7)", &[("sac", "n_step", "1")]),
     (
         "paper_settle",

@@ -99,7 +99,8 @@ enum Command {
     /// take-off returns together (Fig. 11). Variants: full, no_tg, no_icm, no_both, the §6A
     /// repairs switched off (paper_pos, paper_lambda, paper_traj, paper_lift_off, paper_actions,
     /// paper_pitch, paper_deadlines, paper_landing, paper_sac, paper_critic, paper_returns,
-    /// paper_settle) or all of them (paper), or NAME=FILE.
+    /// paper_settle) or all of them (paper), aim_past (r_pos charging an overshoot half a
+    /// shortfall), or NAME=FILE.
     Ablate {
         #[arg(long, default_value = "assets/configs/default.toml")]
         config: PathBuf,

@@ -77,6 +77,8 @@ fn an_out_of_range_value_names_the_key_and_the_range() {
     )
     .is_ok());
     assert!(err("[sim]\ngravity = 0.0\n").contains("sim.gravity"));
+    let msg = err("[reward]\novershoot_weight = 1.5\n");
+    assert!(msg.contains("reward.overshoot_weight") && msg.contains("0..=1"), "{msg}");
     let msg = err("[sac]\ngamma = 1.5\n");
     assert!(msg.contains("sac.gamma") && msg.contains("0..=1"), "{msg}");
     assert!(err("[sac]\nhidden = []\n").contains("sac.hidden"));

@@ -21,7 +21,7 @@ use std::path::Path;
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
-use tgpo_proto::config::{Config, Judge};
+use tgpo_proto::config::{target_distance, Config, Judge};
 use tgpo_proto::pb;
 
 use super::state::{Shared, RECENT};
@@ -69,8 +69,8 @@ impl BestRecord {
         let (x, z, s) = (v.mean_displacement_m as f64, v.mean_height_m as f64, v.success_rate as f64);
         let passes_bar = bar.passes(x, z, s);
         let (t, r) = (&cfg.task, &cfg.reward);
-        let short = |have: f64, want: f32| (want as f64 - have).max(0.0);
-        let shortfall = r.sigma_x as f64 * short(x, t.x_d) + r.sigma_z as f64 * short(z, t.z_d);
+        let p = [v.mean_displacement_m, v.mean_height_m];
+        let shortfall = target_distance(p, [t.x_d, t.z_d], [r.sigma_x, r.sigma_z], 0.0) as f64;
         Self {
             score,
             policy_version,

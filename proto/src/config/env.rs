@@ -312,6 +312,11 @@ pub struct RewardConfig {
     pub sigma_x: f32,
     /// ς_z of r_pos. Default 1.
     pub sigma_z: f32,
+    /// **[reading]** The weight of an error past the target (a longer or higher jump than
+    /// x_d, z_d) in r_pos and the judge's score, relative to one short of it, 0..=1
+    /// (docs/METHOD.md §6): below 1, eq. (11)'s L1 distance becomes a quantile loss whose
+    /// optimum lands a share 1/(1 + w) of jumps at or past the target. Default 1 (the paper).
+    pub overshoot_weight: f32,
     /// ϱ_x of r_vel. Default 1.
     pub rho_x: f32,
     /// ϱ_z of r_vel. Default 1.
@@ -372,6 +377,7 @@ impl Default for RewardConfig {
             w_phi_tf: 1.0,
             sigma_x: 1.5,
             sigma_z: 1.0,
+            overshoot_weight: 1.0,
             rho_x: 1.0,
             rho_z: 1.0,
             eps_q_tf: 1.0,
@@ -416,7 +422,20 @@ impl TaskConfig {
     }
 }
 
+/// Eq. (11)'s distance of p from the target p_d, ς_x e_x + ς_z e_z: e is the shortfall below
+/// the target and `overshoot` × the excess past it (1: |p − p_d| as eq. (11) writes it; 0: the
+/// shortfall alone).
+pub fn target_distance(p: [f32; 2], p_d: [f32; 2], sigma: [f32; 2], overshoot: f32) -> f32 {
+    let e = |v: f32, d: f32| if v > d { overshoot * (v - d) } else { d - v };
+    sigma[0] * e(p[0], p_d[0]) + sigma[1] * e(p[1], p_d[1])
+}
+
 impl RewardConfig {
+    /// [`target_distance`] with this config's ς_x, ς_z and overshoot weight: −r_pos of eq. (11).
+    pub fn target_distance(&self, p: [f32; 2], p_d: [f32; 2]) -> f32 {
+        target_distance(p, p_d, [self.sigma_x, self.sigma_z], self.overshoot_weight)
+    }
+
     /// The literal reading (docs/METHOD.md §6A).
     pub fn paper() -> Self {
         Self {
@@ -433,7 +452,7 @@ impl RewardConfig {
 /// The environment's checks.
 pub(super) fn validate(c: &Config) -> Result<(), Invalid> {
     let (s, a, t, r) = (&c.sim, &c.actuator, &c.task, &c.reward);
-    let checks: [(&str, f32, f64, f64); 30] = [
+    let checks: [(&str, f32, f64, f64); 31] = [
         ("sim.dt", s.dt, 1e-4, 0.01),
         ("sim.control_dt", s.control_dt, s.dt as f64, 0.1),
         ("sim.gravity", s.gravity, 0.1, 20.0),
@@ -464,6 +483,7 @@ pub(super) fn validate(c: &Config) -> Result<(), Invalid> {
         ("reward.delta", r.delta, 0.0, 2.0),
         ("reward.comx_empty_penalty", r.comx_empty_penalty, 0.0, 100.0),
         ("reward.lambda_min", r.lambda_min, 0.0, 1.0),
+        ("reward.overshoot_weight", r.overshoot_weight, 0.0, 1.0),
     ];
     // Table 2's weights and scales: non-negative.
     let weights = [

@@ -150,15 +150,15 @@ impl Config {
     }
 
     /// One test jump's score, the judge of the best policy (docs/METHOD.md §7): 0 unless it
-    /// `landed` (and stood), else max(0, 1 − D(p) / D(0)) with D the distance of eq. (11),
-    /// ς_x |x − x_d| + ς_z |z − z_d|: 1 is a landed jump on the target, 0 no jump.
+    /// `landed` (and stood), else max(0, 1 − D(p) / D(0)) with D the distance of eq. (11)
+    /// ([`RewardConfig::target_distance`]): 1 is a landed jump on the target, 0 no jump.
     pub fn jump_score(&self, x: f32, z: f32, landed: bool) -> f64 {
         if !landed {
             return 0.0;
         }
         let (t, r) = (&self.task, &self.reward);
-        let d = |x: f32, z: f32| r.sigma_x * (x - t.x_d).abs() + r.sigma_z * (z - t.z_d).abs();
-        (1.0 - d(x, z) / d(0.0, 0.0)).max(0.0) as f64
+        let p_d = [t.x_d, t.z_d];
+        (1.0 - r.target_distance([x, z], p_d) / r.target_distance([0.0, 0.0], p_d)).max(0.0) as f64
     }
 
     /// The URDF path: as given if it exists, else relative to the workspace root.
@@ -194,5 +194,11 @@ mod tests {
         // (0.2, 0.3): D = 1.5·0.2 + 0.1 = 0.4 of D(0) = 1.0.
         assert!((c.jump_score(0.2, 0.3, true) - 0.6).abs() < 1e-6);
         assert_eq!(c.jump_score(2.0, 0.4, true), 0.0);
+        // As written, 0.05 m past scores as 0.05 m short; with `overshoot_weight` below 1, higher.
+        assert!((c.jump_score(0.45, 0.45, true) - c.jump_score(0.35, 0.35, true)).abs() < 1e-6);
+        let mut aim = Config::default();
+        aim.reward.overshoot_weight = 0.5;
+        assert!(aim.jump_score(0.45, 0.45, true) > aim.jump_score(0.35, 0.35, true));
+        assert!((aim.jump_score(0.35, 0.35, true) - c.jump_score(0.35, 0.35, true)).abs() < 1e-6);
     }
 }
