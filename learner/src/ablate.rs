@@ -289,7 +289,7 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
                     dir.join("eval"),
                 ),
                 Some(judge) => {
-                    let cfg = Config::from_toml(&std::fs::read_to_string(&cfg_path)?, &cfg_path)?;
+                    let cfg = Config::from_toml(&text, &cfg_path)?;
                     let eval_dir = dir.join(format!("eval-judge-{}", judge.as_str()));
                     match pick_from_log(&cfg, &paths.validation(), judge)? {
                         None => (last_policy.clone(), None, eval_dir),
