@@ -63,6 +63,10 @@ pub struct TouchDown {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeSummary {
     pub seed: u64,
+    /// The episode's target p_d = (x_d, z_d), m (drawn per episode under
+    /// `task.target_conditioned`, docs/METHOD.md §11).
+    #[serde(default)]
+    pub target: Point,
     /// Control steps, both phases (the settle window not counted).
     pub steps: usize,
     /// The jump p_i = (x_i, z_i) of eq. (11), (23), m, as the reward counts it.
@@ -160,6 +164,8 @@ enum Stage {
 
 /// Mixed into the episode seed for its variation's stream.
 const VARIATION_SALT: u64 = 0x9e37_79b9_7f4a_7c15;
+/// Mixed into the episode seed for its target's stream (docs/METHOD.md §11).
+const TARGET_SALT: u64 = 0x2545_f491_4f6c_dd1d;
 
 /// Success conditions of the settle window (docs/METHOD.md §5).
 pub const SETTLE_MIN_HEIGHT: f32 = 0.2;
@@ -183,7 +189,11 @@ pub struct JumpEnv {
     actuator: Actuator,
     amap: ActionMap,
     norm: TrajNorm,
+    /// This episode's target p_d and its ballistic lift-off velocity (eq. 11, 12).
+    p_d: Point,
     v_d: Point,
+    /// The target of every reset when set (`set_target`).
+    fixed_target: Option<Point>,
     /// The reset pose: where the stance command comes to rest under the robot's weight.
     rest: RobotPose,
     /// Torques applied in the last physics step, `[leg][hip, thigh, calf]`, and the joint
@@ -214,8 +224,8 @@ pub struct JumpEnv {
     max_forward: f32,
     take_off: Vec<Transition>,
     flight_landing: Vec<Transition>,
-    /// p_{i−1} of this environment instance (eq. 23).
-    history: Option<Point>,
+    /// p_{i−1} of this environment instance (eq. 23), and the target it was aimed at.
+    history: Option<(Point, Point)>,
     finished: Option<Episode>,
 }
 
@@ -228,7 +238,8 @@ impl JumpEnv {
             qd_max: amap.qd_max,
             tau_max: amap.tau_max,
         };
-        let v_d = reward::ballistic_velocity(cfg.task.x_d, cfg.task.z_d, cfg.sim.gravity);
+        let p_d = cfg.task.target();
+        let v_d = reward::ballistic_velocity(p_d[0], p_d[1], cfg.sim.gravity);
         let rest = rest_pose(cfg, &model);
         let sim = Sim::new(&model, &cfg.sim, &rest);
         let mut env = Self {
@@ -238,7 +249,9 @@ impl JumpEnv {
             sim,
             amap,
             norm,
+            p_d,
             v_d,
+            fixed_target: None,
             rest,
             last_torques: [[0.0; 3]; 4],
             last_states: [[JointState::default(); 3]; 4],
@@ -297,13 +310,40 @@ impl JumpEnv {
         self.fixed_variation = v;
     }
 
-    /// p_{i−1}, the previous episode's jump of this instance.
-    pub fn history(&self) -> Option<Point> {
+    /// p_{i−1}, the previous episode's jump of this instance, and its target.
+    pub fn history(&self) -> Option<(Point, Point)> {
         self.history
     }
 
-    pub fn set_history(&mut self, p: Option<Point>) {
-        self.history = p;
+    pub fn set_history(&mut self, h: Option<(Point, Point)>) {
+        self.history = h;
+    }
+
+    /// This episode's target p_d.
+    pub fn target(&self) -> Point {
+        self.p_d
+    }
+
+    /// The target of every following episode: `Some` fixes it (`actor eval --target`, a grid
+    /// cell), `None` goes back to the config's rule (drawn per episode from the ranges under
+    /// `task.target_conditioned`, else `task.x_d`, `task.z_d`).
+    pub fn set_target(&mut self, p_d: Option<Point>) {
+        self.fixed_target = p_d;
+    }
+
+    /// The target of the episode of `seed` (docs/METHOD.md §11): fixed, drawn from its own
+    /// stream (so that the reset noise stays the seed's), or the config's.
+    fn draw_target(&self, seed: u64) -> Point {
+        let t = &self.cfg.task;
+        match self.fixed_target {
+            Some(p) => p,
+            None if t.target_conditioned => {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed ^ TARGET_SALT);
+                let mut draw = |[lo, hi]: [f32; 2]| if hi > lo { rng.random_range(lo..=hi) } else { lo };
+                [draw(t.x_d_range), draw(t.z_d_range)]
+            }
+            None => t.target(),
+        }
     }
 
     /// The phase whose policy acts next, or `None` when the episode is over.
@@ -359,6 +399,8 @@ impl JumpEnv {
         self.actuator.joint_damping = v.joint_damping;
         self.actuator.joint_friction = v.joint_friction;
         self.pending.clear();
+        self.p_d = self.draw_target(seed);
+        self.v_d = reward::ballistic_velocity(self.p_d[0], self.p_d[1], self.cfg.sim.gravity);
         let t = &self.cfg.task;
         self.x0 = self.sim.trunk_com().x;
         self.seed = seed;
@@ -641,6 +683,8 @@ impl JumpEnv {
             v_x: v.x,
             v_z: v.z,
             pitch: self.sim.pitch(),
+            x_d: self.p_d[0],
+            z_d: self.p_d[1],
             ..Default::default()
         };
         for (l, leg) in Leg::ALL.iter().enumerate() {
@@ -721,7 +765,7 @@ impl JumpEnv {
     fn finish(&mut self) {
         let t = &self.cfg.task;
         let w = &self.cfg.reward;
-        let p_d = [t.x_d, t.z_d];
+        let p_d = self.p_d;
         let p_i = match (t.jump_measure, self.lift_off) {
             (JumpMeasure::FromLiftOff, None) => [0.0, 0.0],
             // Landed: on four feet, level enough to stand (`task.landed_pitch_deg`).
@@ -736,10 +780,13 @@ impl JumpEnv {
             }
             _ => self.jump,
         };
-        let lambda = reward::lambda_guide(p_d, p_i, self.history);
+        // The previous jump, moved with its target onto this one's: eq. (23) compares the two
+        // episodes' errors p_d − p (the same as written when the target is fixed, §11).
+        let prev = reward::previous_on_target(self.history, p_d);
+        let lambda = reward::lambda_guide(p_d, p_i, prev);
         let g = reward::lambda_effective(lambda, w.lambda, w.lambda_min)
             * reward::mu_factor(p_d, p_i, w.mu, w.delta, w.lambda);
-        let (factor, factor_pos) = reward::take_off_factors(w.lambda, g, p_d, p_i, self.history);
+        let (factor, factor_pos) = reward::take_off_factors(w.lambda, g, p_d, p_i, prev);
         if let Some(last) = self.take_off.last_mut() {
             let r_pos = reward::r_pos(p_i, p_d, w);
             let baseline = match w.pos_baseline {
@@ -771,7 +818,7 @@ impl JumpEnv {
             terms_fl.add(&tr.terms);
             ret_fl += tr.reward;
         }
-        self.history = Some(p_i);
+        self.history = Some((p_i, p_d));
         let success = self.eval.then(|| self.touch_down.is_some() && self.settle_ok);
         let failure = match (success, self.lift_off, self.touch_down) {
             (Some(false), None, _) => Some(Failure::NoLiftOff),
@@ -781,6 +828,7 @@ impl JumpEnv {
         };
         let summary = EpisodeSummary {
             seed: self.seed,
+            target: p_d,
             steps: self.step,
             jump: p_i,
             flight: self.jump,

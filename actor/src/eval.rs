@@ -30,12 +30,16 @@ pub struct EvalOptions {
     pub out: PathBuf,
     /// Also draw the first jump as `jump.gif` and its highest moment as `jump.png`.
     pub gif: bool,
+    /// The target of every jump (`--target`), instead of the config's.
+    pub target: Option<[f32; 2]>,
 }
 
 /// One test jump (Table 3's columns) and its trajectory.
 #[derive(Debug, Clone, Serialize)]
 pub struct JumpRecord {
     pub seed: u64,
+    /// The jump's target (x_d, z_d), m.
+    pub target: [f32; 2],
     /// x_i, m: the flight as measured from lift-off, landed or not (`EpisodeSummary::flight`).
     pub displacement_m: f32,
     /// z_i: COM height above stance, m.
@@ -171,6 +175,7 @@ pub fn evaluate_perturbed(
         let sm = &ep.summary;
         records.push(JumpRecord {
             seed: s,
+            target: sm.target,
             displacement_m: sm.flight[0],
             height_m: sm.flight[1],
             lift_off_pitch_deg: sm.lift_off.map(|l| l.pitch.to_degrees()),
@@ -212,16 +217,18 @@ pub fn table_markdown(r: &EvalReport) -> String {
     let deg = |v: Option<f32>| v.map_or("–".to_string(), |d| format!("{d:.1}°"));
     let mut s = format!(
         "Test jumps of policy version {} (mean action, seeded resets), as the paper's Table 3.\n\n\
-         | jump | seed | displacement x_i (m) | height z_i (m) | lift-off pitch | landing pitch | success |\n|---|---|---|---|---|---|---|\n",
+         | jump | seed | displacement x_i (m) | height z_i (m) | target (x_d, z_d) | lift-off pitch | landing pitch | success |\n|---|---|---|---|---|---|---|---|\n",
         r.policy_version
     );
     for (i, j) in r.jumps.iter().enumerate() {
         s += &format!(
-            "| {} | {} | {:.3} | {:.3} | {} | {} | {} |\n",
+            "| {} | {} | {:.3} | {:.3} | ({:.2}, {:.2}) | {} | {} | {} |\n",
             i + 1,
             j.seed,
             j.displacement_m,
             j.height_m,
+            j.target[0],
+            j.target[1],
             deg(j.lift_off_pitch_deg),
             deg(j.landing_pitch_deg),
             match (&j.failure, j.success) {
@@ -232,7 +239,7 @@ pub fn table_markdown(r: &EvalReport) -> String {
         );
     }
     s += &format!(
-        "| **mean ± sd** | | **{:.3} ± {:.3}** | **{:.3} ± {:.3}** | | | **{:.0} %** |\n",
+        "| **mean ± sd** | | **{:.3} ± {:.3}** | **{:.3} ± {:.3}** | | | | **{:.0} %** |\n",
         r.mean_displacement_m,
         r.std_displacement_m,
         r.mean_height_m,
@@ -343,7 +350,12 @@ pub fn load(opts: &EvalOptions) -> anyhow::Result<(PolicySet, Config)> {
     let blob =
         std::fs::read(&opts.checkpoint).with_context(|| format!("reading {}", opts.checkpoint.display()))?;
     let policies = PolicySet::from_blob(&blob).with_context(|| opts.checkpoint.display().to_string())?;
-    Ok((policies, config_for(&opts.checkpoint, opts.config.as_deref())?))
+    let mut cfg = config_for(&opts.checkpoint, opts.config.as_deref())?;
+    if let Some(p_d) = opts.target {
+        cfg.task.fix_target(p_d);
+        cfg.validate().map_err(|e| anyhow::anyhow!("--target: {}: {}", e.key, e.reason))?;
+    }
+    Ok((policies, cfg))
 }
 
 pub fn run(opts: &EvalOptions) -> anyhow::Result<EvalReport> {

@@ -2,7 +2,8 @@
 //! follows the learner's weights like any actor and, every `training.validate_every_s`,
 //! validates the newest version it has not validated yet: `training.validate_jumps`
 //! mean-action test jumps from seeds `training.validate_seed…` (the routine of `actor eval`,
-//! never its seeds), each scored by [`Config::jump_score`]. It reports the figures and the
+//! never its seeds), each scored by [`Config::jump_score_at`] its own target (drawn per seed from the ranges in a
+//! target-conditioned run). It reports the figures and the
 //! weights it judged (ReportValidation); the learner keeps the best. When the learner ends the
 //! run it validates the newest weights once more, then exits; on SIGINT/SIGTERM it exits.
 
@@ -20,9 +21,12 @@ use crate::weights::{self, WeightSource};
 
 /// The figures of one validation and its mean jump score.
 pub fn validation(cfg: &Config, report: &EvalReport) -> (f64, pb::ValidationReport) {
-    let score =
-        report.jumps.iter().map(|j| cfg.jump_score(j.displacement_m, j.height_m, j.success)).sum::<f64>()
-            / report.jumps.len().max(1) as f64;
+    let score = report
+        .jumps
+        .iter()
+        .map(|j| cfg.jump_score_at(j.target, j.displacement_m, j.height_m, j.success))
+        .sum::<f64>()
+        / report.jumps.len().max(1) as f64;
     let v = pb::ValidationReport {
         policy_version: report.policy_version,
         jumps: report.jumps.len() as u32,

@@ -16,6 +16,7 @@
 //!   (`TransitionSink`); [`weights`]: where weights come from (`WeightSource`).
 //! - [`service`]: the training role; [`evaluator`]: the evaluation role.
 //! - [`bench`]: the `actor bench` figures.
+//! - [`grid`]: `actor eval --grid`, a policy commanded over a grid of targets (§11).
 //! - [`variation`], [`perturb_eval`]: the perturbed worlds and `actor eval --perturb`.
 //! - [`render`]: the jump in 3D (`actor eval --gif`, the dashboard's frames); [`view`]:
 //!   `actor view`, the dashboard's player for a saved policy.
@@ -28,6 +29,7 @@ pub mod env;
 pub mod error;
 pub mod eval;
 pub mod evaluator;
+pub mod grid;
 pub mod link;
 pub mod n_step;
 pub mod perturb_eval;

@@ -47,6 +47,10 @@ struct Cli {
     /// The name the servers' certificates carry, when it is not the URL's host.
     #[arg(long, env = "TGPO_TLS_DOMAIN")]
     tls_domain: Option<String>,
+    /// Collect for these targets instead of the run's ranges (a target-conditioned run, docs/METHOD.md
+    /// §11): `X,Z` in metres, each a value or a range `LOW:HIGH` (e.g. 0.4,0.4 or 0.1:0.5,0.3).
+    #[arg(long, value_name = "X,Z", value_parser = tgpo_proto::config::parse_targets)]
+    target: Option<[[f32; 2]; 2]>,
     /// Stop, as on SIGTERM, when the process that started this one exits (the learner passes
     /// it to its local actors, so that a learner killed outright leaves no actor behind).
     #[arg(long)]
@@ -89,6 +93,14 @@ enum Command {
         /// jump.png (its highest moment) in --out.
         #[arg(long, conflicts_with = "perturb")]
         gif: bool,
+        /// The target of every test jump, `X,Z` in metres (default: the config's `task.x_d`,
+        /// `task.z_d`, or targets drawn from its ranges when it is target-conditioned).
+        #[arg(long, value_name = "X,Z", value_parser = parse_point)]
+        target: Option<[f32; 2]>,
+        /// Command the policy over an N × N grid of the config's target range (task.x_d_range ×
+        /// task.z_d_range), --jumps per target: grid.md, grid.json, grid.svg in --out.
+        #[arg(long, value_name = "N", conflicts_with_all = ["perturb", "gif", "target"])]
+        grid: Option<usize>,
     },
     /// Serve the dashboard's 3D player for test jumps of a saved policy (no training) on
     /// http://ADDR/.
@@ -113,6 +125,14 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+}
+
+/// `X,Z`: one target.
+fn parse_point(s: &str) -> Result<[f32; 2], String> {
+    match tgpo_proto::config::parse_targets(s)? {
+        [[x, x1], [z, z1]] if x == x1 && z == z1 => Ok([x, z]),
+        _ => Err(format!("target {s:?}: one point X,Z, not a range")),
+    }
 }
 
 fn load_config(path: Option<&PathBuf>) -> anyhow::Result<Config> {
@@ -150,6 +170,7 @@ fn main() -> anyhow::Result<()> {
             transport: cli.transport,
             max_episodes: cli.max_episodes,
             creds,
+            targets: cli.target,
         };
         return tgpo_actor::service::run(opts, cancel);
     };
@@ -160,7 +181,7 @@ fn main() -> anyhow::Result<()> {
             let report = tgpo_actor::bench::run(&cfg, model, seconds, seed);
             println!("{}", serde_json::to_string(&report).context("serializing the report")?);
         }
-        Command::Eval { checkpoint, config, jumps, seed, out, perturb: Some(which), .. } => {
+        Command::Eval { checkpoint, config, jumps, seed, out, grid: Some(n), .. } => {
             let opts = tgpo_actor::eval::EvalOptions {
                 checkpoint,
                 config,
@@ -168,6 +189,37 @@ fn main() -> anyhow::Result<()> {
                 seed,
                 out: out.clone(),
                 gif: false,
+                target: None,
+            };
+            let (policies, cfg) = tgpo_actor::eval::load(&opts)?;
+            let bar = indicatif::ProgressBar::new((n * n) as u64);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{bar:30} {pos}/{len} targets, {elapsed} ({eta} left)",
+                )
+                .context("progress template")?,
+            );
+            let r = tgpo_actor::grid::run(&policies, &cfg, n, jumps, seed, &|done, _| {
+                bar.set_position(done as u64)
+            })?;
+            bar.finish_and_clear();
+            tgpo_actor::grid::write(&r, &out)?;
+            println!(
+                "{}",
+                serde_json::json!({"mean_abs_error_x_m": r.mean_abs_error_x_m, "mean_abs_error_z_m": r.mean_abs_error_z_m,
+                    "success_rate": r.success_rate, "targets": r.targets.len(), "jumps_per_target": jumps,
+                    "policy_version": r.policy_version, "out": out.display().to_string()})
+            );
+        }
+        Command::Eval { checkpoint, config, jumps, seed, out, perturb: Some(which), target, .. } => {
+            let opts = tgpo_actor::eval::EvalOptions {
+                checkpoint,
+                config,
+                jumps,
+                seed,
+                out: out.clone(),
+                gif: false,
+                target,
             };
             let (policies, cfg) = tgpo_actor::eval::load(&opts)?;
             let bar = indicatif::ProgressBar::new_spinner();
@@ -192,9 +244,16 @@ fn main() -> anyhow::Result<()> {
                     "perturbations": summary, "out": out.display().to_string()})
             );
         }
-        Command::Eval { checkpoint, config, jumps, seed, out, perturb: None, gif } => {
-            let opts =
-                tgpo_actor::eval::EvalOptions { checkpoint, config, jumps, seed, out: out.clone(), gif };
+        Command::Eval { checkpoint, config, jumps, seed, out, perturb: None, gif, target, grid: None } => {
+            let opts = tgpo_actor::eval::EvalOptions {
+                checkpoint,
+                config,
+                jumps,
+                seed,
+                out: out.clone(),
+                gif,
+                target,
+            };
             let r = tgpo_actor::eval::run(&opts)?;
             println!(
                 "{}",
@@ -211,6 +270,7 @@ fn main() -> anyhow::Result<()> {
                 seed,
                 out: PathBuf::new(),
                 gif: false,
+                target: None,
             };
             let (policies, cfg) = tgpo_actor::eval::load(&opts)?;
             tgpo_actor::view::serve(policies, cfg, checkpoint.display().to_string(), &addr, seed)?;

@@ -130,6 +130,13 @@ pub fn lambda_guide(p_d: Point, p_i: Point, p_prev: Option<Point>) -> f32 {
     cos.acos() / std::f32::consts::PI
 }
 
+/// p_{i−1} for eq. (23) when targets change between episodes (docs/METHOD.md §11): the previous
+/// jump p_{i−1}, moved with its own target onto this episode's `p_d`, so that λ compares the two
+/// episodes' errors p_d − p. With the same target it is p_{i−1} itself.
+pub fn previous_on_target(prev: Option<(Point, Point)>, p_d: Point) -> Option<Point> {
+    prev.map(|(p, d)| if d == p_d { p } else { [p[0] + p_d[0] - d[0], p[1] + p_d[1] - d[1]] })
+}
+
 /// The factor actually applied: λ itself (`paper`), floored at λ_min (`floored`), or 1 (`off`).
 pub fn lambda_effective(lambda: f32, mode: LambdaMode, lambda_min: f32) -> f32 {
     match mode {
@@ -176,6 +183,22 @@ mod tests {
 
     const EPS: f32 = 1e-5;
     const P_D: Point = [0.4, 0.4];
+
+    #[test]
+    fn lambda_compares_errors_when_the_target_moves() {
+        let (a, b) = ([0.4, 0.4], [0.2, 0.3]);
+        // The same target: p_{i−1} as it is.
+        assert_eq!(previous_on_target(Some(([0.1, 0.2], a)), a), Some([0.1, 0.2]));
+        assert_eq!(previous_on_target(None, a), None);
+        // A jump 0.1 m short of both coordinates of b, then one 0.1 m short of a: the same
+        // error, so λ = 0 (no progress), though p_i and p_{i−1} are far apart.
+        let prev = previous_on_target(Some(([0.1, 0.2], b)), a);
+        assert!(lambda_guide(a, [0.3, 0.3], prev).abs() < 1e-6);
+        // Without the shift eq. (23) would see an angle between (0.1, 0.1) and (0.3, 0.2).
+        assert!(lambda_guide(a, [0.3, 0.3], Some([0.1, 0.2])) > 0.05);
+        // Passing a target that was fallen short of before reverses the error: λ = 1.
+        assert!((lambda_guide(a, [0.5, 0.5], prev) - 1.0).abs() < 1e-6);
+    }
 
     #[test]
     fn r_pos_is_the_weighted_l1_distance_to_the_target() {

@@ -32,6 +32,8 @@ pub struct ActorOptions {
     /// Stop after this many episodes (0: when the learner says so).
     pub max_episodes: u64,
     pub creds: tgpo_proto::net::ClientCreds,
+    /// The x_d and z_d ranges this actor draws targets from (`--target`), instead of the run's.
+    pub targets: Option<[[f32; 2]; 2]>,
 }
 
 /// The wire row of an environment transition (observations scaled as the networks see them).
@@ -86,6 +88,8 @@ pub fn report(ep: &Episode, env_id: u32, episode_id: u64, policy_version: u64) -
         policy_version,
         take_off_steps: ep.take_off.len() as u32,
         flight_landing_steps: ep.flight_landing.len() as u32,
+        x_d: s.target[0],
+        z_d: s.target[1],
     }
 }
 
@@ -131,7 +135,16 @@ pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> 
         "actor running"
     );
 
-    let cfg: Config = link.cfg.clone();
+    let mut cfg: Config = link.cfg.clone();
+    if let Some(ranges) = opts.targets {
+        anyhow::ensure!(
+            cfg.task.target_conditioned,
+            "--target: the learner's run is not target-conditioned (task.target_conditioned = false); its policies cannot see a target"
+        );
+        cfg.task.set_target_ranges(ranges);
+        cfg.validate().map_err(|e| anyhow::anyhow!("--target: {}: {}", e.key, e.reason))?;
+        info!(x_d = ?cfg.task.x_d_range, z_d = ?cfg.task.z_d_range, "targets of this actor");
+    }
     let model = Arc::new(RobotModel::load(&cfg.urdf_path())?);
     let mut envs: Vec<JumpEnv> =
         (0..opts.envs.max(1)).map(|_| JumpEnv::new(&cfg, model.clone(), false)).collect();

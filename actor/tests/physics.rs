@@ -216,7 +216,7 @@ fn same_seed_and_actions_give_bit_identical_observations() {
     let (a, b) = (run(), run());
     assert_eq!(a.len(), b.len());
     for (i, (x, y)) in a.iter().zip(&b).enumerate() {
-        let bits = |v: &[f32; 17]| v.map(f32::to_bits);
+        let bits = |v: &[f32; tgpo_proto::OBS_DIM]| v.map(f32::to_bits);
         assert_eq!(bits(x), bits(y), "observation {i} differs");
     }
     // And a different seed gives a different start.

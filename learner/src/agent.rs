@@ -4,7 +4,7 @@
 use candle_core::{Device, Tensor};
 use serde::Serialize;
 
-use tgpo_proto::{ACT_DIM, OBS_DIM};
+use tgpo_proto::ACT_DIM;
 
 use crate::config::{Config, SacConfig};
 use crate::error::Result;
@@ -30,16 +30,20 @@ pub struct Agent {
     pub icm: Option<Icm>,
     pub updates: u64,
     pub dev: Device,
+    /// How many of a stored observation's values the networks read (`TaskConfig::policy_inputs`).
+    pub inputs: usize,
 }
 
 impl Agent {
-    /// A fresh agent for the shared observation and action layouts (`tgpo_proto::spaces`);
+    /// A fresh agent for the shared observation and action layouts (`tgpo_proto::spaces`),
+    /// reading the robot's values or, target-conditioned, the target too (docs/METHOD.md §11);
     /// every network's initialization and noise stream derive from `seed`.
     pub fn new(cfg: &Config, seed: u64) -> Result<Self> {
-        Self::with_dims(OBS_DIM, ACT_DIM, cfg, seed)
+        Self::with_dims(cfg.task.policy_inputs(), ACT_DIM, cfg, seed)
     }
 
-    /// A fresh agent for other input and output sizes (tests of shape checks).
+    /// A fresh agent for other input and output sizes (tests of shape checks); it reads the
+    /// first `obs_dim` values of a batch's observations.
     pub fn with_dims(obs_dim: usize, act_dim: usize, cfg: &Config, seed: u64) -> Result<Self> {
         let dev = Device::Cpu;
         // Stored transitions span `n_step` steps (the actors' `n_step::episode`): γⁿ.
@@ -55,7 +59,7 @@ impl Agent {
         } else {
             None
         };
-        Ok(Self { cfg: cfg.clone(), take_off, flight_landing, icm, updates: 0, dev })
+        Ok(Self { cfg: cfg.clone(), take_off, flight_landing, icm, updates: 0, dev, inputs: obs_dim })
     }
 
     pub fn sac(&mut self, phase: Phase) -> &mut Sac {
@@ -87,6 +91,9 @@ impl Agent {
         flight_landing: Option<&Batch>,
     ) -> Result<UpdateMetrics> {
         let parallel = take_off.is_some() && flight_landing.is_some() && crate::kernels::num_threads() > 1;
+        let take_off = take_off.map(|b| b.inputs(self.inputs)).transpose()?;
+        let flight_landing = flight_landing.map(|b| b.inputs(self.inputs)).transpose()?;
+        let (take_off, flight_landing) = (take_off.as_ref(), flight_landing.as_ref());
         let Agent { cfg, take_off: tf_sac, flight_landing: fl_sac, icm, .. } = self;
         let mut take_off_side = |serial: bool| -> Result<(SacMetrics, IcmMetrics)> {
             let _guard = serial.then(crate::kernels::SerialProducts::enter);
@@ -120,13 +127,14 @@ impl Agent {
         Ok(UpdateMetrics { take_off: tf, flight_landing: fl, icm: m_icm })
     }
 
-    /// The deterministic action of a phase's policy for a batch of scaled observations.
+    /// The deterministic action of a phase's policy for a batch of scaled observations (their
+    /// first [`Self::inputs`] values).
     pub fn mean_action(&self, phase: Phase, obs: &Tensor) -> Result<Tensor> {
         let sac = match phase {
             Phase::TakeOff => &self.take_off,
             Phase::FlightLanding => &self.flight_landing,
         };
-        sac.policy().mean_action(obs)
+        sac.policy().mean_action(&crate::sac::first_columns(obs, self.inputs)?)
     }
 }
 

@@ -14,7 +14,7 @@ use anyhow::Context;
 use tgpo_proto::fsx::write_atomic;
 pub use tgpo_proto::run_paths::{utc_stamp, RunPaths, SetPaths};
 
-pub const EPISODE_HEADER: &str = "episode,actor,env,actor_episode,policy_version,steps,x_i,z_i,lifted_off,touched_down,lift_off_pitch,touch_down_pitch,lambda,take_off_factor,return_take_off,return_flight_landing";
+pub const EPISODE_HEADER: &str = "episode,actor,env,actor_episode,policy_version,steps,x_i,z_i,lifted_off,touched_down,lift_off_pitch,touch_down_pitch,lambda,take_off_factor,return_take_off,return_flight_landing,x_d,z_d";
 pub const VALIDATION_HEADER: &str =
     "seconds,episodes,updates,policy_version,mean_displacement_m,mean_height_m,success_rate,score";
 

@@ -27,6 +27,15 @@ pub struct Batch {
     pub not_done: Tensor,
 }
 
+/// The first `n` columns of a [B, D] matrix, contiguous (the matrix itself when D = n; an
+/// error when D < n).
+pub fn first_columns(m: &Tensor, n: usize) -> Result<Tensor> {
+    if m.dims()[1] == n {
+        return Ok(m.clone());
+    }
+    Ok(m.narrow(D::Minus1, 0, n)?.contiguous()?)
+}
+
 impl Batch {
     /// Builds a batch from row-major slices; `terminal[i]` ends the phase at transition i.
     pub fn from_slices(
@@ -47,6 +56,16 @@ impl Batch {
             reward: Tensor::from_slice(reward, (b, 1), dev)?,
             next_obs: Tensor::from_slice(next_obs, (b, obs_dim), dev)?,
             not_done: Tensor::from_vec(not_done, (b, 1), dev)?,
+        })
+    }
+
+    /// The batch with the first `n` values of each observation: what networks of `n` inputs
+    /// read of the stored layout (docs/METHOD.md §11).
+    pub fn inputs(&self, n: usize) -> Result<Self> {
+        Ok(Self {
+            obs: first_columns(&self.obs, n)?,
+            next_obs: first_columns(&self.next_obs, n)?,
+            ..self.clone()
         })
     }
 

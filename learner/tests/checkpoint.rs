@@ -7,6 +7,7 @@ use tgpo_learner::agent::{Agent, Phase};
 use tgpo_learner::bench::{random_batch, ACT_DIM, OBS_DIM};
 use tgpo_learner::checkpoint;
 use tgpo_learner::error::LearnerError;
+use tgpo_learner::sac::first_columns;
 use tgpo_proto::config::{Config, IcmConfig, SacConfig};
 use tgpo_proto::policy::PolicySet;
 
@@ -130,7 +131,8 @@ fn the_weights_blob_carries_both_policies_and_nothing_else() {
     for (phase, policy) in [(Phase::TakeOff, &set.take_off), (Phase::FlightLanding, &set.flight_landing)] {
         let want = agent.mean_action(phase, &obs).unwrap().to_vec2::<f32>().unwrap();
         let sac = if phase == Phase::TakeOff { &agent.take_off } else { &agent.flight_landing };
-        let want_sample = sac.actor.sample(&obs, &eps).unwrap().action.to_vec2::<f32>().unwrap();
+        let inputs = first_columns(&obs, agent.inputs).unwrap();
+        let want_sample = sac.actor.sample(&inputs, &eps).unwrap().action.to_vec2::<f32>().unwrap();
         for i in 0..8 {
             let o: [f32; OBS_DIM] = rows[i].clone().try_into().unwrap();
             let e: [f32; ACT_DIM] = eps_rows[i].clone().try_into().unwrap();
@@ -148,9 +150,50 @@ fn the_weights_blob_carries_both_policies_and_nothing_else() {
     assert!(PolicySet::from_blob(&blob[..blob.len() / 2]).is_err());
     assert!(PolicySet::from_blob(b"not a blob").is_err());
     // Networks of another observation layout are refused.
-    let other = Agent::with_dims(OBS_DIM + 1, ACT_DIM, &small(vec![32, 32]), 2).unwrap();
+    let other = Agent::with_dims(18, ACT_DIM, &small(vec![32, 32]), 2).unwrap();
     let e = PolicySet::from_blob(&checkpoint::policy_blob(&other, 1, 0, "").unwrap()).unwrap_err();
-    assert!(e.to_string().contains("takes 18 inputs"), "{e}");
+    assert!(e.to_string().contains("takes 18 inputs, expected 17 (a fixed-target policy) or 19"), "{e}");
+}
+
+#[test]
+fn a_target_conditioned_agent_reads_the_target_and_a_fixed_one_does_not() {
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let mut cfg = small(vec![32, 32]);
+    cfg.task.target_conditioned = true;
+    let mut agent = Agent::new(&cfg, 2).unwrap();
+    let mut fixed = Agent::new(&small(vec![32, 32]), 2).unwrap();
+    assert_eq!((agent.inputs, fixed.inputs), (OBS_DIM, 17));
+    // Both train on batches of the stored layout (19 values); the fixed one reads 17.
+    train(&mut agent, &mut rng, 2);
+    train(&mut fixed, &mut rng, 2);
+    let set = PolicySet::from_blob(&checkpoint::policy_blob(&agent, 7, 0, "").unwrap()).unwrap();
+    let plain = PolicySet::from_blob(&checkpoint::policy_blob(&fixed, 7, 0, "").unwrap()).unwrap();
+    assert!(set.target_conditioned() && !plain.target_conditioned());
+    assert_eq!((set.take_off.inputs(), plain.take_off.inputs()), (OBS_DIM, 17));
+    // The same robot state under two targets: the conditioned policy acts differently, the
+    // fixed one the same; the actors' loops agree with the learner's networks.
+    let base = random_batch(&mut rng, 1).unwrap().obs.to_vec2::<f32>().unwrap().remove(0);
+    let with = |x: f32, z: f32| -> [f32; OBS_DIM] {
+        let mut o: [f32; OBS_DIM] = base.clone().try_into().unwrap();
+        (o[17], o[18]) = (x, z);
+        o
+    };
+    let (a, b) = (with(0.2, 0.3), with(1.0, 0.8));
+    let moved = |p: &tgpo_proto::policy::PolicyNet| {
+        p.mean_action(&a).iter().zip(p.mean_action(&b)).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max)
+    };
+    assert!(moved(&set.take_off) > 1e-4 && moved(&set.flight_landing) > 1e-4);
+    assert_eq!(moved(&plain.take_off), 0.0);
+    let t = candle_core::Tensor::from_slice(&a, (1, OBS_DIM), &Device::Cpu).unwrap();
+    let want = agent.mean_action(Phase::TakeOff, &t).unwrap().to_vec2::<f32>().unwrap();
+    for (x, y) in set.take_off.mean_action(&a).iter().zip(&want[0]) {
+        assert!((x - y).abs() < 1e-5, "{x} vs {y}");
+    }
+    // A checkpoint of one reading does not load into the other.
+    let dir = tempdir();
+    let path = dir.join("conditioned.safetensors");
+    checkpoint::save(&mut agent, &path).unwrap();
+    assert!(checkpoint::load(&mut fixed, &path).is_err());
 }
 
 #[test]
@@ -181,7 +224,8 @@ fn policy_averaging_exports_the_moving_average_and_resumes_it() {
     let obs = random_batch(&mut rng, 4).unwrap().obs;
     let rows = obs.to_vec2::<f32>().unwrap();
     let mean = agent.mean_action(Phase::TakeOff, &obs).unwrap().to_vec2::<f32>().unwrap();
-    let online = agent.take_off.actor.mean_action(&obs).unwrap().to_vec2::<f32>().unwrap();
+    let inputs = first_columns(&obs, agent.inputs).unwrap();
+    let online = agent.take_off.actor.mean_action(&inputs).unwrap().to_vec2::<f32>().unwrap();
     let mut apart = 0.0f32;
     for i in 0..4 {
         let o: [f32; OBS_DIM] = rows[i].clone().try_into().unwrap();

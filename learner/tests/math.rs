@@ -136,8 +136,8 @@ fn hand_written_gradients_match_autograd_with(critic_layer_norm: bool) {
     use rand::SeedableRng;
     let dev = Device::Cpu;
     let cfg = SacConfig { hidden: vec![64, 48], critic_layer_norm, ..SacConfig::default() };
-    let mut fast = Sac::new("s", 17, 12, &cfg, 3, &dev).unwrap();
-    let mut reference = Sac::new("s", 17, 12, &cfg, 3, &dev).unwrap();
+    let mut fast = Sac::new("s", tgpo_proto::OBS_DIM, 12, &cfg, 3, &dev).unwrap();
+    let mut reference = Sac::new("s", tgpo_proto::OBS_DIM, 12, &cfg, 3, &dev).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
     for _ in 0..5 {
         let b = tgpo_learner::bench::random_batch(&mut rng, 256).unwrap();
@@ -164,8 +164,8 @@ fn hand_written_gradients_match_autograd_with(critic_layer_norm: bool) {
     }
 
     let icm_cfg = tgpo_learner::config::IcmConfig { hidden: vec![32, 32], ..Default::default() };
-    let mut fast = tgpo_learner::icm::Icm::new(17, 12, &icm_cfg, 1, &dev).unwrap();
-    let mut reference = tgpo_learner::icm::Icm::new(17, 12, &icm_cfg, 1, &dev).unwrap();
+    let mut fast = tgpo_learner::icm::Icm::new(tgpo_proto::OBS_DIM, 12, &icm_cfg, 1, &dev).unwrap();
+    let mut reference = tgpo_learner::icm::Icm::new(tgpo_proto::OBS_DIM, 12, &icm_cfg, 1, &dev).unwrap();
     for _ in 0..5 {
         let b = tgpo_learner::bench::random_batch(&mut rng, 128).unwrap();
         let mf = fast.update(&b.obs, &b.action, &b.next_obs).unwrap();

@@ -4,9 +4,9 @@
 //! # Layout
 //! - [`pb`]: the gRPC messages and services, generated from `proto/tgpo/v1/*.proto`, and
 //!   [`FILE_DESCRIPTOR_SET`] for server reflection.
-//! - [`spaces`]: the observation (17) and action (12) layouts and [`spaces::Phase`].
+//! - [`spaces`]: the observation (19: the robot's 17 and the target) and action (12) layouts and [`spaces::Phase`].
 //! - [`terms`]: the reward terms, by name, in the wire's order.
-//! - [`shm`]: the 256-byte shared-memory record and the transitions channel's definition.
+//! - [`shm`]: the 272-byte shared-memory record and the transitions channel's definition.
 //! - [`convert`]: checked conversions between the wire and the record, naming the bad field.
 //! - [`codec`]: prost's codec, refusing undecodable messages with INVALID_ARGUMENT.
 //! - [`config`]: the one config schema (a TOML file the learner hands to actors).
@@ -48,7 +48,9 @@ pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "
 /// Version of the transition layout: bump it whenever [`shm::ShmTransition`] or the meaning of a
 /// `Transition` field changes, so that old actors are refused rather than misread.
 /// 2: the reward term `stand` (the row's last padding word).
-pub const LAYOUT_VERSION: u32 = 2;
+/// 3: the episode's target (x_d, z_d) at the end of both observations (19 values; the
+/// target-conditioned reading, docs/METHOD.md §11).
+pub const LAYOUT_VERSION: u32 = 3;
 
 /// This build's layout, as sent on the wire.
 pub fn layout() -> pb::Layout {

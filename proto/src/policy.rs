@@ -88,9 +88,17 @@ impl PolicyNet {
         d
     }
 
-    /// The last layer's output `[μ, raw log σ]` for a scaled observation.
+    /// How many of the observation's values the network reads: [`Observation::ROBOT_DIM`]
+    /// (a fixed-target policy) or [`Observation::DIM`] (target-conditioned, docs/METHOD.md §11).
+    pub fn inputs(&self) -> usize {
+        self.layers[0].n_in
+    }
+
+    /// The last layer's output `[μ, raw log σ]` for a scaled observation: its first
+    /// [`Self::inputs`] values (the whole layout, or the robot's part of it). Panics on a
+    /// shorter one.
     pub fn forward(&self, obs: &[f32]) -> Vec<f32> {
-        let mut x = obs.to_vec();
+        let mut x = obs[..self.inputs()].to_vec();
         for (i, l) in self.layers.iter().enumerate() {
             let mut y = l.b.clone();
             for (o, yo) in y.iter_mut().enumerate() {
@@ -106,18 +114,18 @@ impl PolicyNet {
     }
 
     /// The deterministic action tanh(μ) (evaluation).
-    pub fn mean_action(&self, obs: &[f32; Observation::DIM]) -> [f32; Action::DIM] {
+    pub fn mean_action(&self, obs: &[f32]) -> [f32; Action::DIM] {
         let out = self.forward(obs);
         std::array::from_fn(|i| out[i].tanh())
     }
 
     /// tanh(μ + σ ε) with standard-normal ε (acting while training).
-    pub fn sample_with(&self, obs: &[f32; Observation::DIM], eps: &[f32; Action::DIM]) -> [f32; Action::DIM] {
+    pub fn sample_with(&self, obs: &[f32], eps: &[f32; Action::DIM]) -> [f32; Action::DIM] {
         let out = self.forward(obs);
         std::array::from_fn(|i| (out[i] + squash_log_std(out[Action::DIM + i]).exp() * eps[i]).tanh())
     }
 
-    pub fn sample(&self, obs: &[f32; Observation::DIM], rng: &mut impl Rng) -> [f32; Action::DIM] {
+    pub fn sample(&self, obs: &[f32], rng: &mut impl Rng) -> [f32; Action::DIM] {
         let eps: [f32; Action::DIM] = std::array::from_fn(|_| rng.sample(StandardNormal));
         self.sample_with(obs, &eps)
     }
@@ -152,8 +160,8 @@ impl PolicySet {
     }
 
     /// Reads a weights blob. Malformed bytes, another format, a missing or mis-shaped layer, or
-    /// a network that does not map observations (17) to [μ, log σ] of actions (2 × 12) are
-    /// errors naming what is wrong.
+    /// a network that does not map observations (the robot's 17 values, or all 19 with the
+    /// target) to [μ, log σ] of actions (2 × 12) are errors naming what is wrong.
     pub fn from_blob(bytes: &[u8]) -> Result<Self, PolicyError> {
         let err = |m: String| PolicyError::Blob(m);
         let (_, meta) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| err(e.to_string()))?;
@@ -192,7 +200,18 @@ impl PolicySet {
                 if ws.len() != 2 || bs != [ws[0]] {
                     return Err(err(format!("`{wn}` {ws:?} and `{bn}` {bs:?} do not make a layer")));
                 }
-                let n_in = layers.last().map_or(Observation::DIM, |l| l.b.len());
+                let n_in = match layers.last() {
+                    Some(l) => l.b.len(),
+                    None if [Observation::ROBOT_DIM, Observation::DIM].contains(&ws[1]) => ws[1],
+                    None => {
+                        return Err(err(format!(
+                            "`{wn}` takes {} inputs, expected {} (a fixed-target policy) or {} (target-conditioned)",
+                            ws[1],
+                            Observation::ROBOT_DIM,
+                            Observation::DIM
+                        )))
+                    }
+                };
                 if ws[1] != n_in {
                     return Err(err(format!("`{wn}` takes {} inputs, the layer before gives {n_in}", ws[1])));
                 }
@@ -219,12 +238,19 @@ impl PolicySet {
             }
             Ok(net)
         };
-        Ok(Self {
-            version,
-            incarnation,
-            run_id,
-            take_off: read(Phase::TakeOff)?,
-            flight_landing: read(Phase::FlightLanding)?,
-        })
+        let (take_off, flight_landing) = (read(Phase::TakeOff)?, read(Phase::FlightLanding)?);
+        if take_off.inputs() != flight_landing.inputs() {
+            return Err(err(format!(
+                "the take-off policy reads {} inputs, the flight-landing policy {}",
+                take_off.inputs(),
+                flight_landing.inputs()
+            )));
+        }
+        Ok(Self { version, incarnation, run_id, take_off, flight_landing })
+    }
+
+    /// Whether the policies read the episode's target (docs/METHOD.md §11).
+    pub fn target_conditioned(&self) -> bool {
+        self.take_off.inputs() == Observation::DIM
     }
 }

@@ -6,7 +6,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 use crate::{ACT_DIM, LAYOUT_VERSION, N_TERMS, OBS_DIM};
 
-/// `tgpo.v1.Transition` as a 256-byte row. `phase` holds the `tgpo.v1.Phase` value; flags are
+/// `tgpo.v1.Transition` as a 272-byte row. `phase` holds the `tgpo.v1.Phase` value; flags are
 /// 0 or 1. iceoryx2 compares type name, size and alignment when a port opens the service, so a
 /// process built with another layout cannot connect.
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable, ZeroCopySend)]
@@ -29,7 +29,7 @@ pub struct ShmTransition {
     pub policy_version: u64,
 }
 
-const _: () = assert!(std::mem::size_of::<ShmTransition>() == 256);
+const _: () = assert!(std::mem::size_of::<ShmTransition>() == 272);
 
 impl Default for ShmTransition {
     fn default() -> Self {
@@ -114,7 +114,7 @@ pub type Svc = ipc::Service;
 pub type Transitions = request_response::PortFactory<Svc, [ShmTransition], ShmHeader, ShmAck, ()>;
 pub type Pending = PendingResponse<Svc, [ShmTransition], ShmHeader, ShmAck, ()>;
 
-/// Rows in one shared-memory request (1 MiB).
+/// Rows in one shared-memory request (1.06 MiB).
 pub const MAX_ROWS_PER_SAMPLE: usize = 4096;
 /// Requests a writer keeps in flight before it waits for the oldest answer.
 pub const WINDOW: usize = 8;

@@ -1,6 +1,6 @@
-//! The observation (17 values, docs/METHOD.md §3) and action (12 values, §4) layouts and the
-//! two phases, defined once for every process: the simulator fills them, the networks read
-//! them, the wire carries them.
+//! The observation (19 values: the robot's 17 and the episode's target, docs/METHOD.md §3,
+//! §11) and action (12 values, §4) layouts and the two phases, defined once for every process:
+//! the simulator fills them, the networks read them, the wire carries them.
 
 use serde::{Deserialize, Serialize};
 
@@ -75,10 +75,17 @@ pub struct Observation {
     pub q: [f32; 4],
     /// Joint velocities by joint group.
     pub qd: [f32; 4],
+    /// The episode's target p_d = (x_d, z_d) of eq. (11), m: the config's fixed target, or
+    /// the one drawn for the episode in the target-conditioned reading (docs/METHOD.md §11).
+    pub x_d: f32,
+    pub z_d: f32,
 }
 
 impl Observation {
-    pub const DIM: usize = 17;
+    pub const DIM: usize = 19;
+    /// The robot's own values, the first of the layout: all a fixed-target policy reads
+    /// (`task.target_conditioned = false`); a target-conditioned one reads all [`Self::DIM`].
+    pub const ROBOT_DIM: usize = 17;
 
     /// The names of `to_array()`'s values, in order (exports, tables).
     pub const NAMES: [&'static str; Self::DIM] = [
@@ -99,14 +106,36 @@ impl Observation {
         "qd_fore_calf",
         "qd_rear_thigh",
         "qd_rear_calf",
+        "x_d",
+        "z_d",
     ];
 
     /// Fixed scales that bring each value to O(1) for the networks (**[reading]**, §3):
     /// positions per 0.5 m, velocities per 3 m/s, pitch in rad, forces per m·g, joint angles in
-    /// rad, joint rates per 20 rad/s (Table 1's thigh limit).
+    /// rad, joint rates per 20 rad/s (Table 1's thigh limit), the target per 0.5 m.
     pub const SCALE: [f32; Self::DIM] = {
         const F: f32 = 1.0 / WEIGHT_N;
-        [2.0, 2.0, 1.0 / 3.0, 1.0 / 3.0, 1.0, F, F, F, F, 1.0, 1.0, 1.0, 1.0, 0.05, 0.05, 0.05, 0.05]
+        [
+            2.0,
+            2.0,
+            1.0 / 3.0,
+            1.0 / 3.0,
+            1.0,
+            F,
+            F,
+            F,
+            F,
+            1.0,
+            1.0,
+            1.0,
+            1.0,
+            0.05,
+            0.05,
+            0.05,
+            0.05,
+            2.0,
+            2.0,
+        ]
     };
 
     pub fn to_array(&self) -> [f32; Self::DIM] {
@@ -129,6 +158,8 @@ impl Observation {
             qd[1],
             qd[2],
             qd[3],
+            self.x_d,
+            self.z_d,
         ]
     }
 
@@ -145,6 +176,8 @@ impl Observation {
             rear_fz: a[8],
             q: [a[9], a[10], a[11], a[12]],
             qd: [a[13], a[14], a[15], a[16]],
+            x_d: a[17],
+            z_d: a[18],
         }
     }
 

@@ -137,3 +137,34 @@ fn the_bar_counts_nine_of_ten_jumps_measured_in_f32() {
     assert!(!bar.passes(0.299, 0.40, 1.0));
     assert!(!bar.passes(0.40, 0.349, 1.0));
 }
+
+#[test]
+fn the_target_conditioned_config_and_its_ranges() {
+    let t = Config::load(&resolve_asset(Path::new("assets/configs/targets.toml"))).expect("targets.toml");
+    assert!(t.task.target_conditioned);
+    assert_eq!((t.task.x_d_range, t.task.z_d_range), ([0.10, 0.50], [0.15, 0.40]));
+    assert_eq!(t.task.policy_inputs(), tgpo_proto::spaces::Observation::DIM);
+    assert_eq!(Config::default().task.policy_inputs(), tgpo_proto::spaces::Observation::ROBOT_DIM);
+    // A range that is not one, or leaves the target's bounds, names its key.
+    let msg = err("[task]\nx_d_range = [0.5, 0.1]\n");
+    assert!(msg.contains("task.x_d_range") && msg.contains("low ≤ high"), "{msg}");
+    let msg = err("[task]\nz_d_range = [0.0, 0.3]\n");
+    assert!(msg.contains("task.z_d_range") && msg.contains("0.01"), "{msg}");
+}
+
+#[test]
+fn targets_parse_as_points_or_ranges() {
+    use tgpo_proto::config::parse_targets;
+    assert_eq!(parse_targets("0.4,0.3"), Ok([[0.4, 0.4], [0.3, 0.3]]));
+    assert_eq!(parse_targets("0.1:0.5, 0.15:0.4"), Ok([[0.1, 0.5], [0.15, 0.4]]));
+    assert!(parse_targets("0.4").unwrap_err().contains("X,Z"));
+    assert!(parse_targets("0.4,high").unwrap_err().contains("z_d \"high\""));
+    assert!(parse_targets("0.5:0.1,0.3").unwrap_err().contains("low above high"));
+    assert!(parse_targets("NaN,0.3").is_err());
+    // A point is the fixed target too; a range leaves x_d, z_d (actor eval's) alone.
+    let mut c = Config::default();
+    c.task.set_target_ranges([[0.3, 0.3], [0.2, 0.2]]);
+    assert_eq!(c.task.target(), [0.3, 0.2]);
+    c.task.set_target_ranges([[0.1, 0.5], [0.2, 0.2]]);
+    assert_eq!((c.task.target(), c.task.x_d_range), ([0.3, 0.2], [0.1, 0.5]));
+}

@@ -14,6 +14,7 @@ use tgpo_proto::convert::{check_layout, Reason};
 use tgpo_proto::pb::replay_server::{Replay as ReplayApi, ReplayServer};
 use tgpo_proto::pb::{self, Phase};
 use tgpo_proto::shm::ShmTransition;
+use tgpo_proto::{ACT_DIM, OBS_DIM};
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
@@ -32,7 +33,7 @@ pub const INSERT_TIMEOUT: Duration = Duration::from_secs(60);
 
 /// Bytes of one row in a `SampleReply`, an upper bound (obs, action, reward, next_obs, flags,
 /// version, with tags).
-const SAMPLE_ROW_BYTES: usize = 4 * (17 + 12 + 1 + 17) + 2 + 8 + 32;
+const SAMPLE_ROW_BYTES: usize = 4 * (2 * OBS_DIM + ACT_DIM + 1) + 2 + 8 + 32;
 
 /// google.rpc.Code INVALID_ARGUMENT, as carried in `Refusal.code`.
 const INVALID_ARGUMENT: i32 = 3;

@@ -55,7 +55,7 @@ fn checkpoint_kill_restart_gives_the_same_contents() {
         for _ in 0..3 {
             let req = pb::SampleRequest { phase: Phase::TakeOff as i32, batch_size: 64, timeout_ms: 0 };
             let s = c.sample(req).await.unwrap().into_inner();
-            assert_eq!((s.batch_size, s.obs.len(), s.action.len()), (64, 64 * 17, 64 * 12));
+            assert_eq!((s.batch_size, s.obs.len(), s.action.len()), (64, 64 * tgpo_proto::OBS_DIM, 64 * 12));
         }
         let before = c.status(pb::StatusRequest {}).await.unwrap().into_inner();
         let d = c.checkpoint(pb::CheckpointRequest {}).await.unwrap().into_inner();

@@ -34,7 +34,7 @@ fn fifo_eviction_keeps_the_newest_rows_in_order() {
     let ids: Vec<u64> = snap.iter().map(|r| r.episode_id).collect();
     assert_eq!(ids, (150..250).collect::<Vec<_>>(), "oldest first, nothing but the newest 100");
     // Memory stays bounded by the capacity, not by what went through.
-    assert!(t.bytes() <= 100 * 256, "{} bytes", t.bytes());
+    assert!(t.bytes() <= 100 * std::mem::size_of::<tgpo_proto::shm::ShmTransition>(), "{} bytes", t.bytes());
 }
 
 #[test]
@@ -236,7 +236,7 @@ fn a_bad_checkpoint_is_an_error_and_restores_nothing() {
     other[16..20].copy_from_slice(&18u32.to_le_bytes()); // obs_dim
     let crc = crc32fast::hash(&other);
     other.extend_from_slice(&crc.to_le_bytes());
-    check(&other, "obs_dim is 18, this build has 17");
+    check(&other, &format!("obs_dim is 18, this build has {}", tgpo_proto::OBS_DIM));
     let missing = dir.path().join("nope.ckpt");
     assert!(checkpoint::restore(&fresh(), &missing).unwrap_err().to_string().contains("nope.ckpt"));
 }

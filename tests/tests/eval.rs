@@ -98,3 +98,72 @@ fn eval_gif_animates_the_jump_forward() {
     let png = std::fs::read(dir.path().join("jump.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
 }
+
+#[test]
+fn eval_commands_a_target_or_a_grid_of_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf();
+    let targets = root.join("assets/configs/targets.toml");
+    let cfg = tgpo_proto::config::Config::load(&targets).unwrap();
+    let agent = tgpo_learner::agent::Agent::new(&cfg, 5).unwrap();
+    let policy = dir.path().join("policy.safetensors");
+    std::fs::write(&policy, tgpo_learner::checkpoint::policy_blob(&agent, 3, 0, "").unwrap()).unwrap();
+    let eval = |args: &[&str]| {
+        let o = Command::new(bin("actor"))
+            .args(["eval", "--checkpoint", policy.to_str().unwrap(), "--config", targets.to_str().unwrap()])
+            .args(args)
+            .env("RUST_BACKTRACE", "0")
+            .output()
+            .unwrap();
+        (o.status.success(), serde_json::from_slice::<serde_json::Value>(&o.stdout).ok(), o.stderr)
+    };
+    // One target: every jump is aimed at it.
+    let out = dir.path().join("one");
+    let (ok, _, err) = eval(&["--target", "0.25,0.3", "--jumps", "2", "--out", out.to_str().unwrap()]);
+    assert!(ok, "{}", String::from_utf8_lossy(&err));
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).unwrap()).unwrap();
+    for j in t["jumps"].as_array().unwrap() {
+        let p: Vec<f64> = j["target"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        assert!((p[0] - 0.25).abs() < 1e-6 && (p[1] - 0.3).abs() < 1e-6, "{j}");
+    }
+    // A 2 × 2 grid: the corners of the configured range, one jump each.
+    let out = dir.path().join("grid");
+    let (ok, line, err) = eval(&["--grid", "2", "--jumps", "1", "--out", out.to_str().unwrap()]);
+    assert!(ok, "{}", String::from_utf8_lossy(&err));
+    let line = line.expect("a JSON line");
+    assert_eq!(line["targets"], 4);
+    let g: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("grid.json")).unwrap()).unwrap();
+    assert_eq!(g["target_conditioned"], true);
+    let cells = g["targets"].as_array().unwrap();
+    let f = |v: &serde_json::Value| v.as_f64().unwrap();
+    let corners: Vec<(f64, f64)> = cells.iter().map(|c| (f(&c["x_d"]), f(&c["z_d"]))).collect();
+    for want in [(0.10, 0.15), (0.10, 0.40), (0.50, 0.15), (0.50, 0.40)] {
+        assert!(
+            corners.iter().any(|c| (c.0 - want.0).abs() < 1e-6 && (c.1 - want.1).abs() < 1e-6),
+            "{corners:?}"
+        );
+    }
+    let mut sum = (0.0, 0.0);
+    for c in cells {
+        // One jump per target: its error is |x_i − x_d|, |z_i − z_d|.
+        assert!((f(&c["mean_abs_error_x_m"]) - (f(&c["mean_x_i"]) - f(&c["x_d"])).abs()).abs() < 1e-5, "{c}");
+        assert!((f(&c["mean_abs_error_z_m"]) - (f(&c["mean_z_i"]) - f(&c["z_d"])).abs()).abs() < 1e-5, "{c}");
+        sum = (sum.0 + f(&c["mean_abs_error_x_m"]), sum.1 + f(&c["mean_abs_error_z_m"]));
+    }
+    assert!((f(&g["mean_abs_error_x_m"]) - sum.0 / 4.0).abs() < 1e-5);
+    assert!((f(&line["mean_abs_error_z_m"]) - sum.1 / 4.0).abs() < 1e-5);
+    for file in ["grid.md", "grid.svg"] {
+        assert!(std::fs::read_to_string(out.join(file)).unwrap().len() > 300, "{file}");
+    }
+    // A target outside the bounds, or a range where one point is wanted, is refused by name.
+    let (ok, _, err) = eval(&["--target", "3.0,0.3", "--jumps", "1"]);
+    assert!(!ok && String::from_utf8_lossy(&err).contains("task.x_d"), "{}", String::from_utf8_lossy(&err));
+    let (ok, _, err) = eval(&["--target", "0.1:0.3,0.3"]);
+    assert!(
+        !ok && String::from_utf8_lossy(&err).contains("not a range"),
+        "{}",
+        String::from_utf8_lossy(&err)
+    );
+}

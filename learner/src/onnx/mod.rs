@@ -1,7 +1,7 @@
 //! `learner export-onnx`: both phases' policies as ONNX graphs, for runtimes outside Rust
 //! (onnxruntime, a robot's controller). Each graph is the mean action of docs/METHOD.md §7's
 //! tanh-Gaussian actor, with the observation scaling of §3 inside it:
-//! `obs [N, 17]` in physical units → `action [N, 12]` = tanh(μ) in [−1, 1]. The mapping of
+//! `obs [N, 17]` (a fixed-target policy; `[N, 19]` with the target, docs/METHOD.md §11) in physical units → `action [N, 12]` = tanh(μ) in [−1, 1]. The mapping of
 //! actions onto eq. (1)'s command (§4) and the phase switch are written beside the graphs, in
 //! `policy.json`, with one test jump's observations and actions (`jump.json`) to check a port.
 
@@ -78,7 +78,9 @@ fn matrix(name: &str, cols: usize, doc: &str) -> ValueInfo {
 /// One phase's mean-action graph: Mul (the observation scale), then Gemm (+ Relu between
 /// layers) per layer, the first 12 outputs (μ) sliced off, Tanh.
 pub fn policy_graph(net: &PolicyNet, phase: Phase, version: u64) -> Model {
-    let mut init = vec![tensor_f32("obs_scale", &[Observation::DIM], &Observation::SCALE)];
+    let n = net.inputs();
+    let names = Observation::NAMES[..n].join(",");
+    let mut init = vec![tensor_f32("obs_scale", &[n], &Observation::SCALE[..n])];
     let mut nodes = vec![node("Mul", "scale", &["obs", "obs_scale"], "x0", &[])];
     let layers: Vec<_> = net.layers().collect();
     let mut x = "x0".to_string();
@@ -121,14 +123,14 @@ pub fn policy_graph(net: &PolicyNet, phase: Phase, version: u64) -> Model {
             name: phase.name().into(),
             initializer: init,
             doc_string: String::new(),
-            input: vec![matrix("obs", Observation::DIM, &Observation::NAMES.join(","))],
+            input: vec![matrix("obs", n, &names)],
             output: vec![matrix("action", Action::DIM, &Action::NAMES.join(","))],
         }),
         opset_import: vec![OperatorSetId { domain: String::new(), version: OPSET }],
         metadata_props: vec![
             meta("phase", phase.name().into()),
             meta("policy_version", version.to_string()),
-            meta("observation", Observation::NAMES.join(",")),
+            meta("observation", names.clone()),
             meta("action", Action::NAMES.join(",")),
         ],
     }
@@ -148,10 +150,10 @@ struct Interface {
 
 #[derive(Serialize)]
 struct ObservationInfo {
-    names: [&'static str; Observation::DIM],
+    names: &'static [&'static str],
     units: &'static str,
     /// Multiplied in the graph's first node.
-    scale_in_graph: [f32; Observation::DIM],
+    scale_in_graph: &'static [f32],
 }
 
 #[derive(Serialize)]
@@ -185,7 +187,7 @@ struct MapInfo {
 #[derive(Serialize)]
 struct JumpStep {
     phase: &'static str,
-    obs: [f32; Observation::DIM],
+    obs: Vec<f32>,
     action: [f32; Action::DIM],
 }
 
@@ -238,10 +240,10 @@ pub fn export(blob_path: &Path, cfg: &Config, out: &Path) -> anyhow::Result<Expo
         policy_version: policies.version,
         graphs: Phase::ALL.iter().map(|p| (p.name(), format!("{}.onnx", p.name()))).collect(),
         observation: ObservationInfo {
-            names: Observation::NAMES,
+            names: &Observation::NAMES[..policies.take_off.inputs()],
             units: "m, m/s, rad, N (sums over a pair of feet), rad/s; joint values are the mean of a \
-                    group's two joints",
-            scale_in_graph: Observation::SCALE,
+                    group's two joints; the target (x_d, z_d) in m",
+            scale_in_graph: &Observation::SCALE[..policies.take_off.inputs()],
         },
         action: ActionInfo {
             names: Action::NAMES,
@@ -284,7 +286,8 @@ fn one_jump(policies: &PolicySet, cfg: &Config, model: Arc<RobotModel>) -> anyho
     let mut steps = Vec::new();
     while let Some(phase) = env.phase() {
         let action = policies.get(phase).mean_action(&obs.scaled());
-        steps.push(JumpStep { phase: phase.name(), obs: obs.to_array(), action });
+        let n = policies.get(phase).inputs();
+        steps.push(JumpStep { phase: phase.name(), obs: obs.to_array()[..n].to_vec(), action });
         obs = env.step(&action).obs;
     }
     Ok(steps)

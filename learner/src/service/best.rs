@@ -101,6 +101,11 @@ impl BestRecord {
     }
 }
 
+/// The target an episode was aimed at.
+fn target(e: &pb::EpisodeReport) -> [f32; 2] {
+    [e.x_d, e.z_d]
+}
+
 pub struct Best {
     run: Arc<RunDir>,
     cfg: Config,
@@ -121,7 +126,8 @@ impl Best {
         let (score, full) = {
             let recent = shared.recent.lock().unwrap_or_else(|e| e.into_inner());
             let full = recent.len() >= RECENT && recent.iter().all(|e| e.policy_version > 0);
-            let sum: f64 = recent.iter().map(|e| self.cfg.jump_score(e.x_i, e.z_i, e.touched_down)).sum();
+            let sum: f64 =
+                recent.iter().map(|e| self.cfg.jump_score_at(target(e), e.x_i, e.z_i, e.touched_down)).sum();
             (sum / recent.len().max(1) as f64, full)
         };
         if !full {

@@ -634,7 +634,7 @@ fn progress_loop(
 /// One line of `episodes.csv` (`run_dir::EPISODE_HEADER`).
 fn episode_line(n: u64, actor: u32, e: &tgpo_proto::pb::EpisodeReport) -> String {
     format!(
-        "{n},{actor},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+        "{n},{actor},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
         e.env_id,
         e.episode_id,
         e.policy_version,
@@ -648,7 +648,9 @@ fn episode_line(n: u64, actor: u32, e: &tgpo_proto::pb::EpisodeReport) -> String
         e.lambda,
         e.take_off_factor,
         e.return_take_off,
-        e.return_flight_landing
+        e.return_flight_landing,
+        e.x_d,
+        e.z_d
     )
 }
 

@@ -149,6 +149,17 @@ pub struct TaskConfig {
     pub x_d: f32,
     /// Target height above stance z_d, m, 0.01..=2. Default 0.4.
     pub z_d: f32,
+    /// **[reading]** The target-conditioned reading (docs/METHOD.md §11): each training
+    /// episode draws its target (x_d, z_d) uniformly from `x_d_range` × `z_d_range`, both
+    /// phases' networks read it (the observation's last two values), and the rewards and λ use
+    /// it. `x_d`, `z_d` stay the target of `actor eval` without `--target`. Default false: the
+    /// paper's one target, and networks that read the robot's 17 values only.
+    pub target_conditioned: bool,
+    /// The range of x_d drawn per episode under `target_conditioned`, m, [low, high] within
+    /// `x_d`'s bounds. Default [0.10, 0.50].
+    pub x_d_range: [f32; 2],
+    /// The range of z_d, m, [low, high] within `z_d`'s bounds. Default [0.15, 0.40].
+    pub z_d_range: [f32; 2],
     /// Episode step limit N in control steps, both phases together, 1..=10000. Default 150.
     pub max_steps: usize,
     /// The take-off phase's deadline: control steps without lift-off before the phase fails,
@@ -224,6 +235,9 @@ impl Default for TaskConfig {
             z_s: 0.35,
             x_d: 0.4,
             z_d: 0.4,
+            target_conditioned: false,
+            x_d_range: [0.10, 0.50],
+            z_d_range: [0.15, 0.40],
             max_steps: 150,
             take_off_max_steps: 50,
             settle_s: 1.0,
@@ -420,6 +434,62 @@ impl TaskConfig {
             ..d
         }
     }
+
+    /// The config's fixed target p_d = (x_d, z_d).
+    pub fn target(&self) -> [f32; 2] {
+        [self.x_d, self.z_d]
+    }
+
+    /// How many of the observation's values the networks read: the robot's 17, or all 19
+    /// with the target under `target_conditioned` (docs/METHOD.md §11).
+    pub fn policy_inputs(&self) -> usize {
+        if self.target_conditioned {
+            crate::spaces::Observation::DIM
+        } else {
+            crate::spaces::Observation::ROBOT_DIM
+        }
+    }
+
+    /// Fixes the target of every episode (`actor eval --target`, a grid cell): a range of one
+    /// point, and the fixed target.
+    pub fn fix_target(&mut self, p_d: [f32; 2]) {
+        self.set_target_ranges([[p_d[0]; 2], [p_d[1]; 2]]);
+    }
+
+    /// The ranges targets are drawn from (`actor --target`); when both are one point, that
+    /// point is also the fixed target `x_d`, `z_d`.
+    pub fn set_target_ranges(&mut self, [x, z]: [[f32; 2]; 2]) {
+        (self.x_d_range, self.z_d_range) = (x, z);
+        if x[0] == x[1] && z[0] == z[1] {
+            (self.x_d, self.z_d) = (x[0], z[0]);
+        }
+    }
+}
+
+/// Parses a target or a range of targets, `X,Z` with each of X and Z a value or `LOW:HIGH`, m
+/// (`actor --target 0.4,0.4`, `--target 0.1:0.5,0.15:0.4`): the x and z ranges.
+pub fn parse_targets(s: &str) -> Result<[[f32; 2]; 2], String> {
+    let part = |p: &str, name: &str| -> Result<[f32; 2], String> {
+        let num = |v: &str| {
+            v.trim()
+                .parse::<f32>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| format!("{name} {v:?} is not a number"))
+        };
+        let r = match p.split_once(':') {
+            Some((lo, hi)) => [num(lo)?, num(hi)?],
+            None => [num(p)?; 2],
+        };
+        if r[0] > r[1] {
+            return Err(format!("{name} range {}:{} has low above high", r[0], r[1]));
+        }
+        Ok(r)
+    };
+    match s.split(',').collect::<Vec<_>>()[..] {
+        [x, z] => Ok([part(x, "x_d")?, part(z, "z_d")?]),
+        _ => Err(format!("target {s:?}: expected X,Z (each a value or LOW:HIGH, metres)")),
+    }
 }
 
 /// Eq. (11)'s distance of p from the target p_d, ς_x e_x + ς_z e_z: e is the shortfall below
@@ -509,6 +579,16 @@ pub(super) fn validate(c: &Config) -> Result<(), Invalid> {
     ];
     for (key, value, lo, hi) in checks.into_iter().chain(weights.map(|(k, v)| (k, v, 0.0, 1e4))) {
         in_range(key, value, lo, hi)?;
+    }
+    for (key, [lo, hi], min, max) in
+        [("task.x_d_range", t.x_d_range, 0.0, 2.0), ("task.z_d_range", t.z_d_range, 0.01, 2.0)]
+    {
+        if !(lo.is_finite() && hi.is_finite() && min <= lo && lo <= hi && hi <= max) {
+            return Err(Invalid::new(
+                key,
+                format!("[{lo}, {hi}] is not an interval within [{min}, {max}] m (low ≤ high)"),
+            ));
+        }
     }
     let [lo, hi] = t.landed_pitch_deg;
     if !(lo.is_finite() && hi.is_finite() && -90.0 <= lo && lo < hi && hi <= 90.0) {

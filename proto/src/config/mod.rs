@@ -153,11 +153,15 @@ impl Config {
     /// `landed` (and stood), else max(0, 1 − D(p) / D(0)) with D the distance of eq. (11)
     /// ([`RewardConfig::target_distance`]): 1 is a landed jump on the target, 0 no jump.
     pub fn jump_score(&self, x: f32, z: f32, landed: bool) -> f64 {
+        self.jump_score_at(self.task.target(), x, z, landed)
+    }
+
+    /// [`Self::jump_score`] of a jump aimed at `p_d` (the episode's own target).
+    pub fn jump_score_at(&self, p_d: [f32; 2], x: f32, z: f32, landed: bool) -> f64 {
         if !landed {
             return 0.0;
         }
-        let (t, r) = (&self.task, &self.reward);
-        let p_d = [t.x_d, t.z_d];
+        let r = &self.reward;
         (1.0 - r.target_distance([x, z], p_d) / r.target_distance([0.0, 0.0], p_d)).max(0.0) as f64
     }
 

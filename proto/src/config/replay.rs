@@ -10,7 +10,7 @@ use super::{in_range, off_or_in_range, Invalid};
 #[serde(deny_unknown_fields, default)]
 pub struct ReplayConfig {
     /// Rows per phase table; beyond it the oldest row goes (FIFO). 1..=100,000,000.
-    /// Default 1,000,000 (docs/METHOD.md §7). A row is 256 bytes.
+    /// Default 1,000,000 (docs/METHOD.md §7). A row is 272 bytes.
     pub capacity: usize,
     /// Rows a table must hold before it is sampled, 0..=capacity. Default 1,000.
     pub min_size_to_sample: u64,
