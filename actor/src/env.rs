@@ -64,7 +64,7 @@ pub struct TouchDown {
 pub struct EpisodeSummary {
     pub seed: u64,
     /// The episode's target p_d = (x_d, z_d), m (drawn per episode under
-    /// `task.target_conditioned`, docs/METHOD.md §11).
+    /// `task.target_conditioned`, docs/METHOD.md §10).
     #[serde(default)]
     pub target: Point,
     /// Control steps, both phases (the settle window not counted).
@@ -164,7 +164,7 @@ enum Stage {
 
 /// Mixed into the episode seed for its variation's stream.
 const VARIATION_SALT: u64 = 0x9e37_79b9_7f4a_7c15;
-/// Mixed into the episode seed for its target's stream (docs/METHOD.md §11).
+/// Mixed into the episode seed for its target's stream (docs/METHOD.md §10).
 const TARGET_SALT: u64 = 0x2545_f491_4f6c_dd1d;
 
 /// Success conditions of the settle window (docs/METHOD.md §5).
@@ -331,7 +331,7 @@ impl JumpEnv {
         self.fixed_target = p_d;
     }
 
-    /// The target of the episode of `seed` (docs/METHOD.md §11): fixed, drawn from its own
+    /// The target of the episode of `seed` (docs/METHOD.md §10): fixed, drawn from its own
     /// stream (so that the reset noise stays the seed's), or the config's.
     fn draw_target(&self, seed: u64) -> Point {
         let t = &self.cfg.task;
@@ -781,7 +781,7 @@ impl JumpEnv {
             _ => self.jump,
         };
         // The previous jump, moved with its target onto this one's: eq. (23) compares the two
-        // episodes' errors p_d − p (the same as written when the target is fixed, §11).
+        // episodes' errors p_d − p (the same as written when the target is fixed, §10).
         let prev = reward::previous_on_target(self.history, p_d);
         let lambda = reward::lambda_guide(p_d, p_i, prev);
         let g = reward::lambda_effective(lambda, w.lambda, w.lambda_min)

@@ -1,5 +1,5 @@
 //! `actor eval --grid N`: a policy commanded over an N × N grid of the config's target range
-//! (`task.x_d_range` × `task.z_d_range`, docs/METHOD.md §11), `--jumps` mean-action test jumps
+//! (`task.x_d_range` × `task.z_d_range`, docs/METHOD.md §10), `--jumps` mean-action test jumps
 //! per target from the same seeds: per-target table (`grid.md`), JSON (`grid.json`) and a
 //! figure of commanded against achieved (x, z) (`grid.svg`). `actor eval --target X,Z` is the
 //! one-target case of the ordinary evaluation.

@@ -16,7 +16,7 @@
 //!   (`TransitionSink`); [`weights`]: where weights come from (`WeightSource`).
 //! - [`service`]: the training role; [`evaluator`]: the evaluation role.
 //! - [`bench`]: the `actor bench` figures.
-//! - [`grid`]: `actor eval --grid`, a policy commanded over a grid of targets (§11).
+//! - [`grid`]: `actor eval --grid`, a policy commanded over a grid of targets (§10).
 //! - [`variation`], [`perturb_eval`]: the perturbed worlds and `actor eval --perturb`.
 //! - [`render`]: the jump in 3D (`actor eval --gif`, the dashboard's frames); [`view`]:
 //!   `actor view`, the dashboard's player for a saved policy.

@@ -48,7 +48,7 @@ struct Cli {
     #[arg(long, env = "TGPO_TLS_DOMAIN")]
     tls_domain: Option<String>,
     /// Collect for these targets instead of the run's ranges (a target-conditioned run, docs/METHOD.md
-    /// §11): `X,Z` in metres, each a value or a range `LOW:HIGH` (e.g. 0.4,0.4 or 0.1:0.5,0.3).
+    /// §10): `X,Z` in metres, each a value or a range `LOW:HIGH` (e.g. 0.4,0.4 or 0.1:0.5,0.3).
     #[arg(long, value_name = "X,Z", value_parser = tgpo_proto::config::parse_targets)]
     target: Option<[[f32; 2]; 2]>,
     /// Stop, as on SIGTERM, when the process that started this one exits (the learner passes

@@ -130,7 +130,7 @@ pub fn lambda_guide(p_d: Point, p_i: Point, p_prev: Option<Point>) -> f32 {
     cos.acos() / std::f32::consts::PI
 }
 
-/// p_{i−1} for eq. (23) when targets change between episodes (docs/METHOD.md §11): the previous
+/// p_{i−1} for eq. (23) when targets change between episodes (docs/METHOD.md §10): the previous
 /// jump p_{i−1}, moved with its own target onto this episode's `p_d`, so that λ compares the two
 /// episodes' errors p_d − p. With the same target it is p_{i−1} itself.
 pub fn previous_on_target(prev: Option<(Point, Point)>, p_d: Point) -> Option<Point> {

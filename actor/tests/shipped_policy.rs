@@ -1,4 +1,4 @@
-//! The trained default policy shipped in `assets/policies/` still jumps in this environment:
+//! The trained policies shipped in `assets/policies/` still jump in this environment:
 //! a change to the physics, the actuator, the observation or the action mapping that breaks
 //! it fails here (retrain and re-ship it with the README's main command if the change is
 //! meant). The bounds sit below what it measured when shipped (docs/RESULTS.md).
@@ -25,5 +25,38 @@ fn the_shipped_default_policy_jumps_and_lands() {
         r.mean_displacement_m,
         r.mean_height_m,
         100.0 * r.success_rate
+    );
+}
+
+/// Issue 18's bar for one policy over a range of targets: over the 5 × 5 grid of
+/// `targets.toml`'s range, 10 test jumps per target, mean |x_i − x_d| and |z_i − z_d| at most
+/// 0.05 m and at least 90 % landed and standing.
+#[test]
+fn the_shipped_targets_policy_hits_the_grid_of_targets() {
+    let cfg = Config::load(&resolve_asset(Path::new("assets/configs/targets.toml"))).unwrap();
+    let blob = std::fs::read(resolve_asset(Path::new("assets/policies/targets.safetensors"))).unwrap();
+    let policies = PolicySet::from_blob(&blob).unwrap();
+    assert!(policies.target_conditioned(), "the targets policy reads the target");
+    let r = tgpo_actor::grid::run(&policies, &cfg, 5, 10, 1_000_000, &|_, _| {}).unwrap();
+    let table = tgpo_actor::grid::table_markdown(&r);
+    eprintln!("{table}");
+    assert!(
+        r.mean_abs_error_x_m <= 0.05 && r.mean_abs_error_z_m <= 0.05 && r.success_rate >= 0.9,
+        "errors {:.3} m, {:.3} m, {:.0} % standing: under the bar\n{table}",
+        r.mean_abs_error_x_m,
+        r.mean_abs_error_z_m,
+        100.0 * r.success_rate
+    );
+    // The same policy at the paper's target passes the fixed-target bar too.
+    let mut at = cfg.clone();
+    at.task.fix_target([0.4, 0.4]);
+    let (e, _) = evaluate(&policies, &at, 50, 1_000_000).unwrap();
+    assert!(
+        at.training.bar.passes(e.mean_displacement_m as f64, e.mean_height_m as f64, e.success_rate as f64),
+        "at (0.40, 0.40): {:.3} m, {:.3} m, {:.0} %\n{}",
+        e.mean_displacement_m,
+        e.mean_height_m,
+        100.0 * e.success_rate,
+        table_markdown(&e)
     );
 }

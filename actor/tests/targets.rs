@@ -1,4 +1,4 @@
-//! The target-conditioned reading (docs/METHOD.md §11): each episode's target, drawn or fixed,
+//! The target-conditioned reading (docs/METHOD.md §10): each episode's target, drawn or fixed,
 //! is in both phases' observations and in the rewards that use p_d.
 
 mod common;

@@ -36,7 +36,7 @@ pub struct Agent {
 
 impl Agent {
     /// A fresh agent for the shared observation and action layouts (`tgpo_proto::spaces`),
-    /// reading the robot's values or, target-conditioned, the target too (docs/METHOD.md §11);
+    /// reading the robot's values or, target-conditioned, the target too (docs/METHOD.md §10);
     /// every network's initialization and noise stream derive from `seed`.
     pub fn new(cfg: &Config, seed: u64) -> Result<Self> {
         Self::with_dims(cfg.task.policy_inputs(), ACT_DIM, cfg, seed)

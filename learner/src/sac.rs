@@ -60,7 +60,7 @@ impl Batch {
     }
 
     /// The batch with the first `n` values of each observation: what networks of `n` inputs
-    /// read of the stored layout (docs/METHOD.md §11).
+    /// read of the stored layout (docs/METHOD.md §10).
     pub fn inputs(&self, n: usize) -> Result<Self> {
         Ok(Self {
             obs: first_columns(&self.obs, n)?,

@@ -49,7 +49,7 @@ pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "
 /// `Transition` field changes, so that old actors are refused rather than misread.
 /// 2: the reward term `stand` (the row's last padding word).
 /// 3: the episode's target (x_d, z_d) at the end of both observations (19 values; the
-/// target-conditioned reading, docs/METHOD.md §11).
+/// target-conditioned reading, docs/METHOD.md §10).
 pub const LAYOUT_VERSION: u32 = 3;
 
 /// This build's layout, as sent on the wire.

@@ -89,7 +89,7 @@ impl PolicyNet {
     }
 
     /// How many of the observation's values the network reads: [`Observation::ROBOT_DIM`]
-    /// (a fixed-target policy) or [`Observation::DIM`] (target-conditioned, docs/METHOD.md §11).
+    /// (a fixed-target policy) or [`Observation::DIM`] (target-conditioned, docs/METHOD.md §10).
     pub fn inputs(&self) -> usize {
         self.layers[0].n_in
     }
@@ -249,7 +249,7 @@ impl PolicySet {
         Ok(Self { version, incarnation, run_id, take_off, flight_landing })
     }
 
-    /// Whether the policies read the episode's target (docs/METHOD.md §11).
+    /// Whether the policies read the episode's target (docs/METHOD.md §10).
     pub fn target_conditioned(&self) -> bool {
         self.take_off.inputs() == Observation::DIM
     }

@@ -1,5 +1,5 @@
 //! The observation (19 values: the robot's 17 and the episode's target, docs/METHOD.md §3,
-//! §11) and action (12 values, §4) layouts and the two phases, defined once for every process:
+//! §10) and action (12 values, §4) layouts and the two phases, defined once for every process:
 //! the simulator fills them, the networks read them, the wire carries them.
 
 use serde::{Deserialize, Serialize};
@@ -76,7 +76,7 @@ pub struct Observation {
     /// Joint velocities by joint group.
     pub qd: [f32; 4],
     /// The episode's target p_d = (x_d, z_d) of eq. (11), m: the config's fixed target, or
-    /// the one drawn for the episode in the target-conditioned reading (docs/METHOD.md §11).
+    /// the one drawn for the episode in the target-conditioned reading (docs/METHOD.md §10).
     pub x_d: f32,
     pub z_d: f32,
 }

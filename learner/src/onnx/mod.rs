@@ -1,7 +1,7 @@
 //! `learner export-onnx`: both phases' policies as ONNX graphs, for runtimes outside Rust
 //! (onnxruntime, a robot's controller). Each graph is the mean action of docs/METHOD.md §7's
 //! tanh-Gaussian actor, with the observation scaling of §3 inside it:
-//! `obs [N, 17]` (a fixed-target policy; `[N, 19]` with the target, docs/METHOD.md §11) in physical units → `action [N, 12]` = tanh(μ) in [−1, 1]. The mapping of
+//! `obs [N, 17]` (a fixed-target policy; `[N, 19]` with the target, docs/METHOD.md §10) in physical units → `action [N, 12]` = tanh(μ) in [−1, 1]. The mapping of
 //! actions onto eq. (1)'s command (§4) and the phase switch are written beside the graphs, in
 //! `policy.json`, with one test jump's observations and actions (`jump.json`) to check a port.
 

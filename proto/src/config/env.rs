@@ -149,7 +149,7 @@ pub struct TaskConfig {
     pub x_d: f32,
     /// Target height above stance z_d, m, 0.01..=2. Default 0.4.
     pub z_d: f32,
-    /// **[reading]** The target-conditioned reading (docs/METHOD.md §11): each training
+    /// **[reading]** The target-conditioned reading (docs/METHOD.md §10): each training
     /// episode draws its target (x_d, z_d) uniformly from `x_d_range` × `z_d_range`, both
     /// phases' networks read it (the observation's last two values), and the rewards and λ use
     /// it. `x_d`, `z_d` stay the target of `actor eval` without `--target`. Default false: the
@@ -441,7 +441,7 @@ impl TaskConfig {
     }
 
     /// How many of the observation's values the networks read: the robot's 17, or all 19
-    /// with the target under `target_conditioned` (docs/METHOD.md §11).
+    /// with the target under `target_conditioned` (docs/METHOD.md §10).
     pub fn policy_inputs(&self) -> usize {
         if self.target_conditioned {
             crate::spaces::Observation::DIM
