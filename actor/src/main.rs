@@ -49,7 +49,7 @@ struct Cli {
     tls_domain: Option<String>,
     /// Collect for these targets instead of the run's ranges (a target-conditioned run, docs/METHOD.md
     /// §10): `X,Z` in metres, each a value or a range `LOW:HIGH` (e.g. 0.4,0.4 or 0.1:0.5,0.3).
-    #[arg(long, value_name = "X,Z", value_parser = tgpo_proto::config::parse_targets)]
+    #[arg(long, env = "TGPO_TARGET", value_name = "X,Z", value_parser = tgpo_proto::config::parse_targets)]
     target: Option<[[f32; 2]; 2]>,
     /// Stop, as on SIGTERM, when the process that started this one exits (the learner passes
     /// it to its local actors, so that a learner killed outright leaves no actor behind).

@@ -505,3 +505,78 @@ fn a_killed_learner_leaves_no_local_actor_behind() {
         pids.iter().all(|p| exited(*p))
     });
 }
+
+/// The targets of the episodes each actor reported, from `episodes.csv` (`x_d`, `z_d` columns).
+fn episode_targets(run: &Path) -> std::collections::BTreeMap<String, Vec<(f32, f32)>> {
+    let text = std::fs::read_to_string(run.join("episodes.csv")).unwrap_or_default();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect("episodes.csv column");
+    let (a, x, z) = (col("actor"), col("x_d"), col("z_d"));
+    let mut by_actor = std::collections::BTreeMap::<String, Vec<(f32, f32)>>::new();
+    for f in lines.map(|l| l.split(',').collect::<Vec<_>>()).filter(|f| f.len() == header.len()) {
+        by_actor.entry(f[a].to_string()).or_default().push((f[x].parse().unwrap(), f[z].parse().unwrap()));
+    }
+    by_actor
+}
+
+#[test]
+fn an_actor_collects_for_the_targets_it_is_given() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write_config(dir.path(), "targets");
+    let text = std::fs::read_to_string(&cfg).unwrap() + "[task]\ntarget_conditioned = true\n";
+    std::fs::write(&cfg, text).unwrap();
+    let run = dir.path().join("run");
+    let args = run_args(&cfg, &run);
+    let (mut learner, url, _) = start_learner(&args, &dir.path().join("learner.log"));
+    let spawn = |target: &str, log: &str| {
+        let f = std::fs::File::create(dir.path().join(log)).unwrap();
+        Proc::spawn(
+            "actor",
+            Command::new(bin("actor"))
+                .args(["--learner-addr", &url, "--target", target, "--max-episodes", "12"])
+                .stdout(Stdio::null())
+                .stderr(f),
+        )
+    };
+    // One actor on one target, one on a band of x_d at a fixed z_d; the run's range is wider.
+    let mut fixed = spawn("0.25,0.2", "fixed.log");
+    let mut band = spawn("0.3:0.35,0.3", "band.log");
+    assert!(fixed.wait(Duration::from_secs(120)).success());
+    assert!(band.wait(Duration::from_secs(120)).success());
+    learner.signal("-TERM");
+    assert!(learner.wait(Duration::from_secs(60)).success());
+    // Two actors, 12 episodes each: one all on its target, the other all in its band.
+    let by_actor = episode_targets(&run);
+    let groups: Vec<&Vec<(f32, f32)>> = by_actor.values().collect();
+    assert_eq!(groups.iter().map(|g| g.len()).collect::<Vec<_>>(), [12, 12], "{by_actor:?}");
+    let (one, band) =
+        if groups[0][0] == (0.25, 0.2) { (groups[0], groups[1]) } else { (groups[1], groups[0]) };
+    assert!(one.iter().all(|p| *p == (0.25, 0.2)), "{one:?}");
+    assert!(band.iter().all(|(x, z)| (0.3..=0.35).contains(x) && *z == 0.3), "{band:?}");
+    assert!(band.iter().any(|p| *p != band[0]), "x_d is drawn in the band: {band:?}");
+}
+
+#[test]
+fn a_target_for_a_fixed_target_run_or_a_malformed_one_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new(bin("actor"))
+        .args(["--learner-addr", "http://127.0.0.1:1", "--target", "0.3"])
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("X,Z"));
+    let cfg = write_config(dir.path(), "fixed");
+    let run = dir.path().join("run");
+    let args = run_args(&cfg, &run);
+    let (mut learner, url, _) = start_learner(&args, &dir.path().join("learner.log"));
+    let o = Command::new(bin("actor"))
+        .args(["--learner-addr", &url, "--target", "0.3,0.3"])
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("not target-conditioned"), "{err}");
+    learner.signal("-TERM");
+    assert!(learner.wait(Duration::from_secs(60)).success());
+}
