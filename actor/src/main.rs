@@ -142,6 +142,65 @@ fn load_config(path: Option<&PathBuf>) -> anyhow::Result<Config> {
     })
 }
 
+/// `actor eval --grid N`: the policy commanded over an N × N grid of targets.
+fn eval_grid(opts: &tgpo_actor::eval::EvalOptions, n: usize) -> anyhow::Result<()> {
+    let (policies, cfg) = tgpo_actor::eval::load(opts)?;
+    let bar = indicatif::ProgressBar::new((n * n) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} targets, {elapsed} ({eta} left)")
+            .context("progress template")?,
+    );
+    let r = tgpo_actor::grid::run(&policies, &cfg, n, opts.jumps, opts.seed, &|done, _| {
+        bar.set_position(done as u64)
+    })?;
+    bar.finish_and_clear();
+    tgpo_actor::grid::write(&r, &opts.out)?;
+    println!(
+        "{}",
+        serde_json::json!({"mean_abs_error_x_m": r.mean_abs_error_x_m, "mean_abs_error_z_m": r.mean_abs_error_z_m,
+            "success_rate": r.success_rate, "targets": r.targets.len(), "jumps_per_target": opts.jumps,
+            "policy_version": r.policy_version, "out": opts.out.display().to_string()})
+    );
+    Ok(())
+}
+
+/// `actor eval --perturb NAME|all`: test jumps at the ends and middle of each perturbation.
+fn eval_perturb(opts: &tgpo_actor::eval::EvalOptions, which: &str) -> anyhow::Result<()> {
+    let (policies, cfg) = tgpo_actor::eval::load(opts)?;
+    let bar = indicatif::ProgressBar::new_spinner();
+    let progress = |what: &str| {
+        bar.set_message(what.to_string());
+        bar.tick();
+    };
+    let r = tgpo_actor::perturb_eval::run(&policies, &cfg, which, opts.jumps, opts.seed, &progress)?;
+    bar.finish_and_clear();
+    tgpo_actor::perturb_eval::write(&r, &opts.out)?;
+    let summary: serde_json::Map<String, serde_json::Value> = r
+        .perturbations
+        .iter()
+        .map(|(k, v)| (k.clone(), serde_json::json!(v.iter().map(|l| l.success_rate).collect::<Vec<_>>())))
+        .collect();
+    println!(
+        "{}",
+        serde_json::json!({"success_rate": r.success_rate, "mean_displacement_m": r.mean_displacement_m,
+            "mean_height_m": r.mean_height_m, "nominal_success_rate": r.nominal.success_rate,
+            "perturbations": summary, "out": opts.out.display().to_string()})
+    );
+    Ok(())
+}
+
+/// `actor eval`: Table 3 and the figures of --jumps test jumps.
+fn eval_jumps(opts: &tgpo_actor::eval::EvalOptions) -> anyhow::Result<()> {
+    let r = tgpo_actor::eval::run(opts)?;
+    println!(
+        "{}",
+        serde_json::json!({"mean_displacement_m": r.mean_displacement_m, "mean_height_m": r.mean_height_m,
+            "success_rate": r.success_rate, "jumps": r.jumps.len(), "policy_version": r.policy_version,
+            "out": opts.out.display().to_string()})
+    );
+    Ok(())
+}
+
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     let Some(command) = cli.command else {
@@ -181,86 +240,14 @@ fn main() -> anyhow::Result<()> {
             let report = tgpo_actor::bench::run(&cfg, model, seconds, seed);
             println!("{}", serde_json::to_string(&report).context("serializing the report")?);
         }
-        Command::Eval { checkpoint, config, jumps, seed, out, grid: Some(n), .. } => {
-            let opts = tgpo_actor::eval::EvalOptions {
-                checkpoint,
-                config,
-                jumps,
-                seed,
-                out: out.clone(),
-                gif: false,
-                target: None,
-            };
-            let (policies, cfg) = tgpo_actor::eval::load(&opts)?;
-            let bar = indicatif::ProgressBar::new((n * n) as u64);
-            bar.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{bar:30} {pos}/{len} targets, {elapsed} ({eta} left)",
-                )
-                .context("progress template")?,
-            );
-            let r = tgpo_actor::grid::run(&policies, &cfg, n, jumps, seed, &|done, _| {
-                bar.set_position(done as u64)
-            })?;
-            bar.finish_and_clear();
-            tgpo_actor::grid::write(&r, &out)?;
-            println!(
-                "{}",
-                serde_json::json!({"mean_abs_error_x_m": r.mean_abs_error_x_m, "mean_abs_error_z_m": r.mean_abs_error_z_m,
-                    "success_rate": r.success_rate, "targets": r.targets.len(), "jumps_per_target": jumps,
-                    "policy_version": r.policy_version, "out": out.display().to_string()})
-            );
-        }
-        Command::Eval { checkpoint, config, jumps, seed, out, perturb: Some(which), target, .. } => {
-            let opts = tgpo_actor::eval::EvalOptions {
-                checkpoint,
-                config,
-                jumps,
-                seed,
-                out: out.clone(),
-                gif: false,
-                target,
-            };
-            let (policies, cfg) = tgpo_actor::eval::load(&opts)?;
-            let bar = indicatif::ProgressBar::new_spinner();
-            let progress = |what: &str| {
-                bar.set_message(what.to_string());
-                bar.tick();
-            };
-            let r = tgpo_actor::perturb_eval::run(&policies, &cfg, &which, jumps, seed, &progress)?;
-            bar.finish_and_clear();
-            tgpo_actor::perturb_eval::write(&r, &out)?;
-            let summary: serde_json::Map<String, serde_json::Value> = r
-                .perturbations
-                .iter()
-                .map(|(k, v)| {
-                    (k.clone(), serde_json::json!(v.iter().map(|l| l.success_rate).collect::<Vec<_>>()))
-                })
-                .collect();
-            println!(
-                "{}",
-                serde_json::json!({"success_rate": r.success_rate, "mean_displacement_m": r.mean_displacement_m,
-                    "mean_height_m": r.mean_height_m, "nominal_success_rate": r.nominal.success_rate,
-                    "perturbations": summary, "out": out.display().to_string()})
-            );
-        }
-        Command::Eval { checkpoint, config, jumps, seed, out, perturb: None, gif, target, grid: None } => {
-            let opts = tgpo_actor::eval::EvalOptions {
-                checkpoint,
-                config,
-                jumps,
-                seed,
-                out: out.clone(),
-                gif,
-                target,
-            };
-            let r = tgpo_actor::eval::run(&opts)?;
-            println!(
-                "{}",
-                serde_json::json!({"mean_displacement_m": r.mean_displacement_m, "mean_height_m": r.mean_height_m,
-                    "success_rate": r.success_rate, "jumps": r.jumps.len(), "policy_version": r.policy_version,
-                    "out": out.display().to_string()})
-            );
+        Command::Eval { checkpoint, config, jumps, seed, out, perturb, gif, target, grid } => {
+            // clap keeps --grid, --perturb, --gif and --target from conflicting combinations.
+            let opts = tgpo_actor::eval::EvalOptions { checkpoint, config, jumps, seed, out, gif, target };
+            match (grid, perturb) {
+                (Some(n), _) => eval_grid(&opts, n)?,
+                (None, Some(which)) => eval_perturb(&opts, &which)?,
+                (None, None) => eval_jumps(&opts)?,
+            }
         }
         Command::View { checkpoint, config, addr, seed } => {
             let opts = tgpo_actor::eval::EvalOptions {

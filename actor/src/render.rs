@@ -441,6 +441,7 @@ pub fn jump_json(
         "displacement_m": j.map(|j| j.displacement_m), "height_m": j.map(|j| j.height_m),
         "success": j.map(|j| j.success), "failure": j.and_then(|j| j.failure.clone()),
     });
-    v["target"] = serde_json::json!([cfg.task.x_d, cfg.task.z_d]);
+    // The jump's own target: drawn from the ranges when the policy is target-conditioned.
+    v["target"] = serde_json::json!(j.map_or([cfg.task.x_d, cfg.task.z_d], |j| j.target));
     Ok(v)
 }

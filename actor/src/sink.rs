@@ -23,6 +23,12 @@ use tracing::warn;
 /// The largest message an actor sends or takes from the replay.
 const MAX_MESSAGE: usize = 64 << 20;
 
+/// A replay's answer that retrying cannot change: credentials or a request it refuses.
+fn refused(s: &tonic::Status) -> bool {
+    use tonic::Code::*;
+    matches!(s.code(), Unauthenticated | PermissionDenied | InvalidArgument)
+}
+
 /// One way to the replay.
 pub trait TransitionSink {
     /// `shm` or `grpc`, as reported to the learner.
@@ -156,7 +162,11 @@ pub struct Delivery {
 }
 
 impl Delivery {
-    /// Connects at once; the error of the first try is returned (the actor cannot start).
+    /// Connects at once. A replay that does not answer yet (it starts after the actor, or is
+    /// restarting) is not an error: the actor starts without a sink, its episodes wait in the
+    /// buffer, and the connection is retried with backoff. What no retry can mend is: shared
+    /// memory asked of a replay that serves none, and credentials or a request the replay
+    /// refuses.
     pub fn connect(
         want: TransportChoice,
         addr: ReplayAddress,
@@ -179,14 +189,31 @@ impl Delivery {
             retry_at: Instant::now(),
             connecting: None,
         };
-        d.sink = Some(match d.open_shm() {
-            Some(s) => s?,
-            None => d.grpc_sink(d.rt.block_on(GrpcWriter::connect(
-                &d.addr.grpc_url,
-                &d.addr.creds,
-                MAX_MESSAGE,
-            ))?),
-        });
+        if d.want == TransportChoice::Shm && d.addr.shm_service.is_empty() {
+            if let Some(Err(e)) = d.open_shm() {
+                return Err(e);
+            }
+        }
+        let first: anyhow::Result<Box<dyn TransitionSink>> = match d.open_shm() {
+            Some(s) => s,
+            None => match d.rt.block_on(GrpcWriter::connect(&d.addr.grpc_url, &d.addr.creds, MAX_MESSAGE)) {
+                Ok(w) => Ok(d.grpc_sink(w)),
+                Err(s) if refused(&s) => {
+                    anyhow::bail!("replay {}: refused: {} ({:?})", d.addr.grpc_url, s.message(), s.code())
+                }
+                Err(s) => Err(s.into()),
+            },
+        };
+        match first {
+            Ok(s) => d.sink = Some(s),
+            Err(e) => {
+                warn!(
+                    "replay unavailable at start: {e}; episodes wait in the buffer (retrying in {:?})",
+                    d.backoff
+                );
+                d.retry_at = Instant::now() + d.backoff;
+            }
+        }
         Ok(d)
     }
 

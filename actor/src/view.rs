@@ -48,7 +48,8 @@ async fn handle(
         "/app.js" => respond(StatusCode::OK, "text/javascript; charset=utf-8", APP_JS),
         "/api/status" => {
             let s = json!({"mode": "view", "checkpoint": v.checkpoint, "seed": v.seed,
-                "policy_version": v.policies.version, "target": [v.cfg.task.x_d, v.cfg.task.z_d]});
+                "policy_version": v.policies.version,
+                "target": (!v.cfg.task.target_conditioned).then_some([v.cfg.task.x_d, v.cfg.task.z_d])});
             respond(StatusCode::OK, "application/json", s.to_string())
         }
         "/api/jump" => {

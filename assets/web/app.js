@@ -112,11 +112,12 @@ async function loadCurves() {
 function drawCurves() {
   if (!curves || !curves.episode) return;
   const x = curves.episode;
-  const t = status ? status.target : [0.4, 0.4];
+  // A target-conditioned run has no one target: its episodes' targets are drawn from ranges.
+  const t = status ? status.target : null;
   chart($("chart_jump"), [
     { x, y: curves.z_i, color: "#2a6fdb", label: "z_i (m)" },
     { x, y: curves.x_i, color: "#e0812a", label: "x_i (m)" },
-  ], { xlabel: "episodes", hlines: [{ y: t[1], color: "#2a6fdb" }, { y: t[0], color: "#e0812a" }] });
+  ], { xlabel: "episodes", hlines: t ? [{ y: t[1], color: "#2a6fdb" }, { y: t[0], color: "#e0812a" }] : [] });
   chart($("chart_rates"), [
     { x, y: curves.lifted_off, color: "#2a6fdb", label: "lift-off" },
     { x, y: curves.touched_down, color: "#3a9d5d", label: "touch-down" },

@@ -345,7 +345,10 @@ fn a_replay_restart_pauses_training_and_loses_no_buffered_episode() {
     let text = std::fs::read_to_string(&cfg).unwrap();
     std::fs::write(
         &cfg,
-        text.replace("[training]\n", &format!("[training]\nreplay_url = \"http://{addr}\"\n")),
+        text.replace(
+            "[training]\n",
+            &format!("[training]\nreplay_url = \"http://{addr}\"\nactor_buffer_episodes = 2048\n"),
+        ),
     )
     .unwrap();
     let run = dir.path().join("run");
@@ -361,8 +364,11 @@ fn a_replay_restart_pauses_training_and_loses_no_buffered_episode() {
     replay.signal("-TERM");
     assert!(replay.wait(Duration::from_secs(30)).success());
     wait_until("the learner to see the replay away", Duration::from_secs(30), || c.status().replay_away);
-    wait_until("episodes buffered in the actor", Duration::from_secs(60), || {
-        c.status().actors.iter().any(|a| a.transitions_buffered > 0)
+    // An actor started while the replay is away joins and buffers its episodes.
+    let mut late = tgpo_tests::actor(&url, "auto", &dir.path().join("actor-late.log"));
+    wait_until("episodes buffered in both actors", Duration::from_secs(60), || {
+        let s = c.status();
+        s.actors.len() == 2 && s.actors.iter().all(|a| a.transitions_buffered > 0)
     });
     let away = c.status();
     assert!(away.replay_outages >= 1, "{away:?}");
@@ -380,14 +386,19 @@ fn a_replay_restart_pauses_training_and_loses_no_buffered_episode() {
         c.status().actors.iter().all(|a| a.transitions_buffered == 0 && a.transitions_acked > 0)
     });
     let s = c.status();
-    let a = &s.actors[0];
-    assert_eq!(a.transitions_dropped, 0, "{a:?}");
-    // At most the batch in flight when the replay stopped is lost, and it is counted.
-    assert!(a.transitions_lost_unacked <= 2 * 150, "{a:?}");
-    assert!(learner.child.try_wait().unwrap().is_none() && actor.child.try_wait().unwrap().is_none());
+    assert_eq!(s.actors.len(), 2, "{s:?}");
+    for a in &s.actors {
+        assert_eq!(a.transitions_dropped, 0, "{a:?}");
+        // At most the batch in flight when the replay stopped is lost, and it is counted.
+        assert!(a.transitions_lost_unacked <= 2 * 150, "{a:?}");
+    }
+    for p in [&mut learner, &mut actor, &mut late] {
+        assert!(p.child.try_wait().unwrap().is_none());
+    }
     learner.signal("-TERM");
     assert!(learner.wait(Duration::from_secs(60)).success());
     assert!(actor.wait(Duration::from_secs(30)).success());
+    assert!(late.wait(Duration::from_secs(30)).success());
 }
 
 #[test]

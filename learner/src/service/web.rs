@@ -149,7 +149,10 @@ impl Web {
             "curiosity_reward": s.curiosity_reward,
             "actors": actors, "replay": tables, "replay_away": s.replay_away,
             "best": self.best_record(),
-            "target": [self.cfg.task.x_d, self.cfg.task.z_d],
+            // A target-conditioned run draws each episode's target from ranges (METHOD.md §10).
+            "target": (!self.cfg.task.target_conditioned).then_some([self.cfg.task.x_d, self.cfg.task.z_d]),
+            "target_ranges": self.cfg.task.target_conditioned
+                .then_some([self.cfg.task.x_d_range, self.cfg.task.z_d_range]),
             "bar": self.cfg.training.bar,
         })
     }
