@@ -80,6 +80,16 @@ pub const VARIANTS: &[Variant] = &[
     ),
     ("paper_returns", "one-step targets, eq. (6) (§7)", &[("sac", "n_step", "1")]),
     (
+        "paper_sigma",
+        "ς_z = 1 as Table 2: height weighs 2/3 of distance in r_pos (§6)",
+        &[("reward", "sigma_z", "1.0")],
+    ),
+    (
+        "paper_landed",
+        "landed only inside eq. (17)'s [−10°, 20°] (§6A.5)",
+        &[("task", "landed_pitch_deg", "[-10.0, 20.0]")],
+    ),
+    (
         "paper_settle",
         "the phase ends at touch-down: no settle window, no r_stand in training (§5)",
         &[
@@ -107,6 +117,7 @@ pub const VARIANTS: &[Variant] = &[
             ("reward", "pitch_unit", "\"deg\""),
             ("reward", "pos_baseline", "\"none\""),
             ("icm", "reward_scale", "1.0"),
+            ("reward", "sigma_z", "1.0"),
             ("sac", "backup_entropy", "true"),
             ("sac", "lr_actor", "5e-4"),
             ("sac", "lr_critic", "1e-3"),

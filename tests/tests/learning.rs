@@ -77,18 +77,25 @@ fn a_short_run_of_the_default_config_learns_to_jump() {
     assert!(r1 > r0 + 10.0, "take-off return: untrained {r0:.2}, best 100 trained episodes {r1:.2}");
     assert!(z1 > z0 + 0.08, "jump height: untrained {z0:.3} m, best 100 trained episodes {z1:.3} m");
 
-    // The validation judge ran during training and kept the best-scoring validated weights.
+    // The validation judge ran during training and kept the validated weights that its rule
+    // ranks first over the whole log.
+    let lcfg = tgpo_proto::config::Config::load(&cfg).unwrap();
     let v = Log::read(&run.join("validation.csv")).unwrap();
     assert!(v.rows >= 10, "{} validations", v.rows);
-    let best_score = v.col("score").unwrap().iter().copied().fold(f32::MIN, f32::max);
     let record: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("checkpoints/best.json")).unwrap()).unwrap();
-    let kept = record["score"].as_f64().unwrap() as f32;
-    assert!((kept - best_score).abs() < 1e-4, "kept score {kept}, best validation {best_score}");
+    let pick =
+        tgpo_learner::service::best::pick_from_log(&lcfg, &run.join("validation.csv"), lcfg.training.judge)
+            .unwrap()
+            .expect("a validation to keep");
+    assert_eq!(
+        record["policy_version"].as_u64(),
+        Some(pick.policy_version),
+        "kept {record}, judge's pick {pick:?}"
+    );
     assert!(record["validation"]["jumps"].as_u64() == Some(10), "{record}");
 
     // The best policy's mean actions against the initial networks' (what `actor eval` judges).
-    let lcfg = tgpo_proto::config::Config::load(&cfg).unwrap();
     let agent = tgpo_learner::agent::Agent::new(&lcfg, 0).unwrap();
     let initial = dir.path().join("initial.safetensors");
     std::fs::write(&initial, tgpo_learner::checkpoint::policy_blob(&agent, 0, 0, "").unwrap()).unwrap();

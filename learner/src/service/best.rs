@@ -4,9 +4,9 @@
 //! Two judges ([training] `validate_every_s`):
 //! - **validation** (default): the evaluator actor's reports (`ReportValidation`): the newest
 //!   policy's mean-action test jumps every few seconds; each goes to `validation.csv`, and the
-//!   best is kept: under `judge = "bar_first"` (default) one that passes `[training.bar]` beats
-//!   one that does not, then the higher mean score wins; under `"target_first"`, past the bar,
-//!   the one least short of the target (x_d, z_d) wins, then the score; under `"score"` the
+//!   best is kept: under `judge = "bar_first"` one that passes `[training.bar]` beats one that
+//!   does not, then the higher mean score wins; under `"target_first"` (default), past the
+//!   bar, the one least short of the target (x_d, z_d) wins, then the score; under `"score"` the
 //!   score alone. With `keep_passing` every validation past the bar is kept
 //!   too (`checkpoints/passing/`), for judging afterwards.
 //! - **training window** (`validate_every_s = 0`): the last [`RECENT`] training episodes (all
@@ -255,11 +255,12 @@ mod tests {
         let at_target = validated(0.45, 0.41, 1.0, 0.8);
         let closer = validated(0.40, 0.39, 1.0, 0.95);
         assert_eq!(at_target.target_shortfall, Some(0.0));
-        assert!((closer.target_shortfall.unwrap() - 0.01).abs() < 1e-6);
+        let sigma_z = Config::default().reward.sigma_z as f64;
+        assert!((closer.target_shortfall.unwrap() - 0.01 * sigma_z).abs() < 1e-6);
         assert!(at_target.rank(Judge::TargetFirst) > closer.rank(Judge::TargetFirst));
         assert!(at_target.rank(Judge::BarFirst) < closer.rank(Judge::BarFirst));
-        // Short of the target, the smaller weighted shortfall wins: 1 mm of x_i (σ_x = 1.5)
-        // against 10 mm of z_i.
+        // Short of the target, the smaller weighted shortfall wins: 1 mm of x_i against 10 mm
+        // of z_i (σ_x = σ_z = 1.5).
         let nearly = validated(0.399, 0.42, 1.0, 0.9);
         assert!(nearly.rank(Judge::TargetFirst) > closer.rank(Judge::TargetFirst));
         // The bar still comes first, and at the target the score decides.

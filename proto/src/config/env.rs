@@ -217,8 +217,9 @@ pub struct TaskConfig {
     /// `paper`.
     pub jump_measure: JumpMeasure,
     /// **[reading]** The touch-down pitch, degrees, [low, high], that counts a flight as landed
-    /// under `jump_measure = "landed"` (docs/METHOD.md §6A.5). Default [−10, 20], eq. (17)'s
-    /// interval; r_φfl charges a landing outside that interval either way.
+    /// under `jump_measure = "landed"` (docs/METHOD.md §6A.5). Default [−10, 30]: a jump that
+    /// touches down nose-up still earns its r_pos; r_φfl still charges a landing outside eq.
+    /// (17)'s interval [−10, 20]. The paper is silent (its p_i needs no landing).
     pub landed_pitch_deg: [f32; 2],
     /// **[reading]** A take-off without lift-off by its deadline (docs/METHOD.md §6A.5).
     /// Default `terminal`; the paper: `truncate`.
@@ -251,7 +252,7 @@ impl Default for TaskConfig {
             reset_height_noise: 0.005,
             contact_threshold: 0.5,
             action_mapping: ActionMapping::Stance,
-            landed_pitch_deg: [-10.0, 20.0],
+            landed_pitch_deg: [-10.0, 30.0],
             delta_q: 1.0,
             s_v: 0.25,
             s_tau: 1.0,
@@ -324,7 +325,8 @@ pub struct RewardConfig {
     pub w_phi_tf: f32,
     /// ς_x of r_pos. Default 1.5.
     pub sigma_x: f32,
-    /// ς_z of r_pos. Default 1.
+    /// **[reading]** ς_z of r_pos. Default 1.5, as much as ς_x: a centimetre of height
+    /// weighs as much as one of distance (docs/METHOD.md §6A.5). Table 2: 1.
     pub sigma_z: f32,
     /// **[reading]** The weight of an error past the target (a longer or higher jump than
     /// x_d, z_d) in r_pos and the judge's score, relative to one short of it, 0..=1
@@ -390,7 +392,7 @@ impl Default for RewardConfig {
             w_traj_tf: 2.0,
             w_phi_tf: 1.0,
             sigma_x: 1.5,
-            sigma_z: 1.0,
+            sigma_z: 1.5,
             overshoot_weight: 1.0,
             rho_x: 1.0,
             rho_z: 1.0,
@@ -514,6 +516,7 @@ impl RewardConfig {
             pitch_unit: AngleUnit::Deg,
             pos_baseline: PosBaseline::None,
             w_stand: 0.0,
+            sigma_z: 1.0,
             ..Self::default()
         }
     }

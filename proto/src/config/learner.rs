@@ -60,10 +60,10 @@ pub struct TrainingConfig {
     /// that the kept policy is one that lands under variation (docs/METHOD.md §9); 0..=1000.
     /// Default 0.
     pub validate_perturbed_jumps: usize,
-    /// **[reading]** How validations are ranked (docs/METHOD.md §7): `"bar_first"` (default):
-    /// a validation that passes `[training.bar]` beats one that does not, then the higher score
-    /// wins; `"target_first"`: past the bar, the smaller shortfall from the target wins
-    /// (σ_x·max(0, x_d − x̄) + σ_z·max(0, z_d − z̄): 0 at or beyond it), then the score;
+    /// **[reading]** How validations are ranked (docs/METHOD.md §7): `"bar_first"`: a
+    /// validation that passes `[training.bar]` beats one that does not, then the higher score
+    /// wins; `"target_first"` (default): past the bar, the smaller shortfall from the target
+    /// wins (σ_x·max(0, x_d − x̄) + σ_z·max(0, z_d − z̄): 0 at or beyond it), then the score;
     /// `"score"`: the score alone.
     pub judge: Judge,
     /// Keep every validated policy that passes the bar as
@@ -158,7 +158,7 @@ impl Default for TrainingConfig {
             validate_jumps: 10,
             validate_seed: 500_000,
             validate_perturbed_jumps: 0,
-            judge: Judge::BarFirst,
+            judge: Judge::TargetFirst,
             keep_passing: false,
             bar: Bar::default(),
         }
