@@ -202,7 +202,8 @@ mod tests {
 
     #[test]
     fn r_pos_is_the_weighted_l1_distance_to_the_target() {
-        let w = RewardConfig::default();
+        // Table 2's weights, ς_x = 1.5 and ς_z = 1 (the default's ς_z is 1.5).
+        let w = RewardConfig { sigma_z: 1.0, ..RewardConfig::default() };
         // p_i = (0.1, 0.3): 1.5·0.3 + 1·0.1 = 0.55.
         assert!((r_pos([0.1, 0.3], P_D, &w) + 0.55).abs() < EPS);
         assert_eq!(r_pos(P_D, P_D, &w), 0.0);
@@ -214,7 +215,7 @@ mod tests {
 
     #[test]
     fn overshoot_weight_charges_an_excess_past_the_target_less_than_a_shortfall() {
-        let w = RewardConfig { overshoot_weight: 0.5, ..RewardConfig::default() };
+        let w = RewardConfig { overshoot_weight: 0.5, sigma_z: 1.0, ..RewardConfig::default() };
         // 0.1 m past in both: 0.5·(1.5·0.1 + 1·0.1) = 0.125; 0.1 m short: 0.25, unchanged.
         assert!((r_pos([0.5, 0.5], P_D, &w) + 0.125).abs() < EPS);
         assert!((r_pos([0.3, 0.3], P_D, &w) + 0.25).abs() < EPS);

@@ -195,8 +195,8 @@ mod tests {
         assert_eq!(c.jump_score(0.4, 0.4, false), 0.0);
         assert!((c.jump_score(0.4, 0.4, true) - 1.0).abs() < 1e-6);
         assert_eq!(c.jump_score(0.0, 0.0, true), 0.0);
-        // (0.2, 0.3): D = 1.5·0.2 + 0.1 = 0.4 of D(0) = 1.0.
-        assert!((c.jump_score(0.2, 0.3, true) - 0.6).abs() < 1e-6);
+        // (0.2, 0.3) with ς_x = ς_z = 1.5: D = 1.5·0.2 + 1.5·0.1 = 0.45 of D(0) = 1.2.
+        assert!((c.jump_score(0.2, 0.3, true) - 0.625).abs() < 1e-6);
         assert_eq!(c.jump_score(2.0, 0.4, true), 0.0);
         // As written, 0.05 m past scores as 0.05 m short; with `overshoot_weight` below 1, higher.
         assert!((c.jump_score(0.45, 0.45, true) - c.jump_score(0.35, 0.35, true)).abs() < 1e-6);
