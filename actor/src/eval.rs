@@ -12,7 +12,7 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use crate::config::Config;
-use crate::env::JumpEnv;
+use crate::env::{Failure, JumpEnv};
 use crate::robot::{Leg, RobotModel};
 use crate::variation::Variation;
 use rand::SeedableRng;
@@ -52,6 +52,9 @@ pub struct JumpRecord {
     /// The failure's kind (`Failure::kind`), for counting.
     #[serde(skip)]
     pub failure_kind: Option<&'static str>,
+    /// The body that touched the ground, where that is why it failed.
+    #[serde(skip)]
+    pub touched: Option<String>,
     #[serde(skip)]
     pub com: Vec<(f32, f32)>,
     #[serde(skip)]
@@ -68,6 +71,8 @@ pub struct EvalReport {
     pub success_rate: f32,
     /// Failed jumps by cause: `no_lift_off`, `no_touch_down`, `contact`, `pitch`, `fell`.
     pub failures: BTreeMap<&'static str, usize>,
+    /// The `contact` failures by the body that touched (`FR_calf`, `trunk`, ...).
+    pub touched: BTreeMap<String, usize>,
     pub jumps: Vec<JumpRecord>,
 }
 
@@ -183,6 +188,10 @@ pub fn evaluate_perturbed(
             success: sm.success.unwrap_or(false),
             failure: sm.failure.as_ref().map(|f| f.to_string()),
             failure_kind: sm.failure.as_ref().map(|f| f.kind()),
+            touched: match &sm.failure {
+                Some(Failure::Contact(body)) => Some(body.clone()),
+                _ => None,
+            },
             com,
             pitch_deg: pitch,
         });
@@ -200,6 +209,10 @@ impl EvalReport {
         for kind in jumps.iter().filter_map(|r| r.failure_kind) {
             *failures.entry(kind).or_insert(0) += 1;
         }
+        let mut touched = BTreeMap::new();
+        for body in jumps.iter().filter_map(|r| r.touched.clone()) {
+            *touched.entry(body).or_insert(0) += 1;
+        }
         Self {
             policy_version,
             mean_displacement_m: md,
@@ -208,6 +221,7 @@ impl EvalReport {
             std_height_m: sh,
             success_rate,
             failures,
+            touched,
             jumps,
         }
     }

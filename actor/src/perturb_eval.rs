@@ -22,6 +22,8 @@ pub struct Level {
     pub success_rate: f32,
     /// Failed jumps by cause.
     pub failures: BTreeMap<&'static str, usize>,
+    /// The `contact` failures by the body that touched.
+    pub touched: BTreeMap<String, usize>,
 }
 
 /// Every perturbation's levels, the nominal model, and the means over all perturbed jumps.
@@ -44,6 +46,7 @@ fn level(value: Option<f32>, r: &EvalReport) -> Level {
         mean_height_m: r.mean_height_m,
         success_rate: r.success_rate,
         failures: r.failures.clone(),
+        touched: r.touched.clone(),
     }
 }
 
@@ -115,11 +118,20 @@ fn short(v: f32) -> String {
     s.trim_end_matches('0').trim_end_matches('.').to_string()
 }
 
-fn causes(f: &BTreeMap<&'static str, usize>) -> String {
-    if f.is_empty() {
+/// `contact 20 (FL_calf 12, FR_calf 8), pitch 1`.
+fn causes(l: &Level) -> String {
+    if l.failures.is_empty() {
         return "–".to_string();
     }
-    f.iter().map(|(k, n)| format!("{k} {n}")).collect::<Vec<_>>().join(", ")
+    let bodies = l.touched.iter().map(|(b, n)| format!("{b} {n}")).collect::<Vec<_>>().join(", ");
+    l.failures
+        .iter()
+        .map(|(k, n)| match *k {
+            "contact" if !bodies.is_empty() => format!("{k} {n} ({bodies})"),
+            _ => format!("{k} {n}"),
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 pub fn table_markdown(r: &PerturbReport) -> String {
@@ -134,7 +146,7 @@ pub fn table_markdown(r: &PerturbReport) -> String {
             l.mean_displacement_m,
             l.mean_height_m,
             100.0 * l.success_rate,
-            causes(&l.failures)
+            causes(l)
         )
     };
     s += &row("nominal", "–".to_string(), &r.nominal);

@@ -219,3 +219,23 @@ fn a_validation_adds_jumps_in_drawn_worlds_after_the_nominal_ones() {
     let all = r.jumps.iter().map(|j| j.height_m).sum::<f32>() / 6.0;
     assert!((r.mean_height_m - all).abs() < 1e-6, "the report's figures cover every jump");
 }
+
+#[test]
+fn a_contact_failure_names_the_body_that_touched() {
+    use tgpo_actor::eval::{evaluate_perturbed, World};
+    use tgpo_proto::config::resolve_asset;
+    let cfg = Config::load(&resolve_asset(std::path::Path::new("assets/configs/default.toml"))).unwrap();
+    let blob =
+        std::fs::read(resolve_asset(std::path::Path::new("assets/policies/default.safetensors"))).unwrap();
+    let policies = tgpo_proto::policy::PolicySet::from_blob(&blob).unwrap();
+    // On the softest ground of the range the shipped policy's landings sink until a calf touches.
+    let (r, _) = evaluate_perturbed(&policies, &cfg, 3, 1_000_000, World::One("contact_hz", 8.0)).unwrap();
+    println!("failures {:?}, touched {:?}", r.failures, r.touched);
+    let contacts = r.failures.get("contact").copied().unwrap_or(0);
+    assert!(contacts > 0, "soft ground: {:?}", r.failures);
+    assert_eq!(r.touched.values().sum::<usize>(), contacts, "each contact failure names its body");
+    for j in r.jumps.iter().filter(|j| j.failure_kind == Some("contact")) {
+        let body = j.touched.as_deref().expect("a contact failure names its body");
+        assert!(j.failure.as_deref().is_some_and(|f| f.starts_with(body)), "{:?} vs {body}", j.failure);
+    }
+}
