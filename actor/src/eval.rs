@@ -46,6 +46,9 @@ pub struct JumpRecord {
     pub height_m: f32,
     pub lift_off_pitch_deg: Option<f32>,
     pub landing_pitch_deg: Option<f32>,
+    /// The deepest any foot sank below the ground's surface during the episode, m (`Sim::foot_sink`,
+    /// once per control step).
+    pub foot_sink_m: f32,
     pub success: bool,
     /// Why it failed (which body touched, the pitch reached, no lift-off, no touch-down).
     pub failure: Option<String>,
@@ -69,6 +72,8 @@ pub struct EvalReport {
     pub mean_height_m: f32,
     pub std_height_m: f32,
     pub success_rate: f32,
+    /// The mean over jumps of each jump's deepest foot sink, m.
+    pub mean_foot_sink_m: f32,
     /// Failed jumps by cause: `no_lift_off`, `no_touch_down`, `contact`, `pitch`, `fell`.
     pub failures: BTreeMap<&'static str, usize>,
     /// The `contact` failures by the body that touched (`FR_calf`, `trunk`, ...).
@@ -163,6 +168,7 @@ pub fn evaluate_perturbed(
         let mut obs = env.reset(s);
         let start = env.sim().trunk_com();
         let (mut com, mut pitch) = (vec![(0.0, start.z)], vec![env.sim().pitch().to_degrees()]);
+        let mut sink = env.sim().foot_sink();
         if j == 0 {
             rec.record(&env);
         }
@@ -172,6 +178,7 @@ pub fn evaluate_perturbed(
             let c = env.sim().trunk_com();
             com.push((c.x - start.x, c.z));
             pitch.push(env.sim().pitch().to_degrees());
+            sink = sink.max(env.sim().foot_sink());
             if j == 0 {
                 rec.record(&env);
             }
@@ -185,6 +192,7 @@ pub fn evaluate_perturbed(
             height_m: sm.flight[1],
             lift_off_pitch_deg: sm.lift_off.map(|l| l.pitch.to_degrees()),
             landing_pitch_deg: sm.touch_down.map(|t| t.pitch.to_degrees()),
+            foot_sink_m: sink,
             success: sm.success.unwrap_or(false),
             failure: sm.failure.as_ref().map(|f| f.to_string()),
             failure_kind: sm.failure.as_ref().map(|f| f.kind()),
@@ -205,14 +213,9 @@ impl EvalReport {
         let (md, sd) = mean_std(&jumps.iter().map(|r| r.displacement_m).collect::<Vec<_>>());
         let (mh, sh) = mean_std(&jumps.iter().map(|r| r.height_m).collect::<Vec<_>>());
         let success_rate = jumps.iter().filter(|r| r.success).count() as f32 / jumps.len().max(1) as f32;
-        let mut failures = BTreeMap::new();
-        for kind in jumps.iter().filter_map(|r| r.failure_kind) {
-            *failures.entry(kind).or_insert(0) += 1;
-        }
-        let mut touched = BTreeMap::new();
-        for body in jumps.iter().filter_map(|r| r.touched.clone()) {
-            *touched.entry(body).or_insert(0) += 1;
-        }
+        let mean_foot_sink_m = jumps.iter().map(|r| r.foot_sink_m).sum::<f32>() / jumps.len().max(1) as f32;
+        let failures = tally(jumps.iter().filter_map(|r| r.failure_kind));
+        let touched = tally(jumps.iter().filter_map(|r| r.touched.clone()));
         Self {
             policy_version,
             mean_displacement_m: md,
@@ -220,6 +223,7 @@ impl EvalReport {
             mean_height_m: mh,
             std_height_m: sh,
             success_rate,
+            mean_foot_sink_m,
             failures,
             touched,
             jumps,
@@ -227,16 +231,25 @@ impl EvalReport {
     }
 }
 
+/// How many times each item occurs.
+fn tally<K: Ord>(items: impl Iterator<Item = K>) -> BTreeMap<K, usize> {
+    let mut counts = BTreeMap::new();
+    for k in items {
+        *counts.entry(k).or_insert(0) += 1;
+    }
+    counts
+}
+
 pub fn table_markdown(r: &EvalReport) -> String {
     let deg = |v: Option<f32>| v.map_or("–".to_string(), |d| format!("{d:.1}°"));
     let mut s = format!(
         "Test jumps of policy version {} (mean action, seeded resets), as the paper's Table 3.\n\n\
-         | jump | seed | displacement x_i (m) | height z_i (m) | target (x_d, z_d) | lift-off pitch | landing pitch | success |\n|---|---|---|---|---|---|---|---|\n",
+         | jump | seed | displacement x_i (m) | height z_i (m) | target (x_d, z_d) | lift-off pitch | landing pitch | deepest foot sink | success |\n|---|---|---|---|---|---|---|---|---|\n",
         r.policy_version
     );
     for (i, j) in r.jumps.iter().enumerate() {
         s += &format!(
-            "| {} | {} | {:.3} | {:.3} | ({:.2}, {:.2}) | {} | {} | {} |\n",
+            "| {} | {} | {:.3} | {:.3} | ({:.2}, {:.2}) | {} | {} | {:.1} cm | {} |\n",
             i + 1,
             j.seed,
             j.displacement_m,
@@ -245,6 +258,7 @@ pub fn table_markdown(r: &EvalReport) -> String {
             j.target[1],
             deg(j.lift_off_pitch_deg),
             deg(j.landing_pitch_deg),
+            100.0 * j.foot_sink_m,
             match (&j.failure, j.success) {
                 (_, true) => "yes".to_string(),
                 (Some(why), false) => format!("no: {why}"),
@@ -253,11 +267,12 @@ pub fn table_markdown(r: &EvalReport) -> String {
         );
     }
     s += &format!(
-        "| **mean ± sd** | | **{:.3} ± {:.3}** | **{:.3} ± {:.3}** | | | | **{:.0} %** |\n",
+        "| **mean ± sd** | | **{:.3} ± {:.3}** | **{:.3} ± {:.3}** | | | | {:.1} cm | **{:.0} %** |\n",
         r.mean_displacement_m,
         r.std_displacement_m,
         r.mean_height_m,
         r.std_height_m,
+        100.0 * r.mean_foot_sink_m,
         100.0 * r.success_rate
     );
     if !r.failures.is_empty() {

@@ -20,6 +20,8 @@ pub struct Level {
     pub mean_displacement_m: f32,
     pub mean_height_m: f32,
     pub success_rate: f32,
+    /// The mean of each jump's deepest foot sink below the ground's surface, m.
+    pub mean_foot_sink_m: f32,
     /// Failed jumps by cause.
     pub failures: BTreeMap<&'static str, usize>,
     /// The `contact` failures by the body that touched.
@@ -45,6 +47,7 @@ fn level(value: Option<f32>, r: &EvalReport) -> Level {
         mean_displacement_m: r.mean_displacement_m,
         mean_height_m: r.mean_height_m,
         success_rate: r.success_rate,
+        mean_foot_sink_m: r.mean_foot_sink_m,
         failures: r.failures.clone(),
         touched: r.touched.clone(),
     }
@@ -137,14 +140,15 @@ fn causes(l: &Level) -> String {
 pub fn table_markdown(r: &PerturbReport) -> String {
     let mut s = format!(
         "Test jumps of policy version {} under each perturbation (docs/METHOD.md §9), {} jumps per \
-         level, the rest nominal.\n\n| perturbation | value | x_i (m) | z_i (m) | success | failures |\n|---|---|---|---|---|---|\n",
+         level, the rest nominal.\n\n| perturbation | value | x_i (m) | z_i (m) | deepest foot sink | success | failures |\n|---|---|---|---|---|---|---|\n",
         r.policy_version, r.jumps_per_level
     );
     let row = |name: &str, value: String, l: &Level| {
         format!(
-            "| {name} | {value} | {:.3} | {:.3} | {:.0} % | {} |\n",
+            "| {name} | {value} | {:.3} | {:.3} | {:.1} cm | {:.0} % | {} |\n",
             l.mean_displacement_m,
             l.mean_height_m,
+            100.0 * l.mean_foot_sink_m,
             100.0 * l.success_rate,
             causes(l)
         )
@@ -156,7 +160,7 @@ pub fn table_markdown(r: &PerturbReport) -> String {
         }
     }
     s += &format!(
-        "| **all perturbed** | | **{:.3}** | **{:.3}** | **{:.0} %** | |\n",
+        "| **all perturbed** | | **{:.3}** | **{:.3}** | | **{:.0} %** | |\n",
         r.mean_displacement_m,
         r.mean_height_m,
         100.0 * r.success_rate

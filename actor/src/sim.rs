@@ -289,19 +289,44 @@ impl Sim {
     /// The first body part other than the four feet that touches the ground, by name
     /// (`trunk`, `FR_hip`, `FR_thigh`, `FR_calf`, …): a contact point closer than
     /// [`TOUCH_DISTANCE`] or carrying load (speculative contacts further away do not count).
+    ///
+    /// The calf's box runs to its foot sphere's centre, so its end lies inside the sphere; a
+    /// calf contact point inside its own foot's sphere is the foot's (docs/METHOD.md §5). On
+    /// stiff ground no such point reaches the ground (the box is 1.6 cm thick, the sphere's
+    /// radius 2.65 cm); on soft ground, where the feet sink, it does.
     pub fn non_foot_ground_contact(&self) -> Option<String> {
         let feet = self.legs.each_ref().map(|l| l.foot);
         let pair = self.world.narrow_phase.contact_pairs_with(self.ground).find(|pair| {
-            let other = if pair.collider1 == self.ground { pair.collider2 } else { pair.collider1 };
-            !feet.contains(&other)
-                && pair
-                    .manifolds()
-                    .iter()
-                    .any(|m| m.points.iter().any(|p| p.dist <= TOUCH_DISTANCE || p.data.impulse > 0.0))
+            let (other, first) =
+                if pair.collider1 == self.ground { (pair.collider2, false) } else { (pair.collider1, true) };
+            if feet.contains(&other) {
+                return false;
+            }
+            let foot = self.own_foot(other);
+            pair.manifolds().iter().any(|m| {
+                m.points.iter().any(|p| {
+                    let point = self.world.colliders[other].position().transform_point(if first {
+                        p.local_p1
+                    } else {
+                        p.local_p2
+                    });
+                    let in_foot = foot.is_some_and(|(centre, r)| (point - centre).length() <= r);
+                    (p.dist <= TOUCH_DISTANCE || p.data.impulse > 0.0) && !in_foot
+                })
+            })
         })?;
         let other = if pair.collider1 == self.ground { pair.collider2 } else { pair.collider1 };
         let body = self.world.colliders.get(other).and_then(|c| c.parent());
         Some(self.part_name(body))
+    }
+
+    /// The centre and radius of the foot at the end of the calf that `collider` belongs to,
+    /// if it is a calf's.
+    fn own_foot(&self, collider: ColliderHandle) -> Option<(Vector, Real)> {
+        let body = self.world.colliders.get(collider)?.parent()?;
+        let leg = self.legs.iter().find(|l| l.bodies[3] == body)?;
+        let foot = &self.world.colliders[leg.foot];
+        Some((foot.position().translation, foot.shape().as_ball()?.radius))
     }
 
     /// The robot's colliders and their poses (drawing: `actor eval --gif`).
@@ -352,6 +377,18 @@ impl Sim {
     /// World position of each foot sphere's centre.
     pub fn foot_positions(&self) -> [Vector; 4] {
         std::array::from_fn(|l| self.world.colliders[self.legs[l].foot].position().translation)
+    }
+
+    /// How far the deepest foot sphere reaches below the ground's surface, m, 0 when none
+    /// does: the contact model's penetration, deeper on softer ground (`perturb.contact_hz`).
+    pub fn foot_sink(&self) -> Real {
+        self.legs
+            .iter()
+            .map(|l| {
+                let c = &self.world.colliders[l.foot];
+                c.shape().as_ball().map_or(0.0, |b| b.radius) - c.position().translation.z
+            })
+            .fold(0.0, Real::max)
     }
 
     /// Largest distance between the two bodies' copies of a joint anchor, m: the impulse

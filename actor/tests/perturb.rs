@@ -32,6 +32,15 @@ fn env_with(cfg: &Config, name: &str, value: f32) -> JumpEnv {
     env
 }
 
+/// The shipped default config and policy.
+fn shipped() -> (Config, tgpo_proto::policy::PolicySet) {
+    use tgpo_proto::config::resolve_asset;
+    let cfg = Config::load(&resolve_asset(std::path::Path::new("assets/configs/default.toml"))).unwrap();
+    let blob =
+        std::fs::read(resolve_asset(std::path::Path::new("assets/policies/default.safetensors"))).unwrap();
+    (cfg, tgpo_proto::policy::PolicySet::from_blob(&blob).unwrap())
+}
+
 /// Holds the stance for `steps` control steps; the mean ΣF_z of the last 10 and the mean foot
 /// height (sphere centres) at the end.
 fn stand(env: &mut JumpEnv, steps: usize) -> (f32, f32) {
@@ -100,6 +109,18 @@ fn softer_contacts_let_the_feet_sink() {
     );
     assert!(stiff > mid && mid > soft, "softer sinks deeper");
     assert!(stiff - soft > 0.02, "the soft end of the range sinks the feet centimetres: {stiff} vs {soft}");
+}
+
+#[test]
+fn standing_on_soft_ground_the_calf_ends_inside_the_sunk_feet_touch_nothing() {
+    let cfg = long_cfg();
+    let mut env = env_with(&cfg, "contact_hz", 8.0);
+    stand(&mut env, 100);
+    let radius = model(&cfg).legs[0].foot_radius;
+    let sink = env.sim().foot_sink();
+    // The calf's box runs to the sphere's centre, so its end is under the surface.
+    assert!(sink > radius, "sink {sink:.4} m, radius {radius:.4} m");
+    assert_eq!(env.sim().non_foot_ground_contact(), None, "standing still is not a calf touching");
 }
 
 #[test]
@@ -194,11 +215,7 @@ fn a_bad_range_or_name_is_refused_by_name() {
 
 #[test]
 fn a_validation_adds_jumps_in_drawn_worlds_after_the_nominal_ones() {
-    use tgpo_proto::config::resolve_asset;
-    let mut cfg = Config::load(&resolve_asset(std::path::Path::new("assets/configs/default.toml"))).unwrap();
-    let blob =
-        std::fs::read(resolve_asset(std::path::Path::new("assets/policies/default.safetensors"))).unwrap();
-    let policies = tgpo_proto::policy::PolicySet::from_blob(&blob).unwrap();
+    let (mut cfg, policies) = shipped();
     cfg.training.validate_jumps = 3;
     let nominal = tgpo_actor::evaluator::validate(&policies, &cfg).unwrap();
     assert_eq!(nominal.jumps.len(), 3, "no perturbed jumps unless asked");
@@ -223,11 +240,7 @@ fn a_validation_adds_jumps_in_drawn_worlds_after_the_nominal_ones() {
 #[test]
 fn a_contact_failure_names_the_body_that_touched() {
     use tgpo_actor::eval::{evaluate_perturbed, World};
-    use tgpo_proto::config::resolve_asset;
-    let cfg = Config::load(&resolve_asset(std::path::Path::new("assets/configs/default.toml"))).unwrap();
-    let blob =
-        std::fs::read(resolve_asset(std::path::Path::new("assets/policies/default.safetensors"))).unwrap();
-    let policies = tgpo_proto::policy::PolicySet::from_blob(&blob).unwrap();
+    let (cfg, policies) = shipped();
     // On the softest ground of the range the shipped policy's landings sink until a calf touches.
     let (r, _) = evaluate_perturbed(&policies, &cfg, 3, 1_000_000, World::One("contact_hz", 8.0)).unwrap();
     println!("failures {:?}, touched {:?}", r.failures, r.touched);
@@ -238,4 +251,22 @@ fn a_contact_failure_names_the_body_that_touched() {
         let body = j.touched.as_deref().expect("a contact failure names its body");
         assert!(j.failure.as_deref().is_some_and(|f| f.starts_with(body)), "{:?} vs {body}", j.failure);
     }
+}
+
+#[test]
+fn on_soft_ground_the_landing_feet_sink_past_their_radius() {
+    use tgpo_actor::eval::{evaluate_perturbed, World};
+    let (cfg, policies) = shipped();
+    let radius = model(&cfg).legs[0].foot_radius;
+    let sink = |world| evaluate_perturbed(&policies, &cfg, 3, 1_000_000, world).unwrap().0;
+    let (stiff, soft) = (sink(World::Nominal), sink(World::One("contact_hz", 8.0)));
+    println!(
+        "deepest foot sink: nominal {:.4} m, 8 Hz {:.4} m",
+        stiff.mean_foot_sink_m, soft.mean_foot_sink_m
+    );
+    // rapier's stiff default lets a landing foot in by millimetres; at 8 Hz the landing impact
+    // pushes the sphere's centre under the surface, where the calf's end (it runs to the centre) is.
+    let nominal = stiff.mean_foot_sink_m;
+    assert!(nominal > 0.0 && nominal < 0.5 * radius, "nominal: {nominal:.4} m");
+    assert!(soft.mean_foot_sink_m > radius, "8 Hz: {:.4} m", soft.mean_foot_sink_m);
 }

@@ -326,7 +326,7 @@ pub struct RewardConfig {
     /// ς_x of r_pos. Default 1.5.
     pub sigma_x: f32,
     /// **[reading]** ς_z of r_pos. Default 1.5, as much as ς_x: a centimetre of height
-    /// weighs as much as one of distance (docs/METHOD.md §6A.5). Table 2: 1.
+    /// weighs as much as one of distance (docs/METHOD.md §6, eq. 11; why: §6A.5). Table 2: 1.
     pub sigma_z: f32,
     /// **[reading]** The weight of an error past the target (a longer or higher jump than
     /// x_d, z_d) in r_pos and the judge's score, relative to one short of it, 0..=1
