@@ -20,6 +20,7 @@ fn world(model: &RobotModel, cfg: &Config, n: usize) -> (PhysicsWorld, Vec<Joint
     w.gravity = Vector::new(0.0, 0.0, -cfg.sim.gravity);
     w.integration_parameters.dt = cfg.sim.dt;
     w.integration_parameters.num_solver_iterations = cfg.sim.solver_iterations;
+    w.integration_parameters.num_internal_pgs_iterations = cfg.sim.pgs_iterations;
     let (ground, robot) = (Group::GROUP_1, Group::GROUP_2);
     w.colliders.insert(
         ColliderBuilder::cuboid(50.0, 50.0, 0.5)

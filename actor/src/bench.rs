@@ -24,6 +24,7 @@ pub struct BenchReport {
     pub seconds: f64,
     pub substeps: usize,
     pub solver_iterations: usize,
+    pub pgs_iterations: usize,
     pub peak_rss_bytes: u64,
 }
 
@@ -58,6 +59,7 @@ pub fn run(cfg: &Config, model: Arc<RobotModel>, seconds: f64, seed: u64) -> Ben
         seconds: secs,
         substeps,
         solver_iterations: cfg.sim.solver_iterations,
+        pgs_iterations: cfg.sim.pgs_iterations,
         peak_rss_bytes: peak_rss_bytes(),
     }
 }

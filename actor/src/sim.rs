@@ -118,6 +118,7 @@ impl Sim {
         let ip = &mut world.integration_parameters;
         ip.dt = cfg.dt;
         ip.num_solver_iterations = cfg.solver_iterations;
+        ip.num_internal_pgs_iterations = cfg.pgs_iterations;
         // The ground is a fixed collider: its contacts use the static softness.
         ip.static_contact_softness = SpringCoefficients::new(ph.contact_hz, ph.contact_damping);
 

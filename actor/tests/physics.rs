@@ -224,9 +224,9 @@ fn same_seed_and_actions_give_bit_identical_observations() {
     assert_ne!(env.reset(3).to_array(), env.reset(4).to_array());
 }
 
-#[test]
-fn impulse_joints_hold_together_through_a_jump_and_landing() {
-    let mut env = quiet_env(false);
+/// The largest joint anchor separation over the scripted jump, m, in the world of `cfg`.
+fn anchor_drift(cfg: &Config) -> f32 {
+    let mut env = JumpEnv::new(cfg, model(cfg), false);
     let mut worst = env.sim().max_anchor_error();
     let mut step = 0;
     while env.phase().is_some() {
@@ -234,8 +234,27 @@ fn impulse_joints_hold_together_through_a_jump_and_landing() {
         worst = worst.max(env.sim().max_anchor_error());
         step += 1;
     }
+    worst
+}
+
+#[test]
+fn impulse_joints_hold_together_through_a_jump_and_landing() {
+    let worst = anchor_drift(&quiet_cfg());
     println!("largest joint anchor separation over a scripted jump: {:.2} mm", worst * 1e3);
     assert!(worst < 0.005, "anchors drifted {worst} m apart");
+}
+
+#[test]
+fn more_gauss_seidel_passes_hold_the_joints_tighter() {
+    // One substep: the joints' error is visible; a second PGS pass in it (sim.pgs_iterations)
+    // halves it (docs/BENCHMARKS.md).
+    let mut cfg = quiet_cfg();
+    cfg.sim.solver_iterations = 1;
+    let one = anchor_drift(&cfg);
+    cfg.sim.pgs_iterations = 2;
+    let two = anchor_drift(&cfg);
+    println!("anchor drift at 1 substep: {:.2} mm with 1 pass, {:.2} mm with 2", one * 1e3, two * 1e3);
+    assert!(two < 0.75 * one, "1 pass {one} m, 2 passes {two} m");
 }
 
 #[test]

@@ -13,6 +13,12 @@ pub fn model(cfg: &Config) -> Arc<RobotModel> {
 
 /// An environment of the default config without reset randomization.
 pub fn quiet_env(eval: bool) -> JumpEnv {
+    let cfg = quiet_cfg();
+    JumpEnv::new(&cfg, model(&cfg), eval)
+}
+
+/// The config of [`quiet_env`].
+pub fn quiet_cfg() -> Config {
     let mut cfg = Config::default();
     cfg.task.reset_joint_noise = 0.0;
     cfg.task.reset_height_noise = 0.0;
@@ -21,7 +27,7 @@ pub fn quiet_env(eval: bool) -> JumpEnv {
     cfg.task.train_settle_s = 0.0;
     cfg.reward.w_stand = 0.0;
     cfg.task.train_fall_charges = FallCharge::TakeOff;
-    JumpEnv::new(&cfg, model(&cfg), eval)
+    cfg
 }
 
 /// The zero action: hold the stance (default mapping).

@@ -24,6 +24,10 @@ pub struct SimConfig {
     pub friction: f32,
     /// Velocity-solver iterations per physics step, 1..=50. Default 4 (rapier's default).
     pub solver_iterations: usize,
+    /// Projected Gauss–Seidel passes inside each solver iteration, 1..=50. Default 1 (rapier's
+    /// default). One iteration of two passes is 2.2× faster than the default and keeps the
+    /// physics tests (docs/BENCHMARKS.md); the seeds tables were measured on the default.
+    pub pgs_iterations: usize,
 }
 
 impl Default for SimConfig {
@@ -35,6 +39,7 @@ impl Default for SimConfig {
             gravity: 9.81,
             friction: 0.8,
             solver_iterations: 4,
+            pgs_iterations: 1,
         }
     }
 }
@@ -525,12 +530,13 @@ impl RewardConfig {
 /// The environment's checks.
 pub(super) fn validate(c: &Config) -> Result<(), Invalid> {
     let (s, a, t, r) = (&c.sim, &c.actuator, &c.task, &c.reward);
-    let checks: [(&str, f32, f64, f64); 31] = [
+    let checks: [(&str, f32, f64, f64); 32] = [
         ("sim.dt", s.dt, 1e-4, 0.01),
         ("sim.control_dt", s.control_dt, s.dt as f64, 0.1),
         ("sim.gravity", s.gravity, 0.1, 20.0),
         ("sim.friction", s.friction, 0.0, 3.0),
         ("sim.solver_iterations", s.solver_iterations as f32, 1.0, 50.0),
+        ("sim.pgs_iterations", s.pgs_iterations as f32, 1.0, 50.0),
         ("actuator.kp", a.kp, 0.0, 1000.0),
         ("actuator.kd", a.kd, 0.0, 50.0),
         ("actuator.kp_hip", a.kp_hip, 0.0, 1000.0),
