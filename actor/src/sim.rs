@@ -67,6 +67,7 @@ struct LegHandles {
     /// Bodies of trunk (parent of the hip), hip, thigh, calf.
     bodies: [RigidBodyHandle; 4],
     foot: ColliderHandle,
+    foot_radius: Real,
 }
 
 /// A collider's shape as drawn: the robot description's boxes, cylinders and spheres.
@@ -175,6 +176,7 @@ impl Sim {
                 handles.links[leg.links[2]].body,
             ],
             foot: handles.links[leg.links[2]].colliders[leg.foot_collider].handle,
+            foot_radius: leg.foot_radius,
         });
         let joint_handles = handles.joints.iter().map(|j| (j.joint, j.link1, j.link2)).collect();
         Self {
@@ -297,14 +299,14 @@ impl Sim {
     /// radius 2.65 cm); on soft ground, where the feet sink, it does.
     pub fn non_foot_ground_contact(&self) -> Option<String> {
         let feet = self.legs.each_ref().map(|l| l.foot);
-        let pair = self.world.narrow_phase.contact_pairs_with(self.ground).find(|pair| {
+        let other = self.world.narrow_phase.contact_pairs_with(self.ground).find_map(|pair| {
             let (other, first) =
                 if pair.collider1 == self.ground { (pair.collider2, false) } else { (pair.collider1, true) };
             if feet.contains(&other) {
-                return false;
+                return None;
             }
             let foot = self.own_foot(other);
-            pair.manifolds().iter().any(|m| {
+            let touches = pair.manifolds().iter().any(|m| {
                 m.points.iter().any(|p| {
                     let point = self.world.colliders[other].position().transform_point(if first {
                         p.local_p1
@@ -314,9 +316,9 @@ impl Sim {
                     let in_foot = foot.is_some_and(|(centre, r)| (point - centre).length() <= r);
                     (p.dist <= TOUCH_DISTANCE || p.data.impulse > 0.0) && !in_foot
                 })
-            })
+            });
+            touches.then_some(other)
         })?;
-        let other = if pair.collider1 == self.ground { pair.collider2 } else { pair.collider1 };
         let body = self.world.colliders.get(other).and_then(|c| c.parent());
         Some(self.part_name(body))
     }
@@ -326,8 +328,7 @@ impl Sim {
     fn own_foot(&self, collider: ColliderHandle) -> Option<(Vector, Real)> {
         let body = self.world.colliders.get(collider)?.parent()?;
         let leg = self.legs.iter().find(|l| l.bodies[3] == body)?;
-        let foot = &self.world.colliders[leg.foot];
-        Some((foot.position().translation, foot.shape().as_ball()?.radius))
+        Some((self.world.colliders[leg.foot].position().translation, leg.foot_radius))
     }
 
     /// The robot's colliders and their poses (drawing: `actor eval --gif`).
@@ -385,10 +386,7 @@ impl Sim {
     pub fn foot_sink(&self) -> Real {
         self.legs
             .iter()
-            .map(|l| {
-                let c = &self.world.colliders[l.foot];
-                c.shape().as_ball().map_or(0.0, |b| b.radius) - c.position().translation.z
-            })
+            .map(|l| l.foot_radius - self.world.colliders[l.foot].position().translation.z)
             .fold(0.0, Real::max)
     }
 
