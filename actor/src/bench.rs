@@ -28,9 +28,12 @@ pub struct BenchReport {
     pub peak_rss_bytes: u64,
 }
 
-/// Steps one environment with uniform random actions for about `seconds`.
+/// Steps one environment with uniform random actions for about `seconds`, on the nominal
+/// model (`perturb.train` off: the same robot and ground as the MuJoCo baselines, run to run).
 pub fn run(cfg: &Config, model: Arc<RobotModel>, seconds: f64, seed: u64) -> BenchReport {
-    let mut env = JumpEnv::new(cfg, model, false);
+    let mut cfg = cfg.clone();
+    cfg.perturb.train = false;
+    let mut env = JumpEnv::new(&cfg, model, false);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut steps, mut episodes) = (0u64, 0u64);
     let mut reset_time = 0.0;

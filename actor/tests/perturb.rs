@@ -12,7 +12,7 @@ use tgpo_actor::variation::Variation;
 use tgpo_proto::config::{Config, PerturbConfig};
 
 fn long_cfg() -> Config {
-    let mut cfg = Config::default();
+    let mut cfg = nominal_cfg();
     cfg.task.reset_joint_noise = 0.0;
     cfg.task.reset_height_noise = 0.0;
     cfg.task.max_steps = 10_000;
@@ -56,7 +56,7 @@ fn stand(env: &mut JumpEnv, steps: usize) -> (f32, f32) {
 
 #[test]
 fn the_nominal_variation_is_the_config_itself() {
-    let cfg = Config::default();
+    let cfg = nominal_cfg();
     let v = Variation::nominal(&cfg);
     assert_eq!(v.friction, cfg.sim.friction);
     assert_eq!(
@@ -176,8 +176,8 @@ fn a_push_changes_the_robots_momentum_by_its_impulse() {
 
 #[test]
 fn randomized_training_draws_each_episode_from_the_ranges() {
-    let mut cfg = Config::default();
-    cfg.perturb.train = true;
+    let cfg = Config::default();
+    assert!(cfg.perturb.train, "the default trains in drawn worlds (docs/METHOD.md §9)");
     let mut env = JumpEnv::new(&cfg, model(&cfg), false);
     env.reset(1);
     let a = *env.variation();
@@ -217,6 +217,7 @@ fn a_bad_range_or_name_is_refused_by_name() {
 fn a_validation_adds_jumps_in_drawn_worlds_after_the_nominal_ones() {
     let (mut cfg, policies) = shipped();
     cfg.training.validate_jumps = 3;
+    cfg.training.validate_perturbed_jumps = 0;
     let nominal = tgpo_actor::evaluator::validate(&policies, &cfg).unwrap();
     assert_eq!(nominal.jumps.len(), 3, "no perturbed jumps unless asked");
     // Half the motor in every drawn world: those jumps fall short of the nominal ones.
@@ -241,8 +242,9 @@ fn a_validation_adds_jumps_in_drawn_worlds_after_the_nominal_ones() {
 fn a_contact_failure_names_the_body_that_touched() {
     use tgpo_actor::eval::{evaluate_perturbed, World};
     let (cfg, policies) = shipped();
-    // On the softest ground of the range the shipped policy's landings sink until a calf touches.
-    let (r, _) = evaluate_perturbed(&policies, &cfg, 3, 1_000_000, World::One("contact_hz", 8.0)).unwrap();
+    // An 8 kg payload, far past the range's 3 kg (the trunk is 9 kg), folds the shipped policy's
+    // landings until a thigh touches.
+    let (r, _) = evaluate_perturbed(&policies, &cfg, 3, 1_000_000, World::One("payload_kg", 8.0)).unwrap();
     println!("failures {:?}, touched {:?}", r.failures, r.touched);
     let contacts = r.failures.get("contact").copied().unwrap_or(0);
     assert!(contacts > 0, "soft ground: {:?}", r.failures);

@@ -21,7 +21,7 @@ fn long_env(cfg: &mut Config) -> JumpEnv {
 
 #[test]
 fn standing_balances_the_weight_at_stance_height() {
-    let mut cfg = Config::default();
+    let mut cfg = nominal_cfg();
     let mut env = long_env(&mut cfg);
     // 2 s of holding the stance; forces averaged over the last 0.1 s (one instant jitters).
     let mut fz = Vec::new();
@@ -50,7 +50,7 @@ fn standing_balances_the_weight_at_stance_height() {
 
 #[test]
 fn friction_balances_a_horizontal_push() {
-    let mut cfg = Config::default();
+    let mut cfg = nominal_cfg();
     let mut env = long_env(&mut cfg);
     for _ in 0..50 {
         env.step(&HOLD);
@@ -81,7 +81,7 @@ fn friction_balances_a_horizontal_push() {
 
 #[test]
 fn free_fall_follows_gravity_and_mass_matches_the_description() {
-    let cfg = Config::default();
+    let cfg = nominal_cfg();
     let model = model(&cfg);
     let mut pose = stance_pose(&cfg, &model);
     pose.trunk = Pose::from_translation(Vector::new(0.0, 0.0, 1.0));
@@ -125,7 +125,7 @@ fn free_fall_follows_gravity_and_mass_matches_the_description() {
 
 #[test]
 fn torques_and_joint_limits_hold_under_saturating_actions() {
-    let mut cfg = Config::default();
+    let mut cfg = nominal_cfg();
     cfg.task.max_steps = 300;
     let model = model(&cfg);
     let mut env = JumpEnv::new(&cfg, model.clone(), false);
@@ -184,7 +184,7 @@ fn push_calf_speed(cfg: &Config) -> f32 {
 
 #[test]
 fn the_motor_envelope_bounds_joint_speed_in_a_push() {
-    let cfg = Config::default();
+    let cfg = nominal_cfg();
     let limited = push_calf_speed(&cfg);
     let mut unlimited_cfg = cfg.clone();
     unlimited_cfg.actuator.tau_sat_ratio = 0.0;
@@ -197,7 +197,7 @@ fn the_motor_envelope_bounds_joint_speed_in_a_push() {
 
 #[test]
 fn same_seed_and_actions_give_bit_identical_observations() {
-    let cfg = Config::default();
+    let cfg = nominal_cfg();
     let run = || {
         let mut env = JumpEnv::new(&cfg, model(&cfg), false);
         let mut rng = ChaCha8Rng::seed_from_u64(42);
@@ -260,7 +260,7 @@ fn more_gauss_seidel_passes_hold_the_joints_tighter() {
 #[test]
 fn the_drawn_solids_are_the_descriptions_colliders_where_the_bodies_are() {
     use tgpo_actor::sim::SolidShape;
-    let mut cfg = Config::default();
+    let mut cfg = nominal_cfg();
     let env = long_env(&mut cfg);
     let solids = env.sim().solids();
     // The trunk box, and per leg a hip cylinder, thigh and calf boxes and a foot sphere.

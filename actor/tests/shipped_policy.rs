@@ -17,7 +17,7 @@ fn the_shipped_default_policy_jumps_and_lands() {
     let (r, _) = evaluate(&policies, &cfg, 50, 1_000_000).unwrap();
     let table = table_markdown(&r);
     eprintln!("{table}");
-    // The config's bar (0.30 m forward, 0.35 m high, 90 % success); shipped: 0.443 m, 0.409 m, 96 %.
+    // The config's bar (0.30 m forward, 0.35 m high, 90 % success); shipped: 0.388 m, 0.415 m, 100 %.
     let bar = cfg.training.bar;
     assert!(
         bar.passes(r.mean_displacement_m as f64, r.mean_height_m as f64, r.success_rate as f64),
@@ -26,6 +26,43 @@ fn the_shipped_default_policy_jumps_and_lands() {
         r.mean_height_m,
         100.0 * r.success_rate
     );
+}
+
+/// Trained in drawn worlds (docs/METHOD.md §9), the shipped default policy still lands and
+/// stands at the ends of the ranges where a policy trained on the nominal model fell: soft
+/// ground (the feet sink 5 cm), low friction, two control steps of latency, the strongest
+/// motors and the heaviest payload. 10 test jumps each; shipped: 100 % at every level of
+/// `actor eval --perturb all` (docs/RESULTS.md).
+#[test]
+fn the_shipped_default_policy_stands_at_the_ends_of_the_ranges() {
+    use tgpo_actor::eval::{evaluate_perturbed, World};
+    let cfg = Config::load(&resolve_asset(Path::new("assets/configs/default.toml"))).unwrap();
+    let blob = std::fs::read(resolve_asset(Path::new("assets/policies/default.safetensors"))).unwrap();
+    let policies = PolicySet::from_blob(&blob).unwrap();
+    let p = &cfg.perturb;
+    let ends = [
+        ("contact_hz", p.contact_hz[0]),
+        ("friction", p.friction[0]),
+        ("latency_steps", p.latency_steps[1]),
+        ("motor_strength", p.motor_strength[1]),
+        ("payload_kg", p.payload_kg[1]),
+    ];
+    for (name, value) in ends {
+        let (r, _) = evaluate_perturbed(&policies, &cfg, 10, 1_000_000, World::One(name, value)).unwrap();
+        eprintln!(
+            "{name} {value}: {:.3} m, {:.3} m, {:.0} % ({:?})",
+            r.mean_displacement_m,
+            r.mean_height_m,
+            100.0 * r.success_rate,
+            r.failures
+        );
+        assert!(
+            r.success_rate >= 0.9,
+            "{name} = {value}: {:.0} % standing, {:?}",
+            100.0 * r.success_rate,
+            r.failures
+        );
+    }
 }
 
 /// Issue 18's bar for one policy over a range of targets: over the 5 × 5 grid of

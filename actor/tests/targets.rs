@@ -10,7 +10,7 @@ use tgpo_proto::config::Config;
 use tgpo_proto::spaces::Observation;
 
 fn conditioned() -> Config {
-    let mut cfg = Config::default();
+    let mut cfg = nominal_cfg();
     cfg.task.target_conditioned = true;
     cfg
 }
@@ -21,7 +21,7 @@ fn target_of(o: &Observation) -> [f32; 2] {
 
 #[test]
 fn the_fixed_target_default_observes_its_one_target() {
-    let cfg = Config::default();
+    let cfg = nominal_cfg();
     let mut env = JumpEnv::new(&cfg, model(&cfg), false);
     for seed in 0..5 {
         let o = env.reset(seed);
@@ -36,7 +36,7 @@ fn conditioned_episodes_draw_their_targets_from_the_ranges_by_seed() {
     let cfg = conditioned();
     let (xr, zr) = (cfg.task.x_d_range, cfg.task.z_d_range);
     let mut env = JumpEnv::new(&cfg, model(&cfg), false);
-    let mut plain = JumpEnv::new(&Config::default(), model(&cfg), false);
+    let mut plain = JumpEnv::new(&nominal_cfg(), model(&cfg), false);
     let mut seen = Vec::new();
     for seed in 0..200 {
         let o = env.reset(seed);

@@ -185,7 +185,7 @@ fn running_out_of_take_off_steps_is_a_charged_failure() {
     assert!(ep.summary.lift_off.is_none() && ep.summary.touch_down.is_none());
 
     // The literal reading: no deadline but N, where the phase is truncated (bootstrap).
-    let mut cfg = Config::default();
+    let mut cfg = nominal_cfg();
     cfg.task.take_off_deadline = tgpo_proto::config::TakeOffDeadline::Truncate;
     cfg.task.take_off_max_steps = cfg.task.max_steps;
     let mut env = JumpEnv::new(&cfg, model(&cfg), false);
@@ -230,7 +230,7 @@ fn evaluation_judges_the_landing_through_the_settle_window() {
 
 #[test]
 fn r_pos_against_no_jump_is_zero_for_no_jump_and_positive_for_a_jump() {
-    let mut cfg = Config::default();
+    let mut cfg = nominal_cfg();
     cfg.task.reset_joint_noise = 0.0;
     cfg.task.reset_height_noise = 0.0;
     cfg.reward.pos_baseline = tgpo_proto::config::PosBaseline::NoJump;
@@ -251,7 +251,7 @@ fn r_pos_against_no_jump_is_zero_for_no_jump_and_positive_for_a_jump() {
 
 #[test]
 fn a_flight_counts_as_landed_only_inside_the_configured_touch_down_pitch() {
-    let mut cfg = Config::default();
+    let mut cfg = nominal_cfg();
     cfg.task.reset_joint_noise = 0.0;
     cfg.task.reset_height_noise = 0.0;
     let td_pitch = |cfg: &Config| {
@@ -296,7 +296,7 @@ fn pushed_jump(env: &mut JumpEnv, thigh_torque: f32) -> Episode {
 
 #[test]
 fn a_stance_held_training_settle_window_counts_only_jumps_that_stand() {
-    let mut cfg = Config::default();
+    let mut cfg = nominal_cfg();
     cfg.task.reset_joint_noise = 0.0;
     cfg.task.reset_height_noise = 0.0;
     cfg.task.train_settle_s = cfg.task.settle_s;

@@ -24,6 +24,11 @@ pub const VARIANTS: &[Variant] = &[
     ("no_tg", "without target-guided factor (λ ≡ 1, μ off)", &[("reward", "lambda", "\"off\"")]),
     ("no_icm", "without ICM (r_c ≡ 0)", &[("icm", "enabled", "false")]),
     ("no_both", "without both", &[("reward", "lambda", "\"off\""), ("icm", "enabled", "false")]),
+    (
+        "nominal",
+        "trained and validated on the nominal model only (docs/METHOD.md §9)",
+        &[("perturb", "train", "false"), ("training", "validate_perturbed_jumps", "0")],
+    ),
     // docs/METHOD.md §6A's repairs and this project's, each switched back to the literal reading.
     (
         "paper_pos",
@@ -123,6 +128,8 @@ pub const VARIANTS: &[Variant] = &[
             ("sac", "lr_critic", "1e-3"),
             ("sac", "lr_alpha", "5e-4"),
             ("sac", "critic_layer_norm", "false"),
+            ("perturb", "train", "false"),
+            ("training", "validate_perturbed_jumps", "0"),
         ],
     ),
 ];

@@ -93,7 +93,9 @@ fn a_short_run_of_the_default_config_learns_to_jump() {
         Some(pick.policy_version),
         "kept {record}, judge's pick {pick:?}"
     );
-    assert!(record["validation"]["jumps"].as_u64() == Some(10), "{record}");
+    let t = &lcfg.training;
+    let jumps = (t.validate_jumps + t.validate_perturbed_jumps) as u64;
+    assert!(record["validation"]["jumps"].as_u64() == Some(jumps), "{jumps} jumps: {record}");
 
     // The best policy's mean actions against the initial networks' (what `actor eval` judges).
     let agent = tgpo_learner::agent::Agent::new(&lcfg, 0).unwrap();

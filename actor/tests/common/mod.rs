@@ -11,6 +11,14 @@ pub fn model(cfg: &Config) -> Arc<RobotModel> {
     Arc::new(RobotModel::load(&cfg.urdf_path()).expect("the shipped URDF loads"))
 }
 
+/// The default config on the nominal model: training episodes draw no perturbation
+/// (`perturb.train` off), so that a physics or task test sees one robot and one ground.
+pub fn nominal_cfg() -> Config {
+    let mut cfg = Config::default();
+    cfg.perturb.train = false;
+    cfg
+}
+
 /// An environment of the default config without reset randomization.
 pub fn quiet_env(eval: bool) -> JumpEnv {
     let cfg = quiet_cfg();
@@ -19,7 +27,7 @@ pub fn quiet_env(eval: bool) -> JumpEnv {
 
 /// The config of [`quiet_env`].
 pub fn quiet_cfg() -> Config {
-    let mut cfg = Config::default();
+    let mut cfg = nominal_cfg();
     cfg.task.reset_joint_noise = 0.0;
     cfg.task.reset_height_noise = 0.0;
     // Algorithm 1's phases: training ends at touch-down, no settle window after it (the

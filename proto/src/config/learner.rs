@@ -58,7 +58,7 @@ pub struct TrainingConfig {
     /// **[reading]** Validation jumps beyond `validate_jumps` made in a world drawn from
     /// `[perturb]`'s ranges, each from its seed (seeds `validate_seed + validate_jumps…`), so
     /// that the kept policy is one that lands under variation (docs/METHOD.md §9); 0..=1000.
-    /// Default 0.
+    /// Default 10.
     pub validate_perturbed_jumps: usize,
     /// **[reading]** How validations are ranked (docs/METHOD.md §7): `"bar_first"`: a
     /// validation that passes `[training.bar]` beats one that does not, then the higher score
@@ -157,7 +157,7 @@ impl Default for TrainingConfig {
             validate_every_s: 5.0,
             validate_jumps: 10,
             validate_seed: 500_000,
-            validate_perturbed_jumps: 0,
+            validate_perturbed_jumps: 10,
             judge: Judge::TargetFirst,
             keep_passing: false,
             bar: Bar::default(),

@@ -94,11 +94,12 @@ impl Config {
             actuator: ActuatorConfig::default(),
             task: TaskConfig::paper(),
             reward: RewardConfig::paper(),
-            perturb: PerturbConfig::default(),
+            // One world, as the paper trains (docs/METHOD.md §9).
+            perturb: PerturbConfig { train: false, ..PerturbConfig::default() },
             sac: SacConfig::paper(),
             icm: IcmConfig::paper(),
             replay: ReplayConfig::default(),
-            training: TrainingConfig::default(),
+            training: TrainingConfig { validate_perturbed_jumps: 0, ..TrainingConfig::default() },
             security: SecurityConfig::default(),
         }
     }

@@ -14,8 +14,10 @@ pub type Range = [f32; 2];
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PerturbConfig {
-    /// Draw every perturbation uniformly from its range in each training episode (domain
-    /// randomization), seeded by the episode. Default false: training sees the nominal model.
+    /// **[reading]** Draw every perturbation uniformly from its range in each training episode
+    /// (domain randomization), seeded by the episode. Default true (docs/METHOD.md §9: with it,
+    /// the kept policies land under every perturbation); false: training sees the nominal model.
+    /// Evaluations and `actor bench` stay on the nominal model.
     pub train: bool,
     /// Coulomb friction of ground and robot. Default [0.4, 1.2] (nominal `sim.friction` 0.8).
     pub friction: Range,
@@ -57,7 +59,7 @@ pub struct PerturbConfig {
 impl Default for PerturbConfig {
     fn default() -> Self {
         Self {
-            train: false,
+            train: true,
             friction: [0.4, 1.2],
             contact_hz: [8.0, 60.0],
             contact_damping: [1.0, 10.0],
