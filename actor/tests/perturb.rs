@@ -32,15 +32,6 @@ fn env_with(cfg: &Config, name: &str, value: f32) -> JumpEnv {
     env
 }
 
-/// The shipped default config and policy.
-fn shipped() -> (Config, tgpo_proto::policy::PolicySet) {
-    use tgpo_proto::config::resolve_asset;
-    let cfg = Config::load(&resolve_asset(std::path::Path::new("assets/configs/default.toml"))).unwrap();
-    let blob =
-        std::fs::read(resolve_asset(std::path::Path::new("assets/policies/default.safetensors"))).unwrap();
-    (cfg, tgpo_proto::policy::PolicySet::from_blob(&blob).unwrap())
-}
-
 /// Holds the stance for `steps` control steps; the mean ΣF_z of the last 10 and the mean foot
 /// height (sphere centres) at the end.
 fn stand(env: &mut JumpEnv, steps: usize) -> (f32, f32) {
@@ -247,7 +238,7 @@ fn a_contact_failure_names_the_body_that_touched() {
     let (r, _) = evaluate_perturbed(&policies, &cfg, 3, 1_000_000, World::One("payload_kg", 8.0)).unwrap();
     println!("failures {:?}, touched {:?}", r.failures, r.touched);
     let contacts = r.failures.get("contact").copied().unwrap_or(0);
-    assert!(contacts > 0, "soft ground: {:?}", r.failures);
+    assert!(contacts > 0, "an 8 kg payload: {:?}", r.failures);
     assert_eq!(r.touched.values().sum::<usize>(), contacts, "each contact failure names its body");
     for j in r.jumps.iter().filter(|j| j.failure_kind == Some("contact")) {
         let body = j.touched.as_deref().expect("a contact failure names its body");

@@ -3,7 +3,11 @@
 //! it fails here (retrain and re-ship it with the README's main command if the change is
 //! meant). The bounds sit below what it measured when shipped (docs/RESULTS.md).
 
+mod common;
+
 use std::path::Path;
+
+use common::shipped;
 
 use tgpo_actor::eval::{evaluate, table_markdown};
 use tgpo_proto::config::{resolve_asset, Config};
@@ -11,9 +15,7 @@ use tgpo_proto::policy::PolicySet;
 
 #[test]
 fn the_shipped_default_policy_jumps_and_lands() {
-    let cfg = Config::load(&resolve_asset(Path::new("assets/configs/default.toml"))).unwrap();
-    let blob = std::fs::read(resolve_asset(Path::new("assets/policies/default.safetensors"))).unwrap();
-    let policies = PolicySet::from_blob(&blob).unwrap();
+    let (cfg, policies) = shipped();
     let (r, _) = evaluate(&policies, &cfg, 50, 1_000_000).unwrap();
     let table = table_markdown(&r);
     eprintln!("{table}");
@@ -36,9 +38,7 @@ fn the_shipped_default_policy_jumps_and_lands() {
 #[test]
 fn the_shipped_default_policy_stands_at_the_ends_of_the_ranges() {
     use tgpo_actor::eval::{evaluate_perturbed, World};
-    let cfg = Config::load(&resolve_asset(Path::new("assets/configs/default.toml"))).unwrap();
-    let blob = std::fs::read(resolve_asset(Path::new("assets/policies/default.safetensors"))).unwrap();
-    let policies = PolicySet::from_blob(&blob).unwrap();
+    let (cfg, policies) = shipped();
     let p = &cfg.perturb;
     let ends = [
         ("contact_hz", p.contact_hz[0]),

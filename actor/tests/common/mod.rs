@@ -38,5 +38,15 @@ pub fn quiet_cfg() -> Config {
     cfg
 }
 
+/// The shipped default config and policy (`assets/configs/default.toml`,
+/// `assets/policies/default.safetensors`).
+pub fn shipped() -> (Config, tgpo_proto::policy::PolicySet) {
+    use tgpo_proto::config::resolve_asset;
+    let cfg = Config::load(&resolve_asset(std::path::Path::new("assets/configs/default.toml"))).unwrap();
+    let blob =
+        std::fs::read(resolve_asset(std::path::Path::new("assets/policies/default.safetensors"))).unwrap();
+    (cfg, tgpo_proto::policy::PolicySet::from_blob(&blob).unwrap())
+}
+
 /// The zero action: hold the stance (default mapping).
 pub const HOLD: [f32; 12] = [0.0; 12];
