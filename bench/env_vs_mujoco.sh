@@ -2,10 +2,13 @@
 # Our environment's speed as a ratio against MuJoCo, measured in the same run: `actor bench`,
 # bench/mujoco_env_baseline.py (the PD law in Python at every physics step) and the same with
 # MuJoCo's built-in position actuators (--builtin), alternately, 5 times each, S seconds a run.
-# Usage: bench/env_vs_mujoco.sh [S]   (S default 4). Prints one JSON line of medians.
+# Usage: bench/env_vs_mujoco.sh [S] [CONFIG]   (S default 4; CONFIG: `actor bench --config`, e.g.
+# another solver setting). Prints one JSON line of medians.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 S="${1:-4}"
+CONFIG=()
+if [[ -n "${2:-}" ]]; then CONFIG=(--config "$2"); fi
 ACTOR=target/release/actor
 if [[ ! -x "$ACTOR" ]]; then
     echo "error: $ACTOR not found; build with \`cargo build --release\`" >&2
@@ -14,7 +17,7 @@ fi
 
 rapier=() mujoco=() builtin=()
 for _ in 1 2 3 4 5; do
-    rapier+=("$("$ACTOR" bench --seconds "$S")")
+    rapier+=("$("$ACTOR" bench --seconds "$S" "${CONFIG[@]}")")
     mujoco+=("$(python3 bench/mujoco_env_baseline.py --seconds "$S")")
     builtin+=("$(python3 bench/mujoco_env_baseline.py --builtin --seconds "$S")")
 done
@@ -27,6 +30,8 @@ rapier = statistics.median(r["physics_steps_per_s"] for r in runs[:5])
 mujoco = statistics.median(r["physics_steps_per_s"] for r in runs[5:10])
 builtin = statistics.median(r["physics_steps_per_s"] for r in runs[10:])
 print(json.dumps({"seconds_per_run": s, "runs_each": 5,
+                  "rapier_solver_iterations": runs[0]["solver_iterations"],
+                  "rapier_pgs_iterations": runs[0]["pgs_iterations"],
                   "rapier_physics_steps_per_s": rapier, "mujoco_physics_steps_per_s": mujoco,
                   "mujoco_builtin_physics_steps_per_s": builtin,
                   "mujoco_version": runs[5]["version"], "ratio_rapier_over_mujoco": rapier / mujoco,
