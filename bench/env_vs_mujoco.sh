@@ -3,13 +3,14 @@
 # bench/mujoco_env_baseline.py (the PD law in Python at every physics step) and the same with
 # MuJoCo's built-in position actuators (--builtin), alternately, 5 times each, S seconds a run.
 # Usage: bench/env_vs_mujoco.sh [S] [CONFIG]   (S default 4; CONFIG: `actor bench --config`, e.g.
-# another solver setting). Prints one JSON line of medians.
+# another solver setting; ACTOR: the binary, default target/release/actor). Prints one JSON line
+# of medians.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 S="${1:-4}"
 CONFIG=()
 if [[ -n "${2:-}" ]]; then CONFIG=(--config "$2"); fi
-ACTOR=target/release/actor
+ACTOR="${ACTOR:-target/release/actor}"
 if [[ ! -x "$ACTOR" ]]; then
     echo "error: $ACTOR not found; build with \`cargo build --release\`" >&2
     exit 1
