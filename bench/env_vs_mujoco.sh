@@ -2,9 +2,9 @@
 # Our environment's speed as a ratio against MuJoCo, measured in the same run: `actor bench`,
 # bench/mujoco_env_baseline.py (the PD law in Python at every physics step) and the same with
 # MuJoCo's built-in position actuators (--builtin), alternately, 5 times each, S seconds a run.
-# Usage: bench/env_vs_mujoco.sh [S] [CONFIG]   (S default 4; CONFIG: `actor bench --config`, e.g.
-# another solver setting; ACTOR: the binary, default target/release/actor). Prints one JSON line
-# of medians.
+# Usage: [ACTOR=BIN] bench/env_vs_mujoco.sh [S] [CONFIG]   (S default 4; CONFIG: `actor bench
+# --config`, e.g. another solver setting; ACTOR: the actor binary, default target/release/actor).
+# Prints one JSON line of medians.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 S="${1:-4}"
