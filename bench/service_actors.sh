@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 CONFIG=${1:-assets/configs/default.toml}
 SECONDS_RUN=${2:-60}
-cargo build --release -p tgpo-learner -p tgpo-actor >/dev/null 2>&1
+cargo build --release --workspace --bins >/dev/null 2>&1   # the workspace, as everywhere: a -p build rebuilds dependencies
 out=$(mktemp -d)
 for n in 1 2 4; do
   sed "s|^shm_service = .*|shm_service = \"tgpo/bench/$$/$n\"|; s|^metrics_addr = .*|metrics_addr = \"\"|" "$CONFIG" > "$out/cfg.toml"

@@ -19,7 +19,7 @@ fn the_shipped_default_policy_jumps_and_lands() {
     let (r, _) = evaluate(&policies, &cfg, 50, 1_000_000).unwrap();
     let table = table_markdown(&r);
     eprintln!("{table}");
-    // The config's bar (0.30 m forward, 0.35 m high, 90 % success); shipped: 0.388 m, 0.415 m, 100 %.
+    // The config's bar (0.30 m forward, 0.35 m high, 90 % success); shipped: 0.558 m, 0.427 m, 100 %.
     let bar = cfg.training.bar;
     assert!(
         bar.passes(r.mean_displacement_m as f64, r.mean_height_m as f64, r.success_rate as f64),
@@ -33,8 +33,8 @@ fn the_shipped_default_policy_jumps_and_lands() {
 /// Trained in drawn worlds (docs/METHOD.md §9), the shipped default policy still lands and
 /// stands at the ends of the ranges where a policy trained on the nominal model fell: soft
 /// ground (the feet sink 5 cm), low friction, two control steps of latency, the strongest
-/// motors and the heaviest payload. 10 test jumps each; shipped: 100 % at every level of
-/// `actor eval --perturb all` (docs/RESULTS.md).
+/// motors and the heaviest payload. 10 test jumps each; shipped: 98–100 % at every level of
+/// `actor eval --perturb all --jumps 50` (docs/RESULTS.md).
 #[test]
 fn the_shipped_default_policy_stands_at_the_ends_of_the_ranges() {
     use tgpo_actor::eval::{evaluate_perturbed, World};
