@@ -233,12 +233,12 @@ fn a_validation_adds_jumps_in_drawn_worlds_after_the_nominal_ones() {
 fn a_contact_failure_names_the_body_that_touched() {
     use tgpo_actor::eval::{evaluate_perturbed, World};
     let (cfg, policies) = shipped();
-    // An 8 kg payload, far past the range's 3 kg (the trunk is 9 kg), folds the shipped policy's
-    // landings until a thigh touches.
-    let (r, _) = evaluate_perturbed(&policies, &cfg, 3, 1_000_000, World::One("payload_kg", 8.0)).unwrap();
+    // A 12 kg payload, four times the range's 3 kg (the trunk is 9 kg), folds some of the shipped
+    // policy's landings until a thigh touches (3 of these 5 when it was shipped; 8 kg no longer does).
+    let (r, _) = evaluate_perturbed(&policies, &cfg, 5, 1_000_000, World::One("payload_kg", 12.0)).unwrap();
     println!("failures {:?}, touched {:?}", r.failures, r.touched);
     let contacts = r.failures.get("contact").copied().unwrap_or(0);
-    assert!(contacts > 0, "an 8 kg payload: {:?}", r.failures);
+    assert!(contacts > 0, "a 12 kg payload: {:?}", r.failures);
     assert_eq!(r.touched.values().sum::<usize>(), contacts, "each contact failure names its body");
     for j in r.jumps.iter().filter(|j| j.failure_kind == Some("contact")) {
         let body = j.touched.as_deref().expect("a contact failure names its body");

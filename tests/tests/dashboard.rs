@@ -121,7 +121,7 @@ fn actor_view_serves_the_player_for_a_saved_policy() {
     assert_eq!(j["solids"].as_array().unwrap().len(), 17, "the robot's colliders");
     let frames = j["frames"].as_array().unwrap();
     assert!(frames.len() > 50, "{} frames", frames.len());
-    // The trunk moves forward through the jump (the shipped policy jumps ~0.44 m).
+    // The trunk moves forward through the jump (the shipped policy jumps ~0.56 m).
     let trunk = j["solids"].as_array().unwrap().iter().position(|s| s["part"] == "trunk").unwrap();
     let x = |f: &serde_json::Value| f["poses"][trunk][0].as_f64().unwrap();
     assert!(

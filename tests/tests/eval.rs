@@ -91,8 +91,8 @@ fn eval_gif_animates_the_jump_forward() {
         frames.push(f.buffer.to_vec());
     }
     assert!(frames.len() >= 30, "{} frames", frames.len());
-    // The shipped policy jumps ~0.44 m forward: the trunk moves right across the picture
-    // (0.876 px of screen x per m of forward motion, at 230 px/m: ~90 px).
+    // The shipped policy jumps ~0.56 m forward: the trunk moves right across the picture
+    // (0.876 px of screen x per m of forward motion, at 230 px/m: ~110 px).
     let (first, last) = (trunk_column(&frames[0], w, h), trunk_column(&frames[frames.len() - 1], w, h));
     assert!(last > first + 60.0, "trunk at column {first:.0}, then {last:.0}");
     let png = std::fs::read(dir.path().join("jump.png")).unwrap();
