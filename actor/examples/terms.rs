@@ -2,8 +2,8 @@
 //! `cargo run --release -p tgpo-actor --example terms -- POLICY [CONFIG] [JUMPS]`
 use std::sync::Arc;
 
-use tgpo_actor::env::JumpEnv;
-use tgpo_actor::robot::RobotModel;
+use tgpo_actor::sim::robot::RobotModel;
+use tgpo_actor::task::env::JumpEnv;
 use tgpo_proto::config::Config;
 use tgpo_proto::policy::PolicySet;
 use tgpo_proto::terms::RewardTerms;

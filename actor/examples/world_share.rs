@@ -8,7 +8,7 @@
 use std::time::Instant;
 
 use rapier3d::prelude::*;
-use tgpo_actor::robot::RobotModel;
+use tgpo_actor::sim::robot::RobotModel;
 use tgpo_proto::config::Config;
 
 /// A joint as the PD law sees it: its handle and its two bodies.

@@ -6,9 +6,9 @@ use std::sync::Arc;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-use tgpo_actor::robot::RobotModel;
-use tgpo_actor::service::ActorOptions;
-use tgpo_actor::sink::TransportChoice;
+use tgpo_actor::role::sink::TransportChoice;
+use tgpo_actor::role::train::ActorOptions;
+use tgpo_actor::sim::robot::RobotModel;
 use tgpo_proto::config::Config;
 
 #[derive(Parser)]
@@ -117,6 +117,19 @@ enum Command {
         #[arg(long, default_value_t = 1_000_000)]
         seed: u64,
     },
+    /// Write both phases' policies of a weights file as ONNX graphs (take_off.onnx,
+    /// flight_landing.onnx: observations in physical units → tanh-squashed mean action), with
+    /// the action mapping and phase switch (policy.json) and one test jump (jump.json).
+    ExportOnnx {
+        /// A weights file (RUN/checkpoints/policy.safetensors, assets/policies/*.safetensors).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// The config (action mapping, robot); default: the run's config.toml, else the defaults.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// One evaluation episode of the hand-written open-loop jump: its summary as JSON.
     Scripted {
         /// Environment config (TOML); the built-in defaults when omitted.
@@ -143,18 +156,18 @@ fn load_config(path: Option<&PathBuf>) -> anyhow::Result<Config> {
 }
 
 /// `actor eval --grid N`: the policy commanded over an N × N grid of targets.
-fn eval_grid(opts: &tgpo_actor::eval::EvalOptions, n: usize) -> anyhow::Result<()> {
-    let (policies, cfg) = tgpo_actor::eval::load(opts)?;
+fn eval_grid(opts: &tgpo_actor::tools::eval::EvalOptions, n: usize) -> anyhow::Result<()> {
+    let (policies, cfg) = tgpo_actor::tools::eval::load(opts)?;
     let bar = indicatif::ProgressBar::new((n * n) as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} targets, {elapsed} ({eta} left)")
             .context("progress template")?,
     );
-    let r = tgpo_actor::grid::run(&policies, &cfg, n, opts.jumps, opts.seed, &|done, _| {
+    let r = tgpo_actor::tools::grid::run(&policies, &cfg, n, opts.jumps, opts.seed, &|done, _| {
         bar.set_position(done as u64)
     })?;
     bar.finish_and_clear();
-    tgpo_actor::grid::write(&r, &opts.out)?;
+    tgpo_actor::tools::grid::write(&r, &opts.out)?;
     println!(
         "{}",
         serde_json::json!({"mean_abs_error_x_m": r.mean_abs_error_x_m, "mean_abs_error_z_m": r.mean_abs_error_z_m,
@@ -165,16 +178,16 @@ fn eval_grid(opts: &tgpo_actor::eval::EvalOptions, n: usize) -> anyhow::Result<(
 }
 
 /// `actor eval --perturb NAME|all`: test jumps at the ends and middle of each perturbation.
-fn eval_perturb(opts: &tgpo_actor::eval::EvalOptions, which: &str) -> anyhow::Result<()> {
-    let (policies, cfg) = tgpo_actor::eval::load(opts)?;
+fn eval_perturb(opts: &tgpo_actor::tools::eval::EvalOptions, which: &str) -> anyhow::Result<()> {
+    let (policies, cfg) = tgpo_actor::tools::eval::load(opts)?;
     let bar = indicatif::ProgressBar::new_spinner();
     let progress = |what: &str| {
         bar.set_message(what.to_string());
         bar.tick();
     };
-    let r = tgpo_actor::perturb_eval::run(&policies, &cfg, which, opts.jumps, opts.seed, &progress)?;
+    let r = tgpo_actor::tools::perturb_eval::run(&policies, &cfg, which, opts.jumps, opts.seed, &progress)?;
     bar.finish_and_clear();
-    tgpo_actor::perturb_eval::write(&r, &opts.out)?;
+    tgpo_actor::tools::perturb_eval::write(&r, &opts.out)?;
     let summary: serde_json::Map<String, serde_json::Value> = r
         .perturbations
         .iter()
@@ -190,8 +203,11 @@ fn eval_perturb(opts: &tgpo_actor::eval::EvalOptions, which: &str) -> anyhow::Re
 }
 
 /// `actor eval`: Table 3 and the figures of --jumps test jumps.
-fn eval_jumps(opts: &tgpo_actor::eval::EvalOptions) -> anyhow::Result<()> {
-    let r = tgpo_actor::eval::run(opts)?;
+fn eval_jumps(opts: &tgpo_actor::tools::eval::EvalOptions) -> anyhow::Result<()> {
+    let (r, rec, cfg) = tgpo_actor::tools::eval::run(opts)?;
+    if opts.gif {
+        tgpo_actor::tools::render::write_gif(&rec.moments, &cfg, &opts.out)?;
+    }
     println!(
         "{}",
         serde_json::json!({"mean_displacement_m": r.mean_displacement_m, "mean_height_m": r.mean_height_m,
@@ -221,7 +237,7 @@ fn main() -> anyhow::Result<()> {
             tgpo_proto::host::cancel_when_parent_exits(cancel.clone())?;
         }
         if cli.evaluator {
-            return tgpo_actor::evaluator::run(&learner_addr, creds, cancel);
+            return tgpo_actor::role::evaluator::run(&learner_addr, creds, cancel);
         }
         let opts = ActorOptions {
             learner_addr,
@@ -231,18 +247,19 @@ fn main() -> anyhow::Result<()> {
             creds,
             targets: cli.target,
         };
-        return tgpo_actor::service::run(opts, cancel);
+        return tgpo_actor::role::train::run(opts, cancel);
     };
     match command {
         Command::Bench { config, seconds, seed } => {
             let cfg = load_config(config.as_ref())?;
             let model = Arc::new(RobotModel::load(&cfg.urdf_path())?);
-            let report = tgpo_actor::bench::run(&cfg, model, seconds, seed);
+            let report = tgpo_actor::tools::bench::run(&cfg, model, seconds, seed);
             println!("{}", serde_json::to_string(&report).context("serializing the report")?);
         }
         Command::Eval { checkpoint, config, jumps, seed, out, perturb, gif, target, grid } => {
             // clap keeps --grid, --perturb, --gif and --target from conflicting combinations.
-            let opts = tgpo_actor::eval::EvalOptions { checkpoint, config, jumps, seed, out, gif, target };
+            let opts =
+                tgpo_actor::tools::eval::EvalOptions { checkpoint, config, jumps, seed, out, gif, target };
             match (grid, perturb) {
                 (Some(n), _) => eval_grid(&opts, n)?,
                 (None, Some(which)) => eval_perturb(&opts, &which)?,
@@ -250,7 +267,7 @@ fn main() -> anyhow::Result<()> {
             }
         }
         Command::View { checkpoint, config, addr, seed } => {
-            let opts = tgpo_actor::eval::EvalOptions {
+            let opts = tgpo_actor::tools::eval::EvalOptions {
                 checkpoint: checkpoint.clone(),
                 config,
                 jumps: 1,
@@ -259,15 +276,23 @@ fn main() -> anyhow::Result<()> {
                 gif: false,
                 target: None,
             };
-            let (policies, cfg) = tgpo_actor::eval::load(&opts)?;
-            tgpo_actor::view::serve(policies, cfg, checkpoint.display().to_string(), &addr, seed)?;
+            let (policies, cfg) = tgpo_actor::tools::eval::load(&opts)?;
+            tgpo_actor::tools::view::serve(policies, cfg, checkpoint.display().to_string(), &addr, seed)?;
+        }
+        Command::ExportOnnx { checkpoint, config, out } => {
+            let cfg = tgpo_proto::run_paths::config_for(&checkpoint, config.as_deref())?;
+            let e = tgpo_actor::tools::onnx::export(&checkpoint, &cfg, &out)?;
+            for f in &e.files {
+                println!("{}", f.display());
+            }
+            println!("policy version {}; jump.json: {} steps", e.version, e.jump_steps);
         }
         Command::Scripted { config, seed } => {
             let cfg = load_config(config.as_ref())?;
             let model = Arc::new(RobotModel::load(&cfg.urdf_path())?);
-            let mut env = tgpo_actor::env::JumpEnv::new(&cfg, model, true);
+            let mut env = tgpo_actor::task::env::JumpEnv::new(&cfg, model, true);
             env.reset(seed);
-            let episode = tgpo_actor::scripted::run(&mut env, |_, _| {});
+            let episode = tgpo_actor::task::scripted::run(&mut env, |_, _| {});
             println!("{}", serde_json::to_string(&episode.summary).context("serializing the summary")?);
         }
     }

@@ -6,9 +6,9 @@ mod common;
 use common::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use tgpo_actor::env::JumpEnv;
-use tgpo_actor::scripted;
-use tgpo_actor::variation::Variation;
+use tgpo_actor::sim::variation::Variation;
+use tgpo_actor::task::env::JumpEnv;
+use tgpo_actor::task::scripted;
 use tgpo_proto::config::{Config, PerturbConfig};
 
 fn long_cfg() -> Config {
@@ -209,20 +209,21 @@ fn a_validation_adds_jumps_in_drawn_worlds_after_the_nominal_ones() {
     let (mut cfg, policies) = shipped();
     cfg.training.validate_jumps = 3;
     cfg.training.validate_perturbed_jumps = 0;
-    let nominal = tgpo_actor::evaluator::validate(&policies, &cfg).unwrap();
+    let nominal = tgpo_actor::role::evaluator::validate(&policies, &cfg).unwrap();
     assert_eq!(nominal.jumps.len(), 3, "no perturbed jumps unless asked");
     // Half the motor in every drawn world: those jumps fall short of the nominal ones.
     cfg.training.validate_perturbed_jumps = 3;
     cfg.perturb.motor_strength = [0.5, 0.5];
-    let r = tgpo_actor::evaluator::validate(&policies, &cfg).unwrap();
+    let r = tgpo_actor::role::evaluator::validate(&policies, &cfg).unwrap();
     let seeds: Vec<u64> = r.jumps.iter().map(|j| j.seed).collect();
     let v = cfg.training.validate_seed;
     assert_eq!(seeds, (v..v + 6).collect::<Vec<_>>());
     for (a, b) in nominal.jumps.iter().zip(&r.jumps) {
         assert_eq!((a.displacement_m, a.height_m), (b.displacement_m, b.height_m), "nominal jumps unchanged");
     }
-    let mean_h =
-        |js: &[tgpo_actor::eval::JumpRecord]| js.iter().map(|j| j.height_m).sum::<f32>() / js.len() as f32;
+    let mean_h = |js: &[tgpo_actor::tools::eval::JumpRecord]| {
+        js.iter().map(|j| j.height_m).sum::<f32>() / js.len() as f32
+    };
     let (h_nominal, h_drawn) = (mean_h(&r.jumps[..3]), mean_h(&r.jumps[3..]));
     assert!(h_drawn < h_nominal - 0.1, "drawn {h_drawn:.3} m, nominal {h_nominal:.3} m");
     let all = r.jumps.iter().map(|j| j.height_m).sum::<f32>() / 6.0;
@@ -231,7 +232,7 @@ fn a_validation_adds_jumps_in_drawn_worlds_after_the_nominal_ones() {
 
 #[test]
 fn a_contact_failure_names_the_body_that_touched() {
-    use tgpo_actor::eval::{evaluate_perturbed, World};
+    use tgpo_actor::tools::eval::{evaluate_perturbed, World};
     let (cfg, policies) = shipped();
     // A 12 kg payload, four times the range's 3 kg (the trunk is 9 kg), folds some of the shipped
     // policy's landings until a thigh touches (3 of these 5 when it was shipped; 8 kg no longer does).
@@ -248,7 +249,7 @@ fn a_contact_failure_names_the_body_that_touched() {
 
 #[test]
 fn on_soft_ground_the_landing_feet_sink_past_their_radius() {
-    use tgpo_actor::eval::{evaluate_perturbed, World};
+    use tgpo_actor::tools::eval::{evaluate_perturbed, World};
     let (cfg, policies) = shipped();
     let radius = model(&cfg).legs[0].foot_radius;
     let sink = |world| evaluate_perturbed(&policies, &cfg, 3, 1_000_000, world).unwrap().0;

@@ -6,9 +6,9 @@ use common::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::math::{Pose, Vector};
-use tgpo_actor::env::{stance_pose, JumpEnv};
-use tgpo_actor::sim::{JointState, Sim};
-use tgpo_actor::spaces::JointGroup;
+use tgpo_actor::sim::spaces::JointGroup;
+use tgpo_actor::sim::world::{JointState, Sim};
+use tgpo_actor::task::env::{stance_pose, JumpEnv};
 use tgpo_proto::config::Config;
 
 fn long_env(cfg: &mut Config) -> JumpEnv {
@@ -173,7 +173,7 @@ fn push_calf_speed(cfg: &Config) -> f32 {
     let mut env = JumpEnv::new(cfg, model(cfg), false);
     let push = [0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0];
     let mut peak = 0.0f32;
-    while env.phase() == Some(tgpo_actor::env::Phase::TakeOff) {
+    while env.phase() == Some(tgpo_actor::task::env::Phase::TakeOff) {
         let r = env.step(&push);
         peak = peak
             .max(r.obs.qd[JointGroup::ForeCalf.index()].abs())
@@ -230,7 +230,7 @@ fn anchor_drift(cfg: &Config) -> f32 {
     let mut worst = env.sim().max_anchor_error();
     let mut step = 0;
     while env.phase().is_some() {
-        env.step(&tgpo_actor::scripted::action(step, env.phase()));
+        env.step(&tgpo_actor::task::scripted::action(step, env.phase()));
         worst = worst.max(env.sim().max_anchor_error());
         step += 1;
     }
@@ -259,7 +259,7 @@ fn more_gauss_seidel_passes_hold_the_joints_tighter() {
 
 #[test]
 fn the_drawn_solids_are_the_descriptions_colliders_where_the_bodies_are() {
-    use tgpo_actor::sim::SolidShape;
+    use tgpo_actor::sim::world::SolidShape;
     let mut cfg = nominal_cfg();
     let env = long_env(&mut cfg);
     let solids = env.sim().solids();

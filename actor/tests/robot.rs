@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use tgpo_actor::error::RobotError;
-use tgpo_actor::robot::RobotModel;
+use tgpo_actor::sim::robot::RobotModel;
 use tgpo_proto::config::resolve_asset;
 
 fn shipped_urdf() -> String {

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use common::shipped;
 
-use tgpo_actor::eval::{evaluate, table_markdown};
+use tgpo_actor::tools::eval::{evaluate, table_markdown};
 use tgpo_proto::config::{resolve_asset, Config};
 use tgpo_proto::policy::PolicySet;
 
@@ -37,7 +37,7 @@ fn the_shipped_default_policy_jumps_and_lands() {
 /// `actor eval --perturb all --jumps 50` (docs/RESULTS.md).
 #[test]
 fn the_shipped_default_policy_stands_at_the_ends_of_the_ranges() {
-    use tgpo_actor::eval::{evaluate_perturbed, World};
+    use tgpo_actor::tools::eval::{evaluate_perturbed, World};
     let (cfg, policies) = shipped();
     let p = &cfg.perturb;
     let ends = [
@@ -74,8 +74,8 @@ fn the_shipped_targets_policy_hits_the_grid_of_targets() {
     let blob = std::fs::read(resolve_asset(Path::new("assets/policies/targets.safetensors"))).unwrap();
     let policies = PolicySet::from_blob(&blob).unwrap();
     assert!(policies.target_conditioned(), "the targets policy reads the target");
-    let r = tgpo_actor::grid::run(&policies, &cfg, 5, 10, 1_000_000, &|_, _| {}).unwrap();
-    let table = tgpo_actor::grid::table_markdown(&r);
+    let r = tgpo_actor::tools::grid::run(&policies, &cfg, 5, 10, 1_000_000, &|_, _| {}).unwrap();
+    let table = tgpo_actor::tools::grid::table_markdown(&r);
     eprintln!("{table}");
     assert!(
         r.mean_abs_error_x_m <= 0.05 && r.mean_abs_error_z_m <= 0.05 && r.success_rate >= 0.9,

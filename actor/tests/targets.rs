@@ -4,8 +4,8 @@
 mod common;
 
 use common::*;
-use tgpo_actor::env::JumpEnv;
-use tgpo_actor::{reward, scripted};
+use tgpo_actor::task::env::JumpEnv;
+use tgpo_actor::{task::reward, task::scripted};
 use tgpo_proto::config::Config;
 use tgpo_proto::spaces::Observation;
 

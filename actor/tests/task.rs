@@ -3,8 +3,8 @@
 mod common;
 
 use common::*;
-use tgpo_actor::env::{Episode, Failure, JumpEnv, Phase};
-use tgpo_actor::{reward, scripted};
+use tgpo_actor::task::env::{Episode, Failure, JumpEnv, Phase};
+use tgpo_actor::{task::reward, task::scripted};
 use tgpo_proto::config::{Config, FallCharge};
 
 struct Trace {

@@ -302,12 +302,14 @@ async function loadJump(which) {
   }
 }
 
-// A newer policy's jump at most every 15 s; the best one when a new best is kept.
+// The evaluator's jump of a newer validated policy at most every 15 s; the best one when a new
+// best is kept.
 function maybeReloadJump() {
   if (!status) return;
   const which = $("which").value;
   if (which === "newest") {
-    if (status.policy_version > 0 && status.policy_version !== player.loadedVersion && Date.now() - player.loadedAt > 15000) loadJump("newest");
+    const v = status.jump_version;
+    if (v > 0 && v !== player.loadedVersion && Date.now() - player.loadedAt > 15000) loadJump("newest");
   } else if (status.best && status.best.policy_version !== player.bestVersion) {
     player.bestVersion = status.best.policy_version;
     loadJump("best");

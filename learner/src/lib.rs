@@ -1,7 +1,6 @@
 //! tgpo's learner: two-phase SAC plus the ICM in candle (docs/METHOD.md §7), and the training
-//! service around them. Training steps no simulation here (actors do, and validation is the
-//! evaluator actor's job); the dashboard's and `export-onnx`'s single test jumps use
-//! tgpo-actor's environment in this process.
+//! service around them. It links no simulator: actors step the episodes, the evaluator actor
+//! validates each policy and sends the dashboard's test jump with its report.
 //!
 //! # Layout
 //! - [`nn`]: the networks, defined once (MLP, tanh-Gaussian policy, Q-network).
@@ -18,7 +17,6 @@
 //! - [`ablate`]: `learner ablate`, variants trained with the same budget (Fig. 11), over
 //!   seeds; [`stats`]: interquartile means and bootstrap intervals over seeds.
 //! - [`bench`]: the `learner bench` figures.
-//! - [`onnx`]: `learner export-onnx`, both policies as ONNX graphs.
 //!
 //! The config schema is `tgpo_proto::config`, re-exported as [`config`].
 
@@ -35,7 +33,6 @@ pub mod error;
 pub mod icm;
 pub mod kernels;
 pub mod nn;
-pub mod onnx;
 pub mod plots;
 pub mod run_dir;
 pub mod sac;

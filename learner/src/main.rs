@@ -77,19 +77,6 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Write both phases' policies of a weights file as ONNX graphs (take_off.onnx,
-    /// flight_landing.onnx: observations in physical units → tanh-squashed mean action), with
-    /// the action mapping and phase switch (policy.json) and one test jump (jump.json).
-    ExportOnnx {
-        /// A weights file (RUN/checkpoints/policy.safetensors, assets/policies/*.safetensors).
-        #[arg(long)]
-        checkpoint: PathBuf,
-        /// The config (action mapping, robot); default: the run's config.toml, else the defaults.
-        #[arg(long)]
-        config: Option<PathBuf>,
-        #[arg(long)]
-        out: PathBuf,
-    },
     /// Redraw a run folder's training figures from its logs (curves, curiosity, scatter, losses).
     Plot {
         #[arg(long)]
@@ -219,10 +206,7 @@ fn main() -> anyhow::Result<()> {
     };
     match command {
         Command::ExportPolicy { checkpoint, config, out } => {
-            let config = config
-                .or_else(|| tgpo_learner::run_dir::RunPaths::of_checkpoint(&checkpoint).map(|p| p.config()))
-                .context("give --config")?;
-            let cfg = Config::load(&config)?;
+            let cfg = tgpo_proto::run_paths::config_for(&checkpoint, config.as_deref())?;
             let mut agent = tgpo_learner::agent::Agent::new(&cfg, 0)?;
             tgpo_learner::checkpoint::load(&mut agent, &checkpoint)?;
             tgpo_proto::fsx::write_atomic(
@@ -230,14 +214,6 @@ fn main() -> anyhow::Result<()> {
                 &tgpo_learner::checkpoint::policy_blob(&agent, agent.updates, 0, "")?,
             )?;
             println!("{} (version {})", out.display(), agent.updates);
-        }
-        Command::ExportOnnx { checkpoint, config, out } => {
-            let cfg = tgpo_actor::eval::config_for(&checkpoint, config.as_deref())?;
-            let e = tgpo_learner::onnx::export(&checkpoint, &cfg, &out)?;
-            for f in &e.files {
-                println!("{}", f.display());
-            }
-            println!("policy version {}; jump.json: {} steps", e.version, e.jump_steps);
         }
         Command::Plot { run_dir } => {
             tgpo_learner::plots::draw_run(&tgpo_learner::run_dir::RunPaths::new(&run_dir))?;

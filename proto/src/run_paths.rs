@@ -17,9 +17,12 @@
 //!     manifest.json               written last: each file's size and CRC-32
 //! RUN/checkpoints/latest          symbolic link to the newest complete set
 //! RUN/checkpoints/best_policy.safetensors, best.json   the best policy so far and its record
+//! RUN/checkpoints/best_jump.json  one test jump of the best policy (the dashboard's player)
 //! ```
 
 use std::path::{Path, PathBuf};
+
+use crate::config::{Config, ConfigError};
 
 /// The paths of a run folder's files (nothing opened).
 #[derive(Debug, Clone, PartialEq)]
@@ -90,6 +93,10 @@ impl RunPaths {
     }
     pub fn best_record(&self) -> PathBuf {
         self.checkpoints().join("best.json")
+    }
+    /// The evaluator's test jump of the best policy, as the dashboard player's frames.
+    pub fn best_jump(&self) -> PathBuf {
+        self.checkpoints().join("best_jump.json")
     }
     /// A validated policy past the bar (`training.keep_passing`), by its version.
     pub fn passing_policy(&self, version: u64) -> PathBuf {
@@ -162,6 +169,18 @@ pub fn utc_stamp(t: std::time::SystemTime) -> String {
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + (m <= 2) as i64;
     format!("{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
+}
+
+/// The config that goes with a checkpoint: `config` when given, else the run's `config.toml`
+/// (`RUN/checkpoints/…/policy.safetensors` → `RUN/config.toml`), else the defaults.
+pub fn config_for(checkpoint: &Path, config: Option<&Path>) -> Result<Config, ConfigError> {
+    if let Some(p) = config {
+        return Config::load(p);
+    }
+    match RunPaths::of_checkpoint(checkpoint).map(|r| r.config()).filter(|p| p.exists()) {
+        Some(p) => Config::load(&p),
+        None => Ok(Config::default()),
+    }
 }
 
 #[cfg(test)]

@@ -1,8 +1,8 @@
 """Example: a tgpo policy in PyTorch. Loads a weights file (policy.safetensors) into two
-torch MLPs, runs the observations of one test jump exported by `learner export-onnx`, and
+torch MLPs, runs the observations of one test jump exported by `actor export-onnx`, and
 compares with the actions tgpo computed.
 
-    learner export-onnx --checkpoint assets/policies/default.safetensors --out runs/onnx
+    actor export-onnx --checkpoint assets/policies/default.safetensors --out runs/onnx
     python3 tests/python/load_policy_torch.py assets/policies/default.safetensors runs/onnx
 
 Needs torch and safetensors (pip install torch safetensors).

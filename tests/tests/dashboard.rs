@@ -24,7 +24,10 @@ fn get(addr: &str, path: &str) -> (u16, String) {
 fn start(dir: &std::path::Path, env: &[(&str, &str)]) -> (tgpo_tests::Proc, String) {
     let cfg = write_config(dir, "dashboard");
     let mut text = std::fs::read_to_string(&cfg).unwrap();
-    text.push_str("web_addr = \"127.0.0.1:0\"\nvalidate_every_s = 0.0\n");
+    // The evaluator validates every second, with few jumps: it sends the player's jump.
+    text.push_str(
+        "web_addr = \"127.0.0.1:0\"\nvalidate_every_s = 1.0\nvalidate_jumps = 2\nvalidate_perturbed_jumps = 0\n",
+    );
     std::fs::write(&cfg, text).unwrap();
     let run = dir.join("run");
     let mut args = tgpo_tests::run_args(&cfg, &run);
@@ -35,6 +38,7 @@ fn start(dir: &std::path::Path, env: &[(&str, &str)]) -> (tgpo_tests::Proc, Stri
 }
 
 #[test]
+#[ignore = "slow tier: needs Chromium and Python's websocket-client (tests/setup.sh)"]
 fn chromium_shows_live_figures_and_the_jump() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf();
     let check = Command::new("python3").args(["-c", "import websocket"]).output();
@@ -86,6 +90,33 @@ fn the_dashboards_data_needs_the_token_when_the_services_do() {
     let (code, body) = get(&addr, &format!("/api/status?token={token}"));
     assert_eq!(code, 200, "{body}");
     assert!(body.contains("\"updates\""), "{body}");
+}
+
+#[test]
+fn the_dashboard_serves_the_evaluators_jump_of_the_newest_and_the_best_policy() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_learner, addr) = start(dir.path(), &[]);
+    let status = || -> serde_json::Value { serde_json::from_str(&get(&addr, "/api/status").1).unwrap() };
+    tgpo_tests::wait_until("a validated jump", Duration::from_secs(120), || {
+        status()["jump_version"].as_u64().is_some_and(|v| v > 0)
+    });
+    let version = status()["jump_version"].as_u64().unwrap();
+    let (code, body) = get(&addr, "/api/jump?policy=newest");
+    assert_eq!(code, 200, "{body}");
+    let j: serde_json::Value = serde_json::from_str(&body).unwrap();
+    assert!(j["version"].as_u64().unwrap() >= version, "the newest validated version: {}", j["version"]);
+    assert_eq!(j["solids"].as_array().unwrap().len(), 17, "the robot's colliders");
+    assert!(j["frames"].as_array().unwrap().len() > 20, "a jump's frames");
+    // The first validation is the best so far: its jump lands in the run folder.
+    tgpo_tests::wait_until("the best policy's jump", Duration::from_secs(60), || {
+        dir.path().join("run/checkpoints/best_jump.json").exists()
+    });
+    // The best policy's own jump (a newer best may land between the two reads: read again).
+    tgpo_tests::wait_until("the best jump of the best policy", Duration::from_secs(60), || {
+        let (code, body) = get(&addr, "/api/jump?policy=best");
+        let best: serde_json::Value = serde_json::from_str(&body).unwrap_or_default();
+        code == 200 && best["version"] == status()["best"]["policy_version"]
+    });
 }
 
 #[test]

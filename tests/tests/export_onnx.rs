@@ -1,4 +1,4 @@
-//! `learner export-onnx` writes graphs that another runtime computes as tgpo does: onnxruntime
+//! `actor export-onnx` writes graphs that another runtime computes as tgpo does: onnxruntime
 //! (Python, `tests/python/onnx_check.py`) on 1,000 observations per phase matches the Rust
 //! policy's mean action within 1e-5, and `jump.json` replays the Rust jump.
 
@@ -10,6 +10,7 @@ use tgpo_proto::spaces::{Observation, Phase};
 use tgpo_tests::bin;
 
 #[test]
+#[ignore = "slow tier: needs Python's onnxruntime (tests/setup.sh)"]
 fn onnxruntime_matches_the_rust_policy_on_a_thousand_observations() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf();
     let check = Command::new("python3").args(["-c", "import onnxruntime, numpy"]).output();
@@ -20,7 +21,7 @@ fn onnxruntime_matches_the_rust_policy_on_a_thousand_observations() {
     let dir = tempfile::tempdir().unwrap();
     let policy = root.join("assets/policies/default.safetensors");
     let out = dir.path().join("onnx");
-    let run = Command::new(bin("learner"))
+    let run = Command::new(bin("actor"))
         .arg("export-onnx")
         .arg("--checkpoint")
         .arg(&policy)

@@ -7,6 +7,7 @@ use std::time::Duration;
 use tgpo_tests::start_learner;
 
 #[test]
+#[ignore = "slow tier: needs Python's grpcio (tests/setup.sh)"]
 fn python_grpcio_reads_status_and_health() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf();
     let check = Command::new("python3").args(["-c", "import grpc, grpc_tools, grpc_health"]).output();

@@ -387,13 +387,14 @@ fn socket2_bind_connect(target: std::net::SocketAddr) -> std::net::TcpStream {
     stream.into_std().unwrap()
 }
 
-#[test]
-fn the_learner_checks_tokens_report_rates_and_admin_stop_over_tls() {
-    let dir = tempfile::tempdir().unwrap();
-    let certs = make_certs(&dir.path().join("certs"));
+/// A learner serving TLS with a cluster and an admin token, one local actor: the learner, its
+/// https:// URL, the certificates' folder and its log.
+fn start_tls_learner(dir: &Path) -> (Proc, String, PathBuf, PathBuf) {
+    let certs = make_certs(&dir.join("certs"));
     let p = |f: &str| certs.join(f).to_str().unwrap().to_string();
-    let cfg = dir.path().join("run.toml");
-    let service = format!("tgpo/test/{}/security", std::process::id());
+    let cfg = dir.join("run.toml");
+    let service =
+        format!("tgpo/test/{}/security-{}", std::process::id(), dir.file_name().unwrap().to_string_lossy());
     std::fs::write(
         &cfg,
         format!(
@@ -405,13 +406,19 @@ fn the_learner_checks_tokens_report_rates_and_admin_stop_over_tls() {
         ),
     )
     .unwrap();
-    let run = dir.path().join("run");
+    let run = dir.join("run");
     let mut args = tgpo_tests::run_args(&cfg, &run);
     args.extend(["--local-actors", "1"]);
-    let log = dir.path().join("learner.log");
+    let log = dir.join("learner.log");
     let env = [("TGPO_TOKEN", TOKEN), ("TGPO_ADMIN_TOKEN", ADMIN)];
-    let (mut learner, url, _) = tgpo_tests::start_learner_env(&args, &env, &log);
-    let url = url.replace("http://", "https://");
+    let (learner, url, _) = tgpo_tests::start_learner_env(&args, &env, &log);
+    (learner, url.replace("http://", "https://"), certs, log)
+}
+
+#[test]
+fn the_learner_checks_tokens_report_rates_and_admin_stop_over_tls() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut learner, url, certs, log) = start_tls_learner(dir.path());
     let rt = rt();
     let tls = tgpo_proto::tls::client_config(Some(&certs.join("ca.pem")), None, None, None).unwrap();
     let with = |t: Option<&str>| ClientCreds { tls: tls.clone(), ..creds(t) };
@@ -453,24 +460,6 @@ fn the_learner_checks_tokens_report_rates_and_admin_stop_over_tls() {
     );
     let mine = st.actors.iter().find(|a| a.actor_id == h.actor_id).expect("the test's actor in status");
     assert_eq!(mine.episodes, 20 - refused, "refused reports did not count");
-    // The Python grpcio client, with token and TLS.
-    let addr = url.trim_start_matches("https://");
-    let py = |token: Option<&str>| {
-        let mut cmd = Command::new("python3");
-        cmd.arg(root().join("tests/python/status.py")).arg(addr).env("TGPO_TLS_CA", certs.join("ca.pem"));
-        cmd.env_remove("TGPO_TOKEN");
-        if let Some(t) = token {
-            cmd.env("TGPO_TOKEN", t);
-        }
-        cmd.output().unwrap()
-    };
-    let out = py(Some(TOKEN));
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(v["health"]["tgpo.v1.Learner"], "SERVING", "{v}");
-    assert!(v["status"]["auth"]["missingToken"].as_str().is_some_and(|n| n != "0"), "{v}");
-    let out = py(None);
-    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("UNAUTHENTICATED"));
     // Stop is an admin call.
     let e = rt.block_on(c.stop(pb::StopRequest {})).expect_err("stop with the cluster token");
     assert_eq!(e.code(), Code::PermissionDenied);
@@ -482,8 +471,35 @@ fn the_learner_checks_tokens_report_rates_and_admin_stop_over_tls() {
 }
 
 #[test]
+#[ignore = "slow tier: needs Python's grpcio (tests/setup.sh)"]
+fn python_grpcio_reads_status_over_tls_with_the_token_only() {
+    let check = Command::new("python3").args(["-c", "import grpc, grpc_tools, grpc_health"]).output();
+    assert!(check.is_ok_and(|o| o.status.success()), "this test needs Python's grpcio: tests/setup.sh");
+    let dir = tempfile::tempdir().unwrap();
+    let (_learner, url, certs, _log) = start_tls_learner(dir.path());
+    // The Python grpcio client, with token and TLS.
+    let addr = url.trim_start_matches("https://");
+    let py = |token: Option<&str>| {
+        let mut cmd = Command::new("python3");
+        cmd.arg(root().join("tests/python/status.py")).arg(addr).env("TGPO_TLS_CA", certs.join("ca.pem"));
+        cmd.env_remove("TGPO_TOKEN");
+        if let Some(t) = token {
+            cmd.env("TGPO_TOKEN", t);
+        }
+        cmd.output().unwrap()
+    };
+    let out = py(None);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("UNAUTHENTICATED"));
+    let out = py(Some(TOKEN));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["health"]["tgpo.v1.Learner"], "SERVING", "{v}");
+    assert!(v["status"]["auth"]["missingToken"].as_str().is_some_and(|n| n != "0"), "{v}");
+}
+
+#[test]
 fn actors_take_weights_of_their_own_run_only() {
-    use tgpo_actor::weights::{Policies, WeightSource};
+    use tgpo_actor::role::weights::{Policies, WeightSource};
     let cfg = tgpo_proto::config::Config::default();
     let agent = tgpo_learner::agent::Agent::new(&cfg, 0).unwrap();
     let blob = |v: u64, run: &str| tgpo_learner::checkpoint::policy_blob(&agent, v, 1, run).unwrap();

@@ -3,8 +3,8 @@
 
 use std::sync::Arc;
 
-use tgpo_actor::env::JumpEnv;
-use tgpo_actor::robot::RobotModel;
+use tgpo_actor::sim::robot::RobotModel;
+use tgpo_actor::task::env::JumpEnv;
 use tgpo_proto::config::{Config, FallCharge};
 
 pub fn model(cfg: &Config) -> Arc<RobotModel> {

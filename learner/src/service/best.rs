@@ -169,7 +169,16 @@ impl Best {
             }
             self.run.write(&path, &v.policy_blob)?;
         }
-        Ok(self.keep_if_best(record, &v.policy_blob)?.is_some())
+        let kept = self.keep_if_best(record, &v.policy_blob)?.is_some();
+        if kept {
+            // The dashboard's player shows the best policy's jump from here.
+            let path = self.run.paths.best_jump();
+            match v.jump_json.is_empty() {
+                true => drop(std::fs::remove_file(path)),
+                false => self.run.write(&path, &v.jump_json)?,
+            }
+        }
+        Ok(kept)
     }
 
     fn record_now(

@@ -34,6 +34,8 @@ pub struct LearnerGrpc {
 pub const MAX_NAME_BYTES: usize = 256;
 /// Episodes one report may carry (an actor keeps at most 1,000 unsent).
 pub const MAX_EPISODES_PER_REPORT: usize = 4096;
+/// The largest test jump an evaluator may send for the dashboard (a jump is ~0.3 MB).
+pub const MAX_JUMP_JSON: usize = 16 << 20;
 
 fn check_name(field: &str, v: &str) -> Result<(), Status> {
     if v.len() > MAX_NAME_BYTES {
@@ -196,6 +198,15 @@ impl LearnerApi for LearnerGrpc {
                 "policy_blob: not the weights this learner published as version {}",
                 v.policy_version
             )));
+        }
+        let is_json = |b: &[u8]| serde_json::from_slice::<serde::de::IgnoredAny>(b).is_ok();
+        if v.jump_json.len() > MAX_JUMP_JSON || !(v.jump_json.is_empty() || is_json(&v.jump_json)) {
+            return Err(Status::invalid_argument(format!(
+                "jump_json: not a JSON document of at most {MAX_JUMP_JSON} bytes"
+            )));
+        }
+        if !v.jump_json.is_empty() {
+            self.shared.jumps.set_newest(v.policy_version, v.jump_json.clone());
         }
         let shared = self.shared.clone();
         let kept = tokio::task::spawn_blocking(move || {

@@ -132,6 +132,35 @@ pub struct RunCounters {
     pub policy_version: u64,
 }
 
+/// The evaluator's newest test jump, as the dashboard player's frames (the best policy's is
+/// `RUN/checkpoints/best_jump.json`).
+#[derive(Debug, Default)]
+pub struct Jumps {
+    /// (policy version, the jump's JSON).
+    newest: Mutex<Option<(u64, Arc<Vec<u8>>)>>,
+}
+
+impl Jumps {
+    pub fn set_newest(&self, version: u64, jump: Vec<u8>) {
+        *lock(&self.newest) = Some((version, Arc::new(jump)));
+    }
+
+    pub fn newest(&self) -> Option<Arc<Vec<u8>>> {
+        lock(&self.newest).as_ref().map(|(_, j)| j.clone())
+    }
+
+    /// The policy version of the newest jump.
+    pub fn newest_version(&self) -> Option<u64> {
+        lock(&self.newest).as_ref().map(|(v, _)| *v)
+    }
+}
+
+/// A mutex's guard; a thread that panicked holding it leaves data that is still whole here
+/// (each owner changes its state in one step), so a poisoned lock is taken as it is.
+pub fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 pub struct Shared {
     /// The run's config file, sent to actors.
     pub config_text: String,
@@ -182,6 +211,8 @@ pub struct Shared {
     pub started: Instant,
     /// How the scheduled checkpoints went.
     pub checkpoints: Mutex<CheckpointLog>,
+    /// The evaluator's newest test jump.
+    pub jumps: Jumps,
     /// (time, updates, env steps) marks for rates.
     marks: Mutex<VecDeque<(Instant, u64, u64)>>,
 }
@@ -243,6 +274,7 @@ impl Shared {
             published: Mutex::default(),
             started: Instant::now(),
             checkpoints: Mutex::default(),
+            jumps: Jumps::default(),
             marks: Mutex::default(),
         }
     }

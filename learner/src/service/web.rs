@@ -1,10 +1,11 @@
 //! The live dashboard on `[training] web_addr`: one page and its script, embedded in the
-//! binary (`assets/web/`, shared with `actor view`), and the data it draws:
+//! binary (`assets/web/`, which `actor view` embeds too), and the data it draws:
 //! - `GET /api/events`: server-sent events, the learner's figures every second;
 //! - `GET /api/status`: the same figures once;
 //! - `GET /api/curves`: the run's training curves (episodes.csv, per bin) and validations;
-//! - `GET /api/jump?policy=newest|best`: one test jump of that policy, simulated here on
-//!   demand, as the player's frames (the robot's boxes, cylinders and spheres).
+//! - `GET /api/jump?policy=newest|best`: the evaluator's test jump of the newest validated
+//!   policy or of the best one (`RUN/checkpoints/best_jump.json`), as the player's frames (the
+//!   robot's boxes, cylinders and spheres), served as the evaluator sent them.
 //!
 //! The page itself is open; the data needs the cluster token when the gRPC services do
 //! (`Authorization: Bearer T`, or `?token=T` for the page and its event stream).
@@ -22,17 +23,17 @@ use serde_json::{json, Value};
 use tgpo_proto::auth::Guard;
 use tgpo_proto::config::Config;
 use tgpo_proto::pb;
-use tgpo_proto::policy::PolicySet;
 use tgpo_proto::run_paths::RunPaths;
 use tokio_stream::StreamExt;
 
 use super::state::Shared;
-use tgpo_actor::view::{APP_JS, INDEX_HTML};
+
+/// The dashboard's page and script.
+const INDEX_HTML: &str = include_str!("../../../assets/web/index.html");
+const APP_JS: &str = include_str!("../../../assets/web/app.js");
 
 /// Connections served at once (event streams stay open); more are closed at once.
 const CONNECTIONS: usize = 32;
-/// The test seed of the player's jump (`actor eval`'s first).
-const JUMP_SEED: u64 = 1_000_000;
 /// At most this many points per curve.
 const CURVE_POINTS: usize = 400;
 
@@ -149,6 +150,7 @@ impl Web {
             "curiosity_reward": s.curiosity_reward,
             "actors": actors, "replay": tables, "replay_away": s.replay_away,
             "best": self.best_record(),
+            "jump_version": self.shared.jumps.newest_version(),
             // A target-conditioned run draws each episode's target from ranges (METHOD.md §10).
             "target": (!self.cfg.task.target_conditioned).then_some([self.cfg.task.x_d, self.cfg.task.z_d]),
             "target_ranges": self.cfg.task.target_conditioned
@@ -186,25 +188,19 @@ impl Web {
         out
     }
 
-    /// One test jump of the newest or the best policy, as the player's frames.
-    pub fn jump_json(&self, which: &str) -> Result<Value, String> {
-        let (version, blob) = match which {
+    /// The evaluator's test jump of the newest validated policy or of the best one.
+    pub fn jump_json(&self, which: &str) -> Result<Vec<u8>, String> {
+        match which {
             "best" => {
-                let blob =
-                    std::fs::read(self.run.best_policy()).map_err(|_| "no best policy yet".to_string())?;
-                (None, blob)
+                std::fs::read(self.run.best_jump()).map_err(|_| "no best policy's jump yet".to_string())
             }
-            _ => {
-                let p = self.shared.policy.borrow().clone();
-                (Some(p.0), p.1.clone())
-            }
-        };
-        let policies = PolicySet::from_blob(&blob).map_err(|e| e.to_string())?;
-        let mut v =
-            tgpo_actor::render::jump_json(&policies, &self.cfg, JUMP_SEED).map_err(|e| format!("{e:#}"))?;
-        v["policy"] = json!(which);
-        v["version"] = json!(version.unwrap_or(policies.version));
-        Ok(v)
+            _ => self
+                .shared
+                .jumps
+                .newest()
+                .map(|j| j.to_vec())
+                .ok_or_else(|| "no validated jump yet".to_string()),
+        }
     }
 
     async fn handle(
@@ -235,7 +231,7 @@ impl Web {
                         };
                         let web = self.clone();
                         match tokio::task::spawn_blocking(move || web.jump_json(which)).await {
-                            Ok(Ok(v)) => json_response(&v),
+                            Ok(Ok(v)) => full(StatusCode::OK, "application/json", v),
                             Ok(Err(e)) => full(StatusCode::NOT_FOUND, "text/plain", e),
                             Err(e) => full(StatusCode::INTERNAL_SERVER_ERROR, "text/plain", e.to_string()),
                         }

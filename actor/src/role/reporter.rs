@@ -12,7 +12,7 @@ use std::time::Duration;
 use tgpo_proto::pb;
 use tracing::warn;
 
-use crate::link::LearnerLink;
+use crate::role::link::LearnerLink;
 
 const EVERY: Duration = Duration::from_millis(500);
 const MAX_PENDING: usize = 1000;

@@ -2,7 +2,7 @@
 //! description's boxes, cylinders and spheres) drawn from a three-quarter view with flat
 //! shading and shadows on a gridded ground, rasterized by tiny-skia and encoded as a GIF.
 //!
-//! [`Sim::solids`]: crate::sim::Sim::solids
+//! [`Sim::solids`]: crate::sim::world::Sim::solids
 
 use std::f32::consts::TAU;
 use std::path::Path;
@@ -11,7 +11,8 @@ use anyhow::Context;
 use rapier3d::math::Vector;
 use tiny_skia::{FillRule, Paint, PathBuilder, Pixmap, PixmapPaint, Stroke, Transform};
 
-use crate::sim::{Solid, SolidShape};
+use crate::config::Config;
+use crate::sim::world::{Moment, Solid, SolidShape};
 use tgpo_proto::spaces::Phase;
 
 type V3 = [f32; 3];
@@ -31,14 +32,6 @@ fn norm(a: V3) -> V3 {
 }
 fn v3(v: Vector) -> V3 {
     [v.x, v.y, v.z]
-}
-
-/// One recorded control step of a jump.
-#[derive(Debug, Clone)]
-pub struct Moment {
-    pub solids: Vec<Solid>,
-    /// The acting phase; `None` once the episode is over.
-    pub phase: Option<Phase>,
 }
 
 /// Image size, px, and scale, px per m.
@@ -344,6 +337,15 @@ fn view_for(moments: &[Moment]) -> View {
 
 /// Writes the jump as `gif` (every second control step, looping) and its highest moment as
 /// `png`.
+/// `actor eval --gif`: the first test jump drawn as `jump.gif` and `jump.png` in `out`, with
+/// its start and target marked.
+pub fn write_gif(moments: &[Moment], cfg: &Config, out: &Path) -> anyhow::Result<()> {
+    let start_x =
+        moments.first().and_then(|m| m.solids.iter().find(|s| s.trunk)).map_or(0.0, |s| s.pose.translation.x);
+    let marks = Marks { start_x, target_x: start_x + cfg.task.x_d };
+    write_jump(moments, marks, &out.join("jump.gif"), &out.join("jump.png"))
+}
+
 pub fn write_jump(moments: &[Moment], marks: Marks, gif_path: &Path, png_path: &Path) -> anyhow::Result<()> {
     anyhow::ensure!(!moments.is_empty(), "no moments to draw");
     let view = view_for(moments);
@@ -429,10 +431,10 @@ pub fn moments_json(moments: &[Moment], control_dt: f32) -> serde_json::Value {
 /// ([`moments_json`] with the jump's figures and the target).
 pub fn jump_json(
     policies: &tgpo_proto::policy::PolicySet,
-    cfg: &crate::config::Config,
+    cfg: &Config,
     seed: u64,
 ) -> anyhow::Result<serde_json::Value> {
-    let (report, rec) = crate::eval::evaluate(policies, cfg, 1, seed)?;
+    let (report, rec) = crate::tools::eval::evaluate(policies, cfg, 1, seed)?;
     let mut v = moments_json(&rec.moments, cfg.sim.control_dt);
     let j = report.jumps.first();
     v["seed"] = seed.into();

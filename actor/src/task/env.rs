@@ -9,15 +9,15 @@ use rand_chacha::ChaCha8Rng;
 use rapier3d::math::{Pose, Vector};
 use serde::{Deserialize, Serialize};
 
-use crate::actuator::Actuator;
 use crate::config::{
     Config, FallCharge, JumpMeasure, LiftOffRule, PosBaseline, SettleAction, TakeOffDeadline, TrajScale,
 };
-use crate::reward::{self, Point, TrajErrors, TrajNorm};
-use crate::robot::{Leg, RobotModel};
-use crate::sim::{foot_bottom, JointState, RobotPose, Sim};
-use crate::spaces::{Action, ActionMap, JointGroup, Observation};
-use crate::variation::Variation;
+use crate::sim::actuator::Actuator;
+use crate::sim::robot::{Leg, RobotModel};
+use crate::sim::spaces::{Action, ActionMap, JointGroup, Observation};
+use crate::sim::variation::Variation;
+use crate::sim::world::{foot_bottom, JointState, RobotPose, Sim};
+use crate::task::reward::{self, Point, TrajErrors, TrajNorm};
 
 pub use tgpo_proto::spaces::Phase;
 pub use tgpo_proto::terms::RewardTerms;

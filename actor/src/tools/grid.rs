@@ -10,8 +10,8 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use crate::config::Config;
-use crate::eval::{self, EvalReport};
-use crate::reward::Point;
+use crate::task::reward::Point;
+use crate::tools::eval::{self, EvalReport};
 use tgpo_proto::policy::PolicySet;
 
 /// The success rate a target needs to count as met in the table and figure (the bar's).

@@ -1,9 +1,9 @@
 //! The actuator law, eq. (1), with Table 1's torque limits and a DC-motor envelope (docs/METHOD.md §2).
 
 use crate::config::ActuatorConfig;
-use crate::robot::{JointSpec, RobotModel};
-use crate::sim::JointState;
-use crate::spaces::{Action, JointGroup};
+use crate::sim::robot::{JointSpec, RobotModel};
+use crate::sim::spaces::{Action, JointGroup};
+use crate::sim::world::JointState;
 
 /// One joint's command: eq. (1)'s q_d, q̇_d and τ_ff.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

@@ -5,7 +5,7 @@ use rand::Rng;
 use serde::Serialize;
 
 use crate::config::{Config, PerturbConfig};
-use crate::sim::Physics;
+use crate::sim::world::Physics;
 
 /// Control steps over which a push may come: the first 0.5 s.
 const PUSH_WINDOW_S: f32 = 0.5;

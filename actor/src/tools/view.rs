@@ -16,8 +16,8 @@ use tgpo_proto::policy::PolicySet;
 use crate::config::Config;
 
 /// The dashboard's page and script, embedded in the actor and the learner.
-pub const INDEX_HTML: &str = include_str!("../../assets/web/index.html");
-pub const APP_JS: &str = include_str!("../../assets/web/app.js");
+pub const INDEX_HTML: &str = include_str!("../../../assets/web/index.html");
+pub const APP_JS: &str = include_str!("../../../assets/web/app.js");
 
 struct View {
     policies: PolicySet,
@@ -55,7 +55,7 @@ async fn handle(
         "/api/jump" => {
             let view = v.clone();
             match tokio::task::spawn_blocking(move || {
-                crate::render::jump_json(&view.policies, &view.cfg, seed)
+                crate::tools::render::jump_json(&view.policies, &view.cfg, seed)
             })
             .await
             {

@@ -4,7 +4,8 @@
 //! mean-action test jumps from seeds `training.validate_seed…` (the routine of `actor eval`,
 //! never its seeds), each scored by [`Config::jump_score_at`] its own target (drawn per seed from the ranges in a
 //! target-conditioned run). It reports the figures and the
-//! weights it judged (ReportValidation); the learner keeps the best. When the learner ends the
+//! weights it judged (ReportValidation), with one more test jump's frames for the dashboard's
+//! player; the learner keeps the best. When the learner ends the
 //! run it validates the newest weights once more, then exits; on SIGINT/SIGTERM it exits.
 
 use std::time::{Duration, Instant};
@@ -15,9 +16,9 @@ use tgpo_proto::policy::PolicySet;
 use tokio_util::sync::CancellationToken;
 use tracing::{info, warn};
 
-use crate::eval::{self, EvalReport, World};
-use crate::link::{LearnerLink, Role};
-use crate::weights::{self, WeightSource};
+use crate::role::link::{LearnerLink, Role};
+use crate::role::weights::{self, WeightSource};
+use crate::tools::eval::{self, EvalReport, World};
 
 /// The figures of one validation and its mean jump score.
 pub fn validation(cfg: &Config, report: &EvalReport) -> (f64, pb::ValidationReport) {
@@ -52,6 +53,9 @@ pub fn validate(policies: &PolicySet, cfg: &Config) -> anyhow::Result<EvalReport
     Ok(EvalReport::of(policies.version, nominal.jumps.into_iter().chain(drawn.jumps).collect()))
 }
 
+/// The seed of the jump sent for the dashboard's player (`actor eval`'s first).
+pub const JUMP_SEED: u64 = 1_000_000;
+
 struct Evaluator {
     link: LearnerLink,
     source: Box<dyn WeightSource>,
@@ -77,6 +81,8 @@ impl Evaluator {
         let (score, mut req) = validation(&self.link.cfg, &report);
         req.actor_id = self.link.actor_id();
         req.policy_blob = blob.clone();
+        let jump = crate::tools::render::jump_json(&policies, &self.link.cfg, JUMP_SEED)?;
+        req.jump_json = serde_json::to_vec(&jump)?;
         match self.link.report_validation(req) {
             Ok(r) if r.kept => info!(
                 version,

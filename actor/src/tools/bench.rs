@@ -8,9 +8,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::config::Config;
-use crate::env::JumpEnv;
-use crate::robot::RobotModel;
-use crate::spaces::Action;
+use crate::sim::robot::RobotModel;
+use crate::sim::spaces::Action;
+use crate::task::env::JumpEnv;
 
 /// The figures `actor bench` prints.
 #[derive(Debug, Clone, Serialize)]

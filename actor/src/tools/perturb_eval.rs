@@ -9,7 +9,7 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use crate::config::{Config, PerturbConfig};
-use crate::eval::{evaluate, evaluate_perturbed, EvalReport, World};
+use crate::tools::eval::{evaluate, evaluate_perturbed, EvalReport, World};
 use tgpo_proto::policy::PolicySet;
 
 /// The test jumps at one value of one perturbation.

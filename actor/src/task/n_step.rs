@@ -4,7 +4,7 @@
 
 use tgpo_proto::config::SacConfig;
 
-use crate::env::{Episode, Transition};
+use crate::task::env::{Episode, Transition};
 
 /// Transition t becomes (o_t, a_t, Σ_{k<m} γᵏ r_{t+k}, o_{t+m}, d_{t+m−1}), with m = min(n,
 /// steps to the phase's end): a window that reaches the end ends as the phase does. n ≤ 1
@@ -50,8 +50,8 @@ pub fn episode(ep: &Episode, sac: &SacConfig) -> Episode {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::env::Phase;
-    use crate::spaces::{Action, Observation};
+    use crate::sim::spaces::{Action, Observation};
+    use crate::task::env::Phase;
     use tgpo_proto::terms::RewardTerms;
 
     fn tr(i: usize, reward: f32, terminal: bool) -> Transition {

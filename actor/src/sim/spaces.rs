@@ -5,7 +5,7 @@
 pub use tgpo_proto::spaces::{Action, Observation, WEIGHT_N};
 
 use crate::config::{ActionMapping, TaskConfig};
-use crate::robot::{Leg, RobotModel};
+use crate::sim::robot::{Leg, RobotModel};
 
 /// The four policy-controlled joint groups (planar control, paper §4.2): left and right legs of a pair
 /// get the same command. The order is the observation's and the action's.
@@ -70,10 +70,10 @@ pub struct ActionMap {
 impl ActionMap {
     pub fn new(task: &TaskConfig, model: &RobotModel) -> Self {
         let spec = |g: JointGroup| {
-            let leg = &model.legs[crate::sim::leg_index(g.legs()[0])];
+            let leg = &model.legs[crate::sim::world::leg_index(g.legs()[0])];
             leg.joints[g.joint()].clone()
         };
-        let per = |f: &dyn Fn(&crate::robot::JointSpec) -> f32| JointGroup::ALL.map(|g| f(&spec(g)));
+        let per = |f: &dyn Fn(&crate::sim::robot::JointSpec) -> f32| JointGroup::ALL.map(|g| f(&spec(g)));
         let stance =
             JointGroup::ALL.map(|g| if g.joint() == 1 { task.stance_thigh } else { task.stance_calf });
         Self {

@@ -12,9 +12,10 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use crate::config::Config;
-use crate::env::{Failure, JumpEnv};
-use crate::robot::{Leg, RobotModel};
-use crate::variation::Variation;
+use crate::sim::robot::{Leg, RobotModel};
+use crate::sim::variation::Variation;
+use crate::sim::world::Moment;
+use crate::task::env::{Failure, JumpEnv};
 use rand::SeedableRng;
 use tgpo_proto::policy::PolicySet;
 
@@ -90,13 +91,13 @@ pub struct Recording {
     /// Side-view stick figures (`frames.svg`).
     pub frames: Vec<Frame>,
     /// The colliders where they were (`jump.gif`).
-    pub moments: Vec<crate::render::Moment>,
+    pub moments: Vec<Moment>,
 }
 
 impl Recording {
     fn record(&mut self, env: &JumpEnv) {
         self.frames.push(frame(env));
-        self.moments.push(crate::render::Moment { solids: env.sim().solids(), phase: env.phase() });
+        self.moments.push(Moment { solids: env.sim().solids(), phase: env.phase() });
     }
 }
 
@@ -112,7 +113,7 @@ fn frame(env: &JumpEnv) -> Frame {
     let mut segs = vec![[xz(s.joint_position(Leg::RL, 0)), xz(s.joint_position(Leg::FL, 0))]];
     let feet = s.foot_positions();
     for leg in [Leg::FL, Leg::RL] {
-        let foot = feet[crate::sim::leg_index(leg)];
+        let foot = feet[crate::sim::world::leg_index(leg)];
         segs.push([xz(s.joint_position(leg, 1)), xz(s.joint_position(leg, 2))]);
         segs.push([xz(s.joint_position(leg, 2)), xz(foot)]);
     }
@@ -361,25 +362,12 @@ pub fn write(report: &EvalReport, frames: &[Frame], out: &Path) -> anyhow::Resul
     Ok(())
 }
 
-/// The environment config of an evaluation: given, or the run's `config.toml`
-/// (`RUN/checkpoints/policy.safetensors` → `RUN/config.toml`), or the defaults.
-pub fn config_for(checkpoint: &Path, config: Option<&Path>) -> anyhow::Result<Config> {
-    if let Some(p) = config {
-        return Ok(Config::load(p)?);
-    }
-    let run_cfg = tgpo_proto::run_paths::RunPaths::of_checkpoint(checkpoint).map(|r| r.config());
-    match run_cfg.filter(|p| p.exists()) {
-        Some(p) => Ok(Config::load(&p)?),
-        None => Ok(Config::default()),
-    }
-}
-
 /// The checkpoint's policies and the evaluation's config.
 pub fn load(opts: &EvalOptions) -> anyhow::Result<(PolicySet, Config)> {
     let blob =
         std::fs::read(&opts.checkpoint).with_context(|| format!("reading {}", opts.checkpoint.display()))?;
     let policies = PolicySet::from_blob(&blob).with_context(|| opts.checkpoint.display().to_string())?;
-    let mut cfg = config_for(&opts.checkpoint, opts.config.as_deref())?;
+    let mut cfg = tgpo_proto::run_paths::config_for(&opts.checkpoint, opts.config.as_deref())?;
     if let Some(p_d) = opts.target {
         cfg.task.fix_target(p_d);
         cfg.validate().map_err(|e| anyhow::anyhow!("--target: {}: {}", e.key, e.reason))?;
@@ -387,23 +375,11 @@ pub fn load(opts: &EvalOptions) -> anyhow::Result<(PolicySet, Config)> {
     Ok((policies, cfg))
 }
 
-pub fn run(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
+/// `actor eval`: the test jumps, their table and figures in `opts.out`; the recording of the
+/// first jump and the config it ran with.
+pub fn run(opts: &EvalOptions) -> anyhow::Result<(EvalReport, Recording, Config)> {
     let (policies, cfg) = load(opts)?;
     let (report, rec) = evaluate(&policies, &cfg, opts.jumps, opts.seed)?;
     write(&report, &rec.frames, &opts.out)?;
-    if opts.gif {
-        let start_x = rec
-            .moments
-            .first()
-            .and_then(|m| m.solids.iter().find(|s| s.trunk))
-            .map_or(0.0, |s| s.pose.translation.x);
-        let marks = crate::render::Marks { start_x, target_x: start_x + cfg.task.x_d };
-        crate::render::write_jump(
-            &rec.moments,
-            marks,
-            &opts.out.join("jump.gif"),
-            &opts.out.join("jump.png"),
-        )?;
-    }
-    Ok(report)
+    Ok((report, rec, cfg))
 }

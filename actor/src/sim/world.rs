@@ -10,7 +10,7 @@ use rapier3d::math::{Pose, Real, Rotation, Vector};
 use rapier3d::prelude::*;
 
 use crate::config::SimConfig;
-use crate::robot::{JointSpec, Leg, RobotModel};
+use crate::sim::robot::{JointSpec, Leg, RobotModel};
 
 /// Collision group of the ground; robot colliders only meet the ground (no self-contacts).
 const GROUND_GROUP: Group = Group::GROUP_1;
@@ -19,7 +19,7 @@ const ROBOT_GROUP: Group = Group::GROUP_2;
 pub const TOUCH_DISTANCE: Real = 1e-3;
 
 /// The contact and mass parameters of one world: the nominal model (`Physics::nominal`) or an
-/// episode's perturbation of it (`crate::variation`, docs/METHOD.md §9).
+/// episode's perturbation of it (`crate::sim::variation`, docs/METHOD.md §9).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Physics {
     /// Coulomb friction of ground and robot (rapier averages the two; both get this).
@@ -84,6 +84,15 @@ pub enum SolidShape {
     Ball {
         radius: Real,
     },
+}
+
+/// One recorded control step of a jump: every collider and the acting phase (what
+/// `actor eval --gif` and the dashboard's player draw).
+#[derive(Debug, Clone)]
+pub struct Moment {
+    pub solids: Vec<Solid>,
+    /// The acting phase; `None` once the episode is over.
+    pub phase: Option<tgpo_proto::spaces::Phase>,
 }
 
 /// One robot collider where it is now.

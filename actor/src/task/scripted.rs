@@ -3,8 +3,8 @@
 //! command to land. Proof that Aliengo can jump under Table 1's limits, and a fixed reference
 //! for tests.
 
-use crate::env::{Episode, JumpEnv, Phase};
-use crate::spaces::Action;
+use crate::sim::spaces::Action;
+use crate::task::env::{Episode, JumpEnv, Phase};
 
 /// Control steps spent crouching before the push.
 pub const CROUCH_STEPS: usize = 10;
@@ -26,7 +26,7 @@ pub fn action(step: usize, phase: Option<Phase>) -> [f32; Action::DIM] {
 
 /// Runs one scripted episode from the current reset; `on_step` sees each step's result and
 /// the feet's contact state. Returns the finished episode.
-pub fn run(env: &mut JumpEnv, mut on_step: impl FnMut(&crate::env::StepResult, [bool; 4])) -> Episode {
+pub fn run(env: &mut JumpEnv, mut on_step: impl FnMut(&crate::task::env::StepResult, [bool; 4])) -> Episode {
     let mut step = 0;
     loop {
         let r = env.step(&action(step, env.phase()));

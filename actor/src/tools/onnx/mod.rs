@@ -1,4 +1,4 @@
-//! `learner export-onnx`: both phases' policies as ONNX graphs, for runtimes outside Rust
+//! `actor export-onnx`: both phases' policies as ONNX graphs, for runtimes outside Rust
 //! (onnxruntime, a robot's controller). Each graph is the mean action of docs/METHOD.md §7's
 //! tanh-Gaussian actor, with the observation scaling of §3 inside it:
 //! `obs [N, 17]` (a fixed-target policy; `[N, 19]` with the target, docs/METHOD.md §10) in physical units → `action [N, 12]` = tanh(μ) in [−1, 1]. The mapping of
@@ -11,12 +11,12 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use crate::sim::robot::RobotModel;
+use crate::sim::spaces::ActionMap;
+use crate::task::env::JumpEnv;
 use anyhow::Context;
 use prost::Message;
 use serde::Serialize;
-use tgpo_actor::env::JumpEnv;
-use tgpo_actor::robot::RobotModel;
-use tgpo_actor::spaces::ActionMap;
 use tgpo_proto::config::{ActionMapping, Config};
 use tgpo_proto::policy::{PolicyNet, PolicySet};
 use tgpo_proto::spaces::{Action, Observation, Phase};

@@ -10,7 +10,7 @@ use tgpo_proto::weights::WeightsSubscriber;
 use tokio_util::sync::CancellationToken;
 use tracing::warn;
 
-use crate::link::LearnerLink;
+use crate::role::link::LearnerLink;
 
 /// The newest weights published since the last call: (version, blob).
 pub trait WeightSource {

@@ -1,6 +1,6 @@
 //! `actor --learner-addr URL`: the training role. Registers with the learner, runs
 //! environments with the current policies, streams each finished episode's transitions to the
-//! replay ([`crate::sink`]) and reports the episodes ([`crate::reporter`], on its own thread).
+//! replay ([`crate::role::sink`]) and reports the episodes ([`crate::role::reporter`], on its own thread).
 //! Stops when the learner ends the run or on SIGINT/SIGTERM, after the episode in progress: its
 //! rows are delivered, the reports sent and every answer from the replay awaited.
 
@@ -16,13 +16,13 @@ use tokio_util::sync::CancellationToken;
 use tracing::info;
 
 use crate::config::Config;
-use crate::env::{Episode, JumpEnv, Transition};
-use crate::link::{LearnerLink, Role};
-use crate::reporter::{Figures, Reporter};
-use crate::robot::RobotModel;
-use crate::sink::{Delivery, ReplayAddress, TransportChoice};
-use crate::spaces::{Action, Observation};
-use crate::weights::{self, Policies};
+use crate::role::link::{LearnerLink, Role};
+use crate::role::reporter::{Figures, Reporter};
+use crate::role::sink::{Delivery, ReplayAddress, TransportChoice};
+use crate::role::weights::{self, Policies};
+use crate::sim::robot::RobotModel;
+use crate::sim::spaces::{Action, Observation};
+use crate::task::env::{Episode, JumpEnv, Transition};
 
 #[derive(Debug, Clone)]
 pub struct ActorOptions {
@@ -166,7 +166,7 @@ pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> 
             policies.refresh();
             let version = policies.version();
             let ep = run_episode(env, &policies.current, seed.wrapping_add(episode_id), &mut rng)?;
-            let stored = crate::n_step::episode(&ep, &cfg.sac);
+            let stored = crate::task::n_step::episode(&ep, &cfg.sac);
             delivery
                 .deliver(episode_id, episode_rows(&stored, (actor_id, env_id as u32, episode_id), version));
             let r = report(&ep, env_id as u32, episode_id, version);
