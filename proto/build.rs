@@ -13,6 +13,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let fds = protox::compile(files, ["proto"])?;
     let out = PathBuf::from(std::env::var("OUT_DIR")?);
     std::fs::write(out.join("tgpo_descriptor.bin"), fds.encode_to_vec())?;
-    tonic_prost_build::configure().codec_path("crate::codec::TgpoCodec").compile_fds(fds)?;
+    // Every message serializes with serde too: the learner's dashboard sends its status as JSON.
+    tonic_prost_build::configure()
+        .codec_path("crate::codec::TgpoCodec")
+        .type_attribute(".tgpo.v1", "#[derive(serde::Serialize)]")
+        .compile_fds(fds)?;
     Ok(())
 }

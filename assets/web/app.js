@@ -14,6 +14,8 @@ const api = async (path) => {
 const $ = (id) => document.getElementById(id);
 const fmt = (v, d = 0) => (v === undefined || v === null || Number.isNaN(v) ? "–" : Number(v).toFixed(d));
 const pct = (v) => fmt(100 * v, 0) + " %";
+// Text from peers (actor host names, table names) goes into the page as text, never as markup.
+const esc = (v) => String(v).replace(/[&<>"']/g, (c) => `&#${c.charCodeAt(0)};`);
 
 // ---------- live figures ----------
 let status = null;
@@ -26,22 +28,23 @@ function showStatus(s) {
   $("env_steps_per_s").textContent = fmt(s.env_steps_per_s, 0);
   $("policy_version").textContent = s.policy_version;
   $("lag").textContent = fmt(s.mean_policy_lag_updates, 0);
-  $("z_i").textContent = fmt(s.jumps.mean_z_i, 3);
-  $("x_i").textContent = fmt(s.jumps.mean_x_i, 3);
-  $("lift_off").textContent = pct(s.jumps.lift_off_rate);
-  $("landed").textContent = pct(s.jumps.landed_rate);
-  $("alpha").textContent = fmt(s.alpha[0], 3) + " / " + fmt(s.alpha[1], 3);
+  const j = s.jumps || {};
+  $("z_i").textContent = fmt(j.mean_z_i, 3);
+  $("x_i").textContent = fmt(j.mean_x_i, 3);
+  $("lift_off").textContent = pct(j.lift_off_rate);
+  $("landed").textContent = pct(j.landed_rate);
+  $("alpha").textContent = fmt(s.alpha_take_off, 3) + " / " + fmt(s.alpha_flight_landing, 3);
   const u = Math.round(s.uptime_s);
   $("uptime").textContent = Math.floor(u / 60) + ":" + String(u % 60).padStart(2, "0");
   $("run_dir").textContent = s.run_dir;
-  $("replay").innerHTML = s.replay
-    .map((t) => `<tr><td>${t.name}</td><td>${t.size}</td><td>${t.inserted}</td></tr>`)
+  $("replay").innerHTML = (s.replay ? s.replay.tables : [])
+    .map((t) => `<tr><td>${esc(t.name)}</td><td>${t.size}</td><td>${t.inserted}</td></tr>`)
     .join("");
   $("actors").innerHTML = s.actors
     .map(
       (a) =>
-        `<tr><td>${a.id}</td><td>${a.role}</td><td>${a.host}:${a.pid}</td><td>${a.transport}</td>` +
-        `<td>${a.episodes}</td><td>${a.lag_updates}</td><td>${fmt(a.heartbeat_s, 1)} s ago</td></tr>`
+        `<tr><td>${a.actor_id}</td><td>${esc(a.role)}</td><td>${esc(a.hostname)}:${a.pid}</td><td>${esc(a.transport)}</td>` +
+        `<td>${a.episodes}</td><td>${a.policy_lag_updates}</td><td>${fmt(a.seconds_since_heartbeat, 1)} s ago</td></tr>`
     )
     .join("");
   const b = s.best;

@@ -20,9 +20,6 @@
 //!
 //! The config schema is `tgpo_proto::config`, re-exported as [`config`].
 
-// The dashboard's status object is one `serde_json::json!` literal.
-#![recursion_limit = "256"]
-
 pub mod ablate;
 pub mod adam;
 pub mod agent;

@@ -24,6 +24,7 @@ pub mod config;
 pub mod convert;
 pub mod fsx;
 pub mod host;
+pub mod http;
 pub mod net;
 pub mod policy;
 pub mod run_paths;

@@ -145,7 +145,7 @@ fn a_partitioned_actor_buffers_never_hangs_and_reconnects() {
     let stall_started = Instant::now();
     let stalled_at = c.status().updates;
     wait_until("the far actor silent", Duration::from_secs(30), || {
-        far_of(&c.status()).is_some_and(|a| a.seconds_since_heartbeat > 5.0)
+        far_of(&c.status()).is_some_and(|a| a.seconds_since_heartbeat.is_some_and(|t| t > 5.0))
     });
     wait_until("training on without it", Duration::from_secs(60), || c.status().updates >= stalled_at + 30);
     // The fault's duration, not a wait for anything.

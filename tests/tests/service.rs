@@ -58,7 +58,8 @@ fn learner_and_actors_train_survive_a_killed_actor_and_resume() {
         assert!(services.iter().any(|s| s == svc), "{svc} not in {services:?}");
     }
     let text = http_get(&metrics);
-    assert!(text.contains("200 OK") && text.contains("# TYPE tgpo_updates_total counter"), "{text}");
+    assert!(text.contains("200 OK") && text.contains("# TYPE tgpo_updates counter"), "{text}");
+    assert!(text.contains("\ntgpo_updates_total ") && text.contains("tgpo_build_info{version=\""), "{text}");
     assert!(text.contains("tgpo_replay_rows{table=\"take_off\"}"), "{text}");
     // `learner status` for people.
     let out = Command::new(bin("learner")).args(["status", "--addr", &url]).output().unwrap();
@@ -417,7 +418,7 @@ fn a_failed_checkpoint_and_a_silent_actor_do_not_stop_the_run() {
     let mut c = Client::connect(&url);
     wait_until("training and a first checkpoint", Duration::from_secs(120), || {
         let s = c.status();
-        s.updates >= 30 && s.seconds_since_checkpoint >= 0.0
+        s.updates >= 30 && s.seconds_since_checkpoint.is_some()
     });
 
     // The checkpoint folder is gone (a file in its place, as a full or failed disk would):
@@ -440,9 +441,7 @@ fn a_failed_checkpoint_and_a_silent_actor_do_not_stop_the_run() {
     let failures = c.status().checkpoint_failures;
     wait_until("a good checkpoint again", Duration::from_secs(30), || {
         let s = c.status();
-        s.seconds_since_checkpoint >= 0.0
-            && s.seconds_since_checkpoint < 0.9
-            && s.checkpoint_failures == failures
+        s.seconds_since_checkpoint.is_some_and(|t| t < 0.9) && s.checkpoint_failures == failures
     });
 
     // An actor dies without a word: after the heartbeat timeout it leaves the status, counted.

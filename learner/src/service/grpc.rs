@@ -86,7 +86,7 @@ pub fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::LearnerS
         actors_lost: shared.actors_lost.load(Ordering::Relaxed),
         local_actor_restarts: shared.local_actor_restarts.load(Ordering::Relaxed),
         last_checkpoint_error: ck.last_error.clone(),
-        seconds_since_checkpoint: ck.last_ok.map_or(-1.0, |t| t.elapsed().as_secs_f64()),
+        seconds_since_checkpoint: ck.last_ok.map(|t| t.elapsed().as_secs_f64()),
         incarnation: shared.incarnation,
         last_checkpoint_set: ck.last_set.clone(),
         auth: Some(shared.auth.to_pb()),

@@ -4,13 +4,17 @@
 //! folder. One `CancellationToken` ends the run: SIGINT/SIGTERM, a limit reached, or an error.
 
 pub mod best;
+pub(crate) mod figures;
 pub mod grpc;
 pub mod metrics;
 pub mod progress;
 pub mod source;
 pub mod state;
+pub mod text;
 pub mod train;
 pub mod web;
+
+pub use text::status_text;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -366,7 +370,7 @@ fn serve(
     let (shared, replay_status) = (svc.shared.clone(), svc.replay_status.clone());
     let replay_svc = tables.cloned().map(|r| ReplayGrpc::new(r, sec).into_server());
     let server =
-        rt.spawn(grpc::serve(svc, replay_svc, sec.clone(), listener, stop_serving.cancelled_owned()));
+        rt.spawn(grpc::serve(svc, replay_svc, sec.clone(), listener, stop_serving.clone().cancelled_owned()));
     let mut shown = String::from("off");
     if !metrics_addr.is_empty() {
         let l = rt
@@ -374,20 +378,29 @@ fn serve(
             .with_context(|| format!("binding [training] metrics_addr {metrics_addr}"))?;
         shown = l.local_addr()?.to_string();
         let sh = shared.clone();
-        rt.spawn(metrics::serve(l, Arc::new(move || grpc::status(&sh, replay_status()))));
+        rt.spawn(metrics::serve(
+            l,
+            Arc::new(move || grpc::status(&sh, replay_status())),
+            stop_serving.clone(),
+        ));
     }
     Ok((server, shown))
 }
 
 /// The dashboard on `addr` ("" = off): its URL, or "off". An address in use (another run on
 /// this host) is warned about and skipped: the dashboard is not needed to train.
-fn start_dashboard(rt: &tokio::runtime::Runtime, addr: &str, web: web::Web) -> String {
+fn start_dashboard(
+    rt: &tokio::runtime::Runtime,
+    addr: &str,
+    web: web::Web,
+    stop: CancellationToken,
+) -> String {
     if addr.is_empty() {
         return "off".into();
     }
     match rt.block_on(tokio::net::TcpListener::bind(addr)).and_then(|l| Ok((l.local_addr()?, l))) {
         Ok((bound, l)) => {
-            rt.spawn(web::serve(l, Arc::new(web)));
+            rt.spawn(web::serve(l, Arc::new(web), stop));
             info!(url = %format!("http://{bound}/"), "dashboard");
             format!("http://{bound}/")
         }
@@ -501,7 +514,7 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
         let tables = tables.clone();
         Arc::new(move || tables.as_ref().map(|r| r.status()))
     };
-    let web_status: web::StatusFn = {
+    let web_status: metrics::StatusFn = {
         let (sh, rs) = (shared.clone(), replay_status.clone());
         Arc::new(move || grpc::status(&sh, rs()))
     };
@@ -525,6 +538,7 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
             cfg: cfg.clone(),
             run: paths.clone(),
         },
+        stop_serving.clone(),
     );
     // One line on stdout for scripts and tests.
     println!(
@@ -652,108 +666,4 @@ fn episode_line(n: u64, actor: u32, e: &tgpo_proto::pb::EpisodeReport) -> String
         e.x_d,
         e.z_d
     )
-}
-
-/// A status for people (`learner status`).
-pub fn status_text(s: &tgpo_proto::pb::LearnerStatus) -> String {
-    use std::fmt::Write;
-    let mut o = String::new();
-    let _ = writeln!(
-        o,
-        "updates {} ({:.1}/s) | episodes {} | env steps {} ({:.0}/s) | weights v{} | uptime {:.0} s",
-        s.updates, s.updates_per_s, s.episodes, s.env_steps, s.env_steps_per_s, s.policy_version, s.uptime_s
-    );
-    if let Some(j) = &s.jumps {
-        let _ = writeln!(
-            o,
-            "last {} episodes: z_i {:.3} (max {:.3}) x_i {:.3} | lift-off {:.0}% touched down {:.0}% | return take-off {:.2} flight-landing {:.2}",
-            j.episodes,
-            j.mean_z_i,
-            j.max_z_i,
-            j.mean_x_i,
-            100.0 * j.lift_off_rate,
-            100.0 * j.landed_rate,
-            j.mean_return_take_off,
-            j.mean_return_flight_landing
-        );
-    }
-    let _ = writeln!(
-        o,
-        "alpha take-off {:.4} flight-landing {:.4} | r_c {:.4} | mean policy lag {:.0} updates",
-        s.alpha_take_off, s.alpha_flight_landing, s.curiosity_reward, s.mean_policy_lag_updates
-    );
-    let set = if s.last_checkpoint_set.is_empty() { "none yet" } else { s.last_checkpoint_set.as_str() };
-    let age = if s.seconds_since_checkpoint >= 0.0 {
-        format!(", {:.0} s ago", s.seconds_since_checkpoint)
-    } else {
-        String::new()
-    };
-    let _ =
-        writeln!(o, "start {} of this run | checkpoint {set}{age} | run dir {}", s.incarnation, s.run_dir);
-    if s.local_actor_restarts > 0 {
-        let _ = writeln!(o, "local actors restarted: {}", s.local_actor_restarts);
-    }
-    if s.actors_lost > 0 {
-        let _ = writeln!(o, "actors lost (no report within training.actor_timeout_s): {}", s.actors_lost);
-    }
-    if s.checkpoint_failures > 0 {
-        let _ =
-            writeln!(o, "checkpoints: {} failed, last: {}", s.checkpoint_failures, s.last_checkpoint_error);
-    }
-    if !s.cannot_train.is_empty() {
-        let _ = writeln!(o, "TRAINING CANNOT GO ON: {}", s.cannot_train);
-    }
-    if s.nonfinite_batches > 0 {
-        let _ = writeln!(o, "batches skipped (a loss or gradient not finite): {}", s.nonfinite_batches);
-    }
-    if let Some(a) =
-        s.auth.filter(|a| a.missing_token + a.wrong_token + a.not_admin + a.connections_refused > 0)
-    {
-        let _ = writeln!(
-            o,
-            "refused: {} calls without a token, {} with a wrong one, {} admin calls with the cluster token, {} connections over the limits",
-            a.missing_token, a.wrong_token, a.not_admin, a.connections_refused
-        );
-    }
-    if s.reports_refused + s.actors_evicted > 0 {
-        let _ = writeln!(
-            o,
-            "reports refused (over security.reports_per_s): {} | actors evicted (over security.max_actors): {}",
-            s.reports_refused, s.actors_evicted
-        );
-    }
-    if s.replay_away {
-        let _ = writeln!(o, "replay: AWAY (training waits for it; {} outages so far)", s.replay_outages);
-    } else if s.replay_outages > 0 {
-        let _ = writeln!(o, "replay: back ({} outages so far)", s.replay_outages);
-    }
-    if let Some(r) = &s.replay {
-        for t in &r.tables {
-            let _ = writeln!(
-                o,
-                "replay {}: {} rows, {} inserted, {} sampled",
-                t.name, t.size, t.inserted, t.sampled
-            );
-        }
-    }
-    for a in &s.actors {
-        let _ = writeln!(
-            o,
-            "actor {} ({}) {}:{} {} acting v{} (lag {} updates) episodes {} heartbeat {:.1} s ago | transitions acked {} lost {} dropped {} buffered {}",
-            a.actor_id,
-            a.role,
-            a.hostname,
-            a.pid,
-            a.transport,
-            a.acting_version,
-            a.policy_lag_updates,
-            a.episodes,
-            a.seconds_since_heartbeat,
-            a.transitions_acked,
-            a.transitions_lost_unacked,
-            a.transitions_dropped,
-            a.transitions_buffered
-        );
-    }
-    o
 }

@@ -487,7 +487,7 @@ impl Shared {
                 episodes: a.episodes,
                 env_steps: a.env_steps,
                 last_heartbeat_unix_ms: a.last_heartbeat_unix_ms,
-                seconds_since_heartbeat: a.last_heartbeat.map_or(-1.0, |t| t.elapsed().as_secs_f64()),
+                seconds_since_heartbeat: a.last_heartbeat.map(|t| t.elapsed().as_secs_f64()),
                 role: a.role.into(),
                 transitions_acked: a.transitions[0],
                 transitions_lost_unacked: a.transitions[1],
