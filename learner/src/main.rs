@@ -57,7 +57,7 @@ struct Cli {
     addr: Option<String>,
     /// Transport of the local actors: auto, shm or grpc.
     #[arg(long, default_value = "shm")]
-    actor_transport: String,
+    actor_transport: tgpo_proto::transport::Transport,
     /// Serve a non-loopback address without a token: anyone who reaches the port may
     /// register, insert, sample and stop the run.
     #[arg(long)]
@@ -169,11 +169,6 @@ fn main() -> anyhow::Result<()> {
         let Some(config) = cli.config else {
             anyhow::bail!("give --config FILE (e.g. assets/configs/default.toml) or a subcommand; see --help")
         };
-        anyhow::ensure!(
-            ["auto", "shm", "grpc"].contains(&cli.actor_transport.as_str()),
-            "--actor-transport {:?}: expected auto, shm or grpc",
-            cli.actor_transport
-        );
         anyhow::ensure!(
             !(cli.resume || cli.resume_or_start) || cli.run_dir.is_some(),
             "--resume and --resume-or-start need --run-dir DIR (the run to continue)"

@@ -12,9 +12,43 @@ use std::sync::Mutex;
 
 use anyhow::Context;
 use tgpo_proto::fsx::write_atomic;
+use tgpo_proto::pb::EpisodeReport;
 pub use tgpo_proto::run_paths::{utc_stamp, RunPaths, SetPaths};
+use tgpo_proto::sync::lock;
 
-pub const EPISODE_HEADER: &str = "episode,actor,env,actor_episode,policy_version,steps,x_i,z_i,lifted_off,touched_down,lift_off_pitch,touch_down_pitch,lambda,take_off_factor,return_take_off,return_flight_landing,x_d,z_d";
+/// The columns of `episodes.csv` after `episode` (its number in the run) and `actor`: each
+/// a name and how an actor's episode report writes it, one definition for header and rows.
+type EpisodeColumn = (&'static str, fn(&EpisodeReport) -> String);
+const EPISODE_COLUMNS: &[EpisodeColumn] = &[
+    ("env", |e| e.env_id.to_string()),
+    ("actor_episode", |e| e.episode_id.to_string()),
+    ("policy_version", |e| e.policy_version.to_string()),
+    ("steps", |e| e.steps.to_string()),
+    ("x_i", |e| e.x_i.to_string()),
+    ("z_i", |e| e.z_i.to_string()),
+    ("lifted_off", |e| (e.lifted_off as u8).to_string()),
+    ("touched_down", |e| (e.touched_down as u8).to_string()),
+    ("lift_off_pitch", |e| e.lift_off_pitch.to_string()),
+    ("touch_down_pitch", |e| e.touch_down_pitch.to_string()),
+    ("lambda", |e| e.lambda.to_string()),
+    ("take_off_factor", |e| e.take_off_factor.to_string()),
+    ("return_take_off", |e| e.return_take_off.to_string()),
+    ("return_flight_landing", |e| e.return_flight_landing.to_string()),
+    ("x_d", |e| e.x_d.to_string()),
+    ("z_d", |e| e.z_d.to_string()),
+];
+
+/// `episodes.csv`'s header.
+pub fn episode_header() -> String {
+    let names: Vec<&str> = EPISODE_COLUMNS.iter().map(|(n, _)| *n).collect();
+    format!("episode,actor,{}", names.join(","))
+}
+
+/// One `episodes.csv` row: the run's `n`th episode, from `actor`.
+pub fn episode_row(n: u64, actor: u32, e: &EpisodeReport) -> String {
+    let values: Vec<String> = EPISODE_COLUMNS.iter().map(|(_, f)| f(e)).collect();
+    format!("{n},{actor},{}", values.join(","))
+}
 pub const VALIDATION_HEADER: &str =
     "seconds,episodes,updates,policy_version,mean_displacement_m,mean_height_m,success_rate,score";
 
@@ -68,7 +102,7 @@ impl RunDir {
             .with_context(|| format!("creating {}", paths.checkpoints().display()))?;
         write_atomic(&paths.config(), config_text.as_bytes())?;
         Ok(Self {
-            episodes: Mutex::new(open_append(&paths.episodes(), EPISODE_HEADER)?),
+            episodes: Mutex::new(open_append(&paths.episodes(), &episode_header())?),
             losses: Mutex::new(open_append(&paths.losses(), losses_header)?),
             validation: Mutex::new(open_append(&paths.validation(), VALIDATION_HEADER)?),
             paths,
@@ -77,7 +111,7 @@ impl RunDir {
 
     /// Appends one line (its fields, comma-separated, already formatted) to a log.
     fn append(log: &Mutex<BufWriter<File>>, lines: impl IntoIterator<Item = String>) {
-        let mut w = log.lock().unwrap_or_else(|e| e.into_inner());
+        let mut w = lock(&log);
         for l in lines {
             let _ = writeln!(w, "{l}");
         }
@@ -149,17 +183,17 @@ impl ActorIds {
     }
 
     pub fn incarnation(&self) -> u32 {
-        self.state.lock().unwrap_or_else(|e| e.into_inner()).1.incarnation
+        lock(&self.state).1.incarnation
     }
 
     /// The run's id, as hex (HelloReply.run_id, the blobs' `run_id`).
     pub fn run_id(&self) -> String {
-        format!("{:016x}", self.state.lock().unwrap_or_else(|e| e.into_inner()).1.run_id)
+        format!("{:016x}", lock(&self.state).1.run_id)
     }
 
     /// The next id; an error if its block could not be recorded (nothing is handed out).
     pub fn next(&self) -> std::io::Result<u32> {
-        let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
+        let mut s = lock(&self.state);
         let id = s.0;
         if id >= s.1.actor_ids_below {
             let rec = RunRecord {

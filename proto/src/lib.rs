@@ -30,8 +30,10 @@ pub mod policy;
 pub mod run_paths;
 pub mod shm;
 pub mod spaces;
+pub mod sync;
 pub mod terms;
 pub mod tls;
+pub mod transport;
 pub mod weights;
 pub mod writer;
 

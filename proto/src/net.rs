@@ -19,6 +19,7 @@ use tonic::transport::{Channel, ClientTlsConfig, Endpoint, Server};
 
 use crate::auth::{Bearer, Guard, Refusals, Token, TOKEN_ENV};
 use crate::config::SecurityConfig;
+use crate::sync::lock;
 use crate::tls;
 
 /// How long a connection attempt may take, TCP and HTTP/2 handshake together ([`connect`]).
@@ -262,7 +263,7 @@ struct ConnLimits {
 
 impl ConnLimits {
     fn admit(self: &Arc<Self>, peer: IpAddr) -> Option<ConnPermit> {
-        let mut open = self.open.lock().unwrap_or_else(|e| e.into_inner());
+        let mut open = lock(&self.open);
         let (all, one) = (open.get(&None).copied().unwrap_or(0), open.get(&Some(peer)).copied().unwrap_or(0));
         if all >= self.max || one >= self.per_ip {
             self.refusals.connections_refused.fetch_add(1, Ordering::Relaxed);
@@ -281,7 +282,7 @@ struct ConnPermit {
 
 impl Drop for ConnPermit {
     fn drop(&mut self) {
-        let mut open = self.limits.open.lock().unwrap_or_else(|e| e.into_inner());
+        let mut open = lock(&self.limits.open);
         for k in [None, Some(self.peer)] {
             if let Some(n) = open.get_mut(&k) {
                 *n = n.saturating_sub(1);

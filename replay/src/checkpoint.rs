@@ -19,6 +19,7 @@ use tgpo_proto::{ACT_DIM, LAYOUT_VERSION, OBS_DIM};
 use crate::error::{ReplayError, Result};
 use crate::replay::Replay;
 use crate::table::TableCounts;
+use tgpo_proto::sync::lock;
 
 const MAGIC: &[u8; 8] = b"TGPOREPL";
 const FORMAT: u32 = 1;
@@ -69,7 +70,7 @@ impl<W: Write> Write for Crc<W> {
 
 /// Writes both tables of `replay` to `path` atomically.
 pub fn save(replay: &Replay, path: &Path) -> Result<CheckpointInfo> {
-    let _one_at_a_time = replay.save_lock.lock().unwrap_or_else(|e| e.into_inner());
+    let _one_at_a_time = lock(&replay.save_lock);
     let t0 = Instant::now();
     let io = |e: std::io::Error| cerr(path, e.to_string());
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {

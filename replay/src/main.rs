@@ -61,7 +61,7 @@ enum Command {
     Publish {
         /// `shm` (iceoryx2, same host) or `grpc`.
         #[arg(long, default_value = "grpc")]
-        transport: String,
+        transport: tgpo_proto::transport::Transport,
         /// gRPC URL (e.g. http://127.0.0.1:50052) or iceoryx2 service name.
         #[arg(long)]
         target: String,
@@ -118,16 +118,18 @@ fn main() -> anyhow::Result<()> {
         }
         Command::Publish { transport, target, actor_id, batches, batch, bad_every } => {
             let o = PublishOptions { actor_id, batches, batch, bad_every };
-            let rep = match transport.as_str() {
-                "shm" => publish_shm(&target, &o)?,
-                "grpc" => tokio::runtime::Builder::new_current_thread().enable_all().build()?.block_on(
-                    publish_grpc(
+            use tgpo_proto::transport::Transport;
+            let rep = match transport {
+                Transport::Shm => publish_shm(&target, &o)?,
+                Transport::Grpc => tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()?
+                    .block_on(publish_grpc(
                         &target,
                         &tgpo_proto::net::ClientCreds::from_env().map_err(anyhow::Error::msg)?,
                         &o,
-                    ),
-                )?,
-                other => anyhow::bail!("--transport {other:?}: expected shm or grpc"),
+                    ))?,
+                other => anyhow::bail!("--transport {other}: expected shm or grpc"),
             };
             println!("{}", serde_json::to_string(&rep)?);
             Ok(())

@@ -16,6 +16,7 @@ use tgpo_proto::config::ReplayConfig;
 use crate::error::Result;
 use crate::rate_limiter::RateLimiter;
 use crate::table::{Table, TableCounts};
+use tgpo_proto::sync::lock;
 
 /// The phases in table order.
 pub const PHASES: [Phase; 2] = [Phase::TakeOff, Phase::FlightLanding];
@@ -30,23 +31,7 @@ pub fn table_name(phase: Phase) -> &'static str {
 }
 
 /// Where a batch came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Transport {
-    Shm,
-    Grpc,
-    /// The embedded learner's own process.
-    Local,
-}
-
-impl Transport {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Transport::Shm => "shm",
-            Transport::Grpc => "grpc",
-            Transport::Local => "local",
-        }
-    }
-}
+pub use tgpo_proto::transport::Transport;
 
 /// What became of a batch: every row is either accepted (stored) or refused (listed).
 #[derive(Debug, Default, Clone, PartialEq)]
@@ -109,7 +94,7 @@ pub struct Replay {
     config: ReplayConfig,
     tables: [Table; 2],
     refused: Refused,
-    by_transport: [AtomicU64; 3],
+    by_transport: [AtomicU64; 4],
     actors: Mutex<HashMap<u32, pb::ActorSeen>>,
     marks: Mutex<Vec<Mark>>,
     started: Instant,
@@ -201,7 +186,7 @@ impl Replay {
                     Err(_) => 0,
                 };
                 out.accepted += stored;
-                self.by_transport[transport as usize].fetch_add(stored as u64, Ordering::Relaxed);
+                self.by_transport[transport.index()].fetch_add(stored as u64, Ordering::Relaxed);
                 r?;
             }
         }
@@ -211,12 +196,12 @@ impl Replay {
     fn note_actors(&self, rows: &[ShmTransition], transport: Transport) {
         let Some(first) = rows.first() else { return };
         let now_ms = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64);
-        let mut actors = self.actors.lock().unwrap_or_else(|e| e.into_inner());
+        let mut actors = lock(&self.actors);
         let mut note = |id: u32, n: u64| {
             let a = actors.entry(id).or_insert_with(|| pb::ActorSeen { actor_id: id, ..Default::default() });
             a.last_seen_unix_ms = now_ms;
             a.transitions += n;
-            a.transport = transport.as_str().into();
+            a.transport = transport.name().into();
         };
         if rows.iter().all(|r| r.actor_id == first.actor_id) {
             note(first.actor_id, rows.len() as u64);
@@ -248,7 +233,7 @@ impl Replay {
 
     /// Rows stored through a transport.
     pub fn inserted_by(&self, transport: Transport) -> u64 {
-        self.by_transport[transport as usize].load(Ordering::Relaxed)
+        self.by_transport[transport.index()].load(Ordering::Relaxed)
     }
 
     pub fn status(&self) -> pb::ReplayStatus {
@@ -259,7 +244,7 @@ impl Replay {
             sampled: counts.map(|c| c.sampled),
         };
         let then = {
-            let mut marks = self.marks.lock().unwrap_or_else(|e| e.into_inner());
+            let mut marks = lock(&self.marks);
             // Keep the newest mark older than the window and all younger ones.
             let old = marks.iter().rposition(|m| now.at.duration_since(m.at) > RATE_WINDOW);
             if let Some(i) = old {
@@ -299,8 +284,7 @@ impl Replay {
                 }
             })
             .collect();
-        let mut actors: Vec<_> =
-            self.actors.lock().unwrap_or_else(|e| e.into_inner()).values().cloned().collect();
+        let mut actors: Vec<_> = lock(&self.actors).values().cloned().collect();
         actors.sort_by_key(|a| a.actor_id);
         pb::ReplayStatus {
             layout: Some(tgpo_proto::layout()),

@@ -20,6 +20,7 @@ use tgpo_proto::shm::ShmTransition;
 
 use crate::error::{ReplayError, Result};
 use crate::rate_limiter::RateLimiter;
+use tgpo_proto::sync::{lock, read, wait, write};
 
 /// The limiter's counters.
 #[derive(Debug, Default, Clone, PartialEq, Eq)]
@@ -101,12 +102,12 @@ impl Table {
 
     fn lock_counts(&self) -> MutexGuard<'_, Counts> {
         // A panic while holding the lock leaves only counters behind: keep going.
-        self.counts.lock().unwrap_or_else(|e| e.into_inner())
+        lock(&self.counts)
     }
 
     /// Rows held now.
     pub fn len(&self) -> usize {
-        self.ring.read().unwrap_or_else(|e| e.into_inner()).rows.len()
+        read(&self.ring).rows.len()
     }
 
     pub fn is_empty(&self) -> bool {
@@ -141,13 +142,13 @@ impl Table {
     ) -> (MutexGuard<'a, Counts>, bool) {
         while !g.closed && !ready(&g) {
             match deadline {
-                None => g = cv.wait(g).unwrap_or_else(|e| e.into_inner()),
+                None => g = wait(cv, g, None),
                 Some(d) => {
                     let now = Instant::now();
                     if now >= d {
                         return (g, false);
                     }
-                    g = cv.wait_timeout(g, d - now).unwrap_or_else(|e| e.into_inner()).0;
+                    g = wait(cv, g, Some(d - now));
                 }
             }
         }
@@ -196,7 +197,7 @@ impl Table {
     /// Copies an admitted chunk in and commits its count under the same write lock, so that a
     /// snapshot's rows and counters agree.
     fn write(&self, chunk: &[ShmTransition]) {
-        let mut ring = self.ring.write().unwrap_or_else(|e| e.into_inner());
+        let mut ring = write(&self.ring);
         let mut evicted = 0;
         for row in chunk {
             let len = ring.rows.len();
@@ -253,7 +254,7 @@ impl Table {
             g.samples += n as u64;
         }
         self.can_insert.notify_all();
-        let ring = self.ring.read().unwrap_or_else(|e| e.into_inner());
+        let ring = read(&self.ring);
         let len = ring.rows.len();
         if len == 0 {
             // Only after a restore of counters without rows (refused by `checkpoint::load`).
@@ -273,7 +274,7 @@ impl Table {
 
     /// The rows oldest first and the counters, consistent with each other (inserts wait).
     pub fn snapshot(&self) -> (Vec<ShmTransition>, TableCounts) {
-        let ring = self.ring.read().unwrap_or_else(|e| e.into_inner());
+        let ring = read(&self.ring);
         // Not `counts()`: it would take the ring's read lock a second time, which deadlocks
         // when a writer queues in between.
         let counts = self.counts_of(&self.lock_counts(), ring.rows.len());
@@ -292,7 +293,7 @@ impl Table {
     /// the counters with `counts`.
     pub fn restore(&self, rows: &[ShmTransition], counts: &TableCounts) {
         let keep = &rows[rows.len().saturating_sub(self.capacity)..];
-        let mut ring = self.ring.write().unwrap_or_else(|e| e.into_inner());
+        let mut ring = write(&self.ring);
         ring.rows = keep.to_vec();
         ring.next = 0;
         let dropped = (rows.len() - keep.len()) as u64;
@@ -310,7 +311,6 @@ impl Table {
 
     /// Bytes held by the rows.
     pub fn bytes(&self) -> usize {
-        self.ring.read().unwrap_or_else(|e| e.into_inner()).rows.capacity()
-            * std::mem::size_of::<ShmTransition>()
+        read(&self.ring).rows.capacity() * std::mem::size_of::<ShmTransition>()
     }
 }

@@ -10,6 +10,7 @@ use prost::Message;
 use tgpo_proto::convert::check_layout;
 use tgpo_proto::pb;
 use tgpo_proto::shm::{ShmAck, ShmHeader, ShmTransition};
+use tgpo_proto::sync::lock;
 use tgpo_replay::{Replay, ReplayConfig};
 
 /// A target's body.
@@ -120,7 +121,7 @@ pub fn agent_checkpoint(data: &[u8]) {
         let cfg = tgpo_proto::config::Config::default();
         Mutex::new(tgpo_learner::agent::Agent::new(&cfg, 0).expect("the default agent"))
     });
-    let mut a = agent.lock().unwrap_or_else(|e| e.into_inner());
+    let mut a = lock(&agent);
     let _ = tgpo_learner::checkpoint::load_bytes(&mut a, data, Path::new("<fuzz>"));
 }
 

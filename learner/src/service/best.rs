@@ -14,7 +14,6 @@
 //!
 //! Scores are `Config::jump_score`: 0 unless the jump landed, 1 on the target.
 
-use std::sync::atomic::Ordering;
 use std::sync::Arc;
 
 use std::path::Path;
@@ -123,18 +122,17 @@ impl Best {
     /// Training-window judge: keeps the newest weights when the last window beats the best;
     /// returns the new score.
     pub fn offer_window(&mut self, shared: &Shared) -> anyhow::Result<Option<f64>> {
-        let (score, full) = {
-            let recent = shared.recent.lock().unwrap_or_else(|e| e.into_inner());
+        let (score, full) = shared.episodes.with_recent(|recent| {
             let full = recent.len() >= RECENT && recent.iter().all(|e| e.policy_version > 0);
             let sum: f64 =
                 recent.iter().map(|e| self.cfg.jump_score_at(target(e), e.x_i, e.z_i, e.touched_down)).sum();
             (sum / recent.len().max(1) as f64, full)
-        };
+        });
         if !full {
             return Ok(None);
         }
         let (version, blob) = {
-            let p = shared.policy.borrow();
+            let p = shared.policy.newest();
             (p.0, p.1.clone())
         };
         let record = self.record_now(shared, score, version, None);
@@ -146,9 +144,9 @@ impl Best {
     pub fn on_validation(&mut self, shared: &Shared, v: &pb::ValidationReport) -> anyhow::Result<bool> {
         self.run.log_validation(format!(
             "{:.1},{},{},{},{},{},{},{}",
-            shared.started.elapsed().as_secs_f64(),
-            shared.episodes.load(Ordering::Relaxed),
-            shared.updates.load(Ordering::Relaxed),
+            shared.run.started.elapsed().as_secs_f64(),
+            shared.counters.episodes(),
+            shared.counters.updates(),
             v.policy_version,
             v.mean_displacement_m,
             v.mean_height_m,
@@ -188,8 +186,7 @@ impl Best {
         version: u64,
         validation: Option<Validation>,
     ) -> BestRecord {
-        let (episodes, seconds) =
-            (shared.episodes.load(Ordering::Relaxed), shared.started.elapsed().as_secs_f64());
+        let (episodes, seconds) = (shared.counters.episodes(), shared.run.started.elapsed().as_secs_f64());
         match validation {
             Some(v) => BestRecord::of_validation(&self.cfg, score, version, episodes, seconds, v),
             None => BestRecord { score, policy_version: version, episodes, seconds, ..BestRecord::default() },

@@ -5,7 +5,6 @@
 
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
-use std::time::Instant;
 
 use tgpo_proto::convert::check_layout;
 use tgpo_proto::pb::learner_server::{Learner as LearnerApi, LearnerServer};
@@ -14,8 +13,9 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
 use super::best::Best;
-use super::state::{ActorEntry, Shared};
+use super::state::{ActorEntry, Role, Shared};
 use tgpo_proto::spaces::Phase;
+use tgpo_proto::sync::lock;
 
 /// Where status gets the replay's figures.
 pub type ReplayStatusFn = Arc<dyn Fn() -> Option<pb::ReplayStatus> + Send + Sync>;
@@ -53,47 +53,47 @@ fn actor_seed(run_seed: u64, id: u32) -> u64 {
 }
 
 pub fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::LearnerStatus {
-    let (ups, sps) = shared.rates();
+    let (ups, sps) = shared.counters.rates();
     let actors = shared.actor_statuses();
     let lag = if actors.is_empty() {
         0.0
     } else {
         actors.iter().map(|a| a.policy_lag_updates as f64).sum::<f64>() / actors.len() as f64
     };
-    let u = *shared.last_update.lock().unwrap_or_else(|e| e.into_inner());
-    let ck = shared.checkpoints.lock().unwrap_or_else(|e| e.into_inner());
+    let u = shared.training.last_update();
+    let ck = shared.training.checkpoints();
     pb::LearnerStatus {
-        updates: shared.updates.load(Ordering::Relaxed),
+        updates: shared.counters.updates(),
         updates_per_s: ups,
         env_steps_per_s: sps,
-        env_steps: shared.env_steps.load(Ordering::Relaxed),
-        episodes: shared.episodes.load(Ordering::Relaxed),
-        policy_version: shared.policy_version(),
-        uptime_s: shared.started.elapsed().as_secs_f64(),
-        jumps: Some(shared.jump_stats()),
+        env_steps: shared.counters.env_steps(),
+        episodes: shared.counters.episodes(),
+        policy_version: shared.policy.version(),
+        uptime_s: shared.run.started.elapsed().as_secs_f64(),
+        jumps: Some(shared.episodes.jump_stats()),
         actors,
         replay,
         mean_policy_lag_updates: lag,
-        run_dir: shared.run_dir.clone(),
+        run_dir: shared.run.run_dir.clone(),
         alpha_take_off: u.phase(Phase::TakeOff).alpha as f64,
         alpha_flight_landing: u.phase(Phase::FlightLanding).alpha as f64,
         critic_loss_take_off: u.phase(Phase::TakeOff).critic_loss as f64,
         critic_loss_flight_landing: u.phase(Phase::FlightLanding).critic_loss as f64,
         curiosity_reward: u.curiosity_reward as f64,
-        replay_away: shared.replay_away.as_ref().is_some_and(|a| a.is_away()),
+        replay_away: shared.replay_is_away(),
         replay_outages: shared.replay_away.as_ref().map_or(0, |a| a.outages.load(Ordering::Relaxed)),
         checkpoint_failures: ck.failures,
-        actors_lost: shared.actors_lost.load(Ordering::Relaxed),
-        local_actor_restarts: shared.local_actor_restarts.load(Ordering::Relaxed),
+        actors_lost: shared.actors.lost(),
+        local_actor_restarts: shared.counters.local_actor_restarts(),
         last_checkpoint_error: ck.last_error.clone(),
         seconds_since_checkpoint: ck.last_ok.map(|t| t.elapsed().as_secs_f64()),
-        incarnation: shared.incarnation,
+        incarnation: shared.run.incarnation,
         last_checkpoint_set: ck.last_set.clone(),
         auth: Some(shared.auth.to_pb()),
-        nonfinite_batches: shared.nonfinite_batches.load(Ordering::Relaxed),
-        reports_refused: shared.reports_refused.load(Ordering::Relaxed),
-        actors_evicted: shared.actors_evicted.load(Ordering::Relaxed),
-        cannot_train: shared.cannot_train().unwrap_or_default(),
+        nonfinite_batches: shared.counters.nonfinite_batches(),
+        reports_refused: shared.actors.refused(),
+        actors_evicted: shared.actors.evicted(),
+        cannot_train: shared.training.cannot_train().unwrap_or_default(),
     }
 }
 
@@ -106,32 +106,25 @@ impl LearnerApi for LearnerGrpc {
         check_name("hostname", &req.hostname)?;
         check_name("host_id", &req.host_id)?;
         let s = &self.shared;
-        let actor_id = s.ids.next().map_err(|e| Status::unavailable(format!("recording actor ids: {e}")))?;
-        s.add_actor(
-            actor_id,
-            ActorEntry {
-                hostname: req.hostname.clone(),
-                pid: req.pid,
-                last_heartbeat: Some(Instant::now()),
-                last_heartbeat_unix_ms: super::state::unix_ms(),
-                role: if req.evaluator { "evaluate" } else { "train" },
-                ..Default::default()
-            },
-        );
+        let actor_id =
+            s.run.ids.next().map_err(|e| Status::unavailable(format!("recording actor ids: {e}")))?;
+        let role = if req.evaluator { Role::Evaluate } else { Role::Train };
+        s.actors.add(actor_id, ActorEntry::joined(req.hostname.clone(), req.pid, role));
         tracing::info!(actor_id, host = %req.hostname, pid = req.pid, evaluator = req.evaluator, "actor joined");
-        let policy = s.policy.borrow().clone();
+        let policy = s.policy.newest();
+        let run = &s.run;
         Ok(Response::new(pb::HelloReply {
             actor_id,
-            config_toml: s.config_text.clone(),
-            replay_grpc_url: s.replay_grpc_url.clone(),
-            replay_shm_service: s.replay_shm_service.clone(),
-            host_id: s.host_id.clone(),
+            config_toml: run.config_text.clone(),
+            replay_grpc_url: run.replay_grpc_url.clone(),
+            replay_shm_service: run.replay_shm_service.clone(),
+            host_id: run.host_id.clone(),
             policy_version: policy.0,
             policy_blob: policy.1.clone(),
-            weights_shm_service: s.weights_shm_service.clone(),
-            seed: actor_seed(s.seed, actor_id),
-            incarnation: s.incarnation,
-            run_id: s.run_id.clone(),
+            weights_shm_service: run.weights_shm_service.clone(),
+            seed: actor_seed(run.seed, actor_id),
+            incarnation: run.incarnation,
+            run_id: run.run_id.clone(),
         }))
     }
 
@@ -142,7 +135,7 @@ impl LearnerApi for LearnerGrpc {
         request: Request<pb::WatchPolicyRequest>,
     ) -> Result<Response<Self::WatchPolicyStream>, Status> {
         let r = request.into_inner();
-        let incarnation = self.shared.incarnation;
+        let incarnation = self.shared.run.incarnation;
         let mut rx = self.shared.policy.subscribe();
         let (tx, out) = tokio::sync::mpsc::channel(2);
         tokio::spawn(async move {
@@ -178,7 +171,7 @@ impl LearnerApi for LearnerGrpc {
         }
         self.shared.report(&r).map_err(Status::resource_exhausted)?;
         Ok(Response::new(pb::ReportReply {
-            latest_version: self.shared.policy_version(),
+            latest_version: self.shared.policy.version(),
             stop: self.shared.stopping(),
         }))
     }
@@ -193,7 +186,7 @@ impl LearnerApi for LearnerGrpc {
                 "this run keeps its best policy by training window (training.validate_every_s = 0)",
             ));
         };
-        if !self.shared.published(v.policy_version, &v.policy_blob) {
+        if !self.shared.policy.published(v.policy_version, &v.policy_blob) {
             return Err(Status::failed_precondition(format!(
                 "policy_blob: not the weights this learner published as version {}",
                 v.policy_version
@@ -206,15 +199,13 @@ impl LearnerApi for LearnerGrpc {
             )));
         }
         if !v.jump_json.is_empty() {
-            self.shared.jumps.set_newest(v.policy_version, v.jump_json.clone());
+            self.shared.policy.set_jump(v.policy_version, v.jump_json.clone());
         }
         let shared = self.shared.clone();
-        let kept = tokio::task::spawn_blocking(move || {
-            best.lock().unwrap_or_else(|e| e.into_inner()).on_validation(&shared, &v)
-        })
-        .await
-        .map_err(|e| Status::internal(e.to_string()))?
-        .map_err(|e| Status::internal(format!("keeping the best policy: {e:#}")))?;
+        let kept = tokio::task::spawn_blocking(move || lock(&best).on_validation(&shared, &v))
+            .await
+            .map_err(|e| Status::internal(e.to_string()))?
+            .map_err(|e| Status::internal(format!("keeping the best policy: {e:#}")))?;
         Ok(Response::new(pb::ValidationReply { kept }))
     }
 
@@ -256,9 +247,8 @@ pub async fn serve(
     tokio::spawn(async move {
         let mut was = true;
         loop {
-            let ready = !shared.stopping()
-                && !shared.replay_away.as_ref().is_some_and(|a| a.is_away())
-                && shared.cannot_train().is_none();
+            let ready =
+                !shared.stopping() && !shared.replay_is_away() && shared.training.cannot_train().is_none();
             if ready != was {
                 if ready {
                     h.set_serving::<LearnerServer<LearnerGrpc>>().await;

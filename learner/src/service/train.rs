@@ -2,7 +2,6 @@
 //! update (both SACs and the ICM), weights to actors every `weights_every` updates, and
 //! checkpoints on schedule.
 
-use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -37,14 +36,18 @@ impl Trainer {
     /// Publishes the current policies (version = updates so far).
     pub fn publish(&mut self) -> anyhow::Result<()> {
         let version = self.agent.updates;
-        let blob =
-            checkpoint::policy_blob(&self.agent, version, self.shared.incarnation, &self.shared.run_id)?;
+        let blob = checkpoint::policy_blob(
+            &self.agent,
+            version,
+            self.shared.run.incarnation,
+            &self.shared.run.run_id,
+        )?;
         if let Some(w) = &self.weights {
             if let Err(e) = w.publish(version, &blob) {
                 warn!("weights over shared memory: {e}");
             }
         }
-        self.shared.publish(version, blob);
+        self.shared.policy.publish(version, blob);
         Ok(())
     }
 
@@ -53,7 +56,7 @@ impl Trainer {
     /// `checkpoint` writes one set and names it.
     pub fn run(&mut self, checkpoint: &dyn Fn(&mut Agent) -> anyhow::Result<String>) -> anyhow::Result<()> {
         let batch = self.agent.cfg.sac.batch_size;
-        let every = self.shared.weights_every;
+        let every = self.shared.run.weights_every;
         let dev = self.agent.dev.clone();
         let mut last_ckpt = Instant::now();
         let mut nonfinite_run = 0u64;
@@ -84,18 +87,18 @@ impl Trainer {
                 Ok(m) => {
                     if nonfinite_run > 0 {
                         nonfinite_run = 0;
-                        self.shared.set_cannot_train(None);
+                        self.shared.training.set_cannot_train(None);
                     }
                     m
                 }
                 Err(LearnerError::NonFinite(what)) => {
-                    let n = self.shared.nonfinite_batches.fetch_add(1, Ordering::Relaxed) + 1;
+                    let n = self.shared.counters.nonfinite_batch();
                     nonfinite_run += 1;
                     if n.is_power_of_two() {
                         warn!(skipped = n, "a batch was skipped: {what} not finite");
                     }
                     if nonfinite_run == NONFINITE_RUN_LIMIT {
-                        self.shared.set_cannot_train(Some(format!(
+                        self.shared.training.set_cannot_train(Some(format!(
                             "{NONFINITE_RUN_LIMIT} batches in a row had a non-finite loss or gradient"
                         )));
                     }
@@ -103,9 +106,9 @@ impl Trainer {
                 }
                 Err(e) => return Err(e.into()),
             };
-            self.shared.updates.store(self.agent.updates, Ordering::Relaxed);
+            self.shared.counters.set_updates(self.agent.updates);
             // A phase without a batch this time keeps its last figures (not zeros).
-            let mut last = *self.shared.last_update.lock().unwrap_or_else(|e| e.into_inner());
+            let mut last = self.shared.training.last_update();
             for (phase, batch, sac) in
                 [(Phase::TakeOff, &tf, &m.take_off), (Phase::FlightLanding, &fl, &m.flight_landing)]
             {
@@ -119,25 +122,26 @@ impl Trainer {
             if tf.is_some() {
                 (last.curiosity_reward, last.icm_loss_o) = (m.icm.r_c, m.icm.loss_o);
             }
-            *self.shared.last_update.lock().unwrap_or_else(|e| e.into_inner()) = last;
+            self.shared.training.set_last_update(last);
             if self.agent.updates.is_multiple_of(every) {
                 self.publish()?;
             }
             if self.agent.updates.is_multiple_of(50) {
-                self.run_dir
-                    .log_update(last.row(self.agent.updates, self.shared.started.elapsed().as_secs_f64()));
+                self.run_dir.log_update(
+                    last.row(self.agent.updates, self.shared.run.started.elapsed().as_secs_f64()),
+                );
             }
             if self.checkpoint_every.is_some_and(|e| last_ckpt.elapsed() >= e) {
                 // A failed checkpoint (disk full, folder gone) does not end the run: status and
                 // metrics show it, and the next interval tries again.
                 match checkpoint(&mut self.agent) {
-                    Ok(set) => self.shared.checkpoints.lock().unwrap_or_else(|e| e.into_inner()).ok(set),
+                    Ok(set) => self.shared.training.checkpoint_ok(set),
                     Err(e) => {
                         warn!(
                             "checkpoint failed (training goes on; retried in {:?}): {e:#}",
                             self.checkpoint_every
                         );
-                        self.shared.checkpoints.lock().unwrap_or_else(|e| e.into_inner()).failed(&e);
+                        self.shared.training.checkpoint_failed(&e);
                     }
                 }
                 last_ckpt = Instant::now();

@@ -72,7 +72,7 @@ impl Web {
             "target_ranges": task.target_conditioned.then_some([task.x_d_range, task.z_d_range]),
             "bar": self.cfg.training.bar,
             "best": self.best_record(),
-            "jump_version": self.shared.jumps.newest_version(),
+            "jump_version": self.shared.policy.jump_version(),
         });
         if let (Some(o), Value::Object(extra)) = (v.as_object_mut(), run) {
             o.extend(extra);
@@ -117,8 +117,8 @@ impl Web {
             }
             _ => self
                 .shared
-                .jumps
-                .newest()
+                .policy
+                .jump()
                 .map(|j| j.to_vec())
                 .ok_or_else(|| "no validated jump yet".to_string()),
         }

@@ -129,6 +129,12 @@ impl Config {
         Ok(cfg)
     }
 
+    /// The config as a TOML file that [`Config::from_toml`] reads back as the same config: the
+    /// run's `config.toml` and what actors are handed, overrides included.
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
+        toml::to_string(self)
+    }
+
     /// Checks every value (ranges, and combinations that cannot work).
     pub fn validate(&self) -> Result<(), Invalid> {
         env::validate(self)?;

@@ -1,0 +1,351 @@
+//! What the learner's threads share, split by owner, each behind its own lock and methods:
+//! the run's identity (immutable), the counters, the actor registry ([`actors`]), the policy
+//! board ([`policy`]), the episode log ([`episodes`]) and the training record (the last
+//! update's figures, the checkpoints, whether training can go on).
+
+pub mod actors;
+pub mod episodes;
+pub mod policy;
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+use serde::{Deserialize, Serialize};
+use tgpo_proto::spaces::Phase;
+use tokio_util::sync::CancellationToken;
+
+pub use actors::{ActorEntry, ActorRegistry, Role};
+pub use episodes::{EpisodeLog, RECENT};
+pub use policy::PolicyBoard;
+
+pub use tgpo_proto::sync::lock;
+
+/// One phase's figures of its last update.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct PhaseUpdate {
+    pub alpha: f32,
+    pub critic_loss: f32,
+    pub actor_loss: f32,
+    /// Mean Q_1 of the batch.
+    pub q: f32,
+    /// The policy's entropy estimate −E[log π].
+    pub entropy: f32,
+    /// Updates this phase's SAC has had (a phase without a batch is skipped).
+    pub updates: u64,
+}
+
+/// Numbers of the last update, for status, metrics and `losses.csv`.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct LastUpdate {
+    /// By [`Phase::index`].
+    pub phases: [PhaseUpdate; 2],
+    pub curiosity_reward: f32,
+    pub icm_loss_o: f32,
+}
+
+impl LastUpdate {
+    pub fn phase(&self, p: Phase) -> &PhaseUpdate {
+        &self.phases[p.index()]
+    }
+
+    /// The named columns of `losses.csv` (name, value as written), one definition for its
+    /// header and its rows.
+    pub fn columns(&self) -> Vec<(String, String)> {
+        let mut c = Vec::new();
+        type Figure = fn(&PhaseUpdate) -> f32;
+        let per: [(&str, Figure); 5] = [
+            ("alpha", |u| u.alpha),
+            ("critic_loss", |u| u.critic_loss),
+            ("actor_loss", |u| u.actor_loss),
+            ("q", |u| u.q),
+            ("entropy", |u| u.entropy),
+        ];
+        for (name, f) in per {
+            c.extend(Phase::ALL.map(|p| (format!("{name}_{}", p.name()), f(self.phase(p)).to_string())));
+        }
+        c.push(("curiosity_reward".into(), self.curiosity_reward.to_string()));
+        c.push(("icm_loss_o".into(), self.icm_loss_o.to_string()));
+        c.extend(Phase::ALL.map(|p| (format!("updates_{}", p.name()), self.phase(p).updates.to_string())));
+        c
+    }
+
+    /// `losses.csv`'s header.
+    pub fn header() -> String {
+        let names: Vec<String> = Self::default().columns().into_iter().map(|(n, _)| n).collect();
+        format!("update,seconds,{}", names.join(","))
+    }
+
+    /// One `losses.csv` row.
+    pub fn row(&self, update: u64, seconds: f64) -> String {
+        let values: Vec<String> = self.columns().into_iter().map(|(_, v)| v).collect();
+        format!("{update},{seconds:.1},{}", values.join(","))
+    }
+}
+
+/// The scheduled checkpoints' record: the last good one, and failures since the run started.
+#[derive(Debug, Clone, Default)]
+pub struct CheckpointLog {
+    pub last_ok: Option<Instant>,
+    /// The newest complete set's folder name.
+    pub last_set: String,
+    pub failures: u64,
+    pub last_error: String,
+}
+
+impl CheckpointLog {
+    fn ok(&mut self, set: String) {
+        self.last_ok = Some(Instant::now());
+        self.last_set = set;
+    }
+
+    fn failed(&mut self, e: &anyhow::Error) {
+        self.failures += 1;
+        self.last_error = format!("{e:#}");
+    }
+}
+
+/// What a resumed learner needs besides the networks and the tables (`state.json`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunCounters {
+    pub updates: u64,
+    pub episodes: u64,
+    pub env_steps: u64,
+    pub policy_version: u64,
+}
+
+/// What a run is, fixed when the learner starts: what actors are told at hello.
+pub struct RunIdentity {
+    /// The run's config file as written to `RUN/config.toml`, sent to actors.
+    pub config_text: String,
+    pub host_id: String,
+    pub replay_grpc_url: String,
+    pub replay_shm_service: String,
+    pub weights_shm_service: String,
+    pub seed: u64,
+    pub weights_every: u64,
+    pub run_dir: String,
+    /// This start of the run and its actor ids (`RUN/run.json`).
+    pub ids: crate::run_dir::ActorIds,
+    pub incarnation: u32,
+    /// The run's id (hex; `RUN/run.json`), in every weights blob.
+    pub run_id: String,
+    pub started: Instant,
+}
+
+/// The run's counters, and the marks its rates are measured from.
+pub struct Counters {
+    updates: AtomicU64,
+    episodes: AtomicU64,
+    env_steps: AtomicU64,
+    /// Batches skipped for a non-finite loss or gradient.
+    nonfinite_batches: AtomicU64,
+    /// Local actor processes started again after they died.
+    local_actor_restarts: AtomicU64,
+    /// (time, updates, env steps) marks for rates.
+    marks: Mutex<VecDeque<(Instant, u64, u64)>>,
+}
+
+impl Counters {
+    fn new(c: RunCounters) -> Self {
+        Self {
+            updates: AtomicU64::new(c.updates),
+            episodes: AtomicU64::new(c.episodes),
+            env_steps: AtomicU64::new(c.env_steps),
+            nonfinite_batches: AtomicU64::new(0),
+            local_actor_restarts: AtomicU64::new(0),
+            marks: Mutex::default(),
+        }
+    }
+
+    pub fn updates(&self) -> u64 {
+        self.updates.load(Ordering::Relaxed)
+    }
+
+    pub fn set_updates(&self, n: u64) {
+        self.updates.store(n, Ordering::Relaxed);
+    }
+
+    pub fn episodes(&self) -> u64 {
+        self.episodes.load(Ordering::Relaxed)
+    }
+
+    pub fn env_steps(&self) -> u64 {
+        self.env_steps.load(Ordering::Relaxed)
+    }
+
+    /// An accepted report's episodes and control steps.
+    fn add_report(&self, episodes: u64, env_steps: u64) {
+        self.episodes.fetch_add(episodes, Ordering::Relaxed);
+        self.env_steps.fetch_add(env_steps, Ordering::Relaxed);
+    }
+
+    /// One more batch skipped; returns how many so far.
+    pub fn nonfinite_batch(&self) -> u64 {
+        self.nonfinite_batches.fetch_add(1, Ordering::Relaxed) + 1
+    }
+
+    pub fn nonfinite_batches(&self) -> u64 {
+        self.nonfinite_batches.load(Ordering::Relaxed)
+    }
+
+    pub fn local_actors_restarted(&self, n: usize) {
+        self.local_actor_restarts.fetch_add(n as u64, Ordering::Relaxed);
+    }
+
+    pub fn local_actor_restarts(&self) -> u64 {
+        self.local_actor_restarts.load(Ordering::Relaxed)
+    }
+
+    /// (updates/s, env steps/s) over the last ~10 s.
+    pub fn rates(&self) -> (f64, f64) {
+        let now = (Instant::now(), self.updates(), self.env_steps());
+        let mut marks = lock(&self.marks);
+        while marks.len() > 1 && now.0.duration_since(marks[1].0).as_secs_f64() > 10.0 {
+            marks.pop_front();
+        }
+        marks.push_back(now);
+        let then = marks[0];
+        let dt = now.0.duration_since(then.0).as_secs_f64();
+        if dt <= 0.0 {
+            return (0.0, 0.0);
+        }
+        ((now.1 - then.1) as f64 / dt, (now.2 - then.2) as f64 / dt)
+    }
+}
+
+/// How training goes: the last update's figures, the scheduled checkpoints, and why training
+/// cannot go on (if it cannot).
+#[derive(Default)]
+pub struct TrainingRecord {
+    last_update: Mutex<LastUpdate>,
+    checkpoints: Mutex<CheckpointLog>,
+    cannot_train: Mutex<Option<String>>,
+}
+
+impl TrainingRecord {
+    pub fn last_update(&self) -> LastUpdate {
+        *lock(&self.last_update)
+    }
+
+    pub fn set_last_update(&self, u: LastUpdate) {
+        *lock(&self.last_update) = u;
+    }
+
+    pub fn checkpoint_ok(&self, set: String) {
+        lock(&self.checkpoints).ok(set);
+    }
+
+    pub fn checkpoint_failed(&self, e: &anyhow::Error) {
+        lock(&self.checkpoints).failed(e);
+    }
+
+    /// How the scheduled checkpoints went, as of now.
+    pub fn checkpoints(&self) -> CheckpointLog {
+        lock(&self.checkpoints).clone()
+    }
+
+    /// Why training cannot go on (None: it can).
+    pub fn cannot_train(&self) -> Option<String> {
+        lock(&self.cannot_train).clone()
+    }
+
+    pub fn set_cannot_train(&self, why: Option<String>) {
+        if let Some(w) = &why {
+            tracing::error!("training cannot go on: {w}");
+        }
+        *lock(&self.cannot_train) = why;
+    }
+}
+
+/// Everything the learner's threads share, by owner.
+pub struct Shared {
+    pub run: RunIdentity,
+    pub counters: Counters,
+    pub actors: ActorRegistry,
+    pub policy: PolicyBoard,
+    pub episodes: EpisodeLog,
+    pub training: TrainingRecord,
+    /// A standalone replay's availability (`None`: the tables are in this process).
+    pub replay_away: Option<Arc<super::source::ReplayAway>>,
+    /// The refusals of this learner's server.
+    pub auth: Arc<tgpo_proto::auth::Refusals>,
+    /// Cancelled when the run ends (a signal, a limit reached, an error): every thread and
+    /// task of the learner watches it, and actors hear of it in their next report's answer.
+    pub cancel: CancellationToken,
+}
+
+pub fn unix_ms() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64)
+}
+
+/// The rest of what [`Shared::new`] needs beside the run's identity.
+pub struct SharedParts {
+    pub counters: RunCounters,
+    pub blob: Vec<u8>,
+    pub limits: tgpo_proto::config::SecurityConfig,
+    pub replay_away: Option<Arc<super::source::ReplayAway>>,
+    pub auth: Arc<tgpo_proto::auth::Refusals>,
+    pub cancel: CancellationToken,
+}
+
+impl Shared {
+    pub fn new(run: RunIdentity, p: SharedParts) -> Self {
+        Self {
+            run,
+            counters: Counters::new(p.counters),
+            actors: ActorRegistry::new(&p.limits),
+            policy: PolicyBoard::new(p.counters.policy_version, p.blob),
+            episodes: EpisodeLog::default(),
+            training: TrainingRecord::default(),
+            replay_away: p.replay_away,
+            auth: p.auth,
+            cancel: p.cancel,
+        }
+    }
+
+    pub fn counters(&self) -> RunCounters {
+        RunCounters {
+            updates: self.counters.updates(),
+            episodes: self.counters.episodes(),
+            env_steps: self.counters.env_steps(),
+            policy_version: self.policy.version(),
+        }
+    }
+
+    pub fn stopping(&self) -> bool {
+        self.cancel.is_cancelled()
+    }
+
+    /// Records an actor's report in the registry, the counters and the episode log, unless it
+    /// comes faster than `security.reports_per_s` allows (then nothing of it counts).
+    pub fn report(&self, r: &tgpo_proto::pb::ReportRequest) -> Result<(), String> {
+        self.actors.report(r, self.stopping())?;
+        self.counters.add_report(r.episodes.len() as u64, r.env_steps);
+        self.episodes.record(r.actor_id, &r.episodes);
+        Ok(())
+    }
+
+    pub fn actor_statuses(&self) -> Vec<tgpo_proto::pb::ActorStatus> {
+        self.actors.statuses(self.policy.version(), self.counters.updates(), self.run.weights_every)
+    }
+
+    /// Whether a standalone replay is away now.
+    pub fn replay_is_away(&self) -> bool {
+        self.replay_away.as_ref().is_some_and(|a| a.is_away())
+    }
+}
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_losses_header_names_every_column_of_a_row() {
+        let header = LastUpdate::header();
+        assert!(header.starts_with("update,seconds,alpha_take_off,alpha_flight_landing,critic_loss_take_off"));
+        assert!(header.ends_with("curiosity_reward,icm_loss_o,updates_take_off,updates_flight_landing"));
+        let row = LastUpdate::default().row(50, 1.0);
+        assert_eq!(header.split(',').count(), row.split(',').count());
+    }
+}
