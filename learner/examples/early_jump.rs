@@ -16,9 +16,9 @@ use rand_chacha::ChaCha8Rng;
 use tgpo_actor::sim::robot::RobotModel;
 use tgpo_actor::sim::spaces::{Action, Observation};
 use tgpo_actor::task::env::{JumpEnv, Phase as EnvPhase, Transition};
-use tgpo_learner::agent::Agent;
-use tgpo_learner::nn::normal;
-use tgpo_learner::sac::Batch;
+use tgpo_learner::algo::agent::Agent;
+use tgpo_learner::algo::nn::normal;
+use tgpo_learner::algo::sac::Batch;
 use tgpo_proto::config::Config;
 
 #[global_allocator]

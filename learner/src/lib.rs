@@ -3,37 +3,18 @@
 //! validates each policy and sends the dashboard's test jump with its report.
 //!
 //! # Layout
-//! - [`nn`]: the networks, defined once (MLP, tanh-Gaussian policy, Q-network).
-//! - [`kernels`]: fused element-wise kernels of the hand-written backward pass.
-//! - [`adam`]: Adam with checkpointable moments.
-//! - [`sac`]: one phase's SAC update, eq. (3)–(7).
-//! - [`icm`]: the curiosity module, eq. (18)–(22).
-//! - [`agent`]: both phases and the ICM updated together.
-//! - [`checkpoint`]: safetensors save/restore of everything; the policy weights blob for actors.
-//! - [`service`]: `learner --config`: training loop, gRPC services, metrics, the dashboard,
-//!   local actors.
-//! - [`run_dir`]: the run folder and every file in it.
-//! - [`plots`]: the training figures, drawn from a run folder's logs.
-//! - [`ablate`]: `learner ablate`, variants trained with the same budget (Fig. 11), over
-//!   seeds; [`stats`]: interquartile means and bootstrap intervals over seeds.
-//! - [`bench`]: the `learner bench` figures.
+//! - [`algo`]: the networks, their updates (SAC per phase, the ICM, Adam) and their
+//!   checkpoints.
+//! - [`service`]: `learner --config`: the run folder, the training loop, the gRPC services,
+//!   the status and its renderings (metrics, text, the dashboard), local actors, checkpoint
+//!   sets.
+//! - [`tools`]: `learner ablate`, `learner plot`, `learner bench` and the statistics over seeds.
 //!
 //! The config schema is `tgpo_proto::config`, re-exported as [`config`].
 
-pub mod ablate;
-pub mod adam;
-pub mod agent;
-pub mod bench;
-pub mod checkpoint;
-pub mod checkpoint_set;
+pub mod algo;
 pub mod error;
-pub mod icm;
-pub mod kernels;
-pub mod nn;
-pub mod plots;
-pub mod run_dir;
-pub mod sac;
 pub mod service;
-pub mod stats;
+pub mod tools;
 
 pub use tgpo_proto::config;

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
+use tgpo_learner::service::{self, checkpoint_set, run_dir::RunPaths};
 use tgpo_proto::config::Config;
 
 // The allocator is the largest single lever on candle's CPU speed (docs/BENCHMARKS.md).
@@ -161,61 +162,60 @@ fn default_threads() {
     }
 }
 
+/// `learner --config FILE`: the training service.
+fn train(cli: Cli) -> anyhow::Result<()> {
+    tgpo_proto::host::init_logging();
+    let Some(config) = cli.config else {
+        anyhow::bail!("give --config FILE (e.g. assets/configs/default.toml) or a subcommand; see --help")
+    };
+    anyhow::ensure!(
+        !(cli.resume || cli.resume_or_start) || cli.run_dir.is_some(),
+        "--resume and --resume-or-start need --run-dir DIR (the run to continue)"
+    );
+    let has_set = |d: &PathBuf| checkpoint_set::newest_complete(&RunPaths::new(d)).is_some();
+    let resume = cli.resume || (cli.resume_or_start && cli.run_dir.as_ref().is_some_and(has_set));
+    let cancel = tgpo_proto::host::cancel_on_signal()?;
+    let options = service::RunOptions {
+        config,
+        local_actors: cli.local_actors,
+        run_dir: cli.run_dir,
+        resume,
+        reuse_folder: cli.resume_or_start,
+        max_updates: cli.max_updates,
+        max_episodes: cli.max_episodes,
+        seed: cli.seed,
+        metrics_addr: cli.metrics_addr,
+        web_addr: cli.web_addr,
+        addr: cli.addr,
+        actor_transport: cli.actor_transport,
+        insecure: cli.insecure,
+    };
+    service::run(options, cancel)
+}
+
 fn main() -> anyhow::Result<()> {
     default_threads();
-    let cli = Cli::parse();
-    let Some(command) = cli.command else {
-        tgpo_proto::host::init_logging();
-        let Some(config) = cli.config else {
-            anyhow::bail!("give --config FILE (e.g. assets/configs/default.toml) or a subcommand; see --help")
-        };
-        anyhow::ensure!(
-            !(cli.resume || cli.resume_or_start) || cli.run_dir.is_some(),
-            "--resume and --resume-or-start need --run-dir DIR (the run to continue)"
-        );
-        let resume = cli.resume
-            || (cli.resume_or_start
-                && cli.run_dir.as_ref().is_some_and(|d| {
-                    tgpo_learner::checkpoint_set::newest_complete(&tgpo_learner::run_dir::RunPaths::new(d))
-                        .is_some()
-                }));
-        let cancel = tgpo_proto::host::cancel_on_signal()?;
-        return tgpo_learner::service::run(
-            tgpo_learner::service::RunOptions {
-                config,
-                local_actors: cli.local_actors,
-                run_dir: cli.run_dir,
-                resume,
-                reuse_folder: cli.resume_or_start,
-                max_updates: cli.max_updates,
-                max_episodes: cli.max_episodes,
-                seed: cli.seed,
-                metrics_addr: cli.metrics_addr,
-                web_addr: cli.web_addr,
-                addr: cli.addr,
-                actor_transport: cli.actor_transport,
-                insecure: cli.insecure,
-            },
-            cancel,
-        );
+    let mut cli = Cli::parse();
+    let Some(command) = cli.command.take() else {
+        return train(cli);
     };
     match command {
         Command::ExportPolicy { checkpoint, config, out } => {
             let cfg = tgpo_proto::run_paths::config_for(&checkpoint, config.as_deref())?;
-            let mut agent = tgpo_learner::agent::Agent::new(&cfg, 0)?;
-            tgpo_learner::checkpoint::load(&mut agent, &checkpoint)?;
+            let mut agent = tgpo_learner::algo::agent::Agent::new(&cfg, 0)?;
+            tgpo_learner::algo::checkpoint::load(&mut agent, &checkpoint)?;
             tgpo_proto::fsx::write_atomic(
                 &out,
-                &tgpo_learner::checkpoint::policy_blob(&agent, agent.updates, 0, "")?,
+                &tgpo_learner::algo::checkpoint::policy_blob(&agent, agent.updates, 0, "")?,
             )?;
             println!("{} (version {})", out.display(), agent.updates);
         }
         Command::Plot { run_dir } => {
-            tgpo_learner::plots::draw_run(&tgpo_learner::run_dir::RunPaths::new(&run_dir))?;
+            tgpo_learner::tools::plots::draw_run(&RunPaths::new(&run_dir))?;
             println!("{}", run_dir.display());
         }
         Command::Ablate { config, variants, out, max_episodes, local_actors, jumps, seeds, judge } => {
-            tgpo_learner::ablate::run(&tgpo_learner::ablate::AblateOptions {
+            tgpo_learner::tools::ablate::run(&tgpo_learner::tools::ablate::AblateOptions {
                 config,
                 variants,
                 out,
@@ -233,7 +233,7 @@ fn main() -> anyhow::Result<()> {
             if raw {
                 println!("{s:?}");
             } else {
-                print!("{}", tgpo_learner::service::status_text(&s));
+                print!("{}", service::status_text(&s));
             }
         }
         Command::Stop { addr } => {
@@ -249,7 +249,7 @@ fn main() -> anyhow::Result<()> {
                 (None, true) => Config::paper(),
                 (None, false) => Config::default(),
             };
-            let report = tgpo_learner::bench::run(&cfg, seconds, warmup)?;
+            let report = tgpo_learner::tools::bench::run(&cfg, seconds, warmup)?;
             println!("{}", serde_json::to_string(&report).context("serializing the report")?);
         }
     }

@@ -3,11 +3,11 @@
 use candle_core::Device;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use tgpo_learner::agent::{Agent, Phase};
-use tgpo_learner::bench::{random_batch, ACT_DIM, OBS_DIM};
-use tgpo_learner::checkpoint;
+use tgpo_learner::algo::agent::{Agent, Phase};
+use tgpo_learner::algo::checkpoint;
+use tgpo_learner::algo::sac::first_columns;
 use tgpo_learner::error::LearnerError;
-use tgpo_learner::sac::first_columns;
+use tgpo_learner::tools::bench::{random_batch, ACT_DIM, OBS_DIM};
 use tgpo_proto::config::{Config, IcmConfig, SacConfig};
 use tgpo_proto::policy::PolicySet;
 
@@ -125,7 +125,7 @@ fn the_weights_blob_carries_both_policies_and_nothing_else() {
     assert_eq!(set.version, 42);
     // The actors' evaluation (plain loops) and the learner's (candle) are the same function.
     let obs = random_batch(&mut rng, 8).unwrap().obs;
-    let eps = tgpo_learner::nn::normal(&mut rng, 8, ACT_DIM, &Device::Cpu).unwrap();
+    let eps = tgpo_learner::algo::nn::normal(&mut rng, 8, ACT_DIM, &Device::Cpu).unwrap();
     let rows = obs.to_vec2::<f32>().unwrap();
     let eps_rows = eps.to_vec2::<f32>().unwrap();
     for (phase, policy) in [(Phase::TakeOff, &set.take_off), (Phase::FlightLanding, &set.flight_landing)] {

@@ -2,11 +2,11 @@
 //! refused before any optimizer step, so the agent's weights never become non-finite.
 
 use candle_core::Device;
-use tgpo_learner::agent::Agent;
+use tgpo_learner::algo::agent::Agent;
+use tgpo_learner::algo::kernels::with_slice;
+use tgpo_learner::algo::sac::Batch;
 use tgpo_learner::config::Config;
 use tgpo_learner::error::LearnerError;
-use tgpo_learner::kernels::with_slice;
-use tgpo_learner::sac::Batch;
 
 /// Every parameter of the agent (both phases' actors and critics, the temperatures), flat.
 fn weights(a: &Agent) -> Vec<f32> {

@@ -3,9 +3,9 @@
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use tgpo_learner::bench::{random_batch, ACT_DIM, OBS_DIM};
+use tgpo_learner::algo::icm::Icm;
 use tgpo_learner::config::IcmConfig;
-use tgpo_learner::icm::Icm;
+use tgpo_learner::tools::bench::{random_batch, ACT_DIM, OBS_DIM};
 
 fn mean(t: &candle_core::Tensor) -> f32 {
     t.mean_all().unwrap().to_scalar::<f32>().unwrap()

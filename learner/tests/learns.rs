@@ -3,9 +3,9 @@
 use candle_core::{Device, Tensor};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use tgpo_learner::algo::nn::normal;
+use tgpo_learner::algo::sac::{Batch, Sac};
 use tgpo_learner::config::SacConfig;
-use tgpo_learner::nn::normal;
-use tgpo_learner::sac::{Batch, Sac};
 
 /// (state, action, reward, next state).
 type Sample = ([f32; 4], [f32; 2], f32, [f32; 4]);

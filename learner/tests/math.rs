@@ -1,10 +1,10 @@
 //! The learner's mathematics against values computed by hand in float64.
 
 use candle_core::{Device, Tensor, Var};
-use tgpo_learner::adam::Adam;
+use tgpo_learner::algo::adam::Adam;
+use tgpo_learner::algo::nn::{normal, tanh_gaussian_log_prob, Param};
+use tgpo_learner::algo::sac::{polyak_update, Batch, Sac};
 use tgpo_learner::config::SacConfig;
-use tgpo_learner::nn::{normal, tanh_gaussian_log_prob, Param};
-use tgpo_learner::sac::{polyak_update, Batch, Sac};
 
 fn v2(t: &Tensor) -> Vec<Vec<f32>> {
     t.to_vec2::<f32>().expect("a 2-d f32 tensor")
@@ -140,7 +140,7 @@ fn hand_written_gradients_match_autograd_with(critic_layer_norm: bool) {
     let mut reference = Sac::new("s", tgpo_proto::OBS_DIM, 12, &cfg, 3, &dev).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
     for _ in 0..5 {
-        let b = tgpo_learner::bench::random_batch(&mut rng, 256).unwrap();
+        let b = tgpo_learner::tools::bench::random_batch(&mut rng, 256).unwrap();
         let mf = fast.update(&b).unwrap();
         let mr = reference.update_reference(&b).unwrap();
         assert!(
@@ -164,10 +164,11 @@ fn hand_written_gradients_match_autograd_with(critic_layer_norm: bool) {
     }
 
     let icm_cfg = tgpo_learner::config::IcmConfig { hidden: vec![32, 32], ..Default::default() };
-    let mut fast = tgpo_learner::icm::Icm::new(tgpo_proto::OBS_DIM, 12, &icm_cfg, 1, &dev).unwrap();
-    let mut reference = tgpo_learner::icm::Icm::new(tgpo_proto::OBS_DIM, 12, &icm_cfg, 1, &dev).unwrap();
+    let mut fast = tgpo_learner::algo::icm::Icm::new(tgpo_proto::OBS_DIM, 12, &icm_cfg, 1, &dev).unwrap();
+    let mut reference =
+        tgpo_learner::algo::icm::Icm::new(tgpo_proto::OBS_DIM, 12, &icm_cfg, 1, &dev).unwrap();
     for _ in 0..5 {
-        let b = tgpo_learner::bench::random_batch(&mut rng, 128).unwrap();
+        let b = tgpo_learner::tools::bench::random_batch(&mut rng, 128).unwrap();
         let mf = fast.update(&b.obs, &b.action, &b.next_obs).unwrap();
         let mr = reference.update_reference(&b.obs, &b.action, &b.next_obs).unwrap();
         assert!((mf.loss_o - mr.loss_o).abs() < 1e-4 && (mf.r_c - mr.r_c).abs() < 1e-4, "{mf:?} vs {mr:?}");
@@ -181,7 +182,7 @@ fn hand_written_gradients_match_autograd_with(critic_layer_norm: bool) {
 /// span `sac.n_step` steps, so each bootstraps with its γⁿ.
 #[test]
 fn each_phase_bootstraps_with_its_own_discount() {
-    use tgpo_learner::agent::Agent;
+    use tgpo_learner::algo::agent::Agent;
     use tgpo_learner::config::Config;
     let dev = Device::Cpu;
     let mut cfg = Config::default();

@@ -3,7 +3,7 @@
 //! thousand multiply-adds at the paper's sizes).
 //!
 //! The blob format is defined here (it is part of the contract between the learner and every
-//! actor) and written by `tgpo_learner::checkpoint::policy_blob`:
+//! actor) and written by `tgpo_learner::algo::checkpoint::policy_blob`:
 //! safetensors with metadata `format` = [`POLICY_FORMAT`] and `version`, tensors
 //! `{take_off,flight_landing}/actor/l{i}/{weight [out, in], bias [out]}`, ReLU between layers,
 //! the last layer's output `[μ (act), raw log σ (act)]` with log σ squashed by
@@ -179,66 +179,8 @@ impl PolicySet {
         };
         let run_id = meta.get("run_id").cloned().unwrap_or_default();
         let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| err(e.to_string()))?;
-        let read = |phase: Phase| -> Result<PolicyNet, PolicyError> {
-            let prefix = blob_prefix(phase);
-            let mut layers: Vec<Dense> = Vec::new();
-            for i in 0.. {
-                let (wn, bn) = (format!("{prefix}/l{i}/weight"), format!("{prefix}/l{i}/bias"));
-                let Ok(w) = st.tensor(&wn) else { break };
-                let b = st.tensor(&bn).map_err(|_| err(format!("`{bn}` missing")))?;
-                let f32s =
-                    |v: &safetensors::tensor::TensorView, name: &str| -> Result<Vec<f32>, PolicyError> {
-                        if v.dtype() != safetensors::Dtype::F32 {
-                            return Err(err(format!("`{name}` is {:?}, expected F32", v.dtype())));
-                        }
-                        Ok(v.data()
-                            .chunks_exact(4)
-                            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                            .collect())
-                    };
-                let (ws, bs) = (w.shape().to_vec(), b.shape().to_vec());
-                if ws.len() != 2 || bs != [ws[0]] {
-                    return Err(err(format!("`{wn}` {ws:?} and `{bn}` {bs:?} do not make a layer")));
-                }
-                let n_in = match layers.last() {
-                    Some(l) => l.b.len(),
-                    None if [Observation::ROBOT_DIM, Observation::DIM].contains(&ws[1]) => ws[1],
-                    None => {
-                        return Err(err(format!(
-                            "`{wn}` takes {} inputs, expected {} (a fixed-target policy) or {} (target-conditioned)",
-                            ws[1],
-                            Observation::ROBOT_DIM,
-                            Observation::DIM
-                        )))
-                    }
-                };
-                if ws[1] != n_in {
-                    return Err(err(format!("`{wn}` takes {} inputs, the layer before gives {n_in}", ws[1])));
-                }
-                layers.push(Dense { w: f32s(&w, &wn)?, b: f32s(&b, &bn)?, n_in });
-            }
-            let out = layers.last().map(|l| l.b.len());
-            if out != Some(2 * Action::DIM) {
-                return Err(err(format!(
-                    "{prefix}: output width {out:?}, expected {} (μ and log σ)",
-                    2 * Action::DIM
-                )));
-            }
-            if let Some(v) = layers.iter().flat_map(|l| l.w.iter().chain(&l.b)).find(|v| !v.is_finite()) {
-                return Err(err(format!("{prefix}: a weight is {v}")));
-            }
-            let net = PolicyNet { layers };
-            // Finite weights can still overflow: refuse a net whose output could (found by
-            // the policy_blob fuzz target: NaN actions from huge finite weights).
-            let bound = net.output_bound(OBS_BOUND);
-            if bound.is_nan() || bound >= OUTPUT_BOUND {
-                return Err(err(format!(
-                    "{prefix}: outputs could reach {bound:e} for observations within ±{OBS_BOUND:e} (at most {OUTPUT_BOUND:e})"
-                )));
-            }
-            Ok(net)
-        };
-        let (take_off, flight_landing) = (read(Phase::TakeOff)?, read(Phase::FlightLanding)?);
+        let (take_off, flight_landing) =
+            (read_net(&st, Phase::TakeOff)?, read_net(&st, Phase::FlightLanding)?);
         if take_off.inputs() != flight_landing.inputs() {
             return Err(err(format!(
                 "the take-off policy reads {} inputs, the flight-landing policy {}",
@@ -253,4 +195,75 @@ impl PolicySet {
     pub fn target_conditioned(&self) -> bool {
         self.take_off.inputs() == Observation::DIM
     }
+}
+
+fn blob_err(m: String) -> PolicyError {
+    PolicyError::Blob(m)
+}
+
+/// A tensor's values, which must be F32.
+fn f32s(v: &safetensors::tensor::TensorView, name: &str) -> Result<Vec<f32>, PolicyError> {
+    if v.dtype() != safetensors::Dtype::F32 {
+        return Err(blob_err(format!("`{name}` is {:?}, expected F32", v.dtype())));
+    }
+    Ok(v.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+}
+
+/// One phase's layers `{prefix}/l{i}/weight|bias`, each taking what the one before gives (the
+/// first: the robot's 17 observations, or all 19 with the target).
+fn read_layers(st: &safetensors::SafeTensors, prefix: &str) -> Result<Vec<Dense>, PolicyError> {
+    let mut layers: Vec<Dense> = Vec::new();
+    for i in 0.. {
+        let (wn, bn) = (format!("{prefix}/l{i}/weight"), format!("{prefix}/l{i}/bias"));
+        let Ok(w) = st.tensor(&wn) else { break };
+        let b = st.tensor(&bn).map_err(|_| blob_err(format!("`{bn}` missing")))?;
+        let (ws, bs) = (w.shape().to_vec(), b.shape().to_vec());
+        if ws.len() != 2 || bs != [ws[0]] {
+            return Err(blob_err(format!("`{wn}` {ws:?} and `{bn}` {bs:?} do not make a layer")));
+        }
+        let n_in = match layers.last() {
+            Some(l) => l.b.len(),
+            None if [Observation::ROBOT_DIM, Observation::DIM].contains(&ws[1]) => ws[1],
+            None => {
+                return Err(blob_err(format!(
+                    "`{wn}` takes {} inputs, expected {} (a fixed-target policy) or {} (target-conditioned)",
+                    ws[1],
+                    Observation::ROBOT_DIM,
+                    Observation::DIM
+                )))
+            }
+        };
+        if ws[1] != n_in {
+            return Err(blob_err(format!("`{wn}` takes {} inputs, the layer before gives {n_in}", ws[1])));
+        }
+        layers.push(Dense { w: f32s(&w, &wn)?, b: f32s(&b, &bn)?, n_in });
+    }
+    Ok(layers)
+}
+
+/// One phase's network: its layers, mapping to [μ, log σ] of the actions, with finite weights
+/// whose outputs stay bounded.
+fn read_net(st: &safetensors::SafeTensors, phase: Phase) -> Result<PolicyNet, PolicyError> {
+    let prefix = blob_prefix(phase);
+    let layers = read_layers(st, &prefix)?;
+    let out = layers.last().map(|l| l.b.len());
+    if out != Some(2 * Action::DIM) {
+        return Err(blob_err(format!(
+            "{prefix}: output width {out:?}, expected {} (μ and log σ)",
+            2 * Action::DIM
+        )));
+    }
+    if let Some(v) = layers.iter().flat_map(|l| l.w.iter().chain(&l.b)).find(|v| !v.is_finite()) {
+        return Err(blob_err(format!("{prefix}: a weight is {v}")));
+    }
+    let net = PolicyNet { layers };
+    // Finite weights can still overflow: refuse a net whose output could (found by the
+    // policy_blob fuzz target: NaN actions from huge finite weights).
+    let bound = net.output_bound(OBS_BOUND);
+    if bound.is_nan() || bound >= OUTPUT_BOUND {
+        return Err(blob_err(format!(
+            "{prefix}: outputs could reach {bound:e} for observations within ±{OBS_BOUND:e} (at most {OUTPUT_BOUND:e})"
+        )));
+    }
+    Ok(net)
 }

@@ -1,5 +1,5 @@
 //! The files of a run folder, by name: the one place that knows them. The learner writes them
-//! (`tgpo_learner::run_dir::RunDir`); `actor eval` finds a run's config next to its checkpoints.
+//! (`tgpo_learner::service::run_dir::RunDir`); `actor eval` finds a run's config next to its checkpoints.
 //!
 //! ```text
 //! RUN/config.toml                 the config as run

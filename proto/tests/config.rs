@@ -168,3 +168,15 @@ fn targets_parse_as_points_or_ranges() {
     c.task.set_target_ranges([[0.1, 0.5], [0.2, 0.2]]);
     assert_eq!((c.task.target(), c.task.x_d_range), ([0.3, 0.2], [0.1, 0.5]));
 }
+
+#[test]
+fn a_config_written_out_reads_back_as_the_same_config() {
+    for name in ["default", "paper", "targets"] {
+        let path = resolve_asset(Path::new(&format!("assets/configs/{name}.toml")));
+        let mut cfg = Config::load(&path).expect("a shipped config");
+        cfg.training.seed = 11;
+        let text = cfg.to_toml().expect("serializes");
+        assert_eq!(Config::from_toml(&text, &path).expect("reads back"), cfg, "{name}:\n{text}");
+        assert!(text.contains("seed = 11"), "{text}");
+    }
+}

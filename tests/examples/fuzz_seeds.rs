@@ -48,11 +48,11 @@ fn main() -> anyhow::Result<()> {
     let mut small = cfg.clone();
     small.sac.hidden = vec![4];
     small.icm.hidden = vec![4];
-    let agent = tgpo_learner::agent::Agent::new(&small, 0)?;
+    let agent = tgpo_learner::algo::agent::Agent::new(&small, 0)?;
     write(
         "policy_blob",
         "hidden-4",
-        &tgpo_learner::checkpoint::policy_blob(&agent, 5, 2, "00000000000000aa")?,
+        &tgpo_learner::algo::checkpoint::policy_blob(&agent, 5, 2, "00000000000000aa")?,
     )?;
 
     let replay = tgpo_replay::Replay::new(tgpo_replay::ReplayConfig { capacity: 8, ..Default::default() })?;
@@ -63,8 +63,8 @@ fn main() -> anyhow::Result<()> {
     std::fs::remove_file(&tmp)?;
 
     // An agent of other shapes: a well-formed file the default agent must refuse.
-    let mut other = tgpo_learner::agent::Agent::new(&small, 0)?;
-    write("agent_checkpoint", "hidden-4", &tgpo_learner::checkpoint::agent_bytes(&mut other)?)?;
+    let mut other = tgpo_learner::algo::agent::Agent::new(&small, 0)?;
+    write("agent_checkpoint", "hidden-4", &tgpo_learner::algo::checkpoint::agent_bytes(&mut other)?)?;
 
     for name in ["default", "paper"] {
         let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../assets/configs/{name}.toml"));

@@ -116,13 +116,13 @@ pub fn replay_checkpoint(data: &[u8]) {
 /// An agent checkpoint file, into the default agent.
 pub fn agent_checkpoint(data: &[u8]) {
     use std::sync::Mutex;
-    static AGENT: OnceLock<Mutex<tgpo_learner::agent::Agent>> = OnceLock::new();
+    static AGENT: OnceLock<Mutex<tgpo_learner::algo::agent::Agent>> = OnceLock::new();
     let agent = AGENT.get_or_init(|| {
         let cfg = tgpo_proto::config::Config::default();
-        Mutex::new(tgpo_learner::agent::Agent::new(&cfg, 0).expect("the default agent"))
+        Mutex::new(tgpo_learner::algo::agent::Agent::new(&cfg, 0).expect("the default agent"))
     });
     let mut a = lock(&agent);
-    let _ = tgpo_learner::checkpoint::load_bytes(&mut a, data, Path::new("<fuzz>"));
+    let _ = tgpo_learner::algo::checkpoint::load_bytes(&mut a, data, Path::new("<fuzz>"));
 }
 
 /// A config file.

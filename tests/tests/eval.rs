@@ -9,9 +9,9 @@ use tgpo_tests::bin;
 fn eval_writes_table_3_and_figures_deterministically() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = tgpo_proto::config::Config::default();
-    let agent = tgpo_learner::agent::Agent::new(&cfg, 5).unwrap();
+    let agent = tgpo_learner::algo::agent::Agent::new(&cfg, 5).unwrap();
     let policy = dir.path().join("policy.safetensors");
-    std::fs::write(&policy, tgpo_learner::checkpoint::policy_blob(&agent, 7, 0, "").unwrap()).unwrap();
+    std::fs::write(&policy, tgpo_learner::algo::checkpoint::policy_blob(&agent, 7, 0, "").unwrap()).unwrap();
     let run = |out: &str| {
         let o = Command::new(bin("actor"))
             .args(["eval", "--checkpoint", policy.to_str().unwrap(), "--jumps", "3", "--seed", "11", "--out"])
@@ -105,9 +105,9 @@ fn eval_commands_a_target_or_a_grid_of_them() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf();
     let targets = root.join("assets/configs/targets.toml");
     let cfg = tgpo_proto::config::Config::load(&targets).unwrap();
-    let agent = tgpo_learner::agent::Agent::new(&cfg, 5).unwrap();
+    let agent = tgpo_learner::algo::agent::Agent::new(&cfg, 5).unwrap();
     let policy = dir.path().join("policy.safetensors");
-    std::fs::write(&policy, tgpo_learner::checkpoint::policy_blob(&agent, 3, 0, "").unwrap()).unwrap();
+    std::fs::write(&policy, tgpo_learner::algo::checkpoint::policy_blob(&agent, 3, 0, "").unwrap()).unwrap();
     let eval = |args: &[&str]| {
         let o = Command::new(bin("actor"))
             .args(["eval", "--checkpoint", policy.to_str().unwrap(), "--config", targets.to_str().unwrap()])

@@ -17,7 +17,7 @@ fn args_at<'a>(cfg: &'a Path, run: &'a Path, addr: &'a str) -> Vec<&'a str> {
 fn set_updates(run: &RunPaths) -> Vec<u64> {
     run.sets()
         .iter()
-        .filter_map(|(_, s)| tgpo_learner::checkpoint_set::verify(s).ok())
+        .filter_map(|(_, s)| tgpo_learner::service::checkpoint_set::verify(s).ok())
         .map(|m| m.updates)
         .collect()
 }
@@ -63,7 +63,7 @@ fn a_killed_learner_resumes_from_its_newest_complete_set_and_running_actors_take
     for (_, s) in &sets[..sets.len() - 1] {
         std::fs::write(s.agent(), b"torn").unwrap();
     }
-    let resumed_at = tgpo_learner::checkpoint_set::verify(&sets[sets.len() - 1].1).unwrap().updates;
+    let resumed_at = tgpo_learner::service::checkpoint_set::verify(&sets[sets.len() - 1].1).unwrap().updates;
     assert!(resumed_at < acting, "the actors hold version {acting}, the resumed set {resumed_at}");
 
     let mut args = args.clone();

@@ -11,7 +11,7 @@
 use std::process::Command;
 use std::time::Duration;
 
-use tgpo_learner::plots::Log;
+use tgpo_learner::tools::plots::Log;
 use tgpo_tests::{bin, start_learner};
 
 /// Training episodes of the run (~2 minutes on 2 cores; the default config jumps after ~1,500).
@@ -40,7 +40,7 @@ fn eval(policy: &std::path::Path, cfg: &std::path::Path, out: &std::path::Path) 
 fn a_short_run_of_the_default_config_learns_to_jump() {
     let dir = tempfile::tempdir().unwrap();
     let default = tgpo_actor::config::resolve_asset(std::path::Path::new("assets/configs/default.toml"));
-    let text = tgpo_learner::ablate::variant_config(
+    let text = tgpo_learner::tools::ablate::variant_config(
         &std::fs::read_to_string(&default).unwrap(),
         &[
             ("replay", "shm_service", &format!("\"tgpo/test/{}/learning\"", std::process::id())),
@@ -98,9 +98,9 @@ fn a_short_run_of_the_default_config_learns_to_jump() {
     assert!(record["validation"]["jumps"].as_u64() == Some(jumps), "{jumps} jumps: {record}");
 
     // The best policy's mean actions against the initial networks' (what `actor eval` judges).
-    let agent = tgpo_learner::agent::Agent::new(&lcfg, 0).unwrap();
+    let agent = tgpo_learner::algo::agent::Agent::new(&lcfg, 0).unwrap();
     let initial = dir.path().join("initial.safetensors");
-    std::fs::write(&initial, tgpo_learner::checkpoint::policy_blob(&agent, 0, 0, "").unwrap()).unwrap();
+    std::fs::write(&initial, tgpo_learner::algo::checkpoint::policy_blob(&agent, 0, 0, "").unwrap()).unwrap();
     let before = eval(&initial, &cfg, &dir.path().join("eval-initial"));
     let after =
         eval(&run.join("checkpoints/best_policy.safetensors"), &cfg, &dir.path().join("eval-trained"));

@@ -501,8 +501,8 @@ fn python_grpcio_reads_status_over_tls_with_the_token_only() {
 fn actors_take_weights_of_their_own_run_only() {
     use tgpo_actor::role::weights::{Policies, WeightSource};
     let cfg = tgpo_proto::config::Config::default();
-    let agent = tgpo_learner::agent::Agent::new(&cfg, 0).unwrap();
-    let blob = |v: u64, run: &str| tgpo_learner::checkpoint::policy_blob(&agent, v, 1, run).unwrap();
+    let agent = tgpo_learner::algo::agent::Agent::new(&cfg, 0).unwrap();
+    let blob = |v: u64, run: &str| tgpo_learner::algo::checkpoint::policy_blob(&agent, v, 1, run).unwrap();
     struct Queue(Vec<(u64, Vec<u8>)>);
     impl WeightSource for Queue {
         fn latest(&mut self) -> Option<(u64, Vec<u8>)> {

@@ -161,9 +161,9 @@ fn saved_rows(path: &Path) -> Vec<u64> {
 
 fn policy_from_checkpoint(cfg: &Path, path: &Path) -> tgpo_proto::policy::PolicySet {
     let lcfg = tgpo_proto::config::Config::load(cfg).unwrap();
-    let mut agent = tgpo_learner::agent::Agent::new(&lcfg, 0).unwrap();
-    tgpo_learner::checkpoint::load(&mut agent, path).unwrap();
-    let blob = tgpo_learner::checkpoint::policy_blob(&agent, agent.updates, 0, "").unwrap();
+    let mut agent = tgpo_learner::algo::agent::Agent::new(&lcfg, 0).unwrap();
+    tgpo_learner::algo::checkpoint::load(&mut agent, path).unwrap();
+    let blob = tgpo_learner::algo::checkpoint::policy_blob(&agent, agent.updates, 0, "").unwrap();
     tgpo_proto::policy::PolicySet::from_blob(&blob).unwrap()
 }
 

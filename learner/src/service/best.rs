@@ -24,7 +24,7 @@ use tgpo_proto::config::{target_distance, Config, Judge};
 use tgpo_proto::pb;
 
 use super::state::{Shared, RECENT};
-use crate::run_dir::{RunDir, VALIDATION_HEADER};
+use crate::service::run_dir::{RunDir, VALIDATION_HEADER};
 
 /// What a validation measured (the `actor eval` figures of its jumps).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]

@@ -4,12 +4,14 @@
 //! folder. One `CancellationToken` ends the run: SIGINT/SIGTERM, a limit reached, or an error.
 
 pub mod best;
+pub mod checkpoint_set;
 pub(crate) mod figures;
 pub mod grpc;
 pub mod metrics;
 pub mod progress;
 mod replay_side;
 mod report;
+pub mod run_dir;
 mod snapshot;
 pub mod source;
 pub mod state;
@@ -34,13 +36,12 @@ use tgpo_replay::Replay;
 use tokio_util::sync::CancellationToken;
 use tracing::{info, warn};
 
-use crate::agent::Agent;
-use crate::checkpoint;
-use crate::checkpoint_set;
-use crate::run_dir::{ActorIds, RunDir, RunPaths};
+use crate::algo::agent::Agent;
+use crate::algo::checkpoint;
 use best::Best;
 use replay_side::ReplaySide;
 use report::progress_loop;
+use run_dir::{ActorIds, RunDir, RunPaths};
 use snapshot::{checkpoint_all, start_agent};
 use state::{LastUpdate, RunIdentity, Shared, SharedParts};
 use supervisor::LocalActors;

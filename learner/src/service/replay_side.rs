@@ -9,7 +9,7 @@ use tgpo_replay::shm::ShmIngest;
 use tgpo_replay::{Replay, ReplayConfig};
 
 use super::source::{ReplayAway, Source};
-use crate::run_dir::SetPaths;
+use crate::service::run_dir::SetPaths;
 
 /// The replay the learner trains from: tables in this process (served on the learner's address
 /// and over shared memory) or a standalone server; its batches come from a [`Source`].

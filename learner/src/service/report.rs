@@ -12,7 +12,7 @@ use super::best::Best;
 use super::progress;
 use super::state::Shared;
 use super::supervisor::LocalActors;
-use crate::run_dir::RunDir;
+use crate::service::run_dir::RunDir;
 
 /// Progress bar, episode log and figures; with the training-window judge, the best policy.
 pub(crate) fn progress_loop(
@@ -32,7 +32,7 @@ pub(crate) fn progress_loop(
         run_dir.log_episodes(
             eps.iter()
                 .enumerate()
-                .map(|(i, (actor, e))| crate::run_dir::episode_row(logged + i as u64, *actor, e)),
+                .map(|(i, (actor, e))| crate::service::run_dir::episode_row(logged + i as u64, *actor, e)),
         );
         logged += eps.len() as u64;
         let (ups, sps) = shared.counters.rates();
@@ -58,7 +58,7 @@ pub(crate) fn progress_loop(
             _ => {}
         }
         if last_plot.elapsed() > Duration::from_secs(30) || stopping {
-            if let Err(e) = crate::plots::draw_run(&run_dir.paths) {
+            if let Err(e) = crate::tools::plots::draw_run(&run_dir.paths) {
                 warn!("plot: {e}");
             }
             last_plot = Instant::now();

@@ -10,12 +10,12 @@ use tgpo_replay::Replay;
 use tracing::info;
 
 use super::state::{RunCounters, Shared};
-use crate::agent::Agent;
-use crate::checkpoint;
-use crate::checkpoint_set::SetWriter;
-use crate::run_dir::{RunDir, SetPaths};
+use crate::algo::agent::Agent;
+use crate::algo::checkpoint;
+use crate::service::checkpoint_set::SetWriter;
+use crate::service::run_dir::{RunDir, SetPaths};
 
-/// Writes one checkpoint set (`crate::checkpoint_set`): the agent, the policies alone (for
+/// Writes one checkpoint set (`crate::service::checkpoint_set`): the agent, the policies alone (for
 /// `actor eval`), the embedded replay's tables and the counters; returns its folder's name.
 pub(crate) fn checkpoint_all(
     agent: &mut Agent,

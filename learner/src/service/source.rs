@@ -9,8 +9,8 @@ use tgpo_proto::pb::{self, replay_client::ReplayClient};
 use tgpo_proto::shm::ShmTransition;
 use tgpo_replay::{Replay, ReplayError};
 
-use crate::agent::Phase;
-use crate::sac::Batch;
+use crate::algo::agent::Phase;
+use crate::algo::sac::Batch;
 
 pub enum Source {
     Embedded {

@@ -12,7 +12,7 @@ use tgpo_proto::transport::Transport;
 use tracing::{info, warn};
 
 use super::RunOptions;
-use crate::run_dir::RunPaths;
+use crate::service::run_dir::RunPaths;
 
 /// One local actor process: how to start it, the process, and its restarts.
 pub(crate) struct LocalActor {

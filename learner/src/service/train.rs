@@ -9,11 +9,13 @@ use tgpo_proto::weights::WeightsPublisher;
 use tracing::warn;
 
 use super::source::Source;
+use super::state::LastUpdate;
 use super::state::Shared;
-use crate::agent::{Agent, Phase};
-use crate::checkpoint;
+use crate::algo::agent::{Agent, Phase, UpdateMetrics};
+use crate::algo::checkpoint;
+use crate::algo::sac::Batch;
 use crate::error::LearnerError;
-use crate::run_dir::RunDir;
+use crate::service::run_dir::RunDir;
 
 /// How long one sample call may wait for the rate limiter before the loop tries the other
 /// phase (waiting on one table while the other needs samples to admit inserts could stall both).
@@ -55,9 +57,6 @@ impl Trainer {
     /// Checkpoints on schedule; the caller checkpoints at the end.
     /// `checkpoint` writes one set and names it.
     pub fn run(&mut self, checkpoint: &dyn Fn(&mut Agent) -> anyhow::Result<String>) -> anyhow::Result<()> {
-        let batch = self.agent.cfg.sac.batch_size;
-        let every = self.shared.run.weights_every;
-        let dev = self.agent.dev.clone();
         let mut last_ckpt = Instant::now();
         let mut nonfinite_run = 0u64;
         while !self.shared.stopping() {
@@ -65,65 +64,10 @@ impl Trainer {
                 self.shared.cancel.cancel();
                 break;
             }
-            // Whatever the limiter allows now; only when neither phase may be sampled, wait
-            // (on each in turn). Waiting on a held phase while the other had a batch ready
-            // halved the update rate: an episode's rows go in one table after the other, so
-            // the take-off table is often held while flight-landing rows queue.
-            let mut tf = self.source.sample(Phase::TakeOff, batch, Duration::ZERO, &dev)?;
-            let mut fl = self.source.sample(Phase::FlightLanding, batch, Duration::ZERO, &dev)?;
-            if tf.is_none() && fl.is_none() {
-                tf = self.source.sample(Phase::TakeOff, batch, SAMPLE_WAIT, &dev)?;
-                if tf.is_none() {
-                    fl = self.source.sample(Phase::FlightLanding, batch, SAMPLE_WAIT, &dev)?;
-                }
-                if tf.is_none() && fl.is_none() {
-                    continue;
-                }
-            }
-            // A batch whose loss or gradients are not finite is skipped and counted; the
-            // weights are untouched by it (crate::adam). Many in a row: training cannot go on
-            // (health says so) until good batches come again.
-            let m = match self.agent.update_phases(tf.as_ref(), fl.as_ref()) {
-                Ok(m) => {
-                    if nonfinite_run > 0 {
-                        nonfinite_run = 0;
-                        self.shared.training.set_cannot_train(None);
-                    }
-                    m
-                }
-                Err(LearnerError::NonFinite(what)) => {
-                    let n = self.shared.counters.nonfinite_batch();
-                    nonfinite_run += 1;
-                    if n.is_power_of_two() {
-                        warn!(skipped = n, "a batch was skipped: {what} not finite");
-                    }
-                    if nonfinite_run == NONFINITE_RUN_LIMIT {
-                        self.shared.training.set_cannot_train(Some(format!(
-                            "{NONFINITE_RUN_LIMIT} batches in a row had a non-finite loss or gradient"
-                        )));
-                    }
-                    continue;
-                }
-                Err(e) => return Err(e.into()),
-            };
-            self.shared.counters.set_updates(self.agent.updates);
-            // A phase without a batch this time keeps its last figures (not zeros).
-            let mut last = self.shared.training.last_update();
-            for (phase, batch, sac) in
-                [(Phase::TakeOff, &tf, &m.take_off), (Phase::FlightLanding, &fl, &m.flight_landing)]
-            {
-                let u = &mut last.phases[phase.index()];
-                if batch.is_some() {
-                    (u.alpha, u.critic_loss, u.q, u.entropy, u.actor_loss) =
-                        (sac.alpha, sac.critic_loss, sac.q_mean, sac.entropy, sac.actor_loss);
-                }
-                u.updates = self.agent.sac(phase).updates;
-            }
-            if tf.is_some() {
-                (last.curiosity_reward, last.icm_loss_o) = (m.icm.r_c, m.icm.loss_o);
-            }
-            self.shared.training.set_last_update(last);
-            if self.agent.updates.is_multiple_of(every) {
+            let Some((tf, fl)) = self.batches()? else { continue };
+            let Some(m) = self.update(tf.as_ref(), fl.as_ref(), &mut nonfinite_run)? else { continue };
+            let last = self.record(&m, tf.is_some(), fl.is_some());
+            if self.agent.updates.is_multiple_of(self.shared.run.weights_every) {
                 self.publish()?;
             }
             if self.agent.updates.is_multiple_of(50) {
@@ -132,21 +76,95 @@ impl Trainer {
                 );
             }
             if self.checkpoint_every.is_some_and(|e| last_ckpt.elapsed() >= e) {
-                // A failed checkpoint (disk full, folder gone) does not end the run: status and
-                // metrics show it, and the next interval tries again.
-                match checkpoint(&mut self.agent) {
-                    Ok(set) => self.shared.training.checkpoint_ok(set),
-                    Err(e) => {
-                        warn!(
-                            "checkpoint failed (training goes on; retried in {:?}): {e:#}",
-                            self.checkpoint_every
-                        );
-                        self.shared.training.checkpoint_failed(&e);
-                    }
-                }
+                self.scheduled_checkpoint(checkpoint);
                 last_ckpt = Instant::now();
             }
         }
         Ok(())
+    }
+
+    /// Whatever the limiter allows now; only when neither phase may be sampled, wait (on each
+    /// in turn). Waiting on a held phase while the other had a batch ready halved the update
+    /// rate: an episode's rows go in one table after the other, so the take-off table is often
+    /// held while flight-landing rows queue. None: neither came.
+    fn batches(&mut self) -> anyhow::Result<Option<(Option<Batch>, Option<Batch>)>> {
+        let (batch, dev) = (self.agent.cfg.sac.batch_size, self.agent.dev.clone());
+        let mut tf = self.source.sample(Phase::TakeOff, batch, Duration::ZERO, &dev)?;
+        let mut fl = self.source.sample(Phase::FlightLanding, batch, Duration::ZERO, &dev)?;
+        if tf.is_none() && fl.is_none() {
+            tf = self.source.sample(Phase::TakeOff, batch, SAMPLE_WAIT, &dev)?;
+            if tf.is_none() {
+                fl = self.source.sample(Phase::FlightLanding, batch, SAMPLE_WAIT, &dev)?;
+            }
+        }
+        Ok((tf.is_some() || fl.is_some()).then_some((tf, fl)))
+    }
+
+    /// One combined update. A batch whose loss or gradients are not finite is skipped and
+    /// counted (None); the weights are untouched by it (crate::algo::adam). Many in a row:
+    /// training cannot go on (health says so) until good batches come again.
+    fn update(
+        &mut self,
+        tf: Option<&Batch>,
+        fl: Option<&Batch>,
+        nonfinite_run: &mut u64,
+    ) -> anyhow::Result<Option<UpdateMetrics>> {
+        match self.agent.update_phases(tf, fl) {
+            Ok(m) => {
+                if *nonfinite_run > 0 {
+                    *nonfinite_run = 0;
+                    self.shared.training.set_cannot_train(None);
+                }
+                Ok(Some(m))
+            }
+            Err(LearnerError::NonFinite(what)) => {
+                let n = self.shared.counters.nonfinite_batch();
+                *nonfinite_run += 1;
+                if n.is_power_of_two() {
+                    warn!(skipped = n, "a batch was skipped: {what} not finite");
+                }
+                if *nonfinite_run == NONFINITE_RUN_LIMIT {
+                    self.shared.training.set_cannot_train(Some(format!(
+                        "{NONFINITE_RUN_LIMIT} batches in a row had a non-finite loss or gradient"
+                    )));
+                }
+                Ok(None)
+            }
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    /// The update's figures for status and `losses.csv`; a phase without a batch this time
+    /// keeps its last figures (not zeros).
+    fn record(&mut self, m: &UpdateMetrics, had_tf: bool, had_fl: bool) -> LastUpdate {
+        self.shared.counters.set_updates(self.agent.updates);
+        let mut last = self.shared.training.last_update();
+        for (phase, had, sac) in
+            [(Phase::TakeOff, had_tf, &m.take_off), (Phase::FlightLanding, had_fl, &m.flight_landing)]
+        {
+            let u = &mut last.phases[phase.index()];
+            if had {
+                (u.alpha, u.critic_loss, u.q, u.entropy, u.actor_loss) =
+                    (sac.alpha, sac.critic_loss, sac.q_mean, sac.entropy, sac.actor_loss);
+            }
+            u.updates = self.agent.sac(phase).updates;
+        }
+        if had_tf {
+            (last.curiosity_reward, last.icm_loss_o) = (m.icm.r_c, m.icm.loss_o);
+        }
+        self.shared.training.set_last_update(last);
+        last
+    }
+
+    /// A failed checkpoint (disk full, folder gone) does not end the run: status and metrics
+    /// show it, and the next interval tries again.
+    fn scheduled_checkpoint(&mut self, checkpoint: &dyn Fn(&mut Agent) -> anyhow::Result<String>) {
+        match checkpoint(&mut self.agent) {
+            Ok(set) => self.shared.training.checkpoint_ok(set),
+            Err(e) => {
+                warn!("checkpoint failed (training goes on; retried in {:?}): {e:#}", self.checkpoint_every);
+                self.shared.training.checkpoint_failed(&e);
+            }
+        }
     }
 }

@@ -83,7 +83,7 @@ impl Web {
     /// Training curves: episodes.csv in at most [`CURVE_POINTS`] bins, and validation.csv.
     pub fn curves_json(&self) -> Value {
         let mut out = json!({});
-        if let Ok(log) = crate::plots::Log::read(&self.run.episodes()) {
+        if let Ok(log) = crate::tools::plots::Log::read(&self.run.episodes()) {
             let n = log.rows;
             let bin = n.div_ceil(CURVE_POINTS).max(1);
             let cols =
@@ -97,7 +97,7 @@ impl Web {
                 }
             }
         }
-        if let Ok(log) = crate::plots::Log::read(&self.run.validation()) {
+        if let Ok(log) = crate::tools::plots::Log::read(&self.run.validation()) {
             let mut v = json!({});
             for c in ["episodes", "mean_displacement_m", "mean_height_m", "success_rate", "score"] {
                 if let Ok(col) = log.col(c) {

@@ -14,6 +14,7 @@ mod env;
 mod learner;
 mod perturb;
 mod replay;
+mod reward;
 mod security;
 
 use std::path::{Path, PathBuf};
@@ -25,6 +26,7 @@ pub use env::*;
 pub use learner::*;
 pub use perturb::*;
 pub use replay::*;
+pub use reward::*;
 pub use security::*;
 
 /// A whole tgpo config file.
@@ -138,6 +140,7 @@ impl Config {
     /// Checks every value (ranges, and combinations that cannot work).
     pub fn validate(&self) -> Result<(), Invalid> {
         env::validate(self)?;
+        reward::validate(self)?;
         perturb::validate(self)?;
         learner::validate(&self.sac, &self.icm, &self.training)?;
         let truncating = [

@@ -127,7 +127,7 @@ pub struct RunIdentity {
     pub weights_every: u64,
     pub run_dir: String,
     /// This start of the run and its actor ids (`RUN/run.json`).
-    pub ids: crate::run_dir::ActorIds,
+    pub ids: crate::service::run_dir::ActorIds,
     pub incarnation: u32,
     /// The run's id (hex; `RUN/run.json`), in every weights blob.
     pub run_id: String,

@@ -6,8 +6,8 @@ use candle_nn::{Linear, Module};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
+use crate::algo::kernels;
 use crate::error::Result;
-use crate::kernels;
 
 /// log σ is squashed into [LOG_STD_MIN, LOG_STD_MAX] (`tgpo_proto::policy`, where actors
 /// evaluate the same function).

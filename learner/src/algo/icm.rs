@@ -6,10 +6,10 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::adam::Adam;
+use crate::algo::adam::Adam;
+use crate::algo::nn::{scalar, Mlp, Param};
 use crate::config::IcmConfig;
 use crate::error::Result;
-use crate::nn::{scalar, Mlp, Param};
 
 #[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct IcmMetrics {

@@ -1,4 +1,4 @@
-//! Kernels of the hand-written MLP passes ([`crate::nn::Mlp::forward_tape`], [`crate::nn::Mlp::backward`]).
+//! Kernels of the hand-written MLP passes ([`crate::algo::nn::Mlp::forward_tape`], [`crate::algo::nn::Mlp::backward`]).
 //! candle's broadcast bias add and batch-dimension sums run at ~0.5 G elements/s here, as slow
 //! as a 512 × 512 matrix product, and its matmul zero-fills every output first. Here: products
 //! straight through gemm (AVX-512 kernels) with the bias fused in as the initial value, and

@@ -4,9 +4,9 @@
 use candle_core::backprop::GradStore;
 use candle_core::{Tensor, Var};
 
+use crate::algo::kernels::with_slice;
+use crate::algo::nn::Param;
 use crate::error::{LearnerError, Result};
-use crate::kernels::with_slice;
-use crate::nn::Param;
 
 #[derive(Debug, Clone)]
 pub struct Adam {

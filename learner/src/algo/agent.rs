@@ -6,10 +6,10 @@ use serde::Serialize;
 
 use tgpo_proto::ACT_DIM;
 
+use crate::algo::icm::{Icm, IcmMetrics};
+use crate::algo::sac::{Batch, Sac, SacMetrics};
 use crate::config::{Config, SacConfig};
 use crate::error::Result;
-use crate::icm::{Icm, IcmMetrics};
-use crate::sac::{Batch, Sac, SacMetrics};
 
 /// Which policy a transition belongs to (paper §4.1): the environment's phases.
 pub use tgpo_proto::spaces::Phase;
@@ -90,13 +90,14 @@ impl Agent {
         take_off: Option<&Batch>,
         flight_landing: Option<&Batch>,
     ) -> Result<UpdateMetrics> {
-        let parallel = take_off.is_some() && flight_landing.is_some() && crate::kernels::num_threads() > 1;
+        let parallel =
+            take_off.is_some() && flight_landing.is_some() && crate::algo::kernels::num_threads() > 1;
         let take_off = take_off.map(|b| b.inputs(self.inputs)).transpose()?;
         let flight_landing = flight_landing.map(|b| b.inputs(self.inputs)).transpose()?;
         let (take_off, flight_landing) = (take_off.as_ref(), flight_landing.as_ref());
         let Agent { cfg, take_off: tf_sac, flight_landing: fl_sac, icm, .. } = self;
         let mut take_off_side = |serial: bool| -> Result<(SacMetrics, IcmMetrics)> {
-            let _guard = serial.then(crate::kernels::SerialProducts::enter);
+            let _guard = serial.then(crate::algo::kernels::SerialProducts::enter);
             let Some(b) = take_off else { return Ok(Default::default()) };
             let b_c = with_curiosity(cfg, icm.as_ref(), b)?;
             let tf = tf_sac.update(&b_c)?;
@@ -107,7 +108,7 @@ impl Agent {
             Ok((tf, m_icm))
         };
         let mut flight_side = |serial: bool| -> Result<SacMetrics> {
-            let _guard = serial.then(crate::kernels::SerialProducts::enter);
+            let _guard = serial.then(crate::algo::kernels::SerialProducts::enter);
             match flight_landing {
                 Some(b) => fl_sac.update(b),
                 None => Ok(SacMetrics::default()),
@@ -134,7 +135,7 @@ impl Agent {
             Phase::TakeOff => &self.take_off,
             Phase::FlightLanding => &self.flight_landing,
         };
-        sac.policy().mean_action(&crate::sac::first_columns(obs, self.inputs)?)
+        sac.policy().mean_action(&crate::algo::sac::first_columns(obs, self.inputs)?)
     }
 }
 

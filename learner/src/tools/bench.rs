@@ -7,10 +7,10 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::agent::Agent;
+use crate::algo::agent::Agent;
+use crate::algo::sac::Batch;
 use crate::config::Config;
 use crate::error::Result;
-use crate::sac::Batch;
 use tgpo_proto::host::peak_rss_bytes;
 
 /// Observation and action sizes of the jumping task (docs/METHOD.md §3, §4).
@@ -62,7 +62,7 @@ pub fn run(cfg: &Config, seconds: f64, warmup: usize) -> Result<BenchReport> {
         batch_size: b,
         critic_layer_norm: cfg.sac.critic_layer_norm,
         icm: cfg.icm.enabled,
-        threads: crate::kernels::num_threads(),
+        threads: crate::algo::kernels::num_threads(),
         peak_rss_bytes: peak_rss_bytes(),
     })
 }

@@ -8,11 +8,11 @@ use std::path::Path;
 use candle_core::{DType, Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 
-use crate::adam::Adam;
-use crate::agent::Agent;
+use crate::algo::adam::Adam;
+use crate::algo::agent::Agent;
+use crate::algo::nn::Param;
+use crate::algo::sac::Sac;
 use crate::error::{LearnerError, Result};
-use crate::nn::Param;
-use crate::sac::Sac;
 
 /// The blob's format is defined with its reader, `tgpo_proto::policy`.
 pub use tgpo_proto::policy::POLICY_FORMAT;
@@ -121,89 +121,118 @@ pub fn load(agent: &mut Agent, path: &Path) -> Result<()> {
     load_bytes(agent, &data, path)
 }
 
-/// [`load`] of a checkpoint's bytes (`path` names it in errors). Any bytes restore the agent
-/// or give an error, never a panic (the `agent_checkpoint` fuzz target).
-pub fn load_bytes(agent: &mut Agent, data: &[u8], path: &Path) -> Result<()> {
-    let file = path.to_path_buf();
-    let map = candle_core::safetensors::load_buffer(data, &agent.dev)
-        .map_err(|e| LearnerError::Checkpoint { file: file.clone(), message: e.to_string() })?;
-    let get = |name: &str, expected: &[usize]| -> Result<Tensor> {
-        let t =
-            map.get(name).ok_or_else(|| LearnerError::Missing { file: file.clone(), tensor: name.into() })?;
+/// A checkpoint's tensors, read by name with their expected shapes.
+struct Saved {
+    map: std::collections::HashMap<String, Tensor>,
+    file: std::path::PathBuf,
+}
+
+impl Saved {
+    fn get(&self, name: &str, expected: &[usize]) -> Result<Tensor> {
+        let t = self
+            .map
+            .get(name)
+            .ok_or_else(|| LearnerError::Missing { file: self.file.clone(), tensor: name.into() })?;
         if t.dims() != expected {
             return Err(LearnerError::Shape {
-                file: file.clone(),
+                file: self.file.clone(),
                 tensor: name.into(),
                 expected: expected.to_vec(),
                 found: t.dims().to_vec(),
             });
         }
         Ok(t.clone())
-    };
-    let get_u64 = |name: &str| -> Result<u64> {
-        let b = get(name, &[8])?.to_vec1::<u8>()?;
-        Ok(u64::from_le_bytes(
-            b.try_into().map_err(|_| LearnerError::Missing { file: file.clone(), tensor: name.into() })?,
-        ))
-    };
-    // Check everything before changing anything.
-    let saved_ln = match map.get(LAYER_NORM_KEY) {
-        Some(t) => t.to_vec1::<u8>()?.first().is_some_and(|v| *v != 0),
-        None => false,
-    };
-    if saved_ln != critic_layer_norm(agent) {
-        return Err(LearnerError::Checkpoint {
-            file,
+    }
+
+    fn get_u64(&self, name: &str) -> Result<u64> {
+        let b = self.get(name, &[8])?.to_vec1::<u8>()?;
+        let missing = || LearnerError::Missing { file: self.file.clone(), tensor: name.into() };
+        Ok(u64::from_le_bytes(b.try_into().map_err(|_| missing())?))
+    }
+
+    /// The saved critics' layer norm must be this config's.
+    fn check_layer_norm(&self, agent: &Agent) -> Result<()> {
+        let saved_ln = match self.map.get(LAYER_NORM_KEY) {
+            Some(t) => t.to_vec1::<u8>()?.first().is_some_and(|v| *v != 0),
+            None => false,
+        };
+        if saved_ln == critic_layer_norm(agent) {
+            return Ok(());
+        }
+        Err(LearnerError::Checkpoint {
+            file: self.file.clone(),
             message: format!(
                 "its critics were trained with sac.critic_layer_norm = {saved_ln}, this config says {}",
                 critic_layer_norm(agent)
             ),
-        });
+        })
     }
-    let params = params(agent);
-    let mut values = Vec::with_capacity(params.len());
-    for p in &params {
-        values.push(get(&p.name, p.var.dims())?);
-    }
+}
+
+/// Everything a checkpoint restores, read and checked before anything of the agent changes.
+struct Restored {
+    values: Vec<Tensor>,
+    rngs: Vec<rand_chacha::ChaCha8Rng>,
+    counters: [u64; 3],
+    /// Per optimizer: its step and each parameter's (m, v).
+    moments: Vec<(u64, Vec<(Tensor, Tensor)>)>,
+}
+
+fn read_all(agent: &mut Agent, saved: &Saved) -> Result<Restored> {
+    saved.check_layer_norm(agent)?;
+    let values =
+        params(agent).iter().map(|p| saved.get(&p.name, p.var.dims())).collect::<Result<Vec<_>>>()?;
     let mut rngs = Vec::new();
     for sac in [&agent.take_off, &agent.flight_landing] {
         let name = format!("rng/{}", sac.name);
-        let b = get(&name, &[56])?.to_vec1::<u8>()?;
+        let b = saved.get(&name, &[56])?.to_vec1::<u8>()?;
         rngs.push(
-            rng_from_bytes(&b).ok_or_else(|| LearnerError::Missing { file: file.clone(), tensor: name })?,
+            rng_from_bytes(&b)
+                .ok_or_else(|| LearnerError::Missing { file: saved.file.clone(), tensor: name })?,
         );
     }
     let counters = [
-        get_u64("counter/updates")?,
-        get_u64("counter/take_off/updates")?,
-        get_u64("counter/flight_landing/updates")?,
+        saved.get_u64("counter/updates")?,
+        saved.get_u64("counter/take_off/updates")?,
+        saved.get_u64("counter/flight_landing/updates")?,
     ];
     let mut moments = Vec::new();
     for (name, opt) in optimizers(agent) {
-        let t = get_u64(&format!("{name}/t"))?;
+        let t = saved.get_u64(&format!("{name}/t"))?;
         let mut mv = Vec::new();
         for p in &opt.params {
             mv.push((
-                get(&format!("{name}/m/{}", p.name), p.var.dims())?,
-                get(&format!("{name}/v/{}", p.name), p.var.dims())?,
+                saved.get(&format!("{name}/m/{}", p.name), p.var.dims())?,
+                saved.get(&format!("{name}/v/{}", p.name), p.var.dims())?,
             ));
         }
         moments.push((t, mv));
     }
-    for (p, v) in params.iter().zip(values) {
+    Ok(Restored { values, rngs, counters, moments })
+}
+
+/// [`load`] of a checkpoint's bytes (`path` names it in errors). Any bytes restore the agent
+/// or give an error, never a panic (the `agent_checkpoint` fuzz target).
+pub fn load_bytes(agent: &mut Agent, data: &[u8], path: &Path) -> Result<()> {
+    let file = path.to_path_buf();
+    let map = candle_core::safetensors::load_buffer(data, &agent.dev)
+        .map_err(|e| LearnerError::Checkpoint { file: file.clone(), message: e.to_string() })?;
+    // Check everything before changing anything.
+    let r = read_all(agent, &Saved { map, file })?;
+    for (p, v) in params(agent).iter().zip(r.values) {
         p.var.set(&v.to_dtype(DType::F32)?)?;
     }
-    for ((_, opt), (t, mv)) in optimizers(agent).into_iter().zip(moments) {
+    for ((_, opt), (t, mv)) in optimizers(agent).into_iter().zip(r.moments) {
         opt.t = t;
         for (i, (m, v)) in mv.into_iter().enumerate() {
             opt.m[i] = m.to_dtype(DType::F32)?;
             opt.v[i] = v.to_dtype(DType::F32)?;
         }
     }
-    let mut rngs = rngs.into_iter();
+    let mut rngs = r.rngs.into_iter();
     agent.take_off.rng = rngs.next().expect("two generators were read");
     agent.flight_landing.rng = rngs.next().expect("two generators were read");
-    [agent.updates, agent.take_off.updates, agent.flight_landing.updates] = counters;
+    [agent.updates, agent.take_off.updates, agent.flight_landing.updates] = r.counters;
     Ok(())
 }
 

@@ -84,7 +84,7 @@ impl RunDir {
         let paths = RunPaths::new(root);
         if resume {
             anyhow::ensure!(
-                crate::checkpoint_set::newest_complete(&paths).is_some(),
+                crate::service::checkpoint_set::newest_complete(&paths).is_some(),
                 "--resume: {} has no complete checkpoint set (none in {})",
                 root.display(),
                 paths.checkpoints().display()
@@ -226,7 +226,7 @@ mod tests {
         assert!(e.contains("not empty") && e.contains("--resume"), "{e}");
         RunDir::open(&dir, "x = 1\n", "h", false, true).expect("reusing a folder without a set");
         let paths = RunPaths::new(&dir);
-        let mut set = crate::checkpoint_set::SetWriter::begin(&paths).unwrap();
+        let mut set = crate::service::checkpoint_set::SetWriter::begin(&paths).unwrap();
         set.write(&set.paths.agent(), b"").unwrap();
         set.commit(&paths, 0, 3).unwrap();
         RunDir::open(&dir, "x = 1\n", "h", true, false).expect("resuming");

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 use plotters::coord::Shift;
 
-use crate::run_dir::RunPaths;
+use crate::service::run_dir::RunPaths;
 use plotters::prelude::*;
 
 /// One CSV log: its columns by header name.
@@ -354,8 +354,9 @@ pub fn iqm_band(per_seed: &[Vec<(f32, f32)>]) -> Vec<(f32, f32, f32, f32)> {
     (0..len)
         .map(|k| {
             let v: Vec<f64> = per_seed.iter().map(|s| s[k].1 as f64).collect();
-            let (lo, hi) = crate::stats::bootstrap_ci(&v, crate::stats::iqm, 0.95, 500, k as u64);
-            (per_seed[0][k].0, crate::stats::iqm(&v) as f32, lo as f32, hi as f32)
+            let (lo, hi) =
+                crate::tools::stats::bootstrap_ci(&v, crate::tools::stats::iqm, 0.95, 500, k as u64);
+            (per_seed[0][k].0, crate::tools::stats::iqm(&v) as f32, lo as f32, hi as f32)
         })
         .collect()
 }

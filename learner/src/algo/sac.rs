@@ -6,11 +6,11 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::adam::Adam;
+use crate::algo::adam::Adam;
+use crate::algo::kernels::with_slice;
+use crate::algo::nn::{normal, scalar, GaussianPolicy, Param, QNetwork};
 use crate::config::SacConfig;
 use crate::error::Result;
-use crate::kernels::with_slice;
-use crate::nn::{normal, scalar, GaussianPolicy, Param, QNetwork};
 
 /// A batch of one phase's transitions, observations already scaled for the networks.
 #[derive(Debug, Clone)]
@@ -196,7 +196,7 @@ impl Sac {
     }
 
     /// One update: critics (eq. 5–6), actor (eq. 7), temperature, then the targets' polyak step.
-    /// Gradients are hand-written ([`crate::nn::Mlp::backward`]); [`Sac::update_reference`]
+    /// Gradients are hand-written ([`crate::algo::nn::Mlp::backward`]); [`Sac::update_reference`]
     /// computes the same update with candle's autograd, and the tests hold them together.
     pub fn update(&mut self, b: &Batch) -> Result<SacMetrics> {
         let n = b.len() as f64;

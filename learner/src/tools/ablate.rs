@@ -9,8 +9,8 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::run_dir::RunPaths;
 use crate::service::best::pick_from_log;
+use crate::service::run_dir::RunPaths;
 use std::process::Command;
 
 use anyhow::Context;
@@ -203,7 +203,7 @@ fn evaluate(actor: &Path, policy: &Path, jumps: usize, out: &Path) -> anyhow::Re
 /// Minutes from the run's start to its first validation that passed the bar (None: none did).
 /// Validations score fewer jumps than the test: this is when the run first looked good enough.
 fn minutes_to_bar(dir: &Path, bar: &Bar) -> Option<f64> {
-    let log = crate::plots::Log::read(&RunPaths::new(dir).validation()).ok()?;
+    let log = crate::tools::plots::Log::read(&RunPaths::new(dir).validation()).ok()?;
     let (t, d, h, s) = (
         log.col("seconds").ok()?,
         log.col("mean_displacement_m").ok()?,
@@ -226,6 +226,117 @@ struct SeedRun {
     kept_at_episode: Option<u64>,
 }
 
+/// A variant's name, what it is, its config text and the file a config error is in.
+fn resolve_variant(
+    v: &str,
+    base: &str,
+    o: &AblateOptions,
+) -> anyhow::Result<(String, String, String, PathBuf)> {
+    Ok(match v.split_once('=') {
+        Some((name, file)) => {
+            let t = std::fs::read_to_string(file).with_context(|| format!("variant {name}: {file}"))?;
+            (name.to_string(), format!("config {file}"), t, PathBuf::from(file))
+        }
+        None => {
+            let (name, what, ov) = VARIANTS.iter().find(|(n, _, _)| *n == v).with_context(|| {
+                let names: Vec<_> = VARIANTS.iter().map(|(n, _, _)| *n).collect();
+                format!("unknown variant {v:?}: expected NAME=FILE or one of {}", names.join(", "))
+            })?;
+            (name.to_string(), what.to_string(), variant_config(base, ov, &o.config)?, o.config.clone())
+        }
+    })
+}
+
+/// Trains one run in `dir` to `o.max_episodes` (resuming one that stopped short), with the
+/// learner binary `learner`; records its minutes in `trained.json`.
+fn train_one(
+    learner: &Path,
+    o: &AblateOptions,
+    label: &str,
+    what: &str,
+    dir: &Path,
+    cfg_path: &Path,
+) -> anyhow::Result<()> {
+    let done = episodes_done(dir);
+    if done >= o.max_episodes {
+        eprintln!("== {label}: {} episodes already in {}", done, dir.display());
+        return Ok(());
+    }
+    let started = std::time::Instant::now();
+    eprintln!("== {label}: {what} ({} episodes)", o.max_episodes);
+    let mut cmd = Command::new(learner);
+    cmd.arg("--config").arg(cfg_path).arg("--local-actors").arg(o.local_actors.to_string());
+    cmd.arg("--run-dir").arg(dir).arg("--max-episodes").arg(o.max_episodes.to_string());
+    // Its own port and no metrics: another run may share the host.
+    cmd.args(["--addr", "127.0.0.1:0", "--metrics-addr", ""]);
+    if done > 0 {
+        cmd.arg("--resume");
+    }
+    let status = cmd.status().with_context(|| format!("{label}: starting the learner"))?;
+    anyhow::ensure!(status.success(), "{label}: the learner exited with {status}");
+    let minutes = started.elapsed().as_secs_f64() / 60.0;
+    std::fs::write(dir.join("trained.json"), serde_json::json!({ "minutes": minutes }).to_string())?;
+    Ok(())
+}
+
+/// The policy a run keeps, as for the main run (docs/RESULTS.md): its best policy, or with
+/// `--judge` the one that judge picks from its validations; the final one if it kept none (no
+/// landed jump). With the episode it was kept at and where its evaluation goes.
+fn kept_policy(
+    o: &AblateOptions,
+    dir: &Path,
+    cfg: &Config,
+    label: &str,
+) -> anyhow::Result<(PathBuf, Option<u64>, PathBuf)> {
+    let paths = RunPaths::new(dir);
+    let (best, last_policy) = (paths.best_policy(), paths.latest().policy());
+    let best_record = read_json(&paths.best_record());
+    let Some(judge) = o.judge else {
+        let kept = if best.exists() { best } else { last_policy };
+        return Ok((kept, best_record.and_then(|v| v["episodes"].as_u64()), dir.join("eval")));
+    };
+    let eval_dir = dir.join(format!("eval-judge-{}", judge.as_str()));
+    let Some(r) = pick_from_log(cfg, &paths.validation(), judge)? else {
+        return Ok((last_policy, None, eval_dir));
+    };
+    let is_best = best_record.and_then(|v| v["policy_version"].as_u64()) == Some(r.policy_version);
+    let p = if is_best { best } else { paths.passing_policy(r.policy_version) };
+    anyhow::ensure!(
+        p.exists(),
+        "{label}: judge {} keeps policy version {}, which the run did not keep \
+         ({} is missing: train with training.keep_passing = true)",
+        judge.as_str(),
+        r.policy_version,
+        p.display()
+    );
+    Ok((p, Some(r.episodes), eval_dir))
+}
+
+/// The runs' take-off returns together (Fig. 11): one curve a run, or over seeds a band a
+/// variant.
+fn plot_runs(
+    o: &AblateOptions,
+    runs: &[SeedRun],
+    described: &[(String, String)],
+    plot: &Path,
+) -> anyhow::Result<()> {
+    if o.seeds.is_empty() {
+        let curves: Vec<(String, PathBuf)> = runs
+            .iter()
+            .map(|r| (r.seed.map_or(r.variant.clone(), |s| format!("{} s{s}", r.variant)), r.dir.clone()))
+            .collect();
+        return crate::tools::plots::draw_comparison(plot, &curves, Some(o.max_episodes as usize));
+    }
+    let variants: Vec<crate::tools::plots::SeedCurves> = described
+        .iter()
+        .map(|(name, _)| crate::tools::plots::SeedCurves {
+            variant: name.clone(),
+            dirs: runs.iter().filter(|r| &r.variant == name).map(|r| r.dir.clone()).collect(),
+        })
+        .collect();
+    crate::tools::plots::draw_seeds(plot, &variants, o.max_episodes as usize)
+}
+
 pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
     // Resolved once: a rebuild during a long ablation replaces the file, and the running
     // process's own path then reads "(deleted)".
@@ -237,23 +348,9 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
     std::fs::create_dir_all(&o.out)?;
     let seeds: Vec<Option<u64>> =
         if o.seeds.is_empty() { vec![None] } else { o.seeds.iter().map(|s| Some(*s)).collect() };
-    let mut runs: Vec<SeedRun> = Vec::new();
-    let mut described = Vec::new();
+    let (mut runs, mut described) = (Vec::new(), Vec::new());
     for v in &o.variants {
-        // `src` names the file a config error is in.
-        let (name, what, text, src) = match v.split_once('=') {
-            Some((name, file)) => {
-                let t = std::fs::read_to_string(file).with_context(|| format!("variant {name}: {file}"))?;
-                (name.to_string(), format!("config {file}"), t, PathBuf::from(file))
-            }
-            None => {
-                let (name, what, ov) = VARIANTS.iter().find(|(n, _, _)| n == v).with_context(|| {
-                    let names: Vec<_> = VARIANTS.iter().map(|(n, _, _)| *n).collect();
-                    format!("unknown variant {v:?}: expected NAME=FILE or one of {}", names.join(", "))
-                })?;
-                (name.to_string(), what.to_string(), variant_config(&base, ov, &o.config)?, o.config.clone())
-            }
-        };
+        let (name, what, text, src) = resolve_variant(v, &base, o)?;
         described.push((name.clone(), what.clone()));
         for &seed in &seeds {
             // Every run keeps its passing policies, so that it can be judged again (`--judge`).
@@ -272,64 +369,12 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
             };
             let label = seed.map_or(name.clone(), |s| format!("{name} seed {s}"));
             std::fs::write(&cfg_path, &text)?;
-            let done = episodes_done(&dir);
-            let started = std::time::Instant::now();
-            if done < o.max_episodes {
-                eprintln!("== {label}: {what} ({} episodes)", o.max_episodes);
-                let mut cmd = Command::new(&learner);
-                cmd.arg("--config").arg(&cfg_path).arg("--local-actors").arg(o.local_actors.to_string());
-                cmd.arg("--run-dir").arg(&dir).arg("--max-episodes").arg(o.max_episodes.to_string());
-                // Its own port and no metrics: another run may share the host.
-                cmd.args(["--addr", "127.0.0.1:0", "--metrics-addr", ""]);
-                if done > 0 {
-                    cmd.arg("--resume");
-                }
-                let status = cmd.status().with_context(|| format!("{label}: starting the learner"))?;
-                anyhow::ensure!(status.success(), "{label}: the learner exited with {status}");
-                let minutes = started.elapsed().as_secs_f64() / 60.0;
-                std::fs::write(
-                    dir.join("trained.json"),
-                    serde_json::json!({ "minutes": minutes }).to_string(),
-                )?;
-            } else {
-                eprintln!("== {label}: {} episodes already in {}", done, dir.display());
-            }
-            let paths = RunPaths::new(&dir);
-            // The run's best policy, as for the main run (docs/RESULTS.md); the final one if
-            // the run never kept one (no landed jump).
-            let best = paths.best_policy();
-            let last_policy = paths.latest().policy();
-            let best_record = read_json(&paths.best_record());
-            let (kept_policy, kept_at_episode, eval_dir) = match o.judge {
-                None => (
-                    if best.exists() { best } else { last_policy.clone() },
-                    best_record.and_then(|v| v["episodes"].as_u64()),
-                    dir.join("eval"),
-                ),
-                Some(judge) => {
-                    let cfg = Config::from_toml(&text, &cfg_path)?;
-                    let eval_dir = dir.join(format!("eval-judge-{}", judge.as_str()));
-                    match pick_from_log(&cfg, &paths.validation(), judge)? {
-                        None => (last_policy.clone(), None, eval_dir),
-                        Some(r) => {
-                            let is_best = best_record.and_then(|v| v["policy_version"].as_u64())
-                                == Some(r.policy_version);
-                            let p = if is_best { best } else { paths.passing_policy(r.policy_version) };
-                            anyhow::ensure!(
-                                p.exists(),
-                                "{label}: judge {} keeps policy version {}, which the run did not keep \
-                                 ({} is missing: train with training.keep_passing = true)",
-                                judge.as_str(),
-                                r.policy_version,
-                                p.display()
-                            );
-                            (p, Some(r.episodes), eval_dir)
-                        }
-                    }
-                }
-            };
+            train_one(&learner, o, &label, &what, &dir, &cfg_path)?;
+            let cfg = Config::from_toml(&text, &cfg_path)?;
+            let (kept_policy, kept_at_episode, eval_dir) = kept_policy(o, &dir, &cfg, &label)?;
             let kept = evaluate(&actor, &kept_policy, o.jumps, &eval_dir)?;
-            let last = evaluate(&actor, &last_policy, o.jumps, &dir.join("eval-final"))?;
+            let last =
+                evaluate(&actor, &RunPaths::new(&dir).latest().policy(), o.jumps, &dir.join("eval-final"))?;
             runs.push(SeedRun {
                 variant: name.clone(),
                 seed,
@@ -343,22 +388,7 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
         }
     }
     let plot = o.out.join("ablation.svg");
-    let curves: Vec<(String, PathBuf)> = runs
-        .iter()
-        .map(|r| (r.seed.map_or(r.variant.clone(), |s| format!("{} s{s}", r.variant)), r.dir.clone()))
-        .collect();
-    if o.seeds.is_empty() {
-        crate::plots::draw_comparison(&plot, &curves, Some(o.max_episodes as usize))?;
-    } else {
-        let variants: Vec<crate::plots::SeedCurves> = described
-            .iter()
-            .map(|(name, _)| crate::plots::SeedCurves {
-                variant: name.clone(),
-                dirs: runs.iter().filter(|r| &r.variant == name).map(|r| r.dir.clone()).collect(),
-            })
-            .collect();
-        crate::plots::draw_seeds(&plot, &variants, o.max_episodes as usize)?;
-    }
+    plot_runs(o, &runs, &described, &plot)?;
     let table = if o.seeds.is_empty() {
         single_table(&runs, &described)
     } else {
@@ -403,12 +433,8 @@ fn single_table(runs: &[SeedRun], described: &[(String, String)]) -> String {
 
 /// Per-seed rows (also `seeds.csv`) and, per variant, the interquartile mean with its 95 %
 /// bootstrap interval of each figure, and how many seeds pass the bar.
-fn seeds_tables(
-    runs: &[SeedRun],
-    described: &[(String, String)],
-    o: &AblateOptions,
-    bar: &Bar,
-) -> anyhow::Result<String> {
+/// Per seed: `seeds.csv` (written) and the Markdown table's rows.
+fn per_seed_rows(runs: &[SeedRun], bar: &Bar) -> (String, String) {
     let mut csv = String::from(
         "variant,seed,kept_displacement_m,kept_height_m,kept_success,final_displacement_m,final_height_m,final_success,minutes_to_bar,training_minutes,kept_at_episode\n",
     );
@@ -446,6 +472,16 @@ fn seeds_tables(
             fmt_opt(r.to_bar)
         ));
     }
+    (csv, t)
+}
+
+fn seeds_tables(
+    runs: &[SeedRun],
+    described: &[(String, String)],
+    o: &AblateOptions,
+    bar: &Bar,
+) -> anyhow::Result<String> {
+    let (csv, mut t) = per_seed_rows(runs, bar);
     std::fs::write(out_file(o, "seeds", "csv"), csv)?;
     t.push_str(
         "\nInterquartile mean [95 % bootstrap interval] over seeds (runs that never passed the bar count as the whole budget's minutes in the time to bar):\n\n| variant | what | seeds | kept height, m | kept displacement, m | kept success | final height, m | min to bar | kept pass | final pass | median kept: displacement, height | median min to bar |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
@@ -456,13 +492,14 @@ fn seeds_tables(
         let col = |f: &dyn Fn(&SeedRun) -> f64| rs.iter().map(|r| f(r)).collect::<Vec<f64>>();
         let budget = rs.iter().filter_map(|r| r.minutes).fold(0.0f64, f64::max);
         let figures = [
-            ("kept_height_m", crate::stats::summarize(&col(&|r| r.kept.1))),
-            ("kept_displacement_m", crate::stats::summarize(&col(&|r| r.kept.0))),
-            ("kept_success", crate::stats::summarize(&col(&|r| r.kept.2))),
-            ("final_height_m", crate::stats::summarize(&col(&|r| r.last.1))),
-            ("minutes_to_bar", crate::stats::summarize(&col(&|r| r.to_bar.unwrap_or(budget)))),
+            ("kept_height_m", crate::tools::stats::summarize(&col(&|r| r.kept.1))),
+            ("kept_displacement_m", crate::tools::stats::summarize(&col(&|r| r.kept.0))),
+            ("kept_success", crate::tools::stats::summarize(&col(&|r| r.kept.2))),
+            ("final_height_m", crate::tools::stats::summarize(&col(&|r| r.last.1))),
+            ("minutes_to_bar", crate::tools::stats::summarize(&col(&|r| r.to_bar.unwrap_or(budget)))),
         ];
-        let cell = |s: &crate::stats::Summary| format!("{:.3} [{:.3}, {:.3}]", s.iqm, s.ci_low, s.ci_high);
+        let cell =
+            |s: &crate::tools::stats::Summary| format!("{:.3} [{:.3}, {:.3}]", s.iqm, s.ci_low, s.ci_high);
         let kept_pass = rs.iter().filter(|r| bar.passes(r.kept.0, r.kept.1, r.kept.2)).count();
         let final_pass = rs.iter().filter(|r| bar.passes(r.last.0, r.last.1, r.last.2)).count();
         t.push_str(&format!(
