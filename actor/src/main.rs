@@ -218,37 +218,47 @@ fn eval_jumps(opts: &tgpo_actor::tools::eval::EvalOptions) -> anyhow::Result<()>
 }
 
 fn main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
-    let Some(command) = cli.command else {
-        tgpo_proto::host::init_logging();
-        let Some(learner_addr) = cli.learner_addr else {
-            anyhow::bail!("give --learner-addr URL (run episodes for a learner) or a subcommand; see --help")
-        };
-        let creds = tgpo_proto::net::ClientCreds::from_files(
-            cli.token_file.as_deref(),
-            cli.tls_ca.as_deref(),
-            cli.tls_cert.as_deref(),
-            cli.tls_key.as_deref(),
-            cli.tls_domain.as_deref(),
-        )
-        .map_err(anyhow::Error::msg)?;
-        let cancel = tgpo_proto::host::cancel_on_signal()?;
-        if cli.exit_with_parent {
-            tgpo_proto::host::cancel_when_parent_exits(cancel.clone())?;
-        }
-        if cli.evaluator {
-            return tgpo_actor::role::evaluator::run(&learner_addr, creds, cancel);
-        }
-        let opts = ActorOptions {
-            learner_addr,
-            envs: cli.envs,
-            transport: cli.transport,
-            max_episodes: cli.max_episodes,
-            creds,
-            targets: cli.target,
-        };
-        return tgpo_actor::role::train::run(opts, cancel);
+    let mut cli = Cli::parse();
+    match cli.command.take() {
+        Some(command) => run_command(command),
+        None => run_role(cli),
+    }
+}
+
+/// No subcommand: run episodes for a learner, as a training actor or its evaluator.
+fn run_role(cli: Cli) -> anyhow::Result<()> {
+    tgpo_proto::host::init_logging();
+    let Some(learner_addr) = cli.learner_addr else {
+        anyhow::bail!("give --learner-addr URL (run episodes for a learner) or a subcommand; see --help")
     };
+    let creds = tgpo_proto::net::ClientCreds::from_files(
+        cli.token_file.as_deref(),
+        cli.tls_ca.as_deref(),
+        cli.tls_cert.as_deref(),
+        cli.tls_key.as_deref(),
+        cli.tls_domain.as_deref(),
+    )
+    .map_err(anyhow::Error::msg)?;
+    let cancel = tgpo_proto::host::cancel_on_signal()?;
+    if cli.exit_with_parent {
+        tgpo_proto::host::cancel_when_parent_exits(cancel.clone())?;
+    }
+    if cli.evaluator {
+        return tgpo_actor::role::evaluator::run(&learner_addr, creds, cancel);
+    }
+    let opts = ActorOptions {
+        learner_addr,
+        envs: cli.envs,
+        transport: cli.transport,
+        max_episodes: cli.max_episodes,
+        creds,
+        targets: cli.target,
+    };
+    tgpo_actor::role::train::run(opts, cancel)
+}
+
+/// The offline subcommands.
+fn run_command(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Bench { config, seconds, seed } => {
             let cfg = load_config(config.as_ref())?;

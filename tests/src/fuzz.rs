@@ -121,7 +121,7 @@ pub fn agent_checkpoint(data: &[u8]) {
         let cfg = tgpo_proto::config::Config::default();
         Mutex::new(tgpo_learner::algo::agent::Agent::new(&cfg, 0).expect("the default agent"))
     });
-    let mut a = lock(&agent);
+    let mut a = lock(agent);
     let _ = tgpo_learner::algo::checkpoint::load_bytes(&mut a, data, Path::new("<fuzz>"));
 }
 

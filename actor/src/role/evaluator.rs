@@ -21,7 +21,7 @@ use crate::role::weights::{self, WeightSource};
 use crate::tools::eval::{self, EvalReport, World};
 
 /// The figures of one validation and its mean jump score.
-pub fn validation(cfg: &Config, report: &EvalReport) -> (f64, pb::ValidationReport) {
+pub(crate) fn validation(cfg: &Config, report: &EvalReport) -> (f64, pb::ValidationReport) {
     let score = report
         .jumps
         .iter()
@@ -54,7 +54,7 @@ pub fn validate(policies: &PolicySet, cfg: &Config) -> anyhow::Result<EvalReport
 }
 
 /// The seed of the jump sent for the dashboard's player (`actor eval`'s first).
-pub const JUMP_SEED: u64 = 1_000_000;
+pub(crate) const JUMP_SEED: u64 = 1_000_000;
 
 struct Evaluator {
     link: LearnerLink,

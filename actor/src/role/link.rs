@@ -16,22 +16,22 @@ use tracing::warn;
 
 /// What an actor is to the learner.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Role {
+pub(crate) enum Role {
     /// Steps environments with the current policies and streams their transitions.
     Train,
     /// Validates each new policy with mean-action test jumps and reports the scores.
     Evaluate,
 }
 
-pub struct LearnerLink {
-    pub rt: Runtime,
+pub(crate) struct LearnerLink {
+    pub(crate) rt: Runtime,
     url: String,
     /// The token and TLS of every call to the learner and the replay.
-    pub creds: ClientCreds,
+    pub(crate) creds: ClientCreds,
     client: LearnerClient<AuthChannel>,
-    pub hello: pb::HelloReply,
+    pub(crate) hello: pb::HelloReply,
     /// The run's config, as the learner read it.
-    pub cfg: Config,
+    pub(crate) cfg: Config,
     cancel: CancellationToken,
 }
 
@@ -42,7 +42,7 @@ async fn connect(url: &str, creds: &ClientCreds) -> Result<LearnerClient<AuthCha
 impl LearnerLink {
     /// Registers with the learner at `url`, retrying until it answers (or the process is
     /// cancelled); a refusal (INVALID_ARGUMENT, e.g. another layout) is final.
-    pub fn connect(
+    pub(crate) fn connect(
         url: &str,
         creds: ClientCreds,
         envs: usize,
@@ -67,27 +67,27 @@ impl LearnerLink {
         Ok(Self { rt, url: url.to_string(), creds, client, hello, cfg, cancel })
     }
 
-    pub fn actor_id(&self) -> u32 {
+    pub(crate) fn actor_id(&self) -> u32 {
         self.hello.actor_id
     }
 
-    pub fn url(&self) -> &str {
+    pub(crate) fn url(&self) -> &str {
         &self.url
     }
 
     /// The policies the learner handed out at registration.
-    pub fn first_policies(&self) -> anyhow::Result<PolicySet> {
+    pub(crate) fn first_policies(&self) -> anyhow::Result<PolicySet> {
         PolicySet::from_blob(&self.hello.policy_blob).context("the learner's weights")
     }
 
     /// Whether this actor runs on the learner's host (shared memory can work).
-    pub fn same_host(&self) -> bool {
+    pub(crate) fn same_host(&self) -> bool {
         self.hello.host_id == host_id()
     }
 
     /// One report (deadline `REPORT_TIMEOUT`); on failure the connection is made anew for the
     /// next call.
-    pub fn report(&mut self, req: pb::ReportRequest) -> Result<pb::ReportReply, tonic::Status> {
+    pub(crate) fn report(&mut self, req: pb::ReportRequest) -> Result<pb::ReportReply, tonic::Status> {
         let deadline = tgpo_proto::net::REPORT_TIMEOUT;
         let r = self.rt.block_on(tgpo_proto::net::call_within(deadline, self.client.report(req)));
         if r.is_err() {
@@ -97,7 +97,7 @@ impl LearnerLink {
     }
 
     /// One validation report; on failure the connection is made anew for the next call.
-    pub fn report_validation(
+    pub(crate) fn report_validation(
         &mut self,
         req: pb::ValidationReport,
     ) -> Result<pb::ValidationReply, tonic::Status> {
@@ -115,7 +115,7 @@ impl LearnerLink {
     }
 
     /// Waits `d`, or less if the process is cancelled; true if it was.
-    pub fn wait(&self, d: Duration) -> bool {
+    pub(crate) fn wait(&self, d: Duration) -> bool {
         let cancel = self.cancel.clone();
         self.rt.block_on(async move {
             tokio::select! {

@@ -1,14 +1,14 @@
 //! What an actor process does for a learner.
 //!
-//! - [`link`]: the connection to the learner (hello, reports, weights).
+//! - `link`: the connection to the learner (hello, reports, weights).
 //! - [`sink`]: where transitions go (`TransitionSink`: shared memory or gRPC).
 //! - [`weights`]: where weights come from (`WeightSource`).
-//! - [`reporter`]: the training actor's reports, on a thread of their own.
+//! - `reporter`: the training actor's reports, on a thread of their own.
 //! - [`train`]: the training role; [`evaluator`]: the evaluation role.
 
 pub mod evaluator;
-pub mod link;
-pub mod reporter;
+pub(crate) mod link;
+pub(crate) mod reporter;
 pub mod sink;
 pub mod train;
 pub mod weights;

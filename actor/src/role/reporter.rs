@@ -19,13 +19,13 @@ const MAX_PENDING: usize = 1000;
 
 /// What the actor's delivery and policies stand at (sent with every report).
 #[derive(Debug, Clone, Copy, Default)]
-pub struct Figures {
-    pub acting_version: u64,
-    pub acked: u64,
-    pub lost_unacked: u64,
-    pub dropped: u64,
-    pub buffered: u64,
-    pub transport: &'static str,
+pub(crate) struct Figures {
+    pub(crate) acting_version: u64,
+    pub(crate) acked: u64,
+    pub(crate) lost_unacked: u64,
+    pub(crate) dropped: u64,
+    pub(crate) buffered: u64,
+    pub(crate) transport: &'static str,
 }
 
 #[derive(Default)]
@@ -36,7 +36,7 @@ struct State {
     done: bool,
 }
 
-pub struct Reporter {
+pub(crate) struct Reporter {
     state: Arc<(Mutex<State>, Condvar)>,
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
@@ -44,7 +44,7 @@ pub struct Reporter {
 
 impl Reporter {
     /// Takes over the link: from now on only this thread talks to the learner.
-    pub fn start(mut link: LearnerLink) -> Self {
+    pub(crate) fn start(mut link: LearnerLink) -> Self {
         let state: Arc<(Mutex<State>, Condvar)> = Arc::default();
         let stop = Arc::new(AtomicBool::new(false));
         let (st, sp) = (state.clone(), stop.clone());
@@ -102,7 +102,7 @@ impl Reporter {
     }
 
     /// One finished episode (sent with the next report).
-    pub fn episode(&self, e: pb::EpisodeReport, steps: u64, figures: Figures) {
+    pub(crate) fn episode(&self, e: pb::EpisodeReport, steps: u64, figures: Figures) {
         let (lock, cv) = &*self.state;
         let mut g = lock.lock().unwrap_or_else(|e| e.into_inner());
         g.pending.push(e);
@@ -114,12 +114,12 @@ impl Reporter {
     }
 
     /// Whether the learner has ended the run.
-    pub fn stop_heard(&self) -> bool {
+    pub(crate) fn stop_heard(&self) -> bool {
         self.stop.load(Ordering::Acquire)
     }
 
     /// Sends the last report (one try) with the final figures and ends the thread.
-    pub fn finish(mut self, figures: Figures) {
+    pub(crate) fn finish(mut self, figures: Figures) {
         {
             let (lock, cv) = &*self.state;
             let mut g = lock.lock().unwrap_or_else(|e| e.into_inner());

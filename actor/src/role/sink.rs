@@ -30,7 +30,7 @@ fn refused(s: &tonic::Status) -> bool {
 }
 
 /// One way to the replay.
-pub trait TransitionSink {
+pub(crate) trait TransitionSink {
     /// `shm` or `grpc`, as reported to the learner.
     fn name(&self) -> &'static str;
     /// Sends one episode's rows. After an error the sink is done with: what it had sent
@@ -47,7 +47,7 @@ pub trait TransitionSink {
     fn flush(&mut self) -> anyhow::Result<()>;
 }
 
-pub struct ShmSink(ShmWriter);
+pub(crate) struct ShmSink(ShmWriter);
 
 impl TransitionSink for ShmSink {
     fn name(&self) -> &'static str {
@@ -71,7 +71,7 @@ impl TransitionSink for ShmSink {
     }
 }
 
-pub struct GrpcSink {
+pub(crate) struct GrpcSink {
     writer: GrpcWriter,
     rt: Handle,
     acked: u64,
@@ -119,16 +119,20 @@ pub enum TransportChoice {
 
 /// Where the replay is, as the learner said.
 #[derive(Debug, Clone)]
-pub struct ReplayAddress {
-    pub grpc_url: String,
+pub(crate) struct ReplayAddress {
+    pub(crate) grpc_url: String,
     /// Empty when the replay serves no shared memory here (a standalone replay).
-    pub shm_service: String,
-    pub same_host: bool,
-    pub creds: tgpo_proto::net::ClientCreds,
+    pub(crate) shm_service: String,
+    pub(crate) same_host: bool,
+    pub(crate) creds: tgpo_proto::net::ClientCreds,
 }
 
 impl ReplayAddress {
-    pub fn from_hello(h: &pb::HelloReply, same_host: bool, creds: tgpo_proto::net::ClientCreds) -> Self {
+    pub(crate) fn from_hello(
+        h: &pb::HelloReply,
+        same_host: bool,
+        creds: tgpo_proto::net::ClientCreds,
+    ) -> Self {
         Self {
             grpc_url: h.replay_grpc_url.clone(),
             shm_service: h.replay_shm_service.clone(),
@@ -139,7 +143,7 @@ impl ReplayAddress {
 }
 
 /// The actor's delivery of episodes: one sink at a time, reconnected with backoff.
-pub struct Delivery {
+pub(crate) struct Delivery {
     sink: Option<Box<dyn TransitionSink>>,
     want: TransportChoice,
     addr: ReplayAddress,
@@ -148,9 +152,9 @@ pub struct Delivery {
     /// Acknowledged through sinks since closed.
     acked_before: u64,
     /// Sent but not acknowledged: the replay went away mid-batch (never resent).
-    pub lost_unacked: u64,
+    pub(crate) lost_unacked: u64,
     /// Finished but never sent: the buffer was full (or the actor stopped with it unsent).
-    pub dropped: u64,
+    pub(crate) dropped: u64,
     /// Episodes' rows waiting for a replay, oldest first, at most `max_buffered` episodes.
     buffer: VecDeque<Vec<ShmTransition>>,
     max_buffered: usize,
@@ -167,7 +171,7 @@ impl Delivery {
     /// buffer, and the connection is retried with backoff. What no retry can mend is: shared
     /// memory asked of a replay that serves none, and credentials or a request the replay
     /// refuses.
-    pub fn connect(
+    pub(crate) fn connect(
         want: TransportChoice,
         addr: ReplayAddress,
         actor_id: u32,
@@ -288,23 +292,23 @@ impl Delivery {
     }
 
     /// `shm`, `grpc`, or `none` while disconnected.
-    pub fn transport(&self) -> &'static str {
+    pub(crate) fn transport(&self) -> &'static str {
         self.sink.as_ref().map_or("none", |s| s.name())
     }
 
-    pub fn acked(&self) -> u64 {
+    pub(crate) fn acked(&self) -> u64 {
         self.acked_before + self.sink.as_ref().map_or(0, |s| s.acked())
     }
 
     /// Rows waiting in the buffer.
-    pub fn buffered(&self) -> u64 {
+    pub(crate) fn buffered(&self) -> u64 {
         self.buffer.iter().map(|r| r.len() as u64).sum()
     }
 
     /// Queues one episode's rows and sends what is queued, oldest first. Without a replay they
     /// wait (a reconnection is tried once the backoff has passed); a full buffer drops its
     /// oldest episode.
-    pub fn deliver(&mut self, episode_id: u64, rows: Vec<ShmTransition>) {
+    pub(crate) fn deliver(&mut self, episode_id: u64, rows: Vec<ShmTransition>) {
         self.buffer.push_back(rows);
         while self.buffer.len() > self.max_buffered.max(1) {
             let old = self.buffer.pop_front().map_or(0, |r| r.len() as u64);
@@ -344,7 +348,7 @@ impl Delivery {
 
     /// Waits for every answer still owed (before the actor exits); what is still buffered for
     /// an absent replay is dropped and counted.
-    pub fn flush(&mut self) {
+    pub(crate) fn flush(&mut self) {
         let unsent = self.buffered();
         if unsent > 0 {
             warn!(rows = unsent, "stopping with the replay away: buffered transitions dropped");

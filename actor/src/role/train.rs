@@ -1,6 +1,6 @@
 //! `actor --learner-addr URL`: the training role. Registers with the learner, runs
 //! environments with the current policies, streams each finished episode's transitions to the
-//! replay ([`crate::role::sink`]) and reports the episodes ([`crate::role::reporter`], on its own thread).
+//! replay ([`crate::role::sink`]) and reports the episodes (`crate::role::reporter`, on its own thread).
 //! Stops when the learner ends the run or on SIGINT/SIGTERM, after the episode in progress: its
 //! rows are delivered, the reports sent and every answer from the replay awaited.
 
@@ -37,7 +37,7 @@ pub struct ActorOptions {
 }
 
 /// The wire row of an environment transition (observations scaled as the networks see them).
-pub fn to_row(t: &Transition, ids: (u32, u32, u64), step: u32, policy_version: u64) -> ShmTransition {
+pub(crate) fn to_row(t: &Transition, ids: (u32, u32, u64), step: u32, policy_version: u64) -> ShmTransition {
     ShmTransition {
         obs: Observation::from_array(&t.obs).scaled(),
         action: t.action,
@@ -57,7 +57,7 @@ pub fn to_row(t: &Transition, ids: (u32, u32, u64), step: u32, policy_version: u
 }
 
 /// Both phases' rows of an episode, in order.
-pub fn episode_rows(ep: &Episode, ids: (u32, u32, u64), policy_version: u64) -> Vec<ShmTransition> {
+pub(crate) fn episode_rows(ep: &Episode, ids: (u32, u32, u64), policy_version: u64) -> Vec<ShmTransition> {
     ep.take_off
         .iter()
         .chain(&ep.flight_landing)
@@ -66,7 +66,7 @@ pub fn episode_rows(ep: &Episode, ids: (u32, u32, u64), policy_version: u64) -> 
         .collect()
 }
 
-pub fn report(ep: &Episode, env_id: u32, episode_id: u64, policy_version: u64) -> pb::EpisodeReport {
+pub(crate) fn report(ep: &Episode, env_id: u32, episode_id: u64, policy_version: u64) -> pb::EpisodeReport {
     let s = &ep.summary;
     pb::EpisodeReport {
         env_id,
@@ -95,7 +95,7 @@ pub fn report(ep: &Episode, env_id: u32, episode_id: u64, policy_version: u64) -
 
 /// One training episode from `seed`. Version 0 is the untrained initialization: it acts
 /// uniformly at random until the learner has trained (SAC's warm-up).
-pub fn run_episode(
+pub(crate) fn run_episode(
     env: &mut JumpEnv,
     policies: &PolicySet,
     seed: u64,
@@ -112,6 +112,21 @@ pub fn run_episode(
         obs = env.step(&a).obs;
     }
     env.take_episode().context("a finished episode")
+}
+
+/// The learner's config with this actor's own target ranges (`--target`, docs/METHOD.md §10),
+/// when it has them.
+fn with_targets(mut cfg: Config, targets: Option<[[f32; 2]; 2]>) -> anyhow::Result<Config> {
+    if let Some(ranges) = targets {
+        anyhow::ensure!(
+            cfg.task.target_conditioned,
+            "--target: the learner's run is not target-conditioned (task.target_conditioned = false); its policies cannot see a target"
+        );
+        cfg.task.set_target_ranges(ranges);
+        cfg.validate().map_err(|e| anyhow::anyhow!("--target: {}: {}", e.key, e.reason))?;
+        info!(x_d = ?cfg.task.x_d_range, z_d = ?cfg.task.z_d_range, "targets of this actor");
+    }
+    Ok(cfg)
 }
 
 pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> {
@@ -135,16 +150,7 @@ pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> 
         "actor running"
     );
 
-    let mut cfg: Config = link.cfg.clone();
-    if let Some(ranges) = opts.targets {
-        anyhow::ensure!(
-            cfg.task.target_conditioned,
-            "--target: the learner's run is not target-conditioned (task.target_conditioned = false); its policies cannot see a target"
-        );
-        cfg.task.set_target_ranges(ranges);
-        cfg.validate().map_err(|e| anyhow::anyhow!("--target: {}: {}", e.key, e.reason))?;
-        info!(x_d = ?cfg.task.x_d_range, z_d = ?cfg.task.z_d_range, "targets of this actor");
-    }
+    let cfg = with_targets(link.cfg.clone(), opts.targets)?;
     let model = Arc::new(RobotModel::load(&cfg.urdf_path())?);
     let mut envs: Vec<JumpEnv> =
         (0..opts.envs.max(1)).map(|_| JumpEnv::new(&cfg, model.clone(), false)).collect();

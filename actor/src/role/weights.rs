@@ -18,7 +18,7 @@ pub trait WeightSource {
 }
 
 /// Weights over shared memory (the learner's host).
-pub struct ShmWeights(WeightsSubscriber);
+pub(crate) struct ShmWeights(WeightsSubscriber);
 
 impl WeightSource for ShmWeights {
     fn latest(&mut self) -> Option<(u64, Vec<u8>)> {
@@ -33,7 +33,7 @@ impl WeightSource for ShmWeights {
 type Slot = Arc<Mutex<Option<(u64, Vec<u8>)>>>;
 
 /// The newest weights a background WatchPolicy stream has received.
-pub struct GrpcWeights(Slot);
+pub(crate) struct GrpcWeights(Slot);
 
 impl WeightSource for GrpcWeights {
     fn latest(&mut self) -> Option<(u64, Vec<u8>)> {
@@ -44,7 +44,7 @@ impl WeightSource for GrpcWeights {
 impl GrpcWeights {
     /// Starts the stream on the link's runtime, from weights `have` = (incarnation, version)
     /// on; it reconnects until `cancel` fires.
-    pub fn start(link: &LearnerLink, have: (u32, u64), cancel: CancellationToken) -> Self {
+    pub(crate) fn start(link: &LearnerLink, have: (u32, u64), cancel: CancellationToken) -> Self {
         let slot = Arc::new(Mutex::new(None));
         let (url, id, s) = (link.url().to_string(), link.actor_id(), slot.clone());
         let creds = link.creds.clone();
@@ -60,7 +60,7 @@ impl GrpcWeights {
 
 /// The weights channel this actor should read: shared memory when `shm` and it opens, else
 /// the learner's stream.
-pub fn source(
+pub(crate) fn source(
     link: &LearnerLink,
     shm: bool,
     have: (u32, u64),
@@ -77,7 +77,7 @@ pub fn source(
 
 /// The policies an actor acts with, switched to newer weights between episodes.
 pub struct Policies {
-    pub current: PolicySet,
+    pub(crate) current: PolicySet,
     source: Box<dyn WeightSource>,
     /// The learner's run (HelloReply.run_id): weights of any other run are refused.
     run_id: String,

@@ -7,15 +7,15 @@ use crate::sim::world::JointState;
 
 /// One joint's command: eq. (1)'s q_d, q̇_d and τ_ff.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct JointCommand {
-    pub q_d: f32,
-    pub qd_d: f32,
-    pub tau_ff: f32,
+pub(crate) struct JointCommand {
+    pub(crate) q_d: f32,
+    pub(crate) qd_d: f32,
+    pub(crate) tau_ff: f32,
 }
 
 /// Eq. (1): τ = τ_ff + K_p (q_d − q) + K_d (q̇_d − q̇), then [`motor_limit`]; `strength`
 /// scales K_p and τ_max (a weaker or stronger motor, docs/METHOD.md §9; 1 = nominal).
-pub fn pd_torque(
+pub(crate) fn pd_torque(
     kp: f32,
     kd: f32,
     cmd: JointCommand,
@@ -32,7 +32,7 @@ pub fn pd_torque(
 /// envelope on (`tau_sat_ratio` > 0), at most τ_sat·(1 − |q̇|/q̇_max) in the direction of motion,
 /// τ_sat = `tau_sat_ratio`·τ_max. Braking torque (against the motion) is limited by τ_max alone.
 /// τ_max is the joint's effort limit times `strength`.
-pub fn motor_limit(tau: f32, qd: f32, joint: &JointSpec, tau_sat_ratio: f32, strength: f32) -> f32 {
+pub(crate) fn motor_limit(tau: f32, qd: f32, joint: &JointSpec, tau_sat_ratio: f32, strength: f32) -> f32 {
     let tau_max = joint.effort * strength;
     let mut lo = -tau_max;
     let mut hi = tau_max;
@@ -56,41 +56,41 @@ const FRICTION_RATE: f32 = 0.05;
 /// The gains of eq. (1) for the policy's joints and of the PD loop holding the hips, and the
 /// joints' own losses.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Actuator {
-    pub cfg: ActuatorConfig,
+pub(crate) struct Actuator {
+    pub(crate) cfg: ActuatorConfig,
     /// K_p and τ_max scale (docs/METHOD.md §9); 1 = nominal.
-    pub strength: f32,
+    pub(crate) strength: f32,
     /// Viscous damping, N·m·s/rad, and Coulomb friction, N·m, of every joint; 0 = nominal.
-    pub joint_damping: f32,
-    pub joint_friction: f32,
+    pub(crate) joint_damping: f32,
+    pub(crate) joint_friction: f32,
 }
 
 impl Actuator {
     /// The nominal actuator.
-    pub fn new(cfg: &ActuatorConfig) -> Self {
+    pub(crate) fn new(cfg: &ActuatorConfig) -> Self {
         Self { cfg: cfg.clone(), strength: 1.0, joint_damping: 0.0, joint_friction: 0.0 }
     }
 
     /// Torque of a policy-controlled thigh or calf joint.
-    pub fn joint(&self, cmd: JointCommand, s: JointState, joint: &JointSpec) -> f32 {
+    pub(crate) fn joint(&self, cmd: JointCommand, s: JointState, joint: &JointSpec) -> f32 {
         pd_torque(self.cfg.kp, self.cfg.kd, cmd, s, joint, self.cfg.tau_sat_ratio, self.strength)
     }
 
     /// Torque of a hip abduction joint, held at `q_hip` by PD (docs/METHOD.md §1).
-    pub fn hip(&self, q_hip: f32, s: JointState, joint: &JointSpec) -> f32 {
+    pub(crate) fn hip(&self, q_hip: f32, s: JointState, joint: &JointSpec) -> f32 {
         let cmd = JointCommand { q_d: q_hip, qd_d: 0.0, tau_ff: 0.0 };
         pd_torque(self.cfg.kp_hip, self.cfg.kd_hip, cmd, s, joint, self.cfg.tau_sat_ratio, self.strength)
     }
 
     /// The joint's own loss torque at rate `qd`: −b·q̇ − f·tanh(q̇ / 0.05 rad/s). It acts on the
     /// joint besides the motor and is not part of what the motor reports.
-    pub fn loss(&self, qd: f32) -> f32 {
+    pub(crate) fn loss(&self, qd: f32) -> f32 {
         -self.joint_damping * qd - self.joint_friction * (qd / FRICTION_RATE).tanh()
     }
 
     /// Every joint's torque, `[leg][hip, thigh, calf]`: eq. (1) with the group command for the
     /// thighs and calves (planar control: both legs of a pair get the same), PD for the hips.
-    pub fn torques(
+    pub(crate) fn torques(
         &self,
         model: &RobotModel,
         states: &[[JointState; 3]; 4],

@@ -2,7 +2,7 @@
 //! command (docs/METHOD.md §4). The observation and action layouts themselves are shared by
 //! every process and live in `tgpo_proto::spaces` (re-exported here).
 
-pub use tgpo_proto::spaces::{Action, Observation, WEIGHT_N};
+pub use tgpo_proto::spaces::{Action, Observation};
 
 use crate::config::{ActionMapping, TaskConfig};
 use crate::sim::robot::{Leg, RobotModel};
@@ -18,11 +18,11 @@ pub enum JointGroup {
 }
 
 impl JointGroup {
-    pub const ALL: [JointGroup; 4] =
+    pub(crate) const ALL: [JointGroup; 4] =
         [JointGroup::ForeThigh, JointGroup::ForeCalf, JointGroup::RearThigh, JointGroup::RearCalf];
 
     /// The two legs this group drives.
-    pub fn legs(self) -> [Leg; 2] {
+    pub(crate) fn legs(self) -> [Leg; 2] {
         match self {
             JointGroup::ForeThigh | JointGroup::ForeCalf => [Leg::FR, Leg::FL],
             JointGroup::RearThigh | JointGroup::RearCalf => [Leg::RR, Leg::RL],
@@ -30,7 +30,7 @@ impl JointGroup {
     }
 
     /// Index of the joint within a leg (1 thigh, 2 calf).
-    pub fn joint(self) -> usize {
+    pub(crate) fn joint(self) -> usize {
         match self {
             JointGroup::ForeThigh | JointGroup::RearThigh => 1,
             JointGroup::ForeCalf | JointGroup::RearCalf => 2,
@@ -38,7 +38,7 @@ impl JointGroup {
     }
 
     /// The group a leg's thigh (k = 1) or calf (k = 2) belongs to.
-    pub fn of(leg: Leg, k: usize) -> Option<JointGroup> {
+    pub(crate) fn of(leg: Leg, k: usize) -> Option<JointGroup> {
         match (leg.is_fore(), k) {
             (true, 1) => Some(JointGroup::ForeThigh),
             (true, 2) => Some(JointGroup::ForeCalf),
@@ -55,20 +55,20 @@ impl JointGroup {
 
 /// Per-group Table 1 limits and the mapping from the policy's [−1, 1] outputs (docs/METHOD.md §4).
 #[derive(Debug, Clone, PartialEq)]
-pub struct ActionMap {
-    pub mapping: ActionMapping,
-    pub lower: [f32; 4],
-    pub upper: [f32; 4],
-    pub qd_max: [f32; 4],
-    pub tau_max: [f32; 4],
-    pub stance: [f32; 4],
-    pub delta_q: f32,
-    pub s_v: f32,
-    pub s_tau: f32,
+pub(crate) struct ActionMap {
+    pub(crate) mapping: ActionMapping,
+    pub(crate) lower: [f32; 4],
+    pub(crate) upper: [f32; 4],
+    pub(crate) qd_max: [f32; 4],
+    pub(crate) tau_max: [f32; 4],
+    pub(crate) stance: [f32; 4],
+    pub(crate) delta_q: f32,
+    pub(crate) s_v: f32,
+    pub(crate) s_tau: f32,
 }
 
 impl ActionMap {
-    pub fn new(task: &TaskConfig, model: &RobotModel) -> Self {
+    pub(crate) fn new(task: &TaskConfig, model: &RobotModel) -> Self {
         let spec = |g: JointGroup| {
             let leg = &model.legs[crate::sim::world::leg_index(g.legs()[0])];
             leg.joints[g.joint()].clone()
@@ -90,12 +90,13 @@ impl ActionMap {
     }
 
     /// The stance command: q_d = the stance angles, no velocity or feed-forward torque.
-    pub fn stance(&self) -> Action {
+    pub(crate) fn stance(&self) -> Action {
         Action { q_d: self.stance, ..Action::default() }
     }
 
     /// Maps tanh-squashed outputs in [−1, 1] (clamped, NaN read as 0) onto eq. (1)'s command.
-    pub fn from_unit(&self, a: &[f32; Action::DIM]) -> Action {
+    #[expect(clippy::wrong_self_convention, reason = "the command from a unit action, DESIGN.md's name")]
+    pub(crate) fn from_unit(&self, a: &[f32; Action::DIM]) -> Action {
         let u = |i: usize| if a[i].is_nan() { 0.0 } else { a[i].clamp(-1.0, 1.0) };
         let mut out = Action::default();
         for g in 0..4 {

@@ -15,20 +15,20 @@ const PUSH_WINDOW_S: f32 = 0.5;
 pub struct Variation {
     pub friction: f32,
     pub contact_hz: f32,
-    pub contact_damping: f32,
-    pub restitution: f32,
+    pub(crate) contact_damping: f32,
+    pub(crate) restitution: f32,
     pub payload_kg: f32,
-    pub payload_x_m: f32,
+    pub(crate) payload_x_m: f32,
     pub motor_strength: f32,
     pub latency_steps: usize,
-    pub joint_damping: f32,
-    pub joint_friction: f32,
+    pub(crate) joint_damping: f32,
+    pub(crate) joint_friction: f32,
     pub pose_noise_rad: f32,
     pub height_noise_m: f32,
     pub push_ns: f32,
     /// The push's direction in the ground plane, rad from +x, and its control step.
-    pub push_dir_rad: f32,
-    pub push_step: usize,
+    pub(crate) push_dir_rad: f32,
+    pub(crate) push_step: usize,
 }
 
 impl Variation {
@@ -56,7 +56,7 @@ impl Variation {
 
     /// Every perturbation drawn uniformly from its `[perturb]` range (latency: a whole number
     /// of steps), and the push's direction and time.
-    pub fn sample(cfg: &Config, rng: &mut impl Rng) -> Self {
+    pub(crate) fn sample(cfg: &Config, rng: &mut impl Rng) -> Self {
         let mut v = Self::nominal(cfg);
         for s in cfg.perturb.specs() {
             let [lo, hi] = s.range;
@@ -88,7 +88,7 @@ impl Variation {
     }
 
     /// Sets one perturbation by its `[perturb]` name.
-    pub fn set(&mut self, name: &str, x: f32) -> Result<(), String> {
+    pub(crate) fn set(&mut self, name: &str, x: f32) -> Result<(), String> {
         match name {
             "friction" => self.friction = x,
             "contact_hz" => self.contact_hz = x,
@@ -114,7 +114,7 @@ impl Variation {
     }
 
     /// The world's contact and mass parameters.
-    pub fn physics(&self) -> Physics {
+    pub(crate) fn physics(&self) -> Physics {
         Physics {
             friction: self.friction,
             restitution: self.restitution,

@@ -16,26 +16,26 @@ use crate::sim::robot::{JointSpec, Leg, RobotModel};
 const GROUND_GROUP: Group = Group::GROUP_1;
 const ROBOT_GROUP: Group = Group::GROUP_2;
 /// A non-foot collider closer to the ground than this counts as touching it, m.
-pub const TOUCH_DISTANCE: Real = 1e-3;
+pub(crate) const TOUCH_DISTANCE: Real = 1e-3;
 
 /// The contact and mass parameters of one world: the nominal model (`Physics::nominal`) or an
 /// episode's perturbation of it (`crate::sim::variation`, docs/METHOD.md §9).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Physics {
+pub(crate) struct Physics {
     /// Coulomb friction of ground and robot (rapier averages the two; both get this).
-    pub friction: Real,
-    pub restitution: Real,
+    pub(crate) friction: Real,
+    pub(crate) restitution: Real,
     /// The ground contact's spring: natural frequency, Hz, and damping ratio.
-    pub contact_hz: Real,
-    pub contact_damping: Real,
+    pub(crate) contact_hz: Real,
+    pub(crate) contact_damping: Real,
     /// Extra mass on the trunk, kg, at this x offset from the trunk's COM, m.
-    pub payload_kg: Real,
-    pub payload_x_m: Real,
+    pub(crate) payload_kg: Real,
+    pub(crate) payload_x_m: Real,
 }
 
 impl Physics {
     /// The config's world: `sim.friction`, no restitution, rapier's default contacts, no payload.
-    pub fn nominal(cfg: &SimConfig) -> Self {
+    pub(crate) fn nominal(cfg: &SimConfig) -> Self {
         let p = IntegrationParameters::default();
         Self {
             friction: cfg.friction,
@@ -90,9 +90,9 @@ pub enum SolidShape {
 /// `actor eval --gif` and the dashboard's player draw).
 #[derive(Debug, Clone)]
 pub struct Moment {
-    pub solids: Vec<Solid>,
+    pub(crate) solids: Vec<Solid>,
     /// The acting phase; `None` once the episode is over.
-    pub phase: Option<tgpo_proto::spaces::Phase>,
+    pub(crate) phase: Option<tgpo_proto::spaces::Phase>,
 }
 
 /// One robot collider where it is now.
@@ -122,7 +122,7 @@ impl Sim {
     }
 
     /// Builds a new world with the given contact and mass parameters.
-    pub fn with_physics(model: &RobotModel, cfg: &SimConfig, pose: &RobotPose, ph: &Physics) -> Self {
+    pub(crate) fn with_physics(model: &RobotModel, cfg: &SimConfig, pose: &RobotPose, ph: &Physics) -> Self {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::new(0.0, 0.0, -cfg.gravity);
         let ip = &mut world.integration_parameters;
@@ -199,10 +199,6 @@ impl Sim {
         }
     }
 
-    pub fn dt(&self) -> Real {
-        self.dt
-    }
-
     /// Total mass of all bodies in the world, kg, as the physics engine sees it (rapier fills
     /// in mass properties at the first step).
     pub fn total_mass(&self) -> Real {
@@ -257,12 +253,8 @@ impl Sim {
         self.world.bodies[self.trunk].linvel()
     }
 
-    pub fn trunk_pose(&self) -> Pose {
-        *self.world.bodies[self.trunk].position()
-    }
-
     /// Trunk pitch, rad, positive nose up: the elevation of the trunk's forward axis.
-    pub fn pitch(&self) -> Real {
+    pub(crate) fn pitch(&self) -> Real {
         let f = *self.world.bodies[self.trunk].rotation() * Vector::X;
         f.z.atan2((f.x * f.x + f.y * f.y).sqrt())
     }
@@ -300,7 +292,7 @@ impl Sim {
 
     /// The first body part other than the four feet that touches the ground, by name
     /// (`trunk`, `FR_hip`, `FR_thigh`, `FR_calf`, …): a contact point closer than
-    /// [`TOUCH_DISTANCE`] or carrying load (speculative contacts further away do not count).
+    /// `TOUCH_DISTANCE` or carrying load (speculative contacts further away do not count).
     ///
     /// The calf's box runs to its foot sphere's centre, so its end lies inside the sphere; a
     /// calf contact point inside its own foot's sphere is the foot's (docs/METHOD.md §5). On
@@ -379,7 +371,7 @@ impl Sim {
     }
 
     /// World position of a leg's joint (`k`: 0 hip, 1 thigh, 2 calf/knee).
-    pub fn joint_position(&self, leg: Leg, k: usize) -> Vector {
+    pub(crate) fn joint_position(&self, leg: Leg, k: usize) -> Vector {
         let l = leg_index(leg);
         let parent = &self.world.bodies[self.legs[l].bodies[k]];
         parent.position().transform_point(self.joints[l][k].origin)
@@ -426,12 +418,12 @@ impl Sim {
     }
 }
 
-pub fn leg_index(leg: Leg) -> usize {
+pub(crate) fn leg_index(leg: Leg) -> usize {
     Leg::ALL.iter().position(|l| *l == leg).expect("Leg::ALL lists every leg")
 }
 
 /// Link poses from the trunk pose and the joint angles (forward kinematics).
-pub fn link_poses(model: &RobotModel, pose: &RobotPose) -> [[Pose; 3]; 4] {
+pub(crate) fn link_poses(model: &RobotModel, pose: &RobotPose) -> [[Pose; 3]; 4] {
     std::array::from_fn(|l| {
         let spec = &model.legs[l];
         let mut parent = pose.trunk;
@@ -448,7 +440,7 @@ pub fn link_poses(model: &RobotModel, pose: &RobotPose) -> [[Pose; 3]; 4] {
 
 /// Lowest point of the feet, relative to the trunk frame origin's height, for a level trunk at
 /// z = 0 with joint angles `q`: the trunk height that puts the feet on the ground is minus this.
-pub fn foot_bottom(model: &RobotModel, q: &[[Real; 3]; 4]) -> Real {
+pub(crate) fn foot_bottom(model: &RobotModel, q: &[[Real; 3]; 4]) -> Real {
     let pose = RobotPose { trunk: Pose::IDENTITY, q: *q };
     let links = link_poses(model, &pose);
     (0..4)

@@ -9,7 +9,7 @@ use crate::task::env::{Episode, Transition};
 /// Transition t becomes (o_t, a_t, Σ_{k<m} γᵏ r_{t+k}, o_{t+m}, d_{t+m−1}), with m = min(n,
 /// steps to the phase's end): a window that reaches the end ends as the phase does. n ≤ 1
 /// leaves the transitions as they are. Each keeps its own reward terms (its first step's).
-pub fn phase(transitions: &[Transition], n: usize, gamma: f32) -> Vec<Transition> {
+pub(crate) fn phase(transitions: &[Transition], n: usize, gamma: f32) -> Vec<Transition> {
     if n <= 1 {
         return transitions.to_vec();
     }
@@ -39,7 +39,7 @@ pub fn phase(transitions: &[Transition], n: usize, gamma: f32) -> Vec<Transition
 
 /// The episode's transitions as the replay stores them: both phases through [`phase`] with
 /// their own discounts (`sac.gamma`, `sac.gamma_fl`).
-pub fn episode(ep: &Episode, sac: &SacConfig) -> Episode {
+pub(crate) fn episode(ep: &Episode, sac: &SacConfig) -> Episode {
     Episode {
         take_off: phase(&ep.take_off, sac.n_step, sac.gamma as f32),
         flight_landing: phase(&ep.flight_landing, sac.n_step, sac.gamma_fl as f32),

@@ -27,26 +27,26 @@ pub fn ballistic_velocity(x_d: f32, z_d: f32, g: f32) -> Point {
 
 /// Tracking errors and torques of one control step, per joint group (absolute values).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct TrajErrors {
+pub(crate) struct TrajErrors {
     /// |q_d − q|, rad.
-    pub q: [f32; 4],
+    pub(crate) q: [f32; 4],
     /// |q̇_d − q̇|, rad/s.
-    pub qd: [f32; 4],
+    pub(crate) qd: [f32; 4],
     /// |τ|, N·m.
-    pub tau: [f32; 4],
+    pub(crate) tau: [f32; 4],
 }
 
 /// Normalizers of [`r_traj`] (docs/METHOD.md §6A.1): joint range, q̇_max, τ_max per group.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TrajNorm {
-    pub range: [f32; 4],
-    pub qd_max: [f32; 4],
-    pub tau_max: [f32; 4],
+pub(crate) struct TrajNorm {
+    pub(crate) range: [f32; 4],
+    pub(crate) qd_max: [f32; 4],
+    pub(crate) tau_max: [f32; 4],
 }
 
 /// Eq. (13): r_traj = −(ε_q Σ|q_d − q| + ε_q̇ Σ|q̇_d − q̇| + ε_τ Σ|τ|) over the four groups;
 /// with `norm`, each error is divided by its group's range, velocity limit or τ_max.
-pub fn r_traj(e: &TrajErrors, eps_q: f32, eps_qd: f32, eps_tau: f32, norm: Option<&TrajNorm>) -> f32 {
+pub(crate) fn r_traj(e: &TrajErrors, eps_q: f32, eps_qd: f32, eps_tau: f32, norm: Option<&TrajNorm>) -> f32 {
     let mut sum = 0.0;
     for g in 0..4 {
         let (nq, nqd, ntau) = match norm {
@@ -59,7 +59,7 @@ pub fn r_traj(e: &TrajErrors, eps_q: f32, eps_qd: f32, eps_tau: f32, norm: Optio
 }
 
 /// 0 inside [lo, hi], else minus the distance to the interval.
-pub fn interval_penalty(v: f32, lo: f32, hi: f32) -> f32 {
+pub(crate) fn interval_penalty(v: f32, lo: f32, hi: f32) -> f32 {
     if v < lo {
         v - lo
     } else if v > hi {
@@ -77,28 +77,28 @@ fn in_unit(rad: f32, unit: AngleUnit) -> f32 {
 }
 
 /// The pitch interval of eq. (14) at lift-off, degrees.
-pub const PHI_TF_DEG: [f32; 2] = [20.0, 50.0];
+pub(crate) const PHI_TF_DEG: [f32; 2] = [20.0, 50.0];
 /// The pitch interval of eq. (17) at touch-down, degrees.
-pub const PHI_FL_DEG: [f32; 2] = [-10.0, 20.0];
+pub(crate) const PHI_FL_DEG: [f32; 2] = [-10.0, 20.0];
 
 /// Eq. (14): 0 if the lift-off pitch is inside [20°, 50°], else minus the distance, in `unit`.
-pub fn r_phi_tf(pitch_rad: f32, unit: AngleUnit) -> f32 {
+pub(crate) fn r_phi_tf(pitch_rad: f32, unit: AngleUnit) -> f32 {
     let [lo, hi] = PHI_TF_DEG.map(|d| in_unit(d.to_radians(), unit));
     interval_penalty(in_unit(pitch_rad, unit), lo, hi)
 }
 
 /// Eq. (17): 0 if the touch-down pitch is inside [−10°, 20°], else minus the distance.
-pub fn r_phi_fl(pitch_rad: f32, unit: AngleUnit) -> f32 {
+pub(crate) fn r_phi_fl(pitch_rad: f32, unit: AngleUnit) -> f32 {
     let [lo, hi] = PHI_FL_DEG.map(|d| in_unit(d.to_radians(), unit));
     interval_penalty(in_unit(pitch_rad, unit), lo, hi)
 }
 
 /// Margin of eq. (15): the COM should lie 0.1 m inside the span of the legs' joints.
-pub const COMX_MARGIN: f32 = 0.1;
+pub(crate) const COMX_MARGIN: f32 = 0.1;
 
 /// Eq. (15): 0 if x̄_r + 0.1 ≤ x ≤ x̄_f − 0.1, else minus the distance; `−empty_penalty` when the
 /// interval is empty (tumble, crossed legs).
-pub fn r_comx(x: f32, xbar_r: f32, xbar_f: f32, empty_penalty: f32) -> f32 {
+pub(crate) fn r_comx(x: f32, xbar_r: f32, xbar_f: f32, empty_penalty: f32) -> f32 {
     let (lo, hi) = (xbar_r + COMX_MARGIN, xbar_f - COMX_MARGIN);
     if lo > hi {
         return -empty_penalty;
@@ -107,13 +107,8 @@ pub fn r_comx(x: f32, xbar_r: f32, xbar_f: f32, empty_penalty: f32) -> f32 {
 }
 
 /// Eq. (16): r_comz = −|z − z_s| at touch-down.
-pub fn r_comz(z: f32, z_s: f32) -> f32 {
+pub(crate) fn r_comz(z: f32, z_s: f32) -> f32 {
     -(z - z_s).abs()
-}
-
-/// Eq. (22): r_c = clip(L_o + L_a, 0, r_cmax).
-pub fn r_c(l_o: f32, l_a: f32, r_cmax: f32) -> f32 {
-    (l_o + l_a).clamp(0.0, r_cmax)
 }
 
 /// Eq. (23): λ = angle(p_d − p_i, p_d − p_{i−1}) / π ∈ [0, 1]. 1 when there is no previous
@@ -133,7 +128,7 @@ pub fn lambda_guide(p_d: Point, p_i: Point, p_prev: Option<Point>) -> f32 {
 /// p_{i−1} for eq. (23) when targets change between episodes (docs/METHOD.md §10): the previous
 /// jump p_{i−1}, moved with its own target onto this episode's `p_d`, so that λ compares the two
 /// episodes' errors p_d − p. With the same target it is p_{i−1} itself.
-pub fn previous_on_target(prev: Option<(Point, Point)>, p_d: Point) -> Option<Point> {
+pub(crate) fn previous_on_target(prev: Option<(Point, Point)>, p_d: Point) -> Option<Point> {
     prev.map(|(p, d)| if d == p_d { p } else { [p[0] + p_d[0] - d[0], p[1] + p_d[1] - d[1]] })
 }
 
@@ -279,9 +274,6 @@ mod tests {
         assert_eq!(r_comx(0.0, 0.05, 0.1, 1.0), -1.0);
         assert!((r_comz(0.30, 0.35) + 0.05).abs() < EPS);
         assert!((r_comz(0.40, 0.35) + 0.05).abs() < EPS);
-        assert_eq!(r_c(30.0, 90.0, 100.0), 100.0);
-        assert_eq!(r_c(-1.0, 0.5, 100.0), 0.0);
-        assert_eq!(r_c(1.0, 2.0, 100.0), 3.0);
     }
 
     #[test]

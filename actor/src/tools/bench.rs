@@ -15,17 +15,17 @@ use crate::task::env::JumpEnv;
 /// The figures `actor bench` prints.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
-    pub physics_steps_per_s: f64,
-    pub env_steps_per_s: f64,
-    pub episodes_per_s: f64,
-    pub resets_per_s: f64,
-    pub env_steps: u64,
-    pub episodes: u64,
-    pub seconds: f64,
-    pub substeps: usize,
-    pub solver_iterations: usize,
-    pub pgs_iterations: usize,
-    pub peak_rss_bytes: u64,
+    pub(crate) physics_steps_per_s: f64,
+    pub(crate) env_steps_per_s: f64,
+    pub(crate) episodes_per_s: f64,
+    pub(crate) resets_per_s: f64,
+    pub(crate) env_steps: u64,
+    pub(crate) episodes: u64,
+    pub(crate) seconds: f64,
+    pub(crate) substeps: usize,
+    pub(crate) solver_iterations: usize,
+    pub(crate) pgs_iterations: usize,
+    pub(crate) peak_rss_bytes: u64,
 }
 
 /// Steps one environment with uniform random actions for about `seconds`, on the nominal

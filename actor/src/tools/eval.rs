@@ -40,17 +40,17 @@ pub struct EvalOptions {
 pub struct JumpRecord {
     pub seed: u64,
     /// The jump's target (x_d, z_d), m.
-    pub target: [f32; 2],
+    pub(crate) target: [f32; 2],
     /// x_i, m: the flight as measured from lift-off, landed or not (`EpisodeSummary::flight`).
     pub displacement_m: f32,
     /// z_i: COM height above stance, m.
     pub height_m: f32,
-    pub lift_off_pitch_deg: Option<f32>,
-    pub landing_pitch_deg: Option<f32>,
+    pub(crate) lift_off_pitch_deg: Option<f32>,
+    pub(crate) landing_pitch_deg: Option<f32>,
     /// The deepest any foot sank below the ground's surface during the episode, m (`Sim::foot_sink`,
     /// once per control step).
-    pub foot_sink_m: f32,
-    pub success: bool,
+    pub(crate) foot_sink_m: f32,
+    pub(crate) success: bool,
     /// Why it failed (which body touched, the pitch reached, no lift-off, no touch-down).
     pub failure: Option<String>,
     /// The failure's kind (`Failure::kind`), for counting.
@@ -60,18 +60,18 @@ pub struct JumpRecord {
     #[serde(skip)]
     pub touched: Option<String>,
     #[serde(skip)]
-    pub com: Vec<(f32, f32)>,
+    pub(crate) com: Vec<(f32, f32)>,
     #[serde(skip)]
-    pub pitch_deg: Vec<f32>,
+    pub(crate) pitch_deg: Vec<f32>,
 }
 
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalReport {
     pub policy_version: u64,
     pub mean_displacement_m: f32,
-    pub std_displacement_m: f32,
+    pub(crate) std_displacement_m: f32,
     pub mean_height_m: f32,
-    pub std_height_m: f32,
+    pub(crate) std_height_m: f32,
     pub success_rate: f32,
     /// The mean over jumps of each jump's deepest foot sink, m.
     pub mean_foot_sink_m: f32,
@@ -83,13 +83,13 @@ pub struct EvalReport {
 }
 
 /// Side-view segments of one moment: trunk and the two left legs, (x, z) pairs.
-pub type Frame = Vec<[(f32, f32); 2]>;
+pub(crate) type Frame = Vec<[(f32, f32); 2]>;
 
 /// What was recorded of the first jump, every control step.
 #[derive(Debug, Clone, Default)]
 pub struct Recording {
     /// Side-view stick figures (`frames.svg`).
-    pub frames: Vec<Frame>,
+    pub(crate) frames: Vec<Frame>,
     /// The colliders where they were (`jump.gif`).
     pub moments: Vec<Moment>,
 }
@@ -210,7 +210,7 @@ pub fn evaluate_perturbed(
 
 impl EvalReport {
     /// The figures of `jumps` made by policy `policy_version`.
-    pub fn of(policy_version: u64, jumps: Vec<JumpRecord>) -> Self {
+    pub(crate) fn of(policy_version: u64, jumps: Vec<JumpRecord>) -> Self {
         let (md, sd) = mean_std(&jumps.iter().map(|r| r.displacement_m).collect::<Vec<_>>());
         let (mh, sh) = mean_std(&jumps.iter().map(|r| r.height_m).collect::<Vec<_>>());
         let success_rate = jumps.iter().filter(|r| r.success).count() as f32 / jumps.len().max(1) as f32;
@@ -314,7 +314,7 @@ fn plot_lines(
 }
 
 /// Writes table.md, table.json, com.svg (Fig. 13), pitch.svg (Fig. 14), frames.svg (Fig. 12).
-pub fn write(report: &EvalReport, frames: &[Frame], out: &Path) -> anyhow::Result<()> {
+pub(crate) fn write(report: &EvalReport, frames: &[Frame], out: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(out)?;
     std::fs::write(out.join("table.md"), table_markdown(report))?;
     std::fs::write(out.join("table.json"), serde_json::to_string_pretty(report)?)?;

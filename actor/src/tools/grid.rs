@@ -20,28 +20,28 @@ const MET_SUCCESS: f32 = 0.9;
 /// One commanded target and what its test jumps did.
 #[derive(Debug, Clone, Serialize)]
 pub struct GridTarget {
-    pub x_d: f32,
-    pub z_d: f32,
+    pub(crate) x_d: f32,
+    pub(crate) z_d: f32,
     /// Means over the target's jumps: x_i (the flight from lift-off) and z_i (height above
     /// stance), m, as `actor eval` measures them.
-    pub mean_x_i: f32,
-    pub mean_z_i: f32,
+    pub(crate) mean_x_i: f32,
+    pub(crate) mean_z_i: f32,
     /// Means of |x_i − x_d| and |z_i − z_d| over the jumps, m.
-    pub mean_abs_error_x_m: f32,
-    pub mean_abs_error_z_m: f32,
+    pub(crate) mean_abs_error_x_m: f32,
+    pub(crate) mean_abs_error_z_m: f32,
     /// Landed and standing, the share of the jumps.
-    pub success: f32,
-    pub jumps: usize,
+    pub(crate) success: f32,
+    pub(crate) jumps: usize,
 }
 
 #[derive(Debug, Clone, Serialize)]
 pub struct GridReport {
     pub policy_version: u64,
     /// Whether the policy reads the target (a fixed-target policy is measured all the same).
-    pub target_conditioned: bool,
-    pub grid: usize,
-    pub jumps_per_target: usize,
-    pub seed: u64,
+    pub(crate) target_conditioned: bool,
+    pub(crate) grid: usize,
+    pub(crate) jumps_per_target: usize,
+    pub(crate) seed: u64,
     /// Over every jump of every target.
     pub mean_abs_error_x_m: f32,
     pub mean_abs_error_z_m: f32,
@@ -58,7 +58,7 @@ fn spaced([lo, hi]: [f32; 2], n: usize) -> Vec<f32> {
 }
 
 /// The grid's targets, x_d-major: an n × n grid over the config's ranges.
-pub fn targets(cfg: &Config, n: usize) -> Vec<Point> {
+pub(crate) fn targets(cfg: &Config, n: usize) -> Vec<Point> {
     let t = &cfg.task;
     let zs = spaced(t.z_d_range, n);
     spaced(t.x_d_range, n).into_iter().flat_map(|x| zs.iter().map(move |z| [x, *z])).collect()

@@ -16,23 +16,23 @@ use tgpo_proto::policy::PolicySet;
 #[derive(Debug, Clone, Serialize)]
 pub struct Level {
     /// The perturbation's value; none for the nominal model.
-    pub value: Option<f32>,
-    pub mean_displacement_m: f32,
-    pub mean_height_m: f32,
+    pub(crate) value: Option<f32>,
+    pub(crate) mean_displacement_m: f32,
+    pub(crate) mean_height_m: f32,
     pub success_rate: f32,
     /// The mean of each jump's deepest foot sink below the ground's surface, m.
-    pub mean_foot_sink_m: f32,
+    pub(crate) mean_foot_sink_m: f32,
     /// Failed jumps by cause.
-    pub failures: BTreeMap<&'static str, usize>,
+    pub(crate) failures: BTreeMap<&'static str, usize>,
     /// The `contact` failures by the body that touched.
-    pub touched: BTreeMap<String, usize>,
+    pub(crate) touched: BTreeMap<String, usize>,
 }
 
 /// Every perturbation's levels, the nominal model, and the means over all perturbed jumps.
 #[derive(Debug, Clone, Serialize)]
 pub struct PerturbReport {
-    pub policy_version: u64,
-    pub jumps_per_level: usize,
+    pub(crate) policy_version: u64,
+    pub(crate) jumps_per_level: usize,
     pub nominal: Level,
     pub perturbations: BTreeMap<String, Vec<Level>>,
     /// Over every perturbed jump (all perturbations and levels).
@@ -54,7 +54,7 @@ fn level(value: Option<f32>, r: &EvalReport) -> Level {
 }
 
 /// The perturbations `which` names: one of `[perturb]`'s, or `all`.
-pub fn selected(which: &str) -> anyhow::Result<Vec<&'static str>> {
+pub(crate) fn selected(which: &str) -> anyhow::Result<Vec<&'static str>> {
     if which == "all" {
         return Ok(PerturbConfig::NAMES.to_vec());
     }
@@ -67,7 +67,7 @@ pub fn selected(which: &str) -> anyhow::Result<Vec<&'static str>> {
 }
 
 /// The low end, middle and high end of a range (whole steps for the latency).
-pub fn levels(name: &str, [lo, hi]: [f32; 2]) -> Vec<f32> {
+pub(crate) fn levels(name: &str, [lo, hi]: [f32; 2]) -> Vec<f32> {
     let mut v = vec![lo, 0.5 * (lo + hi), hi];
     if name == "latency_steps" {
         v.iter_mut().for_each(|x| *x = x.round());
@@ -137,7 +137,7 @@ fn causes(l: &Level) -> String {
         .join(", ")
 }
 
-pub fn table_markdown(r: &PerturbReport) -> String {
+pub(crate) fn table_markdown(r: &PerturbReport) -> String {
     let mut s = format!(
         "Test jumps of policy version {} under each perturbation (docs/METHOD.md §9), {} jumps per \
          level, the rest nominal.\n\n| perturbation | value | x_i (m) | z_i (m) | deepest foot sink | success | failures |\n|---|---|---|---|---|---|---|\n",

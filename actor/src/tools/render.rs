@@ -203,34 +203,50 @@ fn on_ground(p: V3, l: V3) -> V3 {
 
 /// What the animation marks on the ground: the start and the target line, x in m.
 #[derive(Debug, Clone, Copy)]
-pub struct Marks {
-    pub start_x: f32,
-    pub target_x: f32,
+pub(crate) struct Marks {
+    pub(crate) start_x: f32,
+    pub(crate) target_x: f32,
 }
 
+/// One frame: the ground, the shadows, the trunk's path so far (`trail`), the robot, and the
+/// timeline at `progress` (0..1) through the episode.
 fn draw(m: &Moment, view: &View, marks: Marks, trail: &[V3], progress: f32) -> anyhow::Result<Pixmap> {
     let mut px = Pixmap::new(W, H).context("image size")?;
     px.fill(tiny_skia::Color::from_rgba8(SKY[0], SKY[1], SKY[2], 255));
-    // The ground: a patch around the jump with a 0.1 m grid, the start and the target.
+    draw_ground(&mut px, view, marks);
+    let l = norm(TO_LIGHT);
+    draw_shadows(&mut px, m, view, l)?;
+    // The trunk's path so far.
+    for w in trail.windows(2) {
+        line(&mut px, view.project(w[0]), view.project(w[1]), [90, 120, 170], 1.2);
+    }
+    draw_solids(&mut px, m, view, l);
+    draw_timeline(&mut px, m.phase, progress);
+    Ok(px)
+}
+
+/// The ground: a patch around the jump with a 0.1 m grid, the start and the target.
+fn draw_ground(px: &mut Pixmap, view: &View, marks: Marks) {
     let (x0, x1) = (marks.start_x - 0.8, marks.target_x + 0.9);
     let (y0, y1) = (-0.6f32, 0.6f32);
     let g = |x: f32, y: f32| view.project([x, y, 0.0]);
-    fill(&mut px, &[g(x0, y0), g(x1, y0), g(x1, y1), g(x0, y1)], GROUND, 255);
+    fill(px, &[g(x0, y0), g(x1, y0), g(x1, y1), g(x0, y1)], GROUND, 255);
     let mut x = (x0 * 10.0).ceil() / 10.0;
     while x <= x1 {
-        line(&mut px, g(x, y0), g(x, y1), GRID, 0.7);
+        line(px, g(x, y0), g(x, y1), GRID, 0.7);
         x += 0.1;
     }
     let mut y = y0;
     while y <= y1 + 1e-4 {
-        line(&mut px, g(x0, y), g(x1, y), GRID, 0.7);
+        line(px, g(x0, y), g(x1, y), GRID, 0.7);
         y += 0.1;
     }
-    line(&mut px, g(marks.start_x, y0), g(marks.start_x, y1), [120, 120, 120], 1.5);
-    line(&mut px, g(marks.target_x, y0), g(marks.target_x, y1), TARGET, 2.0);
+    line(px, g(marks.start_x, y0), g(marks.start_x, y1), [120, 120, 120], 1.5);
+    line(px, g(marks.target_x, y0), g(marks.target_x, y1), TARGET, 2.0);
+}
 
-    // Shadows, one layer so that overlaps do not darken twice.
-    let l = norm(TO_LIGHT);
+/// Shadows along the light `l`, one layer so that overlaps do not darken twice.
+fn draw_shadows(px: &mut Pixmap, m: &Moment, view: &View, l: V3) -> anyhow::Result<()> {
     let mut shadow = Pixmap::new(W, H).context("image size")?;
     for s in &m.solids {
         for f in faces(s) {
@@ -255,13 +271,11 @@ fn draw(m: &Moment, view: &View, marks: Marks, trail: &[V3], progress: f32) -> a
         Transform::identity(),
         None,
     );
+    Ok(())
+}
 
-    // The trunk's path so far.
-    for w in trail.windows(2) {
-        line(&mut px, view.project(w[0]), view.project(w[1]), [90, 120, 170], 1.2);
-    }
-
-    // Faces that look at the camera and the balls, far to near, lit by the light.
+/// Faces that look at the camera and the balls, far to near, lit by the light `l`.
+fn draw_solids(px: &mut Pixmap, m: &Moment, view: &View, l: V3) {
     enum Item {
         Face(Face),
         Ball(V3, f32, [u8; 3]),
@@ -285,7 +299,7 @@ fn draw(m: &Moment, view: &View, marks: Marks, trail: &[V3], progress: f32) -> a
             Item::Face(f) => {
                 let light = 0.38 + 0.62 * dot(f.normal, l).max(0.0);
                 let pts: Vec<(f32, f32)> = f.pts.iter().map(|p| view.project(*p)).collect();
-                fill(&mut px, &pts, shade(f.color, light), 255);
+                fill(px, &pts, shade(f.color, light), 255);
                 if let Some(path) = polygon(&pts) {
                     let stroke = Stroke { width: 0.6, ..Stroke::default() };
                     px.stroke_path(
@@ -299,9 +313,9 @@ fn draw(m: &Moment, view: &View, marks: Marks, trail: &[V3], progress: f32) -> a
             }
             Item::Ball(c, r, rgb) => {
                 let p = view.project(c);
-                disc(&mut px, p, r * SCALE, rgb, 255);
+                disc(px, p, r * SCALE, rgb, 255);
                 disc(
-                    &mut px,
+                    px,
                     (p.0 - 0.3 * r * SCALE, p.1 - 0.3 * r * SCALE),
                     0.4 * r * SCALE,
                     shade(rgb, 2.2),
@@ -310,18 +324,19 @@ fn draw(m: &Moment, view: &View, marks: Marks, trail: &[V3], progress: f32) -> a
             }
         }
     }
+}
 
-    // The timeline: how far through the episode, coloured by the acting phase.
+/// The timeline: how far through the episode, coloured by the acting phase.
+fn draw_timeline(px: &mut Pixmap, phase: Option<Phase>, progress: f32) {
     let (bx, by, bw, bh) = (20.0, H as f32 - 14.0, W as f32 - 40.0, 6.0);
-    fill(&mut px, &[(bx, by), (bx + bw, by), (bx + bw, by + bh), (bx, by + bh)], [205, 208, 214], 255);
-    let phase_rgb = match m.phase {
+    fill(px, &[(bx, by), (bx + bw, by), (bx + bw, by + bh), (bx, by + bh)], [205, 208, 214], 255);
+    let phase_rgb = match phase {
         Some(Phase::TakeOff) => TAKE_OFF,
         Some(Phase::FlightLanding) => FLIGHT_LANDING,
         None => [120, 120, 120],
     };
     let fw = bw * progress.clamp(0.0, 1.0);
-    fill(&mut px, &[(bx, by), (bx + fw, by), (bx + fw, by + bh), (bx, by + bh)], phase_rgb, 255);
-    Ok(px)
+    fill(px, &[(bx, by), (bx + fw, by), (bx + fw, by + bh), (bx, by + bh)], phase_rgb, 255);
 }
 
 /// The camera looks at the middle of the trunk's path, 0.45 m up.
@@ -346,7 +361,12 @@ pub fn write_gif(moments: &[Moment], cfg: &Config, out: &Path) -> anyhow::Result
     write_jump(moments, marks, &out.join("jump.gif"), &out.join("jump.png"))
 }
 
-pub fn write_jump(moments: &[Moment], marks: Marks, gif_path: &Path, png_path: &Path) -> anyhow::Result<()> {
+pub(crate) fn write_jump(
+    moments: &[Moment],
+    marks: Marks,
+    gif_path: &Path,
+    png_path: &Path,
+) -> anyhow::Result<()> {
     anyhow::ensure!(!moments.is_empty(), "no moments to draw");
     let view = view_for(moments);
     let trunk = |m: &Moment| m.solids.iter().find(|s| s.trunk).map(|s| v3(s.pose.translation));
@@ -384,7 +404,7 @@ pub fn write_jump(moments: &[Moment], marks: Marks, gif_path: &Path, png_path: &
 /// The moments as JSON for the dashboard's player (`learner` web page, `actor view`): the
 /// solids once (`shape` box/cylinder/ball with its sizes, `part` trunk/leg/foot), then per
 /// moment the phase and each solid's pose `[x, y, z, qx, qy, qz, qw]`.
-pub fn moments_json(moments: &[Moment], control_dt: f32) -> serde_json::Value {
+pub(crate) fn moments_json(moments: &[Moment], control_dt: f32) -> serde_json::Value {
     use serde_json::json;
     let solids: Vec<serde_json::Value> = moments
         .first()
@@ -429,7 +449,7 @@ pub fn moments_json(moments: &[Moment], control_dt: f32) -> serde_json::Value {
 
 /// One mean-action test jump of `policies` from `seed`, as the player's JSON
 /// ([`moments_json`] with the jump's figures and the target).
-pub fn jump_json(
+pub(crate) fn jump_json(
     policies: &tgpo_proto::policy::PolicySet,
     cfg: &Config,
     seed: u64,

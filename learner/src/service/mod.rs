@@ -189,7 +189,7 @@ fn finish(
     while Instant::now() < deadline && shared.actors.not_told(5.0) > 0 {
         std::thread::sleep(Duration::from_millis(20));
     }
-    lock(&actors).wait_or_kill(deadline)?;
+    lock(actors).wait_or_kill(deadline)?;
     // Then the final state: the weights as trained, the tables (closed above: an insert still
     // in flight is refused, not half-stored), one checkpoint of all of it.
     trainer.publish()?;

@@ -48,9 +48,9 @@ pub(crate) fn progress_loop(
         );
         progress.update(shared.counters.episodes(), &msg);
         shared.actors.drop_silent(t.actor_timeout_s);
-        let restarted = lock(&local).restart_dead(stopping);
+        let restarted = lock(local).restart_dead(stopping);
         shared.counters.local_actors_restarted(restarted as usize);
-        match window.as_ref().map(|b| lock(&b).offer_window(shared)) {
+        match window.as_ref().map(|b| lock(b).offer_window(shared)) {
             Some(Ok(Some(score))) => {
                 info!(score, "best policy so far ({})", run_dir.paths.best_policy().display())
             }

@@ -111,7 +111,7 @@ impl RunDir {
 
     /// Appends one line (its fields, comma-separated, already formatted) to a log.
     fn append(log: &Mutex<BufWriter<File>>, lines: impl IntoIterator<Item = String>) {
-        let mut w = lock(&log);
+        let mut w = lock(log);
         for l in lines {
             let _ = writeln!(w, "{l}");
         }

@@ -5,7 +5,7 @@
 //! actions onto eq. (1)'s command (§4) and the phase switch are written beside the graphs, in
 //! `policy.json`, with one test jump's observations and actions (`jump.json`) to check a port.
 
-pub mod proto;
+pub(crate) mod proto;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -26,8 +26,8 @@ use proto::{
 };
 
 /// ONNX IR version 8 and the default domain's opset 13 (onnxruntime ≥ 1.8 reads both).
-pub const IR_VERSION: i64 = 8;
-pub const OPSET: i64 = 13;
+pub(crate) const IR_VERSION: i64 = 8;
+pub(crate) const OPSET: i64 = 13;
 
 fn tensor_f32(name: &str, dims: &[usize], data: &[f32]) -> Tensor {
     Tensor {
@@ -77,7 +77,7 @@ fn matrix(name: &str, cols: usize, doc: &str) -> ValueInfo {
 
 /// One phase's mean-action graph: Mul (the observation scale), then Gemm (+ Relu between
 /// layers) per layer, the first 12 outputs (μ) sliced off, Tanh.
-pub fn policy_graph(net: &PolicyNet, phase: Phase, version: u64) -> Model {
+pub(crate) fn policy_graph(net: &PolicyNet, phase: Phase, version: u64) -> Model {
     let n = net.inputs();
     let names = Observation::NAMES[..n].join(",");
     let mut init = vec![tensor_f32("obs_scale", &[n], &Observation::SCALE[..n])];
