@@ -6,7 +6,6 @@ use std::sync::Arc;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-use tgpo_actor::role::sink::TransportChoice;
 use tgpo_actor::role::train::ActorOptions;
 use tgpo_actor::sim::robot::RobotModel;
 use tgpo_proto::config::Config;
@@ -24,8 +23,9 @@ struct Cli {
     #[arg(long, default_value_t = 1)]
     envs: usize,
     /// How transitions reach the replay.
-    #[arg(long, value_enum, default_value_t = TransportChoice::Auto)]
-    transport: TransportChoice,
+    /// auto (shared memory when the replay is on this host), shm or grpc.
+    #[arg(long, default_value = "auto")]
+    transport: tgpo_proto::transport::Transport,
     /// Stop after this many episodes (0: when the learner ends the run).
     #[arg(long, default_value_t = 0)]
     max_episodes: u64,

@@ -186,7 +186,7 @@ fn running_out_of_take_off_steps_is_a_charged_failure() {
 
     // The literal reading: no deadline but N, where the phase is truncated (bootstrap).
     let mut cfg = nominal_cfg();
-    cfg.task.take_off_deadline = tgpo_proto::config::TakeOffDeadline::Truncate;
+    cfg.task.take_off_deadline = tgpo_proto::config::PhaseDeadline::Truncate;
     cfg.task.take_off_max_steps = cfg.task.max_steps;
     let mut env = JumpEnv::new(&cfg, model(&cfg), false);
     let mut steps = 0;

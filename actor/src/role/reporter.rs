@@ -10,6 +10,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use tgpo_proto::pb;
+use tgpo_proto::transport::Transport;
 use tracing::warn;
 
 use crate::role::link::LearnerLink;
@@ -25,7 +26,8 @@ pub(crate) struct Figures {
     pub(crate) lost_unacked: u64,
     pub(crate) dropped: u64,
     pub(crate) buffered: u64,
-    pub(crate) transport: &'static str,
+    /// None while no sink is connected (reported as `none`).
+    pub(crate) transport: Option<Transport>,
 }
 
 #[derive(Default)]
@@ -53,7 +55,7 @@ impl Reporter {
             let mut every = EVERY;
             loop {
                 let (req, done) = {
-                    let g = lock.lock().unwrap_or_else(|e| e.into_inner());
+                    let g = tgpo_proto::sync::lock(lock);
                     let (mut g, _) = cv
                         .wait_timeout_while(g, every, |s| !s.done && (s.pending.len() < 32 || every > EVERY))
                         .unwrap_or_else(|e| e.into_inner());
@@ -64,7 +66,7 @@ impl Reporter {
                         env_steps: std::mem::take(&mut g.steps),
                         episodes: std::mem::take(&mut g.pending),
                         transitions_acked: f.acked,
-                        transport: f.transport.into(),
+                        transport: f.transport.map_or("none", Transport::name).into(),
                         transitions_lost_unacked: f.lost_unacked,
                         transitions_dropped: f.dropped,
                         transitions_buffered: f.buffered,
@@ -84,7 +86,7 @@ impl Reporter {
                     Err(s) => {
                         every = (every * 2).clamp(Duration::from_secs(1), Duration::from_secs(8));
                         warn!("report: {} (next try in {every:?})", s.message());
-                        let mut g = lock.lock().unwrap_or_else(|e| e.into_inner());
+                        let mut g = tgpo_proto::sync::lock(lock);
                         let mut back = req.episodes;
                         back.append(&mut g.pending);
                         let over = back.len().saturating_sub(MAX_PENDING);
@@ -104,7 +106,7 @@ impl Reporter {
     /// One finished episode (sent with the next report).
     pub(crate) fn episode(&self, e: pb::EpisodeReport, steps: u64, figures: Figures) {
         let (lock, cv) = &*self.state;
-        let mut g = lock.lock().unwrap_or_else(|e| e.into_inner());
+        let mut g = tgpo_proto::sync::lock(lock);
         g.pending.push(e);
         g.steps += steps;
         g.figures = figures;
@@ -122,7 +124,7 @@ impl Reporter {
     pub(crate) fn finish(mut self, figures: Figures) {
         {
             let (lock, cv) = &*self.state;
-            let mut g = lock.lock().unwrap_or_else(|e| e.into_inner());
+            let mut g = tgpo_proto::sync::lock(lock);
             g.figures = figures;
             g.done = true;
             cv.notify_one();

@@ -16,6 +16,7 @@ use std::time::{Duration, Instant};
 
 use tgpo_proto::pb;
 use tgpo_proto::shm::ShmTransition;
+use tgpo_proto::transport::Transport;
 use tgpo_proto::writer::{GrpcWriter, ShmWriter};
 use tokio::runtime::Handle;
 use tracing::warn;
@@ -31,8 +32,8 @@ fn refused(s: &tonic::Status) -> bool {
 
 /// One way to the replay.
 pub(crate) trait TransitionSink {
-    /// `shm` or `grpc`, as reported to the learner.
-    fn name(&self) -> &'static str;
+    /// [`Transport::Shm`] or [`Transport::Grpc`], as reported to the learner.
+    fn transport(&self) -> Transport;
     /// Sends one episode's rows. After an error the sink is done with: what it had sent
     /// without an answer is [`TransitionSink::unanswered`], and the rows of this call beyond
     /// what [`TransitionSink::handed`] grew by never left.
@@ -50,8 +51,8 @@ pub(crate) trait TransitionSink {
 pub(crate) struct ShmSink(ShmWriter);
 
 impl TransitionSink for ShmSink {
-    fn name(&self) -> &'static str {
-        "shm"
+    fn transport(&self) -> Transport {
+        Transport::Shm
     }
     fn send(&mut self, rows: &[ShmTransition]) -> anyhow::Result<()> {
         Ok(self.0.send(rows)?)
@@ -81,8 +82,8 @@ pub(crate) struct GrpcSink {
 }
 
 impl TransitionSink for GrpcSink {
-    fn name(&self) -> &'static str {
-        "grpc"
+    fn transport(&self) -> Transport {
+        Transport::Grpc
     }
     fn send(&mut self, rows: &[ShmTransition]) -> anyhow::Result<()> {
         let w = &mut self.writer;
@@ -106,15 +107,6 @@ impl TransitionSink for GrpcSink {
     fn flush(&mut self) -> anyhow::Result<()> {
         Ok(()) // every batch was acknowledged before the next
     }
-}
-
-/// Which sink an actor asks for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum TransportChoice {
-    /// Shared memory when the replay is on this host, else gRPC.
-    Auto,
-    Shm,
-    Grpc,
 }
 
 /// Where the replay is, as the learner said.
@@ -145,7 +137,7 @@ impl ReplayAddress {
 /// The actor's delivery of episodes: one sink at a time, reconnected with backoff.
 pub(crate) struct Delivery {
     sink: Option<Box<dyn TransitionSink>>,
-    want: TransportChoice,
+    want: Transport,
     addr: ReplayAddress,
     actor_id: u32,
     rt: Handle,
@@ -172,7 +164,7 @@ impl Delivery {
     /// memory asked of a replay that serves none, and credentials or a request the replay
     /// refuses.
     pub(crate) fn connect(
-        want: TransportChoice,
+        want: Transport,
         addr: ReplayAddress,
         actor_id: u32,
         rt: Handle,
@@ -193,7 +185,7 @@ impl Delivery {
             retry_at: Instant::now(),
             connecting: None,
         };
-        if d.want == TransportChoice::Shm && d.addr.shm_service.is_empty() {
+        if d.want == Transport::Shm && d.addr.shm_service.is_empty() {
             if let Some(Err(e)) = d.open_shm() {
                 return Err(e);
             }
@@ -228,9 +220,9 @@ impl Delivery {
     /// The shared-memory sink if this actor should use one (`None`: gRPC).
     fn open_shm(&self) -> Option<anyhow::Result<Box<dyn TransitionSink>>> {
         let shm = match self.want {
-            TransportChoice::Shm => true,
-            TransportChoice::Grpc => false,
-            TransportChoice::Auto => self.addr.same_host && !self.addr.shm_service.is_empty(),
+            Transport::Shm => true,
+            Transport::Grpc => false,
+            Transport::Auto | Transport::Local => self.addr.same_host && !self.addr.shm_service.is_empty(),
         };
         if shm && self.addr.shm_service.is_empty() {
             return Some(Err(anyhow::anyhow!(
@@ -241,7 +233,7 @@ impl Delivery {
         if shm {
             match ShmWriter::connect(&self.addr.shm_service, self.actor_id) {
                 Ok(w) => return Some(Ok(Box::new(ShmSink(w)))),
-                Err(e) if self.want == TransportChoice::Auto => {
+                Err(e) if self.want == Transport::Auto => {
                     warn!("shared memory unavailable ({e}); using gRPC")
                 }
                 Err(e) => return Some(Err(e.into())),
@@ -291,9 +283,9 @@ impl Delivery {
         }
     }
 
-    /// `shm`, `grpc`, or `none` while disconnected.
-    pub(crate) fn transport(&self) -> &'static str {
-        self.sink.as_ref().map_or("none", |s| s.name())
+    /// The transport of the sink (None while disconnected).
+    pub(crate) fn transport(&self) -> Option<Transport> {
+        self.sink.as_ref().map(|s| s.transport())
     }
 
     pub(crate) fn acked(&self) -> u64 {
@@ -357,7 +349,7 @@ impl Delivery {
         }
         if let Some(s) = self.sink.as_mut() {
             if let Err(e) = s.flush() {
-                warn!("flushing {}: {e}", s.name());
+                warn!("flushing {}: {e}", s.transport());
             }
         }
     }

@@ -18,17 +18,18 @@ use tracing::info;
 use crate::config::Config;
 use crate::role::link::{LearnerLink, Role};
 use crate::role::reporter::{Figures, Reporter};
-use crate::role::sink::{Delivery, ReplayAddress, TransportChoice};
+use crate::role::sink::{Delivery, ReplayAddress};
 use crate::role::weights::{self, Policies};
 use crate::sim::robot::RobotModel;
 use crate::sim::spaces::{Action, Observation};
 use crate::task::env::{Episode, JumpEnv, Transition};
+use tgpo_proto::transport::Transport;
 
 #[derive(Debug, Clone)]
 pub struct ActorOptions {
     pub learner_addr: String,
     pub envs: usize,
-    pub transport: TransportChoice,
+    pub transport: Transport,
     /// Stop after this many episodes (0: when the learner says so).
     pub max_episodes: u64,
     pub creds: tgpo_proto::net::ClientCreds,
@@ -139,12 +140,12 @@ pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> 
     let first = link.first_policies()?;
     // Weights over shared memory come from the learner's host only (transitions may go over
     // shared memory to a standalone replay on another host, e.g. a container sharing its IPC).
-    let shm_weights = delivery.transport() == "shm" && link.same_host();
+    let shm_weights = delivery.transport() == Some(Transport::Shm) && link.same_host();
     let source = weights::source(&link, shm_weights, first.stamp(), cancel.clone());
     let mut policies = Policies::new(first, source, &link.hello.run_id);
     info!(
         actor_id,
-        transport = delivery.transport(),
+        transport = delivery.transport().map_or("none", Transport::name),
         envs = opts.envs,
         version = policies.version(),
         "actor running"

@@ -37,7 +37,7 @@ pub(crate) struct GrpcWeights(Slot);
 
 impl WeightSource for GrpcWeights {
     fn latest(&mut self) -> Option<(u64, Vec<u8>)> {
-        self.0.lock().unwrap_or_else(|e| e.into_inner()).take()
+        tgpo_proto::sync::lock(&self.0).take()
     }
 }
 
@@ -147,7 +147,7 @@ async fn watch_policy(
                 wait = Duration::from_millis(100);
                 while let Ok(Some(u)) = stream.message().await {
                     have = (u.incarnation, u.version);
-                    *slot.lock().unwrap_or_else(|e| e.into_inner()) = Some((u.version, u.policy_blob));
+                    *tgpo_proto::sync::lock(&slot) = Some((u.version, u.policy_blob));
                 }
             }
         }

@@ -137,7 +137,7 @@ pub enum FallCharge {
 /// the same reasoning).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum TakeOffDeadline {
+pub enum PhaseDeadline {
     /// A terminal failure of the phase, charged the once-per-phase terms of no jump.
     Terminal,
     /// Literal reading of docs/METHOD.md §5: a truncation (bootstrapped) that still gets its once terms.
@@ -228,11 +228,11 @@ pub struct TaskConfig {
     pub landed_pitch_deg: [f32; 2],
     /// **[reading]** A take-off without lift-off by its deadline (docs/METHOD.md §6A.5).
     /// Default `terminal`; the paper: `truncate`.
-    pub take_off_deadline: TakeOffDeadline,
+    pub take_off_deadline: PhaseDeadline,
     /// **[reading]** A flight-landing phase without touch-down by N: a terminal failure charged
     /// r_comx of a tumble (`terminal`, default) or a bootstrapped truncation (`truncate`, the
     /// paper) (docs/METHOD.md §6A.5).
-    pub landing_deadline: TakeOffDeadline,
+    pub landing_deadline: PhaseDeadline,
 }
 
 impl Default for TaskConfig {
@@ -263,8 +263,8 @@ impl Default for TaskConfig {
             s_tau: 1.0,
             lift_off: LiftOffRule::Rising,
             jump_measure: JumpMeasure::Landed,
-            take_off_deadline: TakeOffDeadline::Terminal,
-            landing_deadline: TakeOffDeadline::Terminal,
+            take_off_deadline: PhaseDeadline::Terminal,
+            landing_deadline: PhaseDeadline::Terminal,
         }
     }
 }
@@ -277,8 +277,8 @@ impl TaskConfig {
             action_mapping: ActionMapping::Paper,
             lift_off: LiftOffRule::Paper,
             jump_measure: JumpMeasure::Paper,
-            take_off_deadline: TakeOffDeadline::Truncate,
-            landing_deadline: TakeOffDeadline::Truncate,
+            take_off_deadline: PhaseDeadline::Truncate,
+            landing_deadline: PhaseDeadline::Truncate,
             train_settle_s: 0.0,
             train_fall_charges: FallCharge::TakeOff,
             settle_action: SettleAction::Policy,

@@ -147,7 +147,7 @@ impl Config {
             ("task.take_off_deadline", self.task.take_off_deadline),
             ("task.landing_deadline", self.task.landing_deadline),
         ];
-        if let Some((key, _)) = truncating.iter().find(|(_, d)| *d == env::TakeOffDeadline::Truncate) {
+        if let Some((key, _)) = truncating.iter().find(|(_, d)| *d == env::PhaseDeadline::Truncate) {
             if self.sac.n_step > 1 {
                 return Err(Invalid::new(
                     "sac.n_step",

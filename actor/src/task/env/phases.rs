@@ -3,7 +3,7 @@
 
 use rapier3d::math::Vector;
 
-use crate::config::{JumpMeasure, LiftOffRule, SettleAction, TakeOffDeadline};
+use crate::config::{JumpMeasure, LiftOffRule, PhaseDeadline, SettleAction};
 use crate::sim::spaces::{Action, Observation};
 use crate::task::reward::{self, TrajErrors};
 
@@ -49,7 +49,7 @@ impl JumpEnv {
             // Once-per-phase terms at lift-off (or at the cut); r_pos waits for p_i.
             // A missed deadline is charged the no-jump values (at rest, level), so that
             // rearing up or moving at the deadline cannot shrink the charge (§6A.5).
-            let failed = !lifted && t.take_off_deadline == TakeOffDeadline::Terminal;
+            let failed = !lifted && t.take_off_deadline == PhaseDeadline::Terminal;
             let (v, pitch) =
                 if failed { ([0.0, 0.0], 0.0) } else { ([self.obs.v_x, self.obs.v_z], self.obs.pitch) };
             terms.vel = w.w_vel * reward::r_vel(v, self.v_d, w.rho_x, w.rho_z);
@@ -71,8 +71,8 @@ impl JumpEnv {
             self.stage = if c.last_step { Stage::Done } else { Stage::FlightLanding };
         } else if c.take_off_due {
             match t.take_off_deadline {
-                TakeOffDeadline::Terminal => terminal = true,
-                TakeOffDeadline::Truncate => truncated = true,
+                PhaseDeadline::Terminal => terminal = true,
+                PhaseDeadline::Truncate => truncated = true,
             }
             self.stage = Stage::Done;
         }
@@ -92,7 +92,7 @@ impl JumpEnv {
             let x_r = self.mean_joint_x(false);
             // A missed landing deadline is charged r_comx of a tumble (§6A.5's take-off
             // deadline, by the same reasoning): staying up is no way out.
-            let missed = !landed && t.landing_deadline == TakeOffDeadline::Terminal;
+            let missed = !landed && t.landing_deadline == PhaseDeadline::Terminal;
             terms.comx = w.w_comx
                 * if missed {
                     -w.comx_empty_penalty
@@ -118,8 +118,8 @@ impl JumpEnv {
             terminal = self.eval || self.stance_settles() || self.stage == Stage::Done;
         } else if c.last_step {
             match t.landing_deadline {
-                TakeOffDeadline::Terminal => terminal = true,
-                TakeOffDeadline::Truncate => truncated = true,
+                PhaseDeadline::Terminal => terminal = true,
+                PhaseDeadline::Truncate => truncated = true,
             }
             self.stage = Stage::Done;
         }

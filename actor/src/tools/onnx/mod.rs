@@ -21,63 +21,83 @@ use tgpo_proto::config::{ActionMapping, Config};
 use tgpo_proto::policy::{PolicyNet, PolicySet};
 use tgpo_proto::spaces::{Action, Observation, Phase};
 
+use proto::tensor_proto::DataType;
+use proto::tensor_shape_proto::{dimension, Dimension};
+use proto::type_proto::{self, Tensor as TensorType};
 use proto::{
-    Attribute, Dimension, Graph, Model, Node, OperatorSetId, Shape, Tensor, TensorType, Type, ValueInfo,
+    attribute_proto, AttributeProto, GraphProto, ModelProto, NodeProto, OperatorSetIdProto,
+    StringStringEntryProto, TensorProto, TensorShapeProto, TypeProto, ValueInfoProto,
 };
 
 /// ONNX IR version 8 and the default domain's opset 13 (onnxruntime ≥ 1.8 reads both).
 pub(crate) const IR_VERSION: i64 = 8;
 pub(crate) const OPSET: i64 = 13;
 
-fn tensor_f32(name: &str, dims: &[usize], data: &[f32]) -> Tensor {
-    Tensor {
-        dims: dims.iter().map(|d| *d as i64).collect(),
-        data_type: proto::FLOAT,
-        name: name.into(),
-        raw_data: data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+fn tensor(name: &str, dims: Vec<i64>, data_type: DataType, raw_data: Vec<u8>) -> TensorProto {
+    TensorProto {
+        dims,
+        data_type: Some(data_type as i32),
+        name: Some(name.into()),
+        raw_data: Some(raw_data),
+        ..Default::default()
     }
 }
 
-fn tensor_i64(name: &str, data: &[i64]) -> Tensor {
-    Tensor {
-        dims: vec![data.len() as i64],
-        data_type: proto::INT64,
-        name: name.into(),
-        raw_data: data.iter().flat_map(|v| v.to_le_bytes()).collect(),
-    }
+fn tensor_f32(name: &str, dims: &[usize], data: &[f32]) -> TensorProto {
+    let dims = dims.iter().map(|d| *d as i64).collect();
+    tensor(name, dims, DataType::Float, data.iter().flat_map(|v| v.to_le_bytes()).collect())
 }
 
-fn node(op: &str, name: &str, input: &[&str], output: &str, ints: &[(&str, i64)]) -> Node {
-    Node {
+fn tensor_i64(name: &str, data: &[i64]) -> TensorProto {
+    tensor(
+        name,
+        vec![data.len() as i64],
+        DataType::Int64,
+        data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+    )
+}
+
+fn node(op: &str, name: &str, input: &[&str], output: &str, ints: &[(&str, i64)]) -> NodeProto {
+    let int = |(k, v): &(&str, i64)| AttributeProto {
+        name: Some(k.to_string()),
+        i: Some(*v),
+        r#type: Some(attribute_proto::AttributeType::Int as i32),
+        ..Default::default()
+    };
+    NodeProto {
         input: input.iter().map(|s| s.to_string()).collect(),
         output: vec![output.into()],
-        name: name.into(),
-        op_type: op.into(),
-        attribute: ints
-            .iter()
-            .map(|(k, v)| Attribute { name: k.to_string(), i: Some(*v), r#type: proto::ATTRIBUTE_INT })
-            .collect(),
+        name: Some(name.into()),
+        op_type: Some(op.into()),
+        attribute: ints.iter().map(int).collect(),
+        ..Default::default()
     }
 }
 
 /// A float matrix `[batch, cols]` with a symbolic batch size.
-fn matrix(name: &str, cols: usize, doc: &str) -> ValueInfo {
-    let dim = |v: Option<i64>, p: Option<&str>| Dimension { dim_value: v, dim_param: p.map(String::from) };
-    ValueInfo {
-        name: name.into(),
-        r#type: Some(Type {
-            tensor_type: Some(TensorType {
-                elem_type: proto::FLOAT,
-                shape: Some(Shape { dim: vec![dim(None, Some("batch")), dim(Some(cols as i64), None)] }),
-            }),
+fn matrix(name: &str, cols: usize, doc: &str) -> ValueInfoProto {
+    let dim = |value: dimension::Value| Dimension { value: Some(value), ..Default::default() };
+    let shape = TensorShapeProto {
+        dim: vec![
+            dim(dimension::Value::DimParam("batch".into())),
+            dim(dimension::Value::DimValue(cols as i64)),
+        ],
+    };
+    let tensor_type = TensorType { elem_type: Some(DataType::Float as i32), shape: Some(shape) };
+    ValueInfoProto {
+        name: Some(name.into()),
+        r#type: Some(TypeProto {
+            value: Some(type_proto::Value::TensorType(tensor_type)),
+            ..Default::default()
         }),
-        doc_string: doc.into(),
+        doc_string: Some(doc.into()),
+        ..Default::default()
     }
 }
 
 /// One phase's mean-action graph: Mul (the observation scale), then Gemm (+ Relu between
 /// layers) per layer, the first 12 outputs (μ) sliced off, Tanh.
-pub(crate) fn policy_graph(net: &PolicyNet, phase: Phase, version: u64) -> Model {
+pub(crate) fn policy_graph(net: &PolicyNet, phase: Phase, version: u64) -> ModelProto {
     let n = net.inputs();
     let names = Observation::NAMES[..n].join(",");
     let mut init = vec![tensor_f32("obs_scale", &[n], &Observation::SCALE[..n])];
@@ -107,32 +127,34 @@ pub(crate) fn policy_graph(net: &PolicyNet, phase: Phase, version: u64) -> Model
     init.push(tensor_i64("mu_axes", &[1]));
     nodes.push(node("Slice", "mu", &[x.as_str(), "mu_starts", "mu_ends", "mu_axes"], "mu", &[]));
     nodes.push(node("Tanh", "squash", &["mu"], "action", &[]));
-    let meta = |k: &str, v: String| proto::StringStringEntry { key: k.into(), value: v };
-    Model {
-        ir_version: IR_VERSION,
-        producer_name: "tgpo".into(),
-        producer_version: env!("CARGO_PKG_VERSION").into(),
-        domain: "tgpo".into(),
-        model_version: version as i64,
-        doc_string: format!(
+    let meta = |k: &str, v: String| StringStringEntryProto { key: Some(k.into()), value: Some(v) };
+    let graph = GraphProto {
+        node: nodes,
+        name: Some(phase.name().into()),
+        initializer: init,
+        input: vec![matrix("obs", n, &names)],
+        output: vec![matrix("action", Action::DIM, &Action::NAMES.join(","))],
+        ..Default::default()
+    };
+    ModelProto {
+        ir_version: Some(IR_VERSION),
+        producer_name: Some("tgpo".into()),
+        producer_version: Some(env!("CARGO_PKG_VERSION").into()),
+        domain: Some("tgpo".into()),
+        model_version: Some(version as i64),
+        doc_string: Some(format!(
             "tgpo {} policy (version {version}): mean action tanh(μ) of the tanh-Gaussian actor",
             phase.name()
-        ),
-        graph: Some(Graph {
-            node: nodes,
-            name: phase.name().into(),
-            initializer: init,
-            doc_string: String::new(),
-            input: vec![matrix("obs", n, &names)],
-            output: vec![matrix("action", Action::DIM, &Action::NAMES.join(","))],
-        }),
-        opset_import: vec![OperatorSetId { domain: String::new(), version: OPSET }],
+        )),
+        graph: Some(graph),
+        opset_import: vec![OperatorSetIdProto { domain: None, version: Some(OPSET) }],
         metadata_props: vec![
             meta("phase", phase.name().into()),
             meta("policy_version", version.to_string()),
             meta("observation", names.clone()),
             meta("action", Action::NAMES.join(",")),
         ],
+        ..Default::default()
     }
 }
 
