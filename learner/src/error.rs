@@ -20,4 +20,4 @@ pub enum LearnerError {
     Candle(#[from] candle_core::Error),
 }
 
-pub type Result<T> = std::result::Result<T, LearnerError>;
+pub(crate) type Result<T> = std::result::Result<T, LearnerError>;

@@ -2,7 +2,7 @@
 //! plain tensors so that checkpoints can save them.
 
 use candle_core::backprop::GradStore;
-use candle_core::{Tensor, Var};
+use candle_core::Tensor;
 
 use crate::algo::kernels::with_slice;
 use crate::algo::nn::Param;
@@ -10,16 +10,16 @@ use crate::error::{LearnerError, Result};
 
 #[derive(Debug, Clone)]
 pub struct Adam {
-    pub lr: f64,
-    pub beta1: f64,
-    pub beta2: f64,
-    pub eps: f64,
+    pub(crate) lr: f64,
+    pub(crate) beta1: f64,
+    pub(crate) beta2: f64,
+    pub(crate) eps: f64,
     /// Steps taken.
     pub t: u64,
-    pub params: Vec<Param>,
+    pub(crate) params: Vec<Param>,
     /// First and second moments, one per parameter.
-    pub m: Vec<Tensor>,
-    pub v: Vec<Tensor>,
+    pub(crate) m: Vec<Tensor>,
+    pub(crate) v: Vec<Tensor>,
 }
 
 impl Adam {
@@ -40,7 +40,7 @@ impl Adam {
     /// One step with one gradient per parameter, in `params` order. A gradient with a NaN or
     /// an infinity refuses the whole step ([`LearnerError::NonFinite`]): no parameter, moment
     /// or step count changes, so the weights never become non-finite (docs/SECURITY.md).
-    pub fn step_grads(&mut self, grads: &[Option<Tensor>]) -> Result<()> {
+    pub(crate) fn step_grads(&mut self, grads: &[Option<Tensor>]) -> Result<()> {
         for (i, g) in grads.iter().enumerate() {
             if let Some(g) = g {
                 if !with_slice(g, all_finite)? {
@@ -86,10 +86,6 @@ impl Adam {
             self.v[i] = Tensor::from_vec(v_new, shape, &dev)?;
         }
         Ok(())
-    }
-
-    pub fn vars(&self) -> Vec<&Var> {
-        self.params.iter().map(|p| &p.var).collect()
     }
 }
 

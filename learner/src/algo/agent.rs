@@ -19,17 +19,17 @@ pub use tgpo_proto::spaces::Phase;
 pub struct UpdateMetrics {
     pub take_off: SacMetrics,
     pub flight_landing: SacMetrics,
-    pub icm: IcmMetrics,
+    pub(crate) icm: IcmMetrics,
 }
 
 pub struct Agent {
-    pub cfg: Config,
+    pub(crate) cfg: Config,
     pub take_off: Sac,
     pub flight_landing: Sac,
     /// `None` with the ICM off (ablation).
-    pub icm: Option<Icm>,
+    pub(crate) icm: Option<Icm>,
     pub updates: u64,
-    pub dev: Device,
+    pub(crate) dev: Device,
     /// How many of a stored observation's values the networks read (`TaskConfig::policy_inputs`).
     pub inputs: usize,
 }
@@ -62,16 +62,11 @@ impl Agent {
         Ok(Self { cfg: cfg.clone(), take_off, flight_landing, icm, updates: 0, dev, inputs: obs_dim })
     }
 
-    pub fn sac(&mut self, phase: Phase) -> &mut Sac {
+    pub(crate) fn sac(&mut self, phase: Phase) -> &mut Sac {
         match phase {
             Phase::TakeOff => &mut self.take_off,
             Phase::FlightLanding => &mut self.flight_landing,
         }
-    }
-
-    /// The take-off rewards with curiosity: r + ω_c · scale · r_c (eq. 8, 22).
-    pub fn with_curiosity(&self, b: &Batch) -> Result<Batch> {
-        with_curiosity(&self.cfg, self.icm.as_ref(), b)
     }
 
     /// One combined update on a take-off batch and a flight-landing batch.

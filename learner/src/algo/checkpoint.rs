@@ -15,7 +15,7 @@ use crate::algo::sac::Sac;
 use crate::error::{LearnerError, Result};
 
 /// The blob's format is defined with its reader, `tgpo_proto::policy`.
-pub use tgpo_proto::policy::POLICY_FORMAT;
+pub(crate) use tgpo_proto::policy::POLICY_FORMAT;
 
 fn bytes_tensor(bytes: &[u8], dev: &Device) -> Result<Tensor> {
     Ok(Tensor::from_slice(bytes, bytes.len(), dev)?)

@@ -22,10 +22,10 @@ pub struct IcmMetrics {
 }
 
 pub struct Icm {
-    pub cfg: IcmConfig,
+    pub(crate) cfg: IcmConfig,
     pub forward_model: Mlp,
     pub inverse_model: Mlp,
-    pub opt: Adam,
+    pub(crate) opt: Adam,
 }
 
 impl Icm {
@@ -41,7 +41,12 @@ impl Icm {
     }
 
     /// Per-transition L_o = ½‖ô' − o'‖² and L_a = ½‖â − a‖², each [B, 1] (autograd).
-    pub fn losses(&self, obs: &Tensor, action: &Tensor, next_obs: &Tensor) -> Result<(Tensor, Tensor)> {
+    pub(crate) fn losses(
+        &self,
+        obs: &Tensor,
+        action: &Tensor,
+        next_obs: &Tensor,
+    ) -> Result<(Tensor, Tensor)> {
         let pred_next = self.forward_model.forward(&Tensor::cat(&[obs, action], D::Minus1)?)?;
         let pred_action = self.inverse_model.forward(&Tensor::cat(&[obs, next_obs], D::Minus1)?)?;
         let l_o = ((pred_next - next_obs)?.sqr()?.sum_keepdim(D::Minus1)? * 0.5)?;

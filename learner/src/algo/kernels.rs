@@ -1,4 +1,4 @@
-//! Kernels of the hand-written MLP passes ([`crate::algo::nn::Mlp::forward_tape`], [`crate::algo::nn::Mlp::backward`]).
+//! Kernels of the hand-written MLP passes (`Mlp::forward_tape`, `Mlp::backward` in `crate::algo::nn`).
 //! candle's broadcast bias add and batch-dimension sums run at ~0.5 G elements/s here, as slow
 //! as a 512 × 512 matrix product, and its matmul zero-fills every output first. Here: products
 //! straight through gemm (AVX-512 kernels) with the bias fused in as the initial value, and
@@ -14,7 +14,7 @@ use crate::error::{LearnerError, Result};
 /// candle's thread count (`CANDLE_NUM_THREADS`, `RAYON_NUM_THREADS`, else the physical cores),
 /// read once: `candle_core::utils::get_num_threads` reads the environment and /proc/cpuinfo at
 /// every call (candle 0.11), which took a quarter of an update at the default shapes.
-pub fn num_threads() -> usize {
+pub(crate) fn num_threads() -> usize {
     static N: OnceLock<usize> = OnceLock::new();
     *N.get_or_init(candle_core::utils::get_num_threads)
 }
@@ -32,7 +32,7 @@ pub fn with_slice<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
 }
 
 /// g ⊙ [y > 0]: the gradient through a ReLU whose output was y.
-pub fn relu_mask(g: &Tensor, y: &Tensor) -> Result<Tensor> {
+pub(crate) fn relu_mask(g: &Tensor, y: &Tensor) -> Result<Tensor> {
     let shape = g.shape().clone();
     let out = with_slice(y, |ys| {
         with_slice(g, |gs| {
@@ -43,7 +43,7 @@ pub fn relu_mask(g: &Tensor, y: &Tensor) -> Result<Tensor> {
 }
 
 /// Σ over rows: g [B, n] → [n] (a bias gradient).
-pub fn col_sum(g: &Tensor) -> Result<Tensor> {
+pub(crate) fn col_sum(g: &Tensor) -> Result<Tensor> {
     let (_, n) = g.dims2()?;
     let out = with_slice(g, |gs| {
         let mut acc = vec![0.0f32; n];
@@ -59,17 +59,17 @@ pub fn col_sum(g: &Tensor) -> Result<Tensor> {
 
 /// Products smaller than this many multiply-adds run on one thread: splitting them costs more
 /// than it saves (measured: a 2 × 256 network at batch 256 updates 1.8× faster on one thread).
-pub const PARALLEL_MIN_MACS: usize = 1 << 26;
+pub(crate) const PARALLEL_MIN_MACS: usize = 1 << 26;
 
 thread_local! {
     static SERIAL: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
 /// While alive, products on this thread run single-threaded (another thread has the other core).
-pub struct SerialProducts(());
+pub(crate) struct SerialProducts(());
 
 impl SerialProducts {
-    pub fn enter() -> Self {
+    pub(crate) fn enter() -> Self {
         SERIAL.with(|s| s.set(true));
         SerialProducts(())
     }
@@ -146,7 +146,7 @@ fn gemm(m: usize, n: usize, k: usize, lhs: Operand, rhs: Operand, init: Option<&
 }
 
 /// A layer's forward product: x [B, in] · Wᵀ + b, W [out, in], then ReLU if `relu`.
-pub fn linear(x: &Tensor, w: &Tensor, b: &Tensor, relu: bool) -> Result<Tensor> {
+pub(crate) fn linear(x: &Tensor, w: &Tensor, b: &Tensor, relu: bool) -> Result<Tensor> {
     let (rows, fan_in) = x.dims2()?;
     let (fan_out, w_in) = w.dims2()?;
     if w_in != fan_in || b.dims() != [fan_out] {
@@ -174,7 +174,7 @@ pub fn linear(x: &Tensor, w: &Tensor, b: &Tensor, relu: bool) -> Result<Tensor> 
 }
 
 /// dx = g [B, out] · W [out, in].
-pub fn input_grad(g: &Tensor, w: &Tensor) -> Result<Tensor> {
+pub(crate) fn input_grad(g: &Tensor, w: &Tensor) -> Result<Tensor> {
     let (rows, fan_out) = g.dims2()?;
     let (w_out, fan_in) = w.dims2()?;
     if w_out != fan_out {
@@ -191,7 +191,7 @@ pub fn input_grad(g: &Tensor, w: &Tensor) -> Result<Tensor> {
 }
 
 /// dW = gᵀ [out, B] · x [B, in].
-pub fn weight_grad(g: &Tensor, x: &Tensor) -> Result<Tensor> {
+pub(crate) fn weight_grad(g: &Tensor, x: &Tensor) -> Result<Tensor> {
     let (rows, fan_out) = g.dims2()?;
     let (x_rows, fan_in) = x.dims2()?;
     if x_rows != rows {
@@ -211,10 +211,10 @@ pub fn weight_grad(g: &Tensor, x: &Tensor) -> Result<Tensor> {
 /// One hidden layer's LayerNorm, kept for its backward pass: the normalized values
 /// n = (z − mean z) / σ [B, n] and 1 / σ per row, σ = √(var z + ε).
 #[derive(Debug, Clone)]
-pub struct Norm {
-    pub n: Vec<f32>,
-    pub inv_std: Vec<f32>,
-    pub width: usize,
+pub(crate) struct Norm {
+    pub(crate) n: Vec<f32>,
+    pub(crate) inv_std: Vec<f32>,
+    pub(crate) width: usize,
 }
 
 /// ReLU(LayerNorm(z)) over each row of z [B, n] (no learned scale or shift), and the norm.
@@ -245,7 +245,7 @@ fn lane_dot(a: &[f32], b: &[f32]) -> f32 {
     lanes(a.len(), |k| a[k] * b[k])
 }
 
-pub fn layer_norm_relu(z: &Tensor, eps: f32) -> Result<(Tensor, Norm)> {
+pub(crate) fn layer_norm_relu(z: &Tensor, eps: f32) -> Result<(Tensor, Norm)> {
     let (rows, width) = z.dims2()?;
     let (n, inv_std) = with_slice(z, |zs| {
         let mut n = Vec::with_capacity(zs.len());
@@ -265,7 +265,7 @@ pub fn layer_norm_relu(z: &Tensor, eps: f32) -> Result<(Tensor, Norm)> {
 
 /// dL/dz from dL/dn through n = (z − mean z) / σ, row by row:
 /// dz = (dn − mean(dn) − n · mean(dn ⊙ n)) / σ.
-pub fn layer_norm_grad(g: &Tensor, norm: &Norm) -> Result<Tensor> {
+pub(crate) fn layer_norm_grad(g: &Tensor, norm: &Norm) -> Result<Tensor> {
     let shape = g.shape().clone();
     let w = norm.width;
     let out = with_slice(g, |gs| {

@@ -11,8 +11,8 @@ use crate::error::Result;
 
 /// log σ is squashed into [LOG_STD_MIN, LOG_STD_MAX] (`tgpo_proto::policy`, where actors
 /// evaluate the same function).
-pub const LOG_STD_MIN: f64 = tgpo_proto::policy::LOG_STD_MIN as f64;
-pub const LOG_STD_MAX: f64 = tgpo_proto::policy::LOG_STD_MAX as f64;
+pub(crate) const LOG_STD_MIN: f64 = tgpo_proto::policy::LOG_STD_MIN as f64;
+pub(crate) const LOG_STD_MAX: f64 = tgpo_proto::policy::LOG_STD_MAX as f64;
 
 /// A named trainable tensor.
 #[derive(Debug, Clone)]
@@ -23,7 +23,7 @@ pub struct Param {
 
 /// A multilayer perceptron: Linear layers with ReLU between them, none after the last; with
 /// `layer_norm`, each hidden layer's output is normalized over its units (LayerNorm without
-/// a learned scale or shift, ε = [`LN_EPS`]) before the ReLU.
+/// a learned scale or shift, ε = `LN_EPS`) before the ReLU.
 #[derive(Debug, Clone)]
 pub struct Mlp {
     /// `(weight [out, in], bias [out])` per layer.
@@ -32,11 +32,11 @@ pub struct Mlp {
 }
 
 /// ε of the hidden layers' LayerNorm.
-pub const LN_EPS: f64 = 1e-5;
+pub(crate) const LN_EPS: f64 = 1e-5;
 
 impl Mlp {
     /// Dimensions `[in, hidden..., out]`; PyTorch's default init, U(±1/√fan_in), from `rng`.
-    pub fn new(name: &str, dims: &[usize], rng: &mut ChaCha8Rng, dev: &Device) -> Result<Self> {
+    pub(crate) fn new(name: &str, dims: &[usize], rng: &mut ChaCha8Rng, dev: &Device) -> Result<Self> {
         let mut layers = Vec::with_capacity(dims.len() - 1);
         for (i, w) in dims.windows(2).enumerate() {
             let (fan_in, fan_out) = (w[0], w[1]);
@@ -54,41 +54,13 @@ impl Mlp {
     }
 
     /// The same network with (or without) LayerNorm on its hidden layers.
-    pub fn with_layer_norm(mut self, on: bool) -> Self {
+    pub(crate) fn with_layer_norm(mut self, on: bool) -> Self {
         self.layer_norm = on;
         self
     }
 
-    pub fn layer_norm(&self) -> bool {
+    pub(crate) fn layer_norm(&self) -> bool {
         self.layer_norm
-    }
-
-    /// An MLP from existing `(weight [out, in], bias [out])` layers; shapes must chain.
-    pub fn from_layers(layers: Vec<(Param, Param)>) -> std::result::Result<Self, String> {
-        if layers.is_empty() {
-            return Err("no layers".into());
-        }
-        for (i, (w, b)) in layers.iter().enumerate() {
-            let (wd, bd) = (w.var.dims(), b.var.dims());
-            if wd.len() != 2 || bd != [wd[0]] {
-                return Err(format!("layer {i}: weight {wd:?} and bias {bd:?} do not fit"));
-            }
-            if i > 0 && layers[i - 1].0.var.dims()[0] != wd[1] {
-                return Err(format!(
-                    "layer {i}: input {} does not follow {}",
-                    wd[1],
-                    layers[i - 1].0.var.dims()[0]
-                ));
-            }
-        }
-        Ok(Self { layers, layer_norm: false })
-    }
-
-    /// Layer dimensions `[in, hidden..., out]`.
-    pub fn dims(&self) -> Vec<usize> {
-        let mut d = vec![self.layers[0].0.var.dims()[1]];
-        d.extend(self.layers.iter().map(|(w, _)| w.var.dims()[0]));
-        d
     }
 
     pub fn params(&self) -> Vec<&Param> {
@@ -96,13 +68,13 @@ impl Mlp {
     }
 
     /// Forward pass; gradients flow to the weights.
-    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+    pub(crate) fn forward(&self, x: &Tensor) -> Result<Tensor> {
         self.run(x, false)
     }
 
     /// Forward pass with the weights detached: gradients flow to `x` only (the actor loss's
     /// pass through the critics, which must not compute critic weight gradients).
-    pub fn forward_detached(&self, x: &Tensor) -> Result<Tensor> {
+    pub(crate) fn forward_detached(&self, x: &Tensor) -> Result<Tensor> {
         self.run(x, true)
     }
 
@@ -126,7 +98,7 @@ impl Mlp {
 
     /// Forward pass without autograd, recording what [`Mlp::backward`] needs: each layer's input
     /// and each hidden layer's (post-ReLU) output. The same function as [`Mlp::forward`].
-    pub fn forward_tape(&self, x: &Tensor) -> Result<(Tensor, Tape)> {
+    pub(crate) fn forward_tape(&self, x: &Tensor) -> Result<(Tensor, Tape)> {
         let last = self.layers.len() - 1;
         let mut inputs = Vec::with_capacity(self.layers.len());
         let mut norms = Vec::new();
@@ -147,14 +119,14 @@ impl Mlp {
     }
 
     /// Forward pass without autograd and without a tape.
-    pub fn forward_fast(&self, x: &Tensor) -> Result<Tensor> {
+    pub(crate) fn forward_fast(&self, x: &Tensor) -> Result<Tensor> {
         Ok(self.forward_tape(x)?.0)
     }
 
     /// Hand-written backward pass: from dL/d(output) [B, out], the gradient of every parameter
     /// (in [`Mlp::params`] order) if `need_params`, and dL/d(input) if `need_input`. Per layer:
     /// dW = gᵀ x, db = Σ_rows g, dx = g W, then through the ReLU below.
-    pub fn backward(
+    pub(crate) fn backward(
         &self,
         tape: &Tape,
         grad_out: &Tensor,
@@ -188,7 +160,7 @@ impl Mlp {
     }
 
     /// Copies another network's weights (same shapes) into this one.
-    pub fn copy_from(&self, other: &Mlp) -> Result<()> {
+    pub(crate) fn copy_from(&self, other: &Mlp) -> Result<()> {
         for (a, b) in self.params().iter().zip(other.params()) {
             a.var.set(&b.var.as_detached_tensor().copy()?)?;
         }
@@ -198,11 +170,11 @@ impl Mlp {
 
 /// What [`Mlp::forward_tape`] records for the backward pass.
 #[derive(Debug, Clone)]
-pub struct Tape {
+pub(crate) struct Tape {
     /// The input of each layer (for hidden layers: the previous layer's ReLU output).
-    pub inputs: Vec<Tensor>,
+    pub(crate) inputs: Vec<Tensor>,
     /// Each hidden layer's LayerNorm, when the network has it.
-    pub norms: Vec<kernels::Norm>,
+    pub(crate) norms: Vec<kernels::Norm>,
 }
 
 /// What a policy sample returns: squashed action, its log-probability, and the mean action.
@@ -215,13 +187,13 @@ pub struct PolicySample {
 
 /// What [`GaussianPolicy::sample_tape`] keeps for the backward pass.
 #[derive(Debug, Clone)]
-pub struct PolicyTape {
-    pub net: Tape,
+pub(crate) struct PolicyTape {
+    pub(crate) net: Tape,
     /// tanh of the raw log-σ output, σ, the noise and the squashed action.
-    pub th: Tensor,
-    pub std: Tensor,
-    pub eps: Tensor,
-    pub action: Tensor,
+    pub(crate) th: Tensor,
+    pub(crate) std: Tensor,
+    pub(crate) eps: Tensor,
+    pub(crate) action: Tensor,
 }
 
 /// The tanh-squashed Gaussian policy: one MLP with outputs [μ (act), log σ (act)].
@@ -232,7 +204,7 @@ pub struct GaussianPolicy {
 }
 
 impl GaussianPolicy {
-    pub fn new(
+    pub(crate) fn new(
         name: &str,
         obs_dim: usize,
         hidden: &[usize],
@@ -246,13 +218,8 @@ impl GaussianPolicy {
         Ok(Self { net: Mlp::new(name, &dims, rng, dev)?, act_dim })
     }
 
-    pub fn from_net(net: Mlp) -> Self {
-        let act_dim = net.dims().last().copied().unwrap_or(0) / 2;
-        Self { net, act_dim }
-    }
-
     /// μ and log σ (squashed into its bounds), each [batch, act].
-    pub fn mean_log_std(&self, obs: &Tensor) -> Result<(Tensor, Tensor)> {
+    pub(crate) fn mean_log_std(&self, obs: &Tensor) -> Result<(Tensor, Tensor)> {
         let out = self.net.forward(obs)?;
         let mean = out.narrow(D::Minus1, 0, self.act_dim)?;
         let raw = out.narrow(D::Minus1, self.act_dim, self.act_dim)?;
@@ -270,7 +237,7 @@ impl GaussianPolicy {
     }
 
     /// The same sample without autograd, keeping what [`GaussianPolicy::backward`] needs.
-    pub fn sample_tape(&self, obs: &Tensor, eps: &Tensor) -> Result<(PolicySample, PolicyTape)> {
+    pub(crate) fn sample_tape(&self, obs: &Tensor, eps: &Tensor) -> Result<(PolicySample, PolicyTape)> {
         let (out, tape) = self.net.forward_tape(obs)?;
         let mean = out.narrow(D::Minus1, 0, self.act_dim)?;
         let th = out.narrow(D::Minus1, self.act_dim, self.act_dim)?.tanh()?;
@@ -290,7 +257,7 @@ impl GaussianPolicy {
     /// log π = Σ(−ε²/2 − log σ − log(2π)/2) − Σ log(1 − tanh² u):
     /// dL/du = dL/da (1 − a²) + dL/dlogπ · 2a, dL/dμ = dL/du,
     /// dL/dlogσ = dL/du σ ε − dL/dlogπ, dL/dr = dL/dlogσ (hi − lo)(1 − tanh² r)/2.
-    pub fn backward(
+    pub(crate) fn backward(
         &self,
         tape: &PolicyTape,
         grad_action: &Tensor,
@@ -323,7 +290,7 @@ pub fn tanh_gaussian_log_prob(u: &Tensor, eps: &Tensor, log_std: &Tensor) -> Res
 }
 
 /// softplus(x) = max(x, 0) + log(1 + exp(−|x|)).
-pub fn softplus(x: &Tensor) -> Result<Tensor> {
+pub(crate) fn softplus(x: &Tensor) -> Result<Tensor> {
     Ok((x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?)?)
 }
 
@@ -334,7 +301,7 @@ pub struct QNetwork {
 }
 
 impl QNetwork {
-    pub fn new(
+    pub(crate) fn new(
         name: &str,
         obs_dim: usize,
         act_dim: usize,
@@ -353,7 +320,7 @@ impl QNetwork {
         self.net.forward(&Tensor::cat(&[obs, act], D::Minus1)?)
     }
 
-    pub fn forward_detached(&self, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
+    pub(crate) fn forward_detached(&self, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
         self.net.forward_detached(&Tensor::cat(&[obs, act], D::Minus1)?)
     }
 }
@@ -365,6 +332,6 @@ pub fn normal(rng: &mut ChaCha8Rng, rows: usize, cols: usize, dev: &Device) -> R
 }
 
 /// A scalar f32 tensor's value.
-pub fn scalar(t: &Tensor) -> Result<f32> {
+pub(crate) fn scalar(t: &Tensor) -> Result<f32> {
     Ok(t.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?[0])
 }

@@ -20,11 +20,11 @@ pub struct Batch {
     /// [B, act]
     pub action: Tensor,
     /// [B, 1]
-    pub reward: Tensor,
+    pub(crate) reward: Tensor,
     /// [B, obs]
     pub next_obs: Tensor,
     /// [B, 1]: 1 − terminal. A truncated transition keeps 1 (it bootstraps, docs/METHOD.md §5).
-    pub not_done: Tensor,
+    pub(crate) not_done: Tensor,
 }
 
 /// The first `n` columns of a [B, D] matrix, contiguous (the matrix itself when D = n; an
@@ -61,7 +61,7 @@ impl Batch {
 
     /// The batch with the first `n` values of each observation: what networks of `n` inputs
     /// read of the stored layout (docs/METHOD.md §10).
-    pub fn inputs(&self, n: usize) -> Result<Self> {
+    pub(crate) fn inputs(&self, n: usize) -> Result<Self> {
         Ok(Self {
             obs: first_columns(&self.obs, n)?,
             next_obs: first_columns(&self.next_obs, n)?,
@@ -69,12 +69,8 @@ impl Batch {
         })
     }
 
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.reward.dims()[0]
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
     }
 }
 
@@ -83,7 +79,7 @@ impl Batch {
 pub struct SacMetrics {
     pub critic_loss: f32,
     pub actor_loss: f32,
-    pub alpha_loss: f32,
+    pub(crate) alpha_loss: f32,
     pub alpha: f32,
     pub q_mean: f32,
     /// −E[log π]: the policy's entropy estimate.
@@ -102,10 +98,10 @@ pub struct Sac {
     pub q1_target: QNetwork,
     pub q2_target: QNetwork,
     pub log_alpha: Var,
-    pub opt_actor: Adam,
-    pub opt_critic: Adam,
-    pub opt_alpha: Adam,
-    pub updates: u64,
+    pub(crate) opt_actor: Adam,
+    pub(crate) opt_critic: Adam,
+    pub(crate) opt_alpha: Adam,
+    pub(crate) updates: u64,
     pub rng: ChaCha8Rng,
     dev: Device,
 }
@@ -170,7 +166,7 @@ impl Sac {
 
     /// The policy the rest of the system sees: the actor's average with policy averaging on,
     /// else the actor.
-    pub fn policy(&self) -> &GaussianPolicy {
+    pub(crate) fn policy(&self) -> &GaussianPolicy {
         self.actor_avg.as_ref().unwrap_or(&self.actor)
     }
 
@@ -196,7 +192,7 @@ impl Sac {
     }
 
     /// One update: critics (eq. 5–6), actor (eq. 7), temperature, then the targets' polyak step.
-    /// Gradients are hand-written ([`crate::algo::nn::Mlp::backward`]); [`Sac::update_reference`]
+    /// Gradients are hand-written (`crate::algo::nn::Mlp::backward`); [`Sac::update_reference`]
     /// computes the same update with candle's autograd, and the tests hold them together.
     pub fn update(&mut self, b: &Batch) -> Result<SacMetrics> {
         let n = b.len() as f64;
@@ -296,7 +292,7 @@ impl Sac {
 
     /// θ̄ ← τ θ + (1 − τ) θ̄ for both target critics, and π̄ ← τ_π π + (1 − τ_π) π̄ for the
     /// actor's average when there is one.
-    pub fn polyak(&self) -> Result<()> {
+    pub(crate) fn polyak(&self) -> Result<()> {
         let tau = self.cfg.tau;
         for (online, target) in [(&self.q1, &self.q1_target), (&self.q2, &self.q2_target)] {
             polyak_update(&online.net.params(), &target.net.params(), tau)?;

@@ -9,7 +9,7 @@
 //!   bar, the one least short of the target (x_d, z_d) wins, then the score; under `"score"` the
 //!   score alone. With `keep_passing` every validation past the bar is kept
 //!   too (`checkpoints/passing/`), for judging afterwards.
-//! - **training window** (`validate_every_s = 0`): the last [`RECENT`] training episodes (all
+//! - **training window** (`validate_every_s = 0`): the last `RECENT` training episodes (all
 //!   from trained policies) score higher than any window before.
 //!
 //! Scores are `Config::jump_score`: 0 unless the jump landed, 1 on the target.
@@ -28,35 +28,35 @@ use crate::service::run_dir::{RunDir, VALIDATION_HEADER};
 
 /// What a validation measured (the `actor eval` figures of its jumps).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct Validation {
-    pub jumps: usize,
-    pub mean_displacement_m: f32,
-    pub mean_height_m: f32,
-    pub success_rate: f32,
+pub(crate) struct Validation {
+    pub(crate) jumps: usize,
+    pub(crate) mean_displacement_m: f32,
+    pub(crate) mean_height_m: f32,
+    pub(crate) success_rate: f32,
 }
 
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 pub struct BestRecord {
-    pub score: f64,
+    pub(crate) score: f64,
     pub policy_version: u64,
-    pub episodes: u64,
-    pub seconds: f64,
+    pub(crate) episodes: u64,
+    pub(crate) seconds: f64,
     /// Present when a validation chose it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub validation: Option<Validation>,
+    pub(crate) validation: Option<Validation>,
     /// Whether the validation passed the bar (ranked first under `judge = "bar_first"`).
     #[serde(default)]
-    pub passes_bar: bool,
+    pub(crate) passes_bar: bool,
     /// How far a validation past the bar is short of the target, in eq. (11)'s weighted metres:
     /// σ_x·max(0, x_d − x̄) + σ_z·max(0, z_d − z̄), 0 when it reaches (x_d, z_d); the less,
     /// the higher under `judge = "target_first"`. None under the bar (or in a record from before).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub target_shortfall: Option<f64>,
+    pub(crate) target_shortfall: Option<f64>,
 }
 
 impl BestRecord {
     /// A validation's record, held to the config's bar and target (eq. (11)'s x_d, z_d).
-    pub fn of_validation(
+    pub(crate) fn of_validation(
         cfg: &Config,
         score: f64,
         policy_version: u64,
@@ -83,7 +83,7 @@ impl BestRecord {
 
     /// Whether this record replaces `best` as the kept policy under `judge`: a landed score that
     /// ranks strictly higher (the first of equals stays).
-    pub fn outranks(&self, best: Option<&BestRecord>, judge: Judge) -> bool {
+    pub(crate) fn outranks(&self, best: Option<&BestRecord>, judge: Judge) -> bool {
         self.score.is_finite() && self.score > 0.0 && best.is_none_or(|b| self.rank(judge) > b.rank(judge))
     }
 
@@ -105,15 +105,15 @@ fn target(e: &pb::EpisodeReport) -> [f32; 2] {
     [e.x_d, e.z_d]
 }
 
-pub struct Best {
+pub(crate) struct Best {
     run: Arc<RunDir>,
     cfg: Config,
-    pub record: Option<BestRecord>,
+    pub(crate) record: Option<BestRecord>,
 }
 
 impl Best {
     /// The judge of a run; a resumed run's `best.json`, if any, is the score to beat.
-    pub fn open(run: Arc<RunDir>, cfg: &Config) -> Self {
+    pub(crate) fn open(run: Arc<RunDir>, cfg: &Config) -> Self {
         let record =
             std::fs::read_to_string(run.paths.best_record()).ok().and_then(|t| serde_json::from_str(&t).ok());
         Self { run, cfg: cfg.clone(), record }
@@ -121,7 +121,7 @@ impl Best {
 
     /// Training-window judge: keeps the newest weights when the last window beats the best;
     /// returns the new score.
-    pub fn offer_window(&mut self, shared: &Shared) -> anyhow::Result<Option<f64>> {
+    pub(crate) fn offer_window(&mut self, shared: &Shared) -> anyhow::Result<Option<f64>> {
         let (score, full) = shared.episodes.with_recent(|recent| {
             let full = recent.len() >= RECENT && recent.iter().all(|e| e.policy_version > 0);
             let sum: f64 =
@@ -141,7 +141,11 @@ impl Best {
 
     /// Validation judge: logs an evaluator's report and keeps its weights if they score best.
     /// The caller has checked that the weights are what this learner published.
-    pub fn on_validation(&mut self, shared: &Shared, v: &pb::ValidationReport) -> anyhow::Result<bool> {
+    pub(crate) fn on_validation(
+        &mut self,
+        shared: &Shared,
+        v: &pb::ValidationReport,
+    ) -> anyhow::Result<bool> {
         self.run.log_validation(format!(
             "{:.1},{},{},{},{},{},{},{}",
             shared.run.started.elapsed().as_secs_f64(),

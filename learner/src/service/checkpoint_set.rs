@@ -19,24 +19,24 @@ use tracing::warn;
 
 /// One file of a set as written.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FileEntry {
-    pub name: String,
-    pub bytes: u64,
-    pub crc32: u32,
+pub(crate) struct FileEntry {
+    pub(crate) name: String,
+    pub(crate) bytes: u64,
+    pub(crate) crc32: u32,
 }
 
 /// `manifest.json`: what a complete set holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
-    pub seq: u64,
+    pub(crate) seq: u64,
     pub updates: u64,
-    pub written_unix_ms: u64,
-    pub files: Vec<FileEntry>,
+    pub(crate) written_unix_ms: u64,
+    pub(crate) files: Vec<FileEntry>,
 }
 
 /// A set being written: nothing reads it until [`SetWriter::commit`].
-pub struct SetWriter {
-    pub paths: SetPaths,
+pub(crate) struct SetWriter {
+    pub(crate) paths: SetPaths,
     seq: u64,
     files: Vec<FileEntry>,
 }
@@ -47,7 +47,7 @@ fn name_of(path: &Path) -> String {
 
 impl SetWriter {
     /// Starts set number (newest in the folder, torn ones included) + 1.
-    pub fn begin(run: &RunPaths) -> io::Result<Self> {
+    pub(crate) fn begin(run: &RunPaths) -> io::Result<Self> {
         let seq = run.sets().first().map_or(1, |(s, _)| s + 1);
         let paths = run.set(seq);
         std::fs::create_dir_all(&paths.dir)?;
@@ -55,7 +55,7 @@ impl SetWriter {
     }
 
     /// Writes one file of the set (durably).
-    pub fn write(&mut self, path: &Path, bytes: &[u8]) -> io::Result<()> {
+    pub(crate) fn write(&mut self, path: &Path, bytes: &[u8]) -> io::Result<()> {
         write_atomic(path, bytes)?;
         self.files.push(FileEntry {
             name: name_of(path),
@@ -67,13 +67,13 @@ impl SetWriter {
 
     /// Records a file that another writer put into the set (durably): its size and the
     /// CRC-32 of all its bytes, as that writer computed them.
-    pub fn record(&mut self, path: &Path, bytes: u64, crc32: u32) {
+    pub(crate) fn record(&mut self, path: &Path, bytes: u64, crc32: u32) {
         self.files.push(FileEntry { name: name_of(path), bytes, crc32 });
     }
 
     /// Writes the manifest, switches `latest` to this set and removes all but the newest
     /// `keep` complete sets.
-    pub fn commit(self, run: &RunPaths, updates: u64, keep: usize) -> io::Result<SetPaths> {
+    pub(crate) fn commit(self, run: &RunPaths, updates: u64, keep: usize) -> io::Result<SetPaths> {
         let m = Manifest { seq: self.seq, updates, written_unix_ms: unix_ms(), files: self.files };
         write_atomic(&self.paths.manifest(), serde_json::to_string_pretty(&m)?.as_bytes())?;
         switch_latest(run, &self.paths)?;

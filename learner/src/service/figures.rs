@@ -34,11 +34,11 @@ pub(crate) enum Read {
 
 pub(crate) struct Figure {
     /// The Prometheus name without the `tgpo_` prefix (and a counter's `_total`).
-    pub name: &'static str,
-    pub kind: Kind,
-    pub unit: Unit,
-    pub help: &'static str,
-    pub read: Read,
+    pub(crate) name: &'static str,
+    pub(crate) kind: Kind,
+    pub(crate) unit: Unit,
+    pub(crate) help: &'static str,
+    pub(crate) read: Read,
 }
 
 impl Figure {

@@ -18,24 +18,24 @@ use tgpo_proto::spaces::Phase;
 use tgpo_proto::sync::lock;
 
 /// Where status gets the replay's figures.
-pub type ReplayStatusFn = Arc<dyn Fn() -> Option<pb::ReplayStatus> + Send + Sync>;
+pub(crate) type ReplayStatusFn = Arc<dyn Fn() -> Option<pb::ReplayStatus> + Send + Sync>;
 
 #[derive(Clone)]
-pub struct LearnerGrpc {
-    pub shared: Arc<Shared>,
-    pub replay_status: ReplayStatusFn,
+pub(crate) struct LearnerGrpc {
+    pub(crate) shared: Arc<Shared>,
+    pub(crate) replay_status: ReplayStatusFn,
     /// The validation judge (absent when the best policy is judged by training window).
-    pub best: Option<Arc<std::sync::Mutex<Best>>>,
+    pub(crate) best: Option<Arc<std::sync::Mutex<Best>>>,
     /// The largest message accepted (`replay.max_message_bytes`).
-    pub max_message_bytes: usize,
+    pub(crate) max_message_bytes: usize,
 }
 
 /// The longest hostname, host id or transport name accepted (a DNS name is at most 253).
-pub const MAX_NAME_BYTES: usize = 256;
+pub(crate) const MAX_NAME_BYTES: usize = 256;
 /// Episodes one report may carry (an actor keeps at most 1,000 unsent).
-pub const MAX_EPISODES_PER_REPORT: usize = 4096;
+pub(crate) const MAX_EPISODES_PER_REPORT: usize = 4096;
 /// The largest test jump an evaluator may send for the dashboard (a jump is ~0.3 MB).
-pub const MAX_JUMP_JSON: usize = 16 << 20;
+pub(crate) const MAX_JUMP_JSON: usize = 16 << 20;
 
 fn check_name(field: &str, v: &str) -> Result<(), Status> {
     if v.len() > MAX_NAME_BYTES {
@@ -52,7 +52,7 @@ fn actor_seed(run_seed: u64, id: u32) -> u64 {
     run_seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add((id as u64) << 32)
 }
 
-pub fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::LearnerStatus {
+pub(crate) fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::LearnerStatus {
     let (ups, sps) = shared.counters.rates();
     let actors = shared.actor_statuses();
     let lag = if actors.is_empty() {
@@ -230,7 +230,7 @@ impl LearnerApi for LearnerGrpc {
 
 /// Serves the learner service, health and reflection — and the embedded replay's service, so
 /// remote actors reach both on one address — until `shutdown` resolves.
-pub async fn serve(
+pub(crate) async fn serve(
     svc: LearnerGrpc,
     replay: Option<tgpo_proto::pb::replay_server::ReplayServer<tgpo_replay::grpc::ReplayGrpc>>,
     sec: tgpo_proto::net::ServerSecurity,

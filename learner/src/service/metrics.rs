@@ -19,7 +19,7 @@ use tokio_util::sync::CancellationToken;
 use super::figures::{Kind, FIGURES};
 
 /// The status as it is now.
-pub type StatusFn = Arc<dyn Fn() -> pb::LearnerStatus + Send + Sync>;
+pub(crate) type StatusFn = Arc<dyn Fn() -> pb::LearnerStatus + Send + Sync>;
 
 /// The figures of one status, for the registry.
 struct StatusCollector(StatusFn);
@@ -76,7 +76,7 @@ fn registry(status: StatusFn) -> Registry {
 }
 
 /// The text of one scrape.
-pub fn render(status: StatusFn) -> Result<String, std::fmt::Error> {
+pub(crate) fn render(status: StatusFn) -> Result<String, std::fmt::Error> {
     let mut out = String::new();
     prometheus_client::encoding::text::encode(&mut out, &registry(status))?;
     Ok(out)
@@ -87,7 +87,7 @@ const CONNECTIONS: usize = 16;
 
 /// Serves the metrics on `listener` (any path answers) until `stop`. Read-only and open
 /// (Prometheus scrapes without a token: bind it to loopback or a private network), but bounded.
-pub async fn serve(listener: tokio::net::TcpListener, status: StatusFn, stop: CancellationToken) {
+pub(crate) async fn serve(listener: tokio::net::TcpListener, status: StatusFn, stop: CancellationToken) {
     let scrape = move || {
         let status = status.clone();
         async move {

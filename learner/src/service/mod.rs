@@ -6,19 +6,19 @@
 pub mod best;
 pub mod checkpoint_set;
 pub(crate) mod figures;
-pub mod grpc;
-pub mod metrics;
-pub mod progress;
+pub(crate) mod grpc;
+pub(crate) mod metrics;
+pub(crate) mod progress;
 mod replay_side;
 mod report;
 pub mod run_dir;
 mod snapshot;
-pub mod source;
-pub mod state;
+pub(crate) mod source;
+pub(crate) mod state;
 mod supervisor;
-pub mod text;
-pub mod train;
-pub mod web;
+pub(crate) mod text;
+pub(crate) mod train;
+pub(crate) mod web;
 
 pub use text::status_text;
 
@@ -72,13 +72,13 @@ pub struct RunOptions {
 
 /// The run's config: the file with the command line's overrides applied and checked, and the
 /// same written out as TOML (the run's `config.toml`, and what actors are handed at hello).
-pub struct RunConfig {
-    pub text: String,
-    pub cfg: Config,
+pub(crate) struct RunConfig {
+    pub(crate) text: String,
+    pub(crate) cfg: Config,
 }
 
 impl RunConfig {
-    pub fn load(o: &RunOptions) -> anyhow::Result<Self> {
+    pub(crate) fn load(o: &RunOptions) -> anyhow::Result<Self> {
         let mut cfg = Config::load(&o.config)?;
         let t = &mut cfg.training;
         if let Some(seed) = o.seed {

@@ -7,10 +7,10 @@ use std::time::{Duration, Instant};
 use tracing::info;
 
 /// How often the log line is written when stderr is not a terminal.
-pub const LOG_EVERY: Duration = Duration::from_secs(10);
+pub(crate) const LOG_EVERY: Duration = Duration::from_secs(10);
 
 /// Where progress goes: indicatif's bar on a terminal, or periodic log lines.
-pub struct Progress {
+pub(crate) struct Progress {
     bar: Option<indicatif::ProgressBar>,
     /// Episodes to reach (`training.max_episodes`), 0 = no limit.
     total: u64,
@@ -23,7 +23,7 @@ pub struct Progress {
 impl Progress {
     /// `total` = 0: no episode limit, so no total and no time left. The bar is drawn when
     /// stderr is a terminal; `force_log` writes log lines even then.
-    pub fn new(total: u64, start_episodes: u64, force_log: bool) -> Self {
+    pub(crate) fn new(total: u64, start_episodes: u64, force_log: bool) -> Self {
         let bar = (std::io::stderr().is_terminal() && !force_log).then(|| {
             let (bar, template) = if total > 0 {
                 (
@@ -45,7 +45,7 @@ impl Progress {
     }
 
     /// The time left at the rate of this process so far, once it has done some episodes.
-    pub fn time_left(&self, episodes: u64) -> Option<Duration> {
+    pub(crate) fn time_left(&self, episodes: u64) -> Option<Duration> {
         let done = episodes.checked_sub(self.start_episodes).filter(|d| *d > 0)?;
         if self.total == 0 {
             return None;
@@ -55,7 +55,7 @@ impl Progress {
     }
 
     /// The figures line without the episodes (those the bar or the log line adds).
-    pub fn update(&mut self, episodes: u64, msg: &str) {
+    pub(crate) fn update(&mut self, episodes: u64, msg: &str) {
         if let Some(bar) = &self.bar {
             bar.set_position(episodes);
             bar.set_message(msg.to_string());
@@ -69,7 +69,7 @@ impl Progress {
     }
 
     /// The log line: episodes of the total, elapsed and time left, then `msg`.
-    pub fn line(&self, episodes: u64, msg: &str) -> String {
+    pub(crate) fn line(&self, episodes: u64, msg: &str) -> String {
         let elapsed = hms(self.started.elapsed());
         match (self.total, self.time_left(episodes)) {
             (0, _) => format!("episodes {episodes} | elapsed {elapsed} | {msg}"),
@@ -81,7 +81,7 @@ impl Progress {
         }
     }
 
-    pub fn finish(&self) {
+    pub(crate) fn finish(&self) {
         if let Some(bar) = &self.bar {
             bar.finish();
         }

@@ -13,7 +13,8 @@ use std::sync::Mutex;
 use anyhow::Context;
 use tgpo_proto::fsx::write_atomic;
 use tgpo_proto::pb::EpisodeReport;
-pub use tgpo_proto::run_paths::{utc_stamp, RunPaths, SetPaths};
+pub use tgpo_proto::run_paths::RunPaths;
+pub(crate) use tgpo_proto::run_paths::SetPaths;
 use tgpo_proto::sync::lock;
 
 /// The columns of `episodes.csv` after `episode` (its number in the run) and `actor`: each
@@ -39,17 +40,17 @@ const EPISODE_COLUMNS: &[EpisodeColumn] = &[
 ];
 
 /// `episodes.csv`'s header.
-pub fn episode_header() -> String {
+pub(crate) fn episode_header() -> String {
     let names: Vec<&str> = EPISODE_COLUMNS.iter().map(|(n, _)| *n).collect();
     format!("episode,actor,{}", names.join(","))
 }
 
 /// One `episodes.csv` row: the run's `n`th episode, from `actor`.
-pub fn episode_row(n: u64, actor: u32, e: &EpisodeReport) -> String {
+pub(crate) fn episode_row(n: u64, actor: u32, e: &EpisodeReport) -> String {
     let values: Vec<String> = EPISODE_COLUMNS.iter().map(|(_, f)| f(e)).collect();
     format!("{n},{actor},{}", values.join(","))
 }
-pub const VALIDATION_HEADER: &str =
+pub(crate) const VALIDATION_HEADER: &str =
     "seconds,episodes,updates,policy_version,mean_displacement_m,mean_height_m,success_rate,score";
 
 /// Opens a CSV log for appending; a new file gets `header` first.
@@ -64,8 +65,8 @@ fn open_append(path: &Path, header: &str) -> std::io::Result<BufWriter<File>> {
 }
 
 /// An open run folder: its paths and its logs.
-pub struct RunDir {
-    pub paths: RunPaths,
+pub(crate) struct RunDir {
+    pub(crate) paths: RunPaths,
     episodes: Mutex<BufWriter<File>>,
     losses: Mutex<BufWriter<File>>,
     validation: Mutex<BufWriter<File>>,
@@ -74,7 +75,7 @@ pub struct RunDir {
 impl RunDir {
     /// Creates the folder of a new run (refusing one that holds anything, unless `reuse`) or,
     /// with `resume`, reopens one that has a complete checkpoint set; writes the config as run.
-    pub fn open(
+    pub(crate) fn open(
         root: &Path,
         config_text: &str,
         losses_header: &str,
@@ -118,20 +119,20 @@ impl RunDir {
         let _ = w.flush();
     }
 
-    pub fn log_episodes(&self, lines: impl IntoIterator<Item = String>) {
+    pub(crate) fn log_episodes(&self, lines: impl IntoIterator<Item = String>) {
         Self::append(&self.episodes, lines)
     }
 
-    pub fn log_update(&self, line: String) {
+    pub(crate) fn log_update(&self, line: String) {
         Self::append(&self.losses, [line])
     }
 
-    pub fn log_validation(&self, line: String) {
+    pub(crate) fn log_validation(&self, line: String) {
         Self::append(&self.validation, [line])
     }
 
     /// Writes a file of the folder atomically.
-    pub fn write(&self, path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    pub(crate) fn write(&self, path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         write_atomic(path, bytes).with_context(|| format!("writing {}", path.display()))
     }
 }
@@ -140,16 +141,16 @@ impl RunDir {
 /// handed out. Written (durably) before any id is handed out, so that neither a resumed
 /// learner's weights nor its ids can be mistaken for an earlier start's.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct RunRecord {
+pub(crate) struct RunRecord {
     /// 1 for a new run, one more at each `--resume`: part of every weights version
     /// (`tgpo_proto::policy::PolicySet::incarnation`).
-    pub incarnation: u32,
+    pub(crate) incarnation: u32,
     /// Every actor id handed out so far is below this.
-    pub actor_ids_below: u32,
+    pub(crate) actor_ids_below: u32,
     /// The run's random id, the same over its starts (absent in older folders: made at the
     /// next start): in every weights blob's metadata, so actors take only this run's weights.
     #[serde(default)]
-    pub run_id: u64,
+    pub(crate) run_id: u64,
 }
 
 /// Actor ids are reserved in blocks of this many, one durable write a block.
@@ -157,7 +158,7 @@ const ID_BLOCK: u32 = 64;
 
 /// Hands out actor ids, never one twice over the run's starts: each block is recorded in
 /// `run.json` before its first id is given.
-pub struct ActorIds {
+pub(crate) struct ActorIds {
     path: std::path::PathBuf,
     state: Mutex<(u32, RunRecord)>,
 }
@@ -165,7 +166,7 @@ pub struct ActorIds {
 impl ActorIds {
     /// Starts the run's next incarnation: reads `run.json` (absent: a new run), counts one
     /// more start and records it.
-    pub fn start(paths: &RunPaths) -> anyhow::Result<Self> {
+    pub(crate) fn start(paths: &RunPaths) -> anyhow::Result<Self> {
         let path = paths.run_record();
         let mut rec: RunRecord = match std::fs::read_to_string(&path) {
             Ok(t) => serde_json::from_str(&t).with_context(|| format!("reading {}", path.display()))?,
@@ -182,17 +183,17 @@ impl ActorIds {
         Ok(Self { path, state: Mutex::new((next, rec)) })
     }
 
-    pub fn incarnation(&self) -> u32 {
+    pub(crate) fn incarnation(&self) -> u32 {
         lock(&self.state).1.incarnation
     }
 
     /// The run's id, as hex (HelloReply.run_id, the blobs' `run_id`).
-    pub fn run_id(&self) -> String {
+    pub(crate) fn run_id(&self) -> String {
         format!("{:016x}", lock(&self.state).1.run_id)
     }
 
     /// The next id; an error if its block could not be recorded (nothing is handed out).
-    pub fn next(&self) -> std::io::Result<u32> {
+    pub(crate) fn next(&self) -> std::io::Result<u32> {
         let mut s = lock(&self.state);
         let id = s.0;
         if id >= s.1.actor_ids_below {

@@ -12,7 +12,7 @@ use tgpo_replay::{Replay, ReplayError};
 use crate::algo::agent::Phase;
 use crate::algo::sac::Batch;
 
-pub enum Source {
+pub(crate) enum Source {
     Embedded {
         replay: Arc<Replay>,
         rng: rand_chacha::ChaCha8Rng,
@@ -28,14 +28,14 @@ pub enum Source {
 /// Whether a standalone replay answers: set while it is away (restarting, unreachable), so that
 /// status and metrics can say so; the training loop waits for it instead of ending the run.
 #[derive(Debug, Default)]
-pub struct ReplayAway {
+pub(crate) struct ReplayAway {
     away: std::sync::atomic::AtomicBool,
     /// Times it went away.
-    pub outages: std::sync::atomic::AtomicU64,
+    pub(crate) outages: std::sync::atomic::AtomicU64,
 }
 
 impl ReplayAway {
-    pub fn is_away(&self) -> bool {
+    pub(crate) fn is_away(&self) -> bool {
         self.away.load(std::sync::atomic::Ordering::Relaxed)
     }
 
@@ -69,7 +69,7 @@ const REPLAY_RETRY: Duration = Duration::from_millis(200);
 
 impl Source {
     /// A batch of `n` of a phase, or `None` when the rate limiter holds sampling for `wait`.
-    pub fn sample(
+    pub(crate) fn sample(
         &mut self,
         phase: Phase,
         n: usize,

@@ -24,19 +24,19 @@ const SAMPLE_WAIT: Duration = Duration::from_millis(5);
 /// Skipped (non-finite) batches in a row after which the learner reports it cannot train.
 const NONFINITE_RUN_LIMIT: u64 = 100;
 
-pub struct Trainer {
-    pub agent: Agent,
-    pub source: Source,
-    pub shared: Arc<Shared>,
-    pub weights: Option<WeightsPublisher>,
-    pub run_dir: Arc<RunDir>,
-    pub max_updates: u64,
-    pub checkpoint_every: Option<Duration>,
+pub(crate) struct Trainer {
+    pub(crate) agent: Agent,
+    pub(crate) source: Source,
+    pub(crate) shared: Arc<Shared>,
+    pub(crate) weights: Option<WeightsPublisher>,
+    pub(crate) run_dir: Arc<RunDir>,
+    pub(crate) max_updates: u64,
+    pub(crate) checkpoint_every: Option<Duration>,
 }
 
 impl Trainer {
     /// Publishes the current policies (version = updates so far).
-    pub fn publish(&mut self) -> anyhow::Result<()> {
+    pub(crate) fn publish(&mut self) -> anyhow::Result<()> {
         let version = self.agent.updates;
         let blob = checkpoint::policy_blob(
             &self.agent,
@@ -56,7 +56,10 @@ impl Trainer {
     /// Trains until the run is cancelled (reaching `max_updates` cancels it).
     /// Checkpoints on schedule; the caller checkpoints at the end.
     /// `checkpoint` writes one set and names it.
-    pub fn run(&mut self, checkpoint: &dyn Fn(&mut Agent) -> anyhow::Result<String>) -> anyhow::Result<()> {
+    pub(crate) fn run(
+        &mut self,
+        checkpoint: &dyn Fn(&mut Agent) -> anyhow::Result<String>,
+    ) -> anyhow::Result<()> {
         let mut last_ckpt = Instant::now();
         let mut nonfinite_run = 0u64;
         while !self.shared.stopping() {

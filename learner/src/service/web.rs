@@ -42,12 +42,12 @@ const CONNECTIONS: usize = 32;
 const CURVE_POINTS: usize = 400;
 
 /// What the handlers read.
-pub struct Web {
-    pub shared: Arc<Shared>,
-    pub status: StatusFn,
-    pub guard: Guard,
-    pub cfg: Config,
-    pub run: RunPaths,
+pub(crate) struct Web {
+    pub(crate) shared: Arc<Shared>,
+    pub(crate) status: StatusFn,
+    pub(crate) guard: Guard,
+    pub(crate) cfg: Config,
+    pub(crate) run: RunPaths,
 }
 
 type Params = Query<HashMap<String, String>>;
@@ -62,7 +62,7 @@ impl Web {
 
     /// The figures the page shows live: the status message as it is (serde), with the run's
     /// target, bar and budget, the best policy's record and the newest validated jump's version.
-    pub fn status_json(&self) -> Value {
+    pub(crate) fn status_json(&self) -> Value {
         let mut v = serde_json::to_value((self.status)()).unwrap_or_else(|_| json!({}));
         let task = &self.cfg.task;
         // A target-conditioned run draws each episode's target from ranges (METHOD.md §10).
@@ -81,7 +81,7 @@ impl Web {
     }
 
     /// Training curves: episodes.csv in at most [`CURVE_POINTS`] bins, and validation.csv.
-    pub fn curves_json(&self) -> Value {
+    pub(crate) fn curves_json(&self) -> Value {
         let mut out = json!({});
         if let Ok(log) = crate::tools::plots::Log::read(&self.run.episodes()) {
             let n = log.rows;
@@ -110,7 +110,7 @@ impl Web {
     }
 
     /// The evaluator's test jump of the newest validated policy or of the best one.
-    pub fn jump_json(&self, which: &str) -> Result<Vec<u8>, String> {
+    pub(crate) fn jump_json(&self, which: &str) -> Result<Vec<u8>, String> {
         match which {
             "best" => {
                 std::fs::read(self.run.best_jump()).map_err(|_| "no best policy's jump yet".to_string())
@@ -189,7 +189,7 @@ fn router(web: Arc<Web>) -> axum::Router {
 }
 
 /// Serves the dashboard on `listener` until `stop`.
-pub async fn serve(listener: tokio::net::TcpListener, web: Arc<Web>, stop: CancellationToken) {
+pub(crate) async fn serve(listener: tokio::net::TcpListener, web: Arc<Web>, stop: CancellationToken) {
     let limits = tgpo_proto::http::Limits { connections: CONNECTIONS, max_age: None };
     tgpo_proto::http::serve(listener, router(web), limits, stop).await;
 }

@@ -2,7 +2,7 @@
 //! after the other (each a full `learner --config` run with local actors), evaluates each run's
 //! best policy with `actor eval`, and plots their take-off returns together (Fig. 11).
 //!
-//! A variant is a named set of config overrides ([`VARIANTS`]: the paper's ablations and the
+//! A variant is a named set of config overrides (`VARIANTS`: the paper's ablations and the
 //! docs/METHOD.md §6A repairs switched off one at a time) or `NAME=FILE`, another config file. A variant
 //! whose run folder already holds its budget is not trained again, so an interrupted ablation
 //! continues where it stopped.
@@ -17,9 +17,9 @@ use anyhow::Context;
 use tgpo_proto::config::{Bar, Config, Judge};
 
 /// (name, what it is, overrides as (table, key, TOML value)).
-pub type Variant = (&'static str, &'static str, &'static [(&'static str, &'static str, &'static str)]);
+pub(crate) type Variant = (&'static str, &'static str, &'static [(&'static str, &'static str, &'static str)]);
 
-pub const VARIANTS: &[Variant] = &[
+pub(crate) const VARIANTS: &[Variant] = &[
     ("full", "the config as given", &[]),
     ("no_tg", "without target-guided factor (λ ≡ 1, μ off)", &[("reward", "lambda", "\"off\"")]),
     ("no_icm", "without ICM (r_c ≡ 0)", &[("icm", "enabled", "false")]),

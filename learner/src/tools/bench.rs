@@ -18,15 +18,15 @@ pub use tgpo_proto::{ACT_DIM, OBS_DIM};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
-    pub updates_per_s: f64,
-    pub seconds_per_update: f64,
-    pub updates: u64,
-    pub hidden: Vec<usize>,
-    pub batch_size: usize,
-    pub critic_layer_norm: bool,
-    pub icm: bool,
-    pub threads: usize,
-    pub peak_rss_bytes: u64,
+    pub(crate) updates_per_s: f64,
+    pub(crate) seconds_per_update: f64,
+    pub(crate) updates: u64,
+    pub(crate) hidden: Vec<usize>,
+    pub(crate) batch_size: usize,
+    pub(crate) critic_layer_norm: bool,
+    pub(crate) icm: bool,
+    pub(crate) threads: usize,
+    pub(crate) peak_rss_bytes: u64,
 }
 
 /// A random batch of the task's shapes.

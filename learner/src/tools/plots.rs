@@ -18,7 +18,7 @@ use plotters::prelude::*;
 
 /// One CSV log: its columns by header name.
 pub struct Log {
-    pub path: PathBuf,
+    pub(crate) path: PathBuf,
     columns: HashMap<String, Vec<f32>>,
     pub rows: usize,
 }
@@ -70,7 +70,7 @@ impl Log {
 
 /// Means of consecutive blocks of `n` values (a last partial block is dropped), with the index
 /// (1-based) of each block's last value.
-pub fn block_means(v: &[f32], n: usize) -> Vec<(f32, f32)> {
+pub(crate) fn block_means(v: &[f32], n: usize) -> Vec<(f32, f32)> {
     v.chunks(n)
         .filter(|c| c.len() == n)
         .enumerate()
@@ -295,7 +295,7 @@ fn draw_losses(paths: &RunPaths, l: &Log) -> anyhow::Result<()> {
 }
 
 /// Fig. 11: the take-off return (and jump height) of several runs over episodes, one line each.
-pub fn draw_comparison(
+pub(crate) fn draw_comparison(
     out: &Path,
     runs: &[(String, PathBuf)],
     max_episodes: Option<usize>,
@@ -319,9 +319,9 @@ pub fn draw_comparison(
 }
 
 /// One variant's runs over seeds, for [`draw_seeds`].
-pub struct SeedCurves {
-    pub variant: String,
-    pub dirs: Vec<PathBuf>,
+pub(crate) struct SeedCurves {
+    pub(crate) variant: String,
+    pub(crate) dirs: Vec<PathBuf>,
 }
 
 /// Block means of one column of each run, over the rows all runs have (at most
@@ -349,7 +349,7 @@ fn bounds(points: impl Iterator<Item = (f32, f32)>) -> (f32, f32, f32) {
 
 /// The interquartile mean over seeds at each block, and its 95 % bootstrap interval
 /// (`stats.rs`): (x, iqm, low, high).
-pub fn iqm_band(per_seed: &[Vec<(f32, f32)>]) -> Vec<(f32, f32, f32, f32)> {
+pub(crate) fn iqm_band(per_seed: &[Vec<(f32, f32)>]) -> Vec<(f32, f32, f32, f32)> {
     let len = per_seed.iter().map(Vec::len).min().unwrap_or(0);
     (0..len)
         .map(|k| {
@@ -363,7 +363,7 @@ pub fn iqm_band(per_seed: &[Vec<(f32, f32)>]) -> Vec<(f32, f32, f32, f32)> {
 
 /// Fig. 11 over seeds: per variant, each seed's curve (thin), the interquartile mean over seeds
 /// (thick) and its 95 % bootstrap interval (band), for the take-off return and the jump height.
-pub fn draw_seeds(out: &Path, variants: &[SeedCurves], max_episodes: usize) -> anyhow::Result<()> {
+pub(crate) fn draw_seeds(out: &Path, variants: &[SeedCurves], max_episodes: usize) -> anyhow::Result<()> {
     let logs: Vec<Vec<Log>> = variants
         .iter()
         .map(|v| v.dirs.iter().map(|d| Log::read(&d.join("episodes.csv"))).collect())

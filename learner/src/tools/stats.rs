@@ -9,7 +9,7 @@ use serde::Serialize;
 
 /// The mean of the middle half: ⌊n/4⌋ values trimmed from each end (scipy's
 /// `trim_mean(x, 0.25)`, as rliable computes it). NaN for no values.
-pub fn iqm(values: &[f64]) -> f64 {
+pub(crate) fn iqm(values: &[f64]) -> f64 {
     let mut v: Vec<f64> = values.to_vec();
     v.sort_by(f64::total_cmp);
     let cut = v.len() / 4;
@@ -20,7 +20,7 @@ pub fn iqm(values: &[f64]) -> f64 {
     mid.iter().sum::<f64>() / mid.len() as f64
 }
 
-pub fn median(values: &[f64]) -> f64 {
+pub(crate) fn median(values: &[f64]) -> f64 {
     let mut v: Vec<f64> = values.to_vec();
     v.sort_by(f64::total_cmp);
     match v.len() {
@@ -32,7 +32,7 @@ pub fn median(values: &[f64]) -> f64 {
 
 /// The percentile bootstrap interval of `stat` at `level` (e.g. 0.95): `reps` resamples of the
 /// runs with replacement, from a seeded generator (the same values give the same interval).
-pub fn bootstrap_ci(
+pub(crate) fn bootstrap_ci(
     values: &[f64],
     stat: fn(&[f64]) -> f64,
     level: f64,
@@ -58,21 +58,21 @@ pub fn bootstrap_ci(
 
 /// One figure over seeds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Summary {
-    pub n: usize,
-    pub iqm: f64,
+pub(crate) struct Summary {
+    pub(crate) n: usize,
+    pub(crate) iqm: f64,
     /// The 95 % bootstrap interval of the IQM.
-    pub ci_low: f64,
-    pub ci_high: f64,
-    pub median: f64,
-    pub min: f64,
-    pub max: f64,
+    pub(crate) ci_low: f64,
+    pub(crate) ci_high: f64,
+    pub(crate) median: f64,
+    pub(crate) min: f64,
+    pub(crate) max: f64,
 }
 
 /// Bootstrap resamples of every summary.
-pub const BOOTSTRAP_REPS: usize = 2000;
+pub(crate) const BOOTSTRAP_REPS: usize = 2000;
 
-pub fn summarize(values: &[f64]) -> Summary {
+pub(crate) fn summarize(values: &[f64]) -> Summary {
     let (ci_low, ci_high) = bootstrap_ci(values, iqm, 0.95, BOOTSTRAP_REPS, 0x5eed);
     let fold = |f: fn(f64, f64) -> f64, init: f64| values.iter().copied().fold(init, f);
     Summary {

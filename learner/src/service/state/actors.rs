@@ -13,14 +13,14 @@ use super::{lock, unix_ms};
 
 /// What an actor process is to the run.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub enum Role {
+pub(crate) enum Role {
     #[default]
     Train,
     Evaluate,
 }
 
 impl Role {
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             Role::Train => "train",
             Role::Evaluate => "evaluate",
@@ -30,28 +30,28 @@ impl Role {
 
 /// An actor's transition accounting, as of its last report.
 #[derive(Debug, Clone, Copy, Default)]
-pub struct Transitions {
-    pub acked: u64,
-    pub lost_unacked: u64,
-    pub dropped: u64,
-    pub buffered: u64,
+pub(crate) struct Transitions {
+    pub(crate) acked: u64,
+    pub(crate) lost_unacked: u64,
+    pub(crate) dropped: u64,
+    pub(crate) buffered: u64,
 }
 
 /// One actor as the learner saw it last.
 #[derive(Debug, Clone, Default)]
-pub struct ActorEntry {
-    pub hostname: String,
-    pub pid: u32,
-    pub transport: String,
-    pub acting_version: u64,
-    pub episodes: u64,
-    pub env_steps: u64,
-    pub last_heartbeat: Option<Instant>,
-    pub last_heartbeat_unix_ms: u64,
-    pub role: Role,
-    pub transitions: Transitions,
+pub(crate) struct ActorEntry {
+    pub(crate) hostname: String,
+    pub(crate) pid: u32,
+    pub(crate) transport: String,
+    pub(crate) acting_version: u64,
+    pub(crate) episodes: u64,
+    pub(crate) env_steps: u64,
+    pub(crate) last_heartbeat: Option<Instant>,
+    pub(crate) last_heartbeat_unix_ms: u64,
+    pub(crate) role: Role,
+    pub(crate) transitions: Transitions,
     /// Has been answered `stop` (the run is over).
-    pub told_stop: bool,
+    pub(crate) told_stop: bool,
     /// Its report budget (a token bucket of `security.reports_per_s`) and when it was filled.
     report_budget: f64,
     budget_at: Option<Instant>,
@@ -59,7 +59,7 @@ pub struct ActorEntry {
 
 impl ActorEntry {
     /// An actor that has just said hello.
-    pub fn joined(hostname: String, pid: u32, role: Role) -> Self {
+    pub(crate) fn joined(hostname: String, pid: u32, role: Role) -> Self {
         Self {
             hostname,
             pid,
@@ -103,7 +103,7 @@ impl ActorEntry {
 }
 
 /// The actors, within `security.max_actors` and `security.reports_per_s`.
-pub struct ActorRegistry {
+pub(crate) struct ActorRegistry {
     actors: Mutex<HashMap<u32, ActorEntry>>,
     max_actors: usize,
     reports_per_s: f64,
@@ -115,7 +115,7 @@ pub struct ActorRegistry {
 }
 
 impl ActorRegistry {
-    pub fn new(limits: &SecurityConfig) -> Self {
+    pub(crate) fn new(limits: &SecurityConfig) -> Self {
         Self {
             actors: Mutex::default(),
             max_actors: limits.max_actors,
@@ -128,7 +128,7 @@ impl ActorRegistry {
 
     /// Registers an actor, keeping within `max_actors`: beyond it the longest silent one is
     /// dropped (counted in `evicted`).
-    pub fn add(&self, id: u32, entry: ActorEntry) {
+    pub(crate) fn add(&self, id: u32, entry: ActorEntry) {
         let mut actors = lock(&self.actors);
         self.evict_for_one(&mut actors);
         actors.insert(id, entry);
@@ -147,7 +147,7 @@ impl ActorRegistry {
 
     /// Records an actor's report, unless it comes faster than `reports_per_s` allows (then
     /// nothing of it counts: Err with the reason).
-    pub fn report(&self, r: &pb::ReportRequest, stopping: bool) -> Result<(), String> {
+    pub(crate) fn report(&self, r: &pb::ReportRequest, stopping: bool) -> Result<(), String> {
         let mut actors = lock(&self.actors);
         if !actors.contains_key(&r.actor_id) {
             tracing::info!(actor_id = r.actor_id, host = %r.hostname, pid = r.pid, "actor back (lost, or registered with an earlier start)");
@@ -172,7 +172,7 @@ impl ActorRegistry {
 
     /// Drops the actors not heard from in `timeout` seconds (SIGKILLed, partitioned, their
     /// host gone) and counts them; returns how many went now.
-    pub fn drop_silent(&self, timeout: f64) -> usize {
+    pub(crate) fn drop_silent(&self, timeout: f64) -> usize {
         let mut actors = lock(&self.actors);
         let before = actors.len();
         actors.retain(|id, a| {
@@ -188,27 +188,27 @@ impl ActorRegistry {
     }
 
     /// Actors heard from in the last `recent` seconds that have not yet been told to stop.
-    pub fn not_told(&self, recent: f64) -> usize {
+    pub(crate) fn not_told(&self, recent: f64) -> usize {
         lock(&self.actors)
             .values()
             .filter(|a| !a.told_stop && a.last_heartbeat.is_some_and(|t| t.elapsed().as_secs_f64() < recent))
             .count()
     }
 
-    pub fn evicted(&self) -> u64 {
+    pub(crate) fn evicted(&self) -> u64 {
         self.evicted.load(Ordering::Relaxed)
     }
 
-    pub fn refused(&self) -> u64 {
+    pub(crate) fn refused(&self) -> u64 {
         self.refused.load(Ordering::Relaxed)
     }
 
-    pub fn lost(&self) -> u64 {
+    pub(crate) fn lost(&self) -> u64 {
         self.lost.load(Ordering::Relaxed)
     }
 
     /// Each actor's status, by id, against the newest `version` after `updates` updates.
-    pub fn statuses(&self, version: u64, updates: u64, weights_every: u64) -> Vec<pb::ActorStatus> {
+    pub(crate) fn statuses(&self, version: u64, updates: u64, weights_every: u64) -> Vec<pb::ActorStatus> {
         let actors = lock(&self.actors);
         let mut out: Vec<_> = actors
             .iter()

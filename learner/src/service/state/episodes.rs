@@ -9,17 +9,17 @@ use tgpo_proto::pb;
 use super::lock;
 
 /// Episodes kept for the jump statistics.
-pub const RECENT: usize = 100;
+pub(crate) const RECENT: usize = 100;
 
 #[derive(Default)]
-pub struct EpisodeLog {
+pub(crate) struct EpisodeLog {
     recent: Mutex<VecDeque<pb::EpisodeReport>>,
     /// (actor id, episode) not yet written to the run folder.
     unlogged: Mutex<Vec<(u32, pb::EpisodeReport)>>,
 }
 
 impl EpisodeLog {
-    pub fn record(&self, actor_id: u32, episodes: &[pb::EpisodeReport]) {
+    pub(crate) fn record(&self, actor_id: u32, episodes: &[pb::EpisodeReport]) {
         {
             let mut recent = lock(&self.recent);
             for e in episodes {
@@ -33,16 +33,16 @@ impl EpisodeLog {
     }
 
     /// The episodes not yet written, now taken.
-    pub fn take_unlogged(&self) -> Vec<(u32, pb::EpisodeReport)> {
+    pub(crate) fn take_unlogged(&self) -> Vec<(u32, pb::EpisodeReport)> {
         std::mem::take(&mut *lock(&self.unlogged))
     }
 
     /// `f` of the last [`RECENT`] episodes (oldest first).
-    pub fn with_recent<T>(&self, f: impl FnOnce(&VecDeque<pb::EpisodeReport>) -> T) -> T {
+    pub(crate) fn with_recent<T>(&self, f: impl FnOnce(&VecDeque<pb::EpisodeReport>) -> T) -> T {
         f(&lock(&self.recent))
     }
 
-    pub fn jump_stats(&self) -> pb::JumpStats {
+    pub(crate) fn jump_stats(&self) -> pb::JumpStats {
         self.with_recent(|recent| {
             let n = recent.len().max(1) as f64;
             let mean = |f: &dyn Fn(&pb::EpisodeReport) -> f64| recent.iter().map(f).sum::<f64>() / n;

@@ -3,9 +3,9 @@
 //! board ([`policy`]), the episode log ([`episodes`]) and the training record (the last
 //! update's figures, the checkpoints, whether training can go on).
 
-pub mod actors;
-pub mod episodes;
-pub mod policy;
+pub(crate) mod actors;
+pub(crate) mod episodes;
+pub(crate) mod policy;
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -16,43 +16,43 @@ use serde::{Deserialize, Serialize};
 use tgpo_proto::spaces::Phase;
 use tokio_util::sync::CancellationToken;
 
-pub use actors::{ActorEntry, ActorRegistry, Role};
-pub use episodes::{EpisodeLog, RECENT};
-pub use policy::PolicyBoard;
+pub(crate) use actors::{ActorEntry, ActorRegistry, Role};
+pub(crate) use episodes::{EpisodeLog, RECENT};
+pub(crate) use policy::PolicyBoard;
 
-pub use tgpo_proto::sync::lock;
+pub(crate) use tgpo_proto::sync::lock;
 
 /// One phase's figures of its last update.
 #[derive(Debug, Clone, Copy, Default, Serialize)]
-pub struct PhaseUpdate {
-    pub alpha: f32,
-    pub critic_loss: f32,
-    pub actor_loss: f32,
+pub(crate) struct PhaseUpdate {
+    pub(crate) alpha: f32,
+    pub(crate) critic_loss: f32,
+    pub(crate) actor_loss: f32,
     /// Mean Q_1 of the batch.
-    pub q: f32,
+    pub(crate) q: f32,
     /// The policy's entropy estimate −E[log π].
-    pub entropy: f32,
+    pub(crate) entropy: f32,
     /// Updates this phase's SAC has had (a phase without a batch is skipped).
-    pub updates: u64,
+    pub(crate) updates: u64,
 }
 
 /// Numbers of the last update, for status, metrics and `losses.csv`.
 #[derive(Debug, Clone, Copy, Default, Serialize)]
-pub struct LastUpdate {
+pub(crate) struct LastUpdate {
     /// By [`Phase::index`].
-    pub phases: [PhaseUpdate; 2],
-    pub curiosity_reward: f32,
-    pub icm_loss_o: f32,
+    pub(crate) phases: [PhaseUpdate; 2],
+    pub(crate) curiosity_reward: f32,
+    pub(crate) icm_loss_o: f32,
 }
 
 impl LastUpdate {
-    pub fn phase(&self, p: Phase) -> &PhaseUpdate {
+    pub(crate) fn phase(&self, p: Phase) -> &PhaseUpdate {
         &self.phases[p.index()]
     }
 
     /// The named columns of `losses.csv` (name, value as written), one definition for its
     /// header and its rows.
-    pub fn columns(&self) -> Vec<(String, String)> {
+    pub(crate) fn columns(&self) -> Vec<(String, String)> {
         let mut c = Vec::new();
         type Figure = fn(&PhaseUpdate) -> f32;
         let per: [(&str, Figure); 5] = [
@@ -72,13 +72,13 @@ impl LastUpdate {
     }
 
     /// `losses.csv`'s header.
-    pub fn header() -> String {
+    pub(crate) fn header() -> String {
         let names: Vec<String> = Self::default().columns().into_iter().map(|(n, _)| n).collect();
         format!("update,seconds,{}", names.join(","))
     }
 
     /// One `losses.csv` row.
-    pub fn row(&self, update: u64, seconds: f64) -> String {
+    pub(crate) fn row(&self, update: u64, seconds: f64) -> String {
         let values: Vec<String> = self.columns().into_iter().map(|(_, v)| v).collect();
         format!("{update},{seconds:.1},{}", values.join(","))
     }
@@ -86,12 +86,12 @@ impl LastUpdate {
 
 /// The scheduled checkpoints' record: the last good one, and failures since the run started.
 #[derive(Debug, Clone, Default)]
-pub struct CheckpointLog {
-    pub last_ok: Option<Instant>,
+pub(crate) struct CheckpointLog {
+    pub(crate) last_ok: Option<Instant>,
     /// The newest complete set's folder name.
-    pub last_set: String,
-    pub failures: u64,
-    pub last_error: String,
+    pub(crate) last_set: String,
+    pub(crate) failures: u64,
+    pub(crate) last_error: String,
 }
 
 impl CheckpointLog {
@@ -108,34 +108,34 @@ impl CheckpointLog {
 
 /// What a resumed learner needs besides the networks and the tables (`state.json`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct RunCounters {
-    pub updates: u64,
-    pub episodes: u64,
-    pub env_steps: u64,
-    pub policy_version: u64,
+pub(crate) struct RunCounters {
+    pub(crate) updates: u64,
+    pub(crate) episodes: u64,
+    pub(crate) env_steps: u64,
+    pub(crate) policy_version: u64,
 }
 
 /// What a run is, fixed when the learner starts: what actors are told at hello.
-pub struct RunIdentity {
+pub(crate) struct RunIdentity {
     /// The run's config file as written to `RUN/config.toml`, sent to actors.
-    pub config_text: String,
-    pub host_id: String,
-    pub replay_grpc_url: String,
-    pub replay_shm_service: String,
-    pub weights_shm_service: String,
-    pub seed: u64,
-    pub weights_every: u64,
-    pub run_dir: String,
+    pub(crate) config_text: String,
+    pub(crate) host_id: String,
+    pub(crate) replay_grpc_url: String,
+    pub(crate) replay_shm_service: String,
+    pub(crate) weights_shm_service: String,
+    pub(crate) seed: u64,
+    pub(crate) weights_every: u64,
+    pub(crate) run_dir: String,
     /// This start of the run and its actor ids (`RUN/run.json`).
-    pub ids: crate::service::run_dir::ActorIds,
-    pub incarnation: u32,
+    pub(crate) ids: crate::service::run_dir::ActorIds,
+    pub(crate) incarnation: u32,
     /// The run's id (hex; `RUN/run.json`), in every weights blob.
-    pub run_id: String,
-    pub started: Instant,
+    pub(crate) run_id: String,
+    pub(crate) started: Instant,
 }
 
 /// The run's counters, and the marks its rates are measured from.
-pub struct Counters {
+pub(crate) struct Counters {
     updates: AtomicU64,
     episodes: AtomicU64,
     env_steps: AtomicU64,
@@ -159,19 +159,19 @@ impl Counters {
         }
     }
 
-    pub fn updates(&self) -> u64 {
+    pub(crate) fn updates(&self) -> u64 {
         self.updates.load(Ordering::Relaxed)
     }
 
-    pub fn set_updates(&self, n: u64) {
+    pub(crate) fn set_updates(&self, n: u64) {
         self.updates.store(n, Ordering::Relaxed);
     }
 
-    pub fn episodes(&self) -> u64 {
+    pub(crate) fn episodes(&self) -> u64 {
         self.episodes.load(Ordering::Relaxed)
     }
 
-    pub fn env_steps(&self) -> u64 {
+    pub(crate) fn env_steps(&self) -> u64 {
         self.env_steps.load(Ordering::Relaxed)
     }
 
@@ -182,24 +182,24 @@ impl Counters {
     }
 
     /// One more batch skipped; returns how many so far.
-    pub fn nonfinite_batch(&self) -> u64 {
+    pub(crate) fn nonfinite_batch(&self) -> u64 {
         self.nonfinite_batches.fetch_add(1, Ordering::Relaxed) + 1
     }
 
-    pub fn nonfinite_batches(&self) -> u64 {
+    pub(crate) fn nonfinite_batches(&self) -> u64 {
         self.nonfinite_batches.load(Ordering::Relaxed)
     }
 
-    pub fn local_actors_restarted(&self, n: usize) {
+    pub(crate) fn local_actors_restarted(&self, n: usize) {
         self.local_actor_restarts.fetch_add(n as u64, Ordering::Relaxed);
     }
 
-    pub fn local_actor_restarts(&self) -> u64 {
+    pub(crate) fn local_actor_restarts(&self) -> u64 {
         self.local_actor_restarts.load(Ordering::Relaxed)
     }
 
     /// (updates/s, env steps/s) over the last ~10 s.
-    pub fn rates(&self) -> (f64, f64) {
+    pub(crate) fn rates(&self) -> (f64, f64) {
         let now = (Instant::now(), self.updates(), self.env_steps());
         let mut marks = lock(&self.marks);
         while marks.len() > 1 && now.0.duration_since(marks[1].0).as_secs_f64() > 10.0 {
@@ -218,40 +218,40 @@ impl Counters {
 /// How training goes: the last update's figures, the scheduled checkpoints, and why training
 /// cannot go on (if it cannot).
 #[derive(Default)]
-pub struct TrainingRecord {
+pub(crate) struct TrainingRecord {
     last_update: Mutex<LastUpdate>,
     checkpoints: Mutex<CheckpointLog>,
     cannot_train: Mutex<Option<String>>,
 }
 
 impl TrainingRecord {
-    pub fn last_update(&self) -> LastUpdate {
+    pub(crate) fn last_update(&self) -> LastUpdate {
         *lock(&self.last_update)
     }
 
-    pub fn set_last_update(&self, u: LastUpdate) {
+    pub(crate) fn set_last_update(&self, u: LastUpdate) {
         *lock(&self.last_update) = u;
     }
 
-    pub fn checkpoint_ok(&self, set: String) {
+    pub(crate) fn checkpoint_ok(&self, set: String) {
         lock(&self.checkpoints).ok(set);
     }
 
-    pub fn checkpoint_failed(&self, e: &anyhow::Error) {
+    pub(crate) fn checkpoint_failed(&self, e: &anyhow::Error) {
         lock(&self.checkpoints).failed(e);
     }
 
     /// How the scheduled checkpoints went, as of now.
-    pub fn checkpoints(&self) -> CheckpointLog {
+    pub(crate) fn checkpoints(&self) -> CheckpointLog {
         lock(&self.checkpoints).clone()
     }
 
     /// Why training cannot go on (None: it can).
-    pub fn cannot_train(&self) -> Option<String> {
+    pub(crate) fn cannot_train(&self) -> Option<String> {
         lock(&self.cannot_train).clone()
     }
 
-    pub fn set_cannot_train(&self, why: Option<String>) {
+    pub(crate) fn set_cannot_train(&self, why: Option<String>) {
         if let Some(w) = &why {
             tracing::error!("training cannot go on: {w}");
         }
@@ -260,38 +260,38 @@ impl TrainingRecord {
 }
 
 /// Everything the learner's threads share, by owner.
-pub struct Shared {
-    pub run: RunIdentity,
-    pub counters: Counters,
-    pub actors: ActorRegistry,
-    pub policy: PolicyBoard,
-    pub episodes: EpisodeLog,
-    pub training: TrainingRecord,
+pub(crate) struct Shared {
+    pub(crate) run: RunIdentity,
+    pub(crate) counters: Counters,
+    pub(crate) actors: ActorRegistry,
+    pub(crate) policy: PolicyBoard,
+    pub(crate) episodes: EpisodeLog,
+    pub(crate) training: TrainingRecord,
     /// A standalone replay's availability (`None`: the tables are in this process).
-    pub replay_away: Option<Arc<super::source::ReplayAway>>,
+    pub(crate) replay_away: Option<Arc<super::source::ReplayAway>>,
     /// The refusals of this learner's server.
-    pub auth: Arc<tgpo_proto::auth::Refusals>,
+    pub(crate) auth: Arc<tgpo_proto::auth::Refusals>,
     /// Cancelled when the run ends (a signal, a limit reached, an error): every thread and
     /// task of the learner watches it, and actors hear of it in their next report's answer.
-    pub cancel: CancellationToken,
+    pub(crate) cancel: CancellationToken,
 }
 
-pub fn unix_ms() -> u64 {
+pub(crate) fn unix_ms() -> u64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64)
 }
 
 /// The rest of what [`Shared::new`] needs beside the run's identity.
-pub struct SharedParts {
-    pub counters: RunCounters,
-    pub blob: Vec<u8>,
-    pub limits: tgpo_proto::config::SecurityConfig,
-    pub replay_away: Option<Arc<super::source::ReplayAway>>,
-    pub auth: Arc<tgpo_proto::auth::Refusals>,
-    pub cancel: CancellationToken,
+pub(crate) struct SharedParts {
+    pub(crate) counters: RunCounters,
+    pub(crate) blob: Vec<u8>,
+    pub(crate) limits: tgpo_proto::config::SecurityConfig,
+    pub(crate) replay_away: Option<Arc<super::source::ReplayAway>>,
+    pub(crate) auth: Arc<tgpo_proto::auth::Refusals>,
+    pub(crate) cancel: CancellationToken,
 }
 
 impl Shared {
-    pub fn new(run: RunIdentity, p: SharedParts) -> Self {
+    pub(crate) fn new(run: RunIdentity, p: SharedParts) -> Self {
         Self {
             run,
             counters: Counters::new(p.counters),
@@ -305,7 +305,7 @@ impl Shared {
         }
     }
 
-    pub fn counters(&self) -> RunCounters {
+    pub(crate) fn counters(&self) -> RunCounters {
         RunCounters {
             updates: self.counters.updates(),
             episodes: self.counters.episodes(),
@@ -314,25 +314,25 @@ impl Shared {
         }
     }
 
-    pub fn stopping(&self) -> bool {
+    pub(crate) fn stopping(&self) -> bool {
         self.cancel.is_cancelled()
     }
 
     /// Records an actor's report in the registry, the counters and the episode log, unless it
     /// comes faster than `security.reports_per_s` allows (then nothing of it counts).
-    pub fn report(&self, r: &tgpo_proto::pb::ReportRequest) -> Result<(), String> {
+    pub(crate) fn report(&self, r: &tgpo_proto::pb::ReportRequest) -> Result<(), String> {
         self.actors.report(r, self.stopping())?;
         self.counters.add_report(r.episodes.len() as u64, r.env_steps);
         self.episodes.record(r.actor_id, &r.episodes);
         Ok(())
     }
 
-    pub fn actor_statuses(&self) -> Vec<tgpo_proto::pb::ActorStatus> {
+    pub(crate) fn actor_statuses(&self) -> Vec<tgpo_proto::pb::ActorStatus> {
         self.actors.statuses(self.policy.version(), self.counters.updates(), self.run.weights_every)
     }
 
     /// Whether a standalone replay is away now.
-    pub fn replay_is_away(&self) -> bool {
+    pub(crate) fn replay_is_away(&self) -> bool {
         self.replay_away.as_ref().is_some_and(|a| a.is_away())
     }
 }

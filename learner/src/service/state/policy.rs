@@ -8,12 +8,12 @@ use super::lock;
 
 /// Published versions whose checksums are kept (at 10 updates a version and ~200 updates/s,
 /// over half an hour of versions).
-pub const PUBLISHED_KEPT: usize = 65_536;
+pub(crate) const PUBLISHED_KEPT: usize = 65_536;
 
 /// One version's weights: (version, blob).
-pub type Weights = Arc<(u64, Vec<u8>)>;
+pub(crate) type Weights = Arc<(u64, Vec<u8>)>;
 
-pub struct PolicyBoard {
+pub(crate) struct PolicyBoard {
     newest: tokio::sync::watch::Sender<Weights>,
     /// CRC-32 of each published version's blob, newest last (bounded): an evaluator's
     /// validation is accepted only for weights this learner published.
@@ -24,27 +24,27 @@ pub struct PolicyBoard {
 }
 
 impl PolicyBoard {
-    pub fn new(version: u64, blob: Vec<u8>) -> Self {
+    pub(crate) fn new(version: u64, blob: Vec<u8>) -> Self {
         let (newest, _) = tokio::sync::watch::channel(Arc::new((version, blob)));
         Self { newest, published: Mutex::default(), jump: Mutex::default() }
     }
 
-    pub fn version(&self) -> u64 {
+    pub(crate) fn version(&self) -> u64 {
         self.newest.borrow().0
     }
 
     /// The newest weights.
-    pub fn newest(&self) -> Weights {
+    pub(crate) fn newest(&self) -> Weights {
         self.newest.borrow().clone()
     }
 
     /// A receiver that sees each newer version (actors' weight streams).
-    pub fn subscribe(&self) -> tokio::sync::watch::Receiver<Weights> {
+    pub(crate) fn subscribe(&self) -> tokio::sync::watch::Receiver<Weights> {
         self.newest.subscribe()
     }
 
     /// Makes `blob` the current weights of `version` (actors' streams pick it up).
-    pub fn publish(&self, version: u64, blob: Vec<u8>) {
+    pub(crate) fn publish(&self, version: u64, blob: Vec<u8>) {
         {
             let mut p = lock(&self.published);
             p.push_back((version, crc32fast::hash(&blob)));
@@ -57,22 +57,22 @@ impl PolicyBoard {
 
     /// Whether `blob` is what this learner published as `version` (among the last
     /// [`PUBLISHED_KEPT`] versions).
-    pub fn published(&self, version: u64, blob: &[u8]) -> bool {
+    pub(crate) fn published(&self, version: u64, blob: &[u8]) -> bool {
         let crc = crc32fast::hash(blob);
         lock(&self.published).iter().any(|&(v, c)| v == version && c == crc)
     }
 
-    pub fn set_jump(&self, version: u64, jump: Vec<u8>) {
+    pub(crate) fn set_jump(&self, version: u64, jump: Vec<u8>) {
         *lock(&self.jump) = Some((version, Arc::new(jump)));
     }
 
     /// The evaluator's newest test jump.
-    pub fn jump(&self) -> Option<Arc<Vec<u8>>> {
+    pub(crate) fn jump(&self) -> Option<Arc<Vec<u8>>> {
         lock(&self.jump).as_ref().map(|(_, j)| j.clone())
     }
 
     /// The policy version of the newest test jump.
-    pub fn jump_version(&self) -> Option<u64> {
+    pub(crate) fn jump_version(&self) -> Option<u64> {
         lock(&self.jump).as_ref().map(|(v, _)| *v)
     }
 }
