@@ -421,3 +421,29 @@ pub fn health_command(url: &str, service: &str) -> ! {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A peer that answers after `after` (on tokio's clock).
+    async fn answer_after(after: Duration) -> Result<tonic::Response<u32>, tonic::Status> {
+        tokio::time::sleep(after).await;
+        Ok(tonic::Response::new(7))
+    }
+
+    // On tokio's paused clock: the 15 s deadline is checked without waiting 15 s.
+    #[tokio::test(start_paused = true)]
+    async fn a_call_gets_its_answer_within_the_deadline_and_deadline_exceeded_after_it() {
+        let t0 = tokio::time::Instant::now();
+        assert_eq!(call(answer_after(CALL_TIMEOUT - Duration::from_millis(1))).await.unwrap(), 7);
+        let late = call(answer_after(CALL_TIMEOUT + Duration::from_millis(1))).await.unwrap_err();
+        assert_eq!(late.code(), tonic::Code::DeadlineExceeded);
+        assert!(late.message().contains("15s"), "{}", late.message());
+        // The late one was given up at the deadline, not when its answer would have come.
+        assert_eq!(t0.elapsed(), 2 * CALL_TIMEOUT - Duration::from_millis(1));
+        let report =
+            call_within(REPORT_TIMEOUT, std::future::pending::<Result<tonic::Response<u32>, _>>()).await;
+        assert_eq!(report.unwrap_err().code(), tonic::Code::DeadlineExceeded);
+    }
+}
