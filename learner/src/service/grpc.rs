@@ -47,6 +47,46 @@ fn check_name(field: &str, v: &str) -> Result<(), Status> {
     Ok(())
 }
 
+/// The most control steps one report may add (an actor reports twice a second).
+pub(crate) const MAX_ENV_STEPS_PER_REPORT: u64 = 1 << 32;
+
+/// A report's figures must be ones an episode can have: every float finite, bounded counts.
+/// A bad one is refused whole (INVALID_ARGUMENT naming the field), nothing of it counted.
+pub(crate) fn check_report(r: &pb::ReportRequest) -> Result<(), Status> {
+    if r.episodes.len() > MAX_EPISODES_PER_REPORT {
+        return Err(Status::invalid_argument(format!(
+            "episodes: {} in one report, at most {MAX_EPISODES_PER_REPORT}",
+            r.episodes.len()
+        )));
+    }
+    if r.env_steps > MAX_ENV_STEPS_PER_REPORT {
+        return Err(Status::invalid_argument(format!(
+            "env_steps: {} in one report, at most {MAX_ENV_STEPS_PER_REPORT}",
+            r.env_steps
+        )));
+    }
+    for (i, e) in r.episodes.iter().enumerate() {
+        let floats = [
+            ("x_i", e.x_i),
+            ("z_i", e.z_i),
+            ("max_height", e.max_height),
+            ("max_forward", e.max_forward),
+            ("lift_off_pitch", e.lift_off_pitch),
+            ("touch_down_pitch", e.touch_down_pitch),
+            ("lambda", e.lambda),
+            ("take_off_factor", e.take_off_factor),
+            ("return_take_off", e.return_take_off),
+            ("return_flight_landing", e.return_flight_landing),
+            ("x_d", e.x_d),
+            ("z_d", e.z_d),
+        ];
+        if let Some((name, v)) = floats.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(Status::invalid_argument(format!("episodes[{i}].{name}: not finite ({v})")));
+        }
+    }
+    Ok(())
+}
+
 /// Seeds of actor `id`'s episodes start here (distinct per actor and per run seed).
 fn actor_seed(run_seed: u64, id: u32) -> u64 {
     run_seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add((id as u64) << 32)
@@ -163,12 +203,7 @@ impl LearnerApi for LearnerGrpc {
         let r = request.into_inner();
         check_name("hostname", &r.hostname)?;
         check_name("transport", &r.transport)?;
-        if r.episodes.len() > MAX_EPISODES_PER_REPORT {
-            return Err(Status::invalid_argument(format!(
-                "episodes: {} in one report, at most {MAX_EPISODES_PER_REPORT}",
-                r.episodes.len()
-            )));
-        }
+        check_report(&r)?;
         self.shared.report(&r).map_err(Status::resource_exhausted)?;
         Ok(Response::new(pb::ReportReply {
             latest_version: self.shared.policy.version(),
@@ -282,4 +317,27 @@ pub(crate) async fn serve(
         .serve_with_incoming_shutdown(sec.incoming(listener), shutdown)
         .await?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(e: pb::EpisodeReport) -> pb::ReportRequest {
+        pb::ReportRequest { episodes: vec![Default::default(), e], env_steps: 300, ..Default::default() }
+    }
+
+    #[test]
+    fn a_report_with_a_non_finite_figure_or_too_many_steps_is_refused_naming_it() {
+        assert!(check_report(&report(pb::EpisodeReport { z_i: 0.4, ..Default::default() })).is_ok());
+        let e = check_report(&report(pb::EpisodeReport { z_i: f32::INFINITY, ..Default::default() }))
+            .unwrap_err();
+        assert_eq!(e.code(), tonic::Code::InvalidArgument);
+        assert_eq!(e.message(), "episodes[1].z_i: not finite (inf)");
+        let e = check_report(&report(pb::EpisodeReport { return_take_off: f32::NAN, ..Default::default() }))
+            .unwrap_err();
+        assert!(e.message().starts_with("episodes[1].return_take_off"), "{}", e.message());
+        let many = pb::ReportRequest { env_steps: u64::MAX, ..Default::default() };
+        assert!(check_report(&many).unwrap_err().message().starts_with("env_steps:"));
+    }
 }

@@ -221,9 +221,12 @@ fn draw_scatter(paths: &RunPaths, e: &Log) -> anyhow::Result<()> {
     let root = SVGBackend::new(&path, (1000, 1000)).into_drawing_area();
     root.fill(&WHITE)?;
     let areas = root.split_evenly((2, 2));
+    // Axes from the finite values only: one ±inf in an old log must not make the range infinite.
+    let finite = |v: &[f32]| v.iter().copied().filter(|v| v.is_finite()).collect::<Vec<f32>>();
+    let (xf, zf) = (finite(x), finite(z));
     let (x_max, z_max) =
-        (x.iter().fold(0.5f32, |a, &b| a.max(b)) * 1.05, z.iter().fold(0.5f32, |a, &b| a.max(b)) * 1.05);
-    let x_min = x.iter().fold(0f32, |a, &b| a.min(b));
+        (xf.iter().fold(0.5f32, |a, &b| a.max(b)) * 1.05, zf.iter().fold(0.5f32, |a, &b| a.max(b)) * 1.05);
+    let x_min = xf.iter().fold(0f32, |a, &b| a.min(b));
     let q = e.rows.div_ceil(4);
     for (k, area) in areas.iter().enumerate() {
         let (from, to) = (k * q, ((k + 1) * q).min(e.rows));
@@ -234,7 +237,8 @@ fn draw_scatter(paths: &RunPaths, e: &Log) -> anyhow::Result<()> {
             .y_label_area_size(45)
             .build_cartesian_2d(x_min..x_max, 0f32..z_max)?;
         chart.configure_mesh().x_desc("x_i, m").y_desc("z_i, m").draw()?;
-        chart.draw_series((from..to).map(|i| Circle::new((x[i], z[i]), 2, BLUE.mix(0.35).filled())))?;
+        let points = (from..to).filter(|&i| x[i].is_finite() && z[i].is_finite());
+        chart.draw_series(points.map(|i| Circle::new((x[i], z[i]), 2, BLUE.mix(0.35).filled())))?;
         chart.draw_series(std::iter::once(Cross::new((0.4f32, 0.4f32), 7, RED.stroke_width(3))))?;
     }
     root.present()?;
@@ -429,6 +433,29 @@ mod tests {
         let (x, m, lo, hi) = band[0];
         assert_eq!((x, m), (10.0, 3.0));
         assert!(lo <= m && m <= hi && lo >= 1.0 && hi <= 6.0, "{band:?}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_log_with_an_infinite_jump_still_draws_its_figures() {
+        let dir = std::env::temp_dir().join(format!("tgpo-plots-inf-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let paths = RunPaths::new(&dir);
+        let header = crate::service::run_dir::episode_header();
+        let mut text = format!("{header}\n");
+        for n in 0..40 {
+            let e = tgpo_proto::pb::EpisodeReport {
+                x_i: 0.3,
+                z_i: if n == 7 { f32::INFINITY } else { 0.2 },
+                ..Default::default()
+            };
+            text.push_str(&crate::service::run_dir::episode_row(n, 1, &e));
+            text.push('\n');
+        }
+        std::fs::write(paths.episodes(), text).unwrap();
+        draw_run(&paths).unwrap();
+        let svg = std::fs::read_to_string(paths.figure("scatter.svg")).unwrap();
+        assert!(svg.contains("<circle") && !svg.contains("inf"), "finite axes and points");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

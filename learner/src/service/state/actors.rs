@@ -87,8 +87,8 @@ impl ActorEntry {
     fn heard(&mut self, r: &pb::ReportRequest, told_stop: bool) {
         let n = r.episodes.len() as u64;
         self.acting_version = r.acting_version;
-        self.episodes += n;
-        self.env_steps += r.env_steps;
+        self.episodes = self.episodes.saturating_add(n);
+        self.env_steps = self.env_steps.saturating_add(r.env_steps);
         self.transport = r.transport.clone();
         self.transitions = Transitions {
             acked: r.transitions_acked,

@@ -177,8 +177,12 @@ impl Counters {
 
     /// An accepted report's episodes and control steps.
     fn add_report(&self, episodes: u64, env_steps: u64) {
-        self.episodes.fetch_add(episodes, Ordering::Relaxed);
-        self.env_steps.fetch_add(env_steps, Ordering::Relaxed);
+        // Saturating: no report can wrap a counter (each is bounded, and so is their sum).
+        let add = |c: &AtomicU64, n: u64| {
+            c.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |v| Some(v.saturating_add(n)))
+        };
+        let _ = add(&self.episodes, episodes);
+        let _ = add(&self.env_steps, env_steps);
     }
 
     /// One more batch skipped; returns how many so far.
