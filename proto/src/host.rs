@@ -55,13 +55,20 @@ pub fn init_logging() {
         .init();
 }
 
-/// A token cancelled on SIGINT or SIGTERM, watched by a thread of its own: every binary's one
-/// way to stop, handed to its long-running `run`.
+/// The environment variable in which a process that starts another with `--exit-with-parent`
+/// names itself (its pid).
+pub const PARENT_PID_ENV: &str = "TGPO_PARENT_PID";
+
 /// Cancels `cancel` once the parent process has exited: this process is then handed to
 /// another parent (init or a subreaper), which is checked for every 0.5 s.
 #[cfg(unix)]
 pub fn cancel_when_parent_exits(cancel: tokio_util::sync::CancellationToken) -> std::io::Result<()> {
-    let parent = std::os::unix::process::parent_id();
+    // The parent as its starter named it: a learner killed before this process first looked
+    // has already left it to init, and the parent seen now would never change.
+    let parent = std::env::var(PARENT_PID_ENV)
+        .ok()
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(std::os::unix::process::parent_id);
     std::thread::Builder::new().name("parent-watch".into()).spawn(move || {
         while !cancel.is_cancelled() {
             if std::os::unix::process::parent_id() != parent {
@@ -75,6 +82,8 @@ pub fn cancel_when_parent_exits(cancel: tokio_util::sync::CancellationToken) -> 
     Ok(())
 }
 
+/// A token cancelled on SIGINT or SIGTERM, watched by a thread of its own: every binary's one
+/// way to stop, handed to its long-running `run`.
 pub fn cancel_on_signal() -> std::io::Result<tokio_util::sync::CancellationToken> {
     let cancel = tokio_util::sync::CancellationToken::new();
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;

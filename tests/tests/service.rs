@@ -516,6 +516,21 @@ fn a_killed_learner_leaves_no_local_actor_behind() {
     });
 }
 
+#[test]
+fn an_actor_whose_learner_died_before_it_looked_exits() {
+    // The learner names itself (TGPO_PARENT_PID) when it starts a local actor: one killed at
+    // once leaves the actor to init before the actor reads its parent, and the actor must
+    // still see that its learner is gone. Here the named parent is not the actor's parent.
+    let mut actor = Proc::spawn(
+        "actor",
+        Command::new(bin("actor"))
+            .args(["--learner-addr", "http://127.0.0.1:1", "--exit-with-parent"])
+            .env(tgpo_proto::host::PARENT_PID_ENV, u32::MAX.to_string())
+            .stderr(std::process::Stdio::null()),
+    );
+    actor.wait(Duration::from_secs(10));
+}
+
 /// The targets of the episodes each actor reported, from `episodes.csv` (`x_d`, `z_d` columns).
 fn episode_targets(run: &Path) -> std::collections::BTreeMap<String, Vec<(f32, f32)>> {
     let text = std::fs::read_to_string(run.join("episodes.csv")).unwrap_or_default();

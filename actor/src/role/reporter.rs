@@ -2,7 +2,8 @@
 //! steps and the delivery figures every 0.5 s (or at 32 episodes), so that the heartbeat goes
 //! on while the main loop waits on the replay (the rate limiter holding an insert, a replay
 //! away). A failed report keeps its episodes for the next (at most 1,000, the oldest dropped)
-//! and the next try waits 1 s, 2 s, … 8 s.
+//! and the next try waits 1 s, 2 s, … 8 s; one the learner refuses as invalid (a non-finite
+//! figure) is dropped with a warning, as sending it again cannot help.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
@@ -82,6 +83,11 @@ impl Reporter {
                         if r.stop {
                             sp.store(true, Ordering::Release);
                         }
+                    }
+                    // The learner refused what the report says (a figure no episode can have):
+                    // sending it again cannot help, and would hold every later heartbeat back.
+                    Err(s) if s.code() == tonic::Code::InvalidArgument => {
+                        warn!("report refused, its {} episodes dropped: {}", req.episodes.len(), s.message());
                     }
                     Err(s) => {
                         every = (every * 2).clamp(Duration::from_secs(1), Duration::from_secs(8));

@@ -48,6 +48,9 @@ impl LocalActors {
             .args(["--learner-addr", &self.url, "--exit-with-parent"])
             .args(args)
             .envs(self.env.iter().map(|(k, v)| (k, v)))
+            // Who the parent is, for `--exit-with-parent` (this learner may die before the
+            // actor looks).
+            .env(tgpo_proto::host::PARENT_PID_ENV, std::process::id().to_string())
             .stdout(Stdio::null())
             .stderr(stderr)
             .spawn()
