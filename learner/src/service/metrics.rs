@@ -67,7 +67,7 @@ fn sample(kind: Kind, v: f64, to: MetricEncoder) -> Result<(), std::fmt::Error> 
     }
 }
 
-/// The registry of one learner: its build and its status's figures.
+/// The registry of one learner: its build and its status's figures (read at each scrape).
 fn registry(status: StatusFn) -> Registry {
     let mut r = Registry::with_prefix("tgpo");
     r.register("build", "The learner's version", Info::new(vec![("version", env!("CARGO_PKG_VERSION"))]));
@@ -76,9 +76,9 @@ fn registry(status: StatusFn) -> Registry {
 }
 
 /// The text of one scrape.
-pub(crate) fn render(status: StatusFn) -> Result<String, std::fmt::Error> {
+fn render(registry: &Registry) -> Result<String, std::fmt::Error> {
     let mut out = String::new();
-    prometheus_client::encoding::text::encode(&mut out, &registry(status))?;
+    prometheus_client::encoding::text::encode(&mut out, registry)?;
     Ok(out)
 }
 
@@ -88,10 +88,11 @@ const CONNECTIONS: usize = 16;
 /// Serves the metrics on `listener` (any path answers) until `stop`. Read-only and open
 /// (Prometheus scrapes without a token: bind it to loopback or a private network), but bounded.
 pub(crate) async fn serve(listener: tokio::net::TcpListener, status: StatusFn, stop: CancellationToken) {
+    let registry = Arc::new(registry(status));
     let scrape = move || {
-        let status = status.clone();
+        let registry = registry.clone();
         async move {
-            match render(status) {
+            match render(&registry) {
                 Ok(text) => tgpo_proto::http::bytes(
                     "application/openmetrics-text; version=1.0.0; charset=utf-8",
                     text,
@@ -122,7 +123,7 @@ mod tests {
             }),
             ..Default::default()
         };
-        let text = render(Arc::new(move || s.clone())).unwrap();
+        let text = render(&registry(Arc::new(move || s.clone()))).unwrap();
         assert!(
             text.contains("# TYPE tgpo_updates counter\n") && text.contains("\ntgpo_updates_total 12\n"),
             "{text}"

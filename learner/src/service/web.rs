@@ -110,17 +110,12 @@ impl Web {
     }
 
     /// The evaluator's test jump of the newest validated policy or of the best one.
-    pub(crate) fn jump_json(&self, which: &str) -> Result<Vec<u8>, String> {
+    pub(crate) fn jump_json(&self, which: &str) -> Result<axum::body::Bytes, String> {
         match which {
-            "best" => {
-                std::fs::read(self.run.best_jump()).map_err(|_| "no best policy's jump yet".to_string())
-            }
-            _ => self
-                .shared
-                .policy
-                .jump()
-                .map(|j| j.to_vec())
-                .ok_or_else(|| "no validated jump yet".to_string()),
+            "best" => std::fs::read(self.run.best_jump())
+                .map(Into::into)
+                .map_err(|_| "no best policy's jump yet".to_string()),
+            _ => self.shared.policy.jump().ok_or_else(|| "no validated jump yet".to_string()),
         }
     }
 }

@@ -4,6 +4,8 @@
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 
+use axum::body::Bytes;
+
 use super::lock;
 
 /// Published versions whose checksums are kept (at 10 updates a version and ~200 updates/s,
@@ -20,7 +22,7 @@ pub(crate) struct PolicyBoard {
     published: Mutex<VecDeque<(u64, u32)>>,
     /// The evaluator's newest test jump: (policy version, the player's frames as JSON); the
     /// best policy's is `RUN/checkpoints/best_jump.json`.
-    jump: Mutex<Option<(u64, Arc<Vec<u8>>)>>,
+    jump: Mutex<Option<(u64, Bytes)>>,
 }
 
 impl PolicyBoard {
@@ -63,11 +65,11 @@ impl PolicyBoard {
     }
 
     pub(crate) fn set_jump(&self, version: u64, jump: Vec<u8>) {
-        *lock(&self.jump) = Some((version, Arc::new(jump)));
+        *lock(&self.jump) = Some((version, Bytes::from(jump)));
     }
 
     /// The evaluator's newest test jump.
-    pub(crate) fn jump(&self) -> Option<Arc<Vec<u8>>> {
+    pub(crate) fn jump(&self) -> Option<Bytes> {
         lock(&self.jump).as_ref().map(|(_, j)| j.clone())
     }
 
