@@ -244,6 +244,9 @@ fn run_role(cli: Cli) -> anyhow::Result<()> {
         tgpo_proto::host::cancel_when_parent_exits(cancel.clone())?;
     }
     if cli.evaluator {
+        // An evaluator registers with the evaluator token (TGPO_EVALUATOR_TOKEN, or a
+        // --token-file holding it): the cluster token does not make one.
+        let creds = creds.as_evaluator().map_err(anyhow::Error::msg)?;
         return tgpo_actor::role::evaluator::run(&learner_addr, creds, cancel);
     }
     let opts = ActorOptions {

@@ -16,12 +16,21 @@ use subtle::ConstantTimeEq;
 use tonic::metadata::{Ascii, MetadataValue};
 use tonic::Status;
 
+use crate::identity::{Caller, IdentityKey, Presented};
 use crate::pb;
 
 /// The cluster token's environment variable (actors, learner ↔ replay).
 pub const TOKEN_ENV: &str = "TGPO_TOKEN";
 /// The admin token's environment variable (calls that change a run from outside).
 pub const ADMIN_TOKEN_ENV: &str = "TGPO_ADMIN_TOKEN";
+/// The evaluator token's environment variable: who may register as an evaluator and report
+/// validation scores (docs/SECURITY.md).
+pub const EVALUATOR_TOKEN_ENV: &str = "TGPO_EVALUATOR_TOKEN";
+/// Every secret a process may hold in its environment: a child gets none of them unless it is
+/// handed one on purpose.
+pub const SECRET_ENVS: [&str; 4] = [TOKEN_ENV, ADMIN_TOKEN_ENV, EVALUATOR_TOKEN_ENV, "TGPO_TOKEN_FILE"];
+/// The metadata key of an actor's credential (issued at Hello; docs/SECURITY.md "Identity").
+pub const ACTOR_HEADER: &str = "x-tgpo-actor";
 /// The shortest token accepted: 16 bytes (`deploy/make-certs.sh` makes 32 random bytes, hex).
 pub const MIN_TOKEN_BYTES: usize = 16;
 /// The longest: a header, not a payload.
@@ -113,6 +122,19 @@ pub fn role_of(path: &str) -> Role {
     }
 }
 
+/// The calls made as an actor: they need its credential (issued at Hello) when the server
+/// checks identities, and the handler compares it with the ids the request names.
+pub fn needs_credential(path: &str) -> bool {
+    const AS_ACTOR: [&str; 5] = [
+        "/tgpo.v1.Learner/Report",
+        "/tgpo.v1.Learner/ReportValidation",
+        "/tgpo.v1.Learner/WatchPolicy",
+        "/tgpo.v1.Replay/Insert",
+        "/tgpo.v1.Replay/InsertBatch",
+    ];
+    AS_ACTOR.contains(&path)
+}
+
 /// Refused calls and connections, by reason (status and metrics).
 #[derive(Debug, Default)]
 pub struct Refusals {
@@ -120,6 +142,10 @@ pub struct Refusals {
     pub wrong_token: AtomicU64,
     pub not_admin: AtomicU64,
     pub connections_refused: AtomicU64,
+    /// Actor calls without a credential this server can check, or with a forged one.
+    pub bad_credential: AtomicU64,
+    /// Calls naming an actor id (or role) other than their credential's.
+    pub not_this_actor: AtomicU64,
 }
 
 impl Refusals {
@@ -130,47 +156,87 @@ impl Refusals {
             wrong_token: l(&self.wrong_token),
             not_admin: l(&self.not_admin),
             connections_refused: l(&self.connections_refused),
+            bad_credential: l(&self.bad_credential),
+            not_this_actor: l(&self.not_this_actor),
+            ..Default::default()
         }
+    }
+
+    /// Counts and words a request that names another actor than its credential's.
+    pub fn not_this_actor(&self, field: &str, named: u32, caller: &Caller) -> Status {
+        self.not_this_actor.fetch_add(1, Ordering::Relaxed);
+        let own = caller.actor.map_or("none".to_string(), |c| c.actor_id.to_string());
+        Status::permission_denied(format!("{field}: {named}, but this credential is actor {own}'s"))
     }
 }
 
-/// A server's check of every call: its tokens and its refusal counts. Cloned into each
-/// connection's service (one `Arc`).
+/// A server's check of every call: its tokens, the identity key actor credentials are checked
+/// with, and its refusal counts. Cloned into each connection's service (`Arc`s).
 #[derive(Clone, Debug)]
 pub struct Guard {
     cluster: Option<Token>,
     admin: Option<Token>,
+    evaluator: Option<Token>,
+    identity: Option<IdentityKey>,
     pub refusals: Arc<Refusals>,
 }
 
 impl Guard {
-    /// `cluster` None: every call is open (a loopback server, or `--insecure`). An admin
-    /// token needs a cluster token, and must differ from it.
-    pub fn new(cluster: Option<Token>, admin: Option<Token>) -> Result<Self, String> {
-        match (&cluster, &admin) {
-            (None, Some(_)) => return Err("an admin token is set but no cluster token: set both".into()),
-            (Some(c), Some(a)) if c.0 == a.0 => {
-                return Err("the admin token equals the cluster token: every actor would be an admin".into())
-            }
-            _ => {}
+    /// `cluster` None: every call is open (a loopback server, or `--insecure`). The admin and
+    /// evaluator tokens need a cluster token, and all must differ.
+    pub fn new(cluster: Option<Token>, admin: Option<Token>, evaluator: Option<Token>) -> Result<Self, String> {
+        if cluster.is_none() && (admin.is_some() || evaluator.is_some()) {
+            return Err("an admin or evaluator token is set but no cluster token: set the cluster token too".into());
         }
-        Ok(Self { cluster, admin, refusals: Arc::default() })
+        let same = |a: &Option<Token>, b: &Option<Token>| matches!((a, b), (Some(x), Some(y)) if x.0 == y.0);
+        if same(&cluster, &admin) {
+            return Err("the admin token equals the cluster token: every actor would be an admin".into());
+        }
+        if same(&cluster, &evaluator) || same(&admin, &evaluator) {
+            return Err("the evaluator token equals the cluster or the admin token: set a token of its own".into());
+        }
+        Ok(Self { cluster, admin, evaluator, identity: None, refusals: Arc::default() })
     }
 
     /// No tokens: everything open.
     pub fn open() -> Self {
-        Self { cluster: None, admin: None, refusals: Arc::default() }
+        Self { cluster: None, admin: None, evaluator: None, identity: None, refusals: Arc::default() }
     }
 
     /// The tokens named by a `[security]` table (files) or the environment.
     pub fn from_config(sec: &crate::config::SecurityConfig) -> Result<Self, String> {
         let cluster = Token::read(TOKEN_ENV, sec.token_file.as_deref())?;
         let admin = Token::read(ADMIN_TOKEN_ENV, sec.admin_token_file.as_deref())?;
-        Self::new(cluster, admin)
+        let evaluator = Token::read(EVALUATOR_TOKEN_ENV, sec.evaluator_token_file.as_deref())?;
+        Self::new(cluster, admin, evaluator)
+    }
+
+    /// Checks actor credentials with `key` from now on (every call of [`needs_credential`]).
+    pub fn with_identity(mut self, key: IdentityKey) -> Self {
+        self.identity = Some(key);
+        self
+    }
+
+    /// The identity key shared by the servers of a run: derived from the admin token, if set.
+    pub fn shared_identity(&self) -> Option<IdentityKey> {
+        self.admin.as_ref().map(|a| IdentityKey::derived_from(a.expose()))
+    }
+
+    /// An evaluator token of this process's own when none is configured (the learner's local
+    /// evaluator gets it; remote evaluators need a configured one).
+    pub fn ensure_evaluator_token(&mut self) {
+        if self.cluster.is_some() && self.evaluator.is_none() {
+            let hex: String = (0..32).map(|_| format!("{:02x}", rand::random::<u8>())).collect();
+            self.evaluator = Some(Token(hex.into()));
+        }
     }
 
     pub fn requires_token(&self) -> bool {
         self.cluster.is_some()
+    }
+
+    pub fn checks_identity(&self) -> bool {
+        self.identity.is_some()
     }
 
     /// The cluster token, for this process's own calls (the learner to its replay, its local
@@ -179,12 +245,52 @@ impl Guard {
         self.cluster.as_ref()
     }
 
-    /// Whether a call to `path` with these headers may go on; the refusal is counted.
-    pub fn check(&self, path: &str, headers: &tonic::codegen::http::HeaderMap) -> Result<(), Status> {
-        let Some(cluster) = &self.cluster else { return Ok(()) };
+    /// The evaluator token, for the learner's local evaluator.
+    pub fn evaluator_token(&self) -> Option<&Token> {
+        self.evaluator.as_ref()
+    }
+
+    /// Which token `presented` is.
+    fn presented(&self, presented: &[u8]) -> Option<Presented> {
+        let is = |t: &Option<Token>| t.as_ref().is_some_and(|t| t.matches(presented));
+        // Each compared, whichever matches (no early exit to time).
+        let (admin, evaluator, cluster) = (is(&self.admin), is(&self.evaluator), is(&self.cluster));
+        if admin {
+            Some(Presented::Admin)
+        } else if evaluator {
+            Some(Presented::Evaluator)
+        } else if cluster {
+            Some(Presented::Cluster)
+        } else {
+            None
+        }
+    }
+
+    /// Whether a call to `path` with these headers may go on, and who makes it; a refusal is
+    /// counted.
+    pub fn check(&self, path: &str, headers: &tonic::codegen::http::HeaderMap) -> Result<Caller, Status> {
+        let token = self.check_token(path, headers)?;
+        let actor = match (&self.identity, needs_credential(path)) {
+            (Some(key), true) => {
+                let c = headers.get(ACTOR_HEADER).and_then(|v| key.verify(v.as_bytes()));
+                if c.is_none() {
+                    self.refusals.bad_credential.fetch_add(1, Ordering::Relaxed);
+                    return Err(Status::unauthenticated(format!(
+                        "{ACTOR_HEADER}: {path} needs the actor credential this run issued at Hello"
+                    )));
+                }
+                c
+            }
+            _ => None,
+        };
+        Ok(Caller { token, actor })
+    }
+
+    fn check_token(&self, path: &str, headers: &tonic::codegen::http::HeaderMap) -> Result<Presented, Status> {
+        let Some(_) = &self.cluster else { return Ok(Presented::Open) };
         let role = role_of(path);
         if role == Role::Open {
-            return Ok(());
+            return Ok(Presented::Open);
         }
         let presented = headers
             .get("authorization")
@@ -194,21 +300,19 @@ impl Guard {
             self.refusals.missing_token.fetch_add(1, Ordering::Relaxed);
             return Err(Status::unauthenticated("authorization: a `Bearer <token>` header is required"));
         };
-        let is_admin = self.admin.as_ref().is_some_and(|a| a.matches(presented));
-        let is_cluster = cluster.matches(presented);
-        match role {
-            _ if !is_admin && !is_cluster => {
+        match (role, self.presented(presented)) {
+            (_, None) => {
                 self.refusals.wrong_token.fetch_add(1, Ordering::Relaxed);
                 Err(Status::unauthenticated("authorization: wrong token"))
             }
-            Role::Admin if !is_admin => {
+            (Role::Admin, Some(p)) if p != Presented::Admin => {
                 self.refusals.not_admin.fetch_add(1, Ordering::Relaxed);
                 Err(Status::permission_denied(format!(
                     "{path} needs the admin token{}",
                     if self.admin.is_none() { " (none is configured on this server)" } else { "" }
                 )))
             }
-            _ => Ok(()),
+            (_, Some(p)) => Ok(p),
         }
     }
 }
@@ -244,29 +348,38 @@ where
         self.inner.poll_ready(cx)
     }
 
-    fn call(&mut self, req: tonic::codegen::http::Request<B>) -> Self::Future {
+    fn call(&mut self, mut req: tonic::codegen::http::Request<B>) -> Self::Future {
         match self.guard.check(req.uri().path(), req.headers()) {
-            Ok(()) => Box::pin(self.inner.call(req)),
+            Ok(caller) => {
+                req.extensions_mut().insert(caller);
+                Box::pin(self.inner.call(req))
+            }
             Err(status) => Box::pin(std::future::ready(Ok(status.into_http()))),
         }
     }
 }
 
 /// The client's side: adds `authorization: Bearer <token>` to every call (nothing without a
-/// token).
+/// token) and, once an actor has registered, its credential.
 #[derive(Clone, Default)]
-pub struct Bearer(Option<MetadataValue<Ascii>>);
+pub struct Bearer {
+    token: Option<MetadataValue<Ascii>>,
+    actor: Option<MetadataValue<Ascii>>,
+}
 
 impl Bearer {
-    pub fn new(token: Option<&Token>) -> Self {
-        Self(token.map(Token::header))
+    pub fn new(token: Option<&Token>, actor: Option<&str>) -> Self {
+        Self { token: token.map(Token::header), actor: actor.and_then(|a| MetadataValue::try_from(a).ok()) }
     }
 }
 
 impl tonic::service::Interceptor for Bearer {
     fn call(&mut self, mut req: tonic::Request<()>) -> Result<tonic::Request<()>, Status> {
-        if let Some(v) = &self.0 {
+        if let Some(v) = &self.token {
             req.metadata_mut().insert("authorization", v.clone());
+        }
+        if let Some(v) = &self.actor {
+            req.metadata_mut().insert(ACTOR_HEADER, v.clone());
         }
         Ok(req)
     }
@@ -287,7 +400,7 @@ mod tests {
     fn roles_and_refusals_by_reason() {
         let c = Token::new("cluster-token-0123456789", "test").unwrap();
         let a = Token::new("admin-token-0123456789ab", "test").unwrap();
-        let g = Guard::new(Some(c), Some(a)).unwrap();
+        let g = Guard::new(Some(c), Some(a), None).unwrap();
         let ins = "/tgpo.v1.Replay/Insert";
         assert_eq!(g.check(ins, &HeaderMap::new()).unwrap_err().code(), tonic::Code::Unauthenticated);
         assert_eq!(
@@ -319,7 +432,30 @@ mod tests {
         let t = Token::new("  secret-secret-secret\n", "x").unwrap();
         assert!(!format!("{t:?}").contains("secret"));
         let same = Token::new("same-same-same-same", "x").unwrap();
-        assert!(Guard::new(Some(same.clone()), Some(same)).is_err());
-        assert!(Guard::new(None, Some(t)).is_err());
+        assert!(Guard::new(Some(same.clone()), Some(same.clone()), None).is_err());
+        assert!(Guard::new(Some(t.clone()), None, Some(same.clone())).is_ok());
+        assert!(Guard::new(Some(same.clone()), None, Some(same)).is_err());
+        assert!(Guard::new(None, Some(t), None).is_err());
+    }
+
+    #[test]
+    fn actor_calls_need_a_credential_of_this_key_and_evaluators_their_token() {
+        let c = Token::new("cluster-token-0123456789", "test").unwrap();
+        let e = Token::new("evaluator-token-0123456789", "test").unwrap();
+        let key = IdentityKey::from_bytes(&[1; 32]);
+        let g = Guard::new(Some(c), None, Some(e)).unwrap().with_identity(key.clone());
+        let ins = "/tgpo.v1.Replay/Insert";
+        let mut h = headers("Bearer cluster-token-0123456789");
+        assert_eq!(g.check(ins, &h).unwrap_err().code(), tonic::Code::Unauthenticated, "no credential");
+        let other = IdentityKey::from_bytes(&[2; 32]).issue(5, 3, crate::identity::ActorRole::Train);
+        h.insert(ACTOR_HEADER, other.parse().unwrap());
+        assert_eq!(g.check(ins, &h).unwrap_err().code(), tonic::Code::Unauthenticated, "another key's");
+        h.insert(ACTOR_HEADER, key.issue(5, 3, crate::identity::ActorRole::Train).parse().unwrap());
+        let caller = g.check(ins, &h).unwrap();
+        assert_eq!((caller.token, caller.actor.map(|a| a.actor_id)), (Presented::Cluster, Some(3)));
+        // Status needs no credential; the evaluator token is known as such.
+        let ev = g.check("/tgpo.v1.Learner/Status", &headers("Bearer evaluator-token-0123456789")).unwrap();
+        assert_eq!(ev, Caller { token: Presented::Evaluator, actor: None });
+        assert_eq!(g.refusals.to_pb().bad_credential, 2);
     }
 }

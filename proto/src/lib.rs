@@ -24,6 +24,7 @@ pub mod config;
 pub mod convert;
 pub mod fsx;
 pub mod host;
+pub mod identity;
 pub mod http;
 pub mod net;
 pub mod policy;

@@ -40,11 +40,17 @@ pub const REPORT_TIMEOUT: Duration = Duration::from_secs(3);
 pub struct ClientCreds {
     pub token: Option<Token>,
     pub tls: Option<ClientTlsConfig>,
+    /// An actor's credential from its Hello (`x-tgpo-actor`), on every call once registered.
+    pub actor: Option<Arc<str>>,
 }
 
 impl std::fmt::Debug for ClientCreds {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("ClientCreds").field("token", &self.token).field("tls", &self.tls.is_some()).finish()
+        f.debug_struct("ClientCreds")
+            .field("token", &self.token)
+            .field("tls", &self.tls.is_some())
+            .field("actor", &self.actor.as_ref().map(|_| "<redacted>"))
+            .finish()
     }
 }
 
@@ -69,7 +75,23 @@ impl ClientCreds {
         Ok(Self {
             token: Token::read(TOKEN_ENV, token_file)?,
             tls: tls::client_config(ca, cert, key, domain)?,
+            actor: None,
         })
+    }
+
+    /// An evaluator's: the evaluator token (`TGPO_EVALUATOR_TOKEN`) instead of the cluster
+    /// token, when it is set.
+    pub fn as_evaluator(mut self) -> Result<Self, String> {
+        if let Some(t) = Token::read(crate::auth::EVALUATOR_TOKEN_ENV, None)? {
+            self.token = Some(t);
+        }
+        Ok(self)
+    }
+
+    /// These credentials with an actor's credential from its Hello.
+    pub fn with_actor(mut self, credential: &str) -> Self {
+        self.actor = (!credential.is_empty()).then(|| credential.into());
+        self
     }
 
     /// Everything from the environment: `TGPO_TOKEN` or `TGPO_TOKEN_FILE`, `TGPO_TLS_CA`,
@@ -89,6 +111,7 @@ impl ClientCreds {
     /// token, `security.tls_ca` to trust and its certificate to present.
     pub fn of_server(sec: &SecurityConfig, guard: &Guard) -> Result<Self, String> {
         Ok(Self {
+            actor: None,
             token: guard.cluster_token().cloned(),
             tls: tls::client_config(
                 sec.tls_ca.as_deref(),
@@ -134,7 +157,7 @@ pub async fn connect(url: &str, creds: &ClientCreds) -> Result<AuthChannel, toni
 
 /// `channel` with `creds`' token on every call.
 fn with_token(channel: Channel, creds: &ClientCreds) -> AuthChannel {
-    InterceptedService::new(channel, Bearer::new(creds.token.as_ref()))
+    InterceptedService::new(channel, Bearer::new(creds.token.as_ref(), creds.actor.as_deref()))
 }
 
 /// A channel that connects on first use (a peer not up yet is waited for by the caller, not

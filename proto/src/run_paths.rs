@@ -53,11 +53,20 @@ impl RunPaths {
     pub fn actor_log(&self, i: usize) -> PathBuf {
         self.root.join(format!("actor-{i}.log"))
     }
-    pub fn evaluator_log(&self) -> PathBuf {
-        self.root.join("evaluator.log")
+    /// Local evaluator `i`'s log (`evaluator.log`, then `evaluator-1.log`, … with a quorum).
+    pub fn evaluator_log_n(&self, i: usize) -> PathBuf {
+        match i {
+            0 => self.root.join("evaluator.log"),
+            _ => self.root.join(format!("evaluator-{i}.log")),
+        }
     }
     pub fn checkpoints(&self) -> PathBuf {
         self.root.join("checkpoints")
+    }
+    /// The run's identity key (32 random bytes, owner-only): actor credentials are made and
+    /// checked with it when no admin token gives one (docs/SECURITY.md "Identity").
+    pub fn identity_key(&self) -> PathBuf {
+        self.root.join("identity.key")
     }
     pub fn run_record(&self) -> PathBuf {
         self.root.join("run.json")

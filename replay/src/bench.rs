@@ -87,17 +87,24 @@ pub fn shm_rate(publishers: usize, opts: &BenchOptions, run: usize) -> anyhow::R
     Ok(rate)
 }
 
-/// Rows per second stored over gRPC on loopback by `clients` streams, each on its own connection.
-pub fn grpc_rate(clients: usize, opts: &BenchOptions) -> anyhow::Result<f64> {
+/// Rows per second stored over gRPC on loopback by `clients` streams, each on its own connection;
+/// with `identity`, each stream carries an actor credential the server checks, and every row
+/// against it (docs/SECURITY.md "Identity"), as actors' inserts are.
+pub fn grpc_rate(clients: usize, opts: &BenchOptions, identity: bool) -> anyhow::Result<f64> {
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     rt.block_on(async {
         let replay = Arc::new(Replay::new(bench_config())?);
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let url = format!("http://{}", listener.local_addr()?);
         let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let key = tgpo_proto::identity::IdentityKey::from_bytes(&[7; 32]);
+        let mut sec = tgpo_proto::net::ServerSecurity::open();
+        if identity {
+            sec.guard = sec.guard.clone().with_identity(key.clone());
+        }
         let server = tokio::spawn(crate::grpc::serve(
             replay.clone(),
-            tgpo_proto::net::ServerSecurity::open(),
+            sec,
             listener,
             async {
                 let _ = stop_rx.await;
@@ -105,8 +112,10 @@ pub fn grpc_rate(clients: usize, opts: &BenchOptions) -> anyhow::Result<f64> {
         ));
         let max = replay.config().max_message_bytes;
         let mut writers = Vec::new();
-        for _ in 0..clients {
-            writers.push(GrpcWriter::connect(&url, &tgpo_proto::net::ClientCreds::none(), max).await?);
+        for c in 0..clients {
+            let credential = key.issue(1, c as u32, tgpo_proto::identity::ActorRole::Train);
+            let creds = tgpo_proto::net::ClientCreds::none().with_actor(&credential);
+            writers.push(GrpcWriter::connect(&url, &creds, max).await?);
         }
         let t0 = Instant::now();
         let end = t0 + Duration::from_secs_f64(opts.seconds);
@@ -213,12 +222,15 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 pub fn run(opts: &BenchOptions) -> anyhow::Result<serde_json::Value> {
-    let mut figs: [Vec<f64>; 8] = Default::default();
+    let mut figs: [Vec<f64>; 10] = Default::default();
     for run in 0..opts.runs {
         figs[0].push(shm_rate(1, opts, run)?);
         figs[1].push(shm_rate(8, opts, run)?);
-        figs[2].push(grpc_rate(1, opts)?);
-        figs[3].push(grpc_rate(8, opts)?);
+        // With and without identity checks, alternating (their cost on the insert path).
+        figs[2].push(grpc_rate(1, opts, true)?);
+        figs[8].push(grpc_rate(1, opts, false)?);
+        figs[3].push(grpc_rate(8, opts, true)?);
+        figs[9].push(grpc_rate(8, opts, false)?);
         let (per_s, us) = sample_rate(1_000_000)?;
         figs[4].push(per_s);
         figs[5].push(us);
@@ -226,7 +238,7 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<serde_json::Value> {
         figs[6].push(copy);
         figs[7].push(proto);
     }
-    let [a, b, c, d, e, f, g, h] = figs.map(|mut v| median(&mut v));
+    let [a, b, c, d, e, f, g, h, c0, d0] = figs.map(|mut v| median(&mut v));
     Ok(json!({
         "bench": "replay",
         "runs": opts.runs,
@@ -236,6 +248,10 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<serde_json::Value> {
         "shm_transitions_per_s_8": b.round(),
         "grpc_transitions_per_s_1": c.round(),
         "grpc_transitions_per_s_8": d.round(),
+        "grpc_no_identity_transitions_per_s_1": c0.round(),
+        "grpc_no_identity_transitions_per_s_8": d0.round(),
+        "grpc_identity_vs_none_1": (c / c0 * 1000.0).round() / 1000.0,
+        "grpc_identity_vs_none_8": (d / d0 * 1000.0).round() / 1000.0,
         "sample_1024_per_s": e.round(),
         "sample_1024_us_median": (f * 10.0).round() / 10.0,
         "baseline_copy_transitions_per_s": g.round(),

@@ -35,8 +35,9 @@ pub const INSERT_TIMEOUT: Duration = Duration::from_secs(60);
 /// version, with tags).
 const SAMPLE_ROW_BYTES: usize = 4 * (2 * OBS_DIM + ACT_DIM + 1) + 2 + 8 + 32;
 
-/// google.rpc.Code INVALID_ARGUMENT, as carried in `Refusal.code`.
+/// google.rpc.Code INVALID_ARGUMENT and PERMISSION_DENIED, as carried in `Refusal.code`.
 const INVALID_ARGUMENT: i32 = 3;
+const PERMISSION_DENIED: i32 = 7;
 
 /// The service implementation: a handle on the shared state, and what bounds its callers.
 #[derive(Clone)]
@@ -98,12 +99,38 @@ fn status_of(e: ReplayError) -> Status {
     }
 }
 
-/// Checks a request (layout, then each transition) and stores what is valid. `layout_seen`
-/// carries a stream's state: its first request must name the layout.
+/// Who inserts: with identity checks on, the credential's actor, whose id every row must carry
+/// (counted in `auth.not_this_actor` when not).
+#[derive(Clone)]
+struct Inserter {
+    actor: Option<u32>,
+    auth: Arc<Refusals>,
+}
+
+impl Inserter {
+    fn of<T>(request: &Request<T>, auth: &Arc<Refusals>) -> Self {
+        let caller = request.extensions().get::<tgpo_proto::identity::Caller>();
+        Self { actor: caller.and_then(|c| c.actor).map(|a| a.actor_id), auth: auth.clone() }
+    }
+
+    /// Whether a row of `actor_id` may be stored; the refusal's wording if not.
+    fn refuses(&self, actor_id: u32) -> Option<String> {
+        let own = self.actor?;
+        (actor_id != own).then(|| {
+            self.auth.not_this_actor.fetch_add(1, Ordering::Relaxed);
+            format!("not this credential's actor ({actor_id}; the credential is actor {own}'s)")
+        })
+    }
+}
+
+/// Checks a request (layout, then each transition, then its actor against the caller's
+/// credential) and stores what is valid. `layout_seen` carries a stream's state: its first
+/// request must name the layout.
 async fn handle_insert(
     replay: &Arc<Replay>,
     req: pb::InsertRequest,
     layout_seen: &mut bool,
+    who: &Inserter,
 ) -> Result<pb::InsertAck, Status> {
     let n = req.transitions.len() as u64;
     match &req.layout {
@@ -121,6 +148,15 @@ async fn handle_insert(
     let mut rows = Vec::with_capacity(req.transitions.len());
     let mut refusals = Vec::new();
     for (i, t) in req.transitions.iter().enumerate() {
+        if let Some(reason) = who.refuses(t.actor_id) {
+            refusals.push(pb::Refusal {
+                index: i as u32,
+                field: format!("transitions[{i}].actor_id"),
+                reason,
+                code: PERMISSION_DENIED,
+            });
+            continue;
+        }
         match ShmTransition::from_pb(t, replay.config().max_abs_value) {
             Ok(r) => rows.push(r),
             Err(e) => {
@@ -154,6 +190,7 @@ impl ReplayApi for ReplayGrpc {
         &self,
         request: Request<Streaming<pb::InsertRequest>>,
     ) -> Result<Response<Self::InsertStream>, Status> {
+        let who = Inserter::of(&request, &self.auth);
         let mut inbound = request.into_inner();
         let (tx, rx) = mpsc::channel(16);
         let replay = self.replay.clone();
@@ -173,7 +210,7 @@ impl ReplayApi for ReplayGrpc {
                         break;
                     }
                 };
-                match handle_insert(&replay, req, &mut layout_seen).await {
+                match handle_insert(&replay, req, &mut layout_seen, &who).await {
                     Ok(ack) => {
                         if tx.send(Ok(ack)).await.is_err() {
                             break;
@@ -193,12 +230,14 @@ impl ReplayApi for ReplayGrpc {
         &self,
         request: Request<pb::InsertRequest>,
     ) -> Result<Response<pb::InsertAck>, Status> {
-        let ack = handle_insert(&self.replay, request.into_inner(), &mut false).await?;
+        let who = Inserter::of(&request, &self.auth);
+        let ack = handle_insert(&self.replay, request.into_inner(), &mut false, &who).await?;
         if let Some(first) = ack.refusals.first() {
-            return Err(Status::invalid_argument(format!(
-                "{}: {}; {} transitions stored, {} refused",
-                first.field, first.reason, ack.accepted, ack.refused
-            )));
+            let text = format!("{}: {}; {} transitions stored, {} refused", first.field, first.reason, ack.accepted, ack.refused);
+            return Err(match first.code {
+                PERMISSION_DENIED => Status::permission_denied(text),
+                _ => Status::invalid_argument(text),
+            });
         }
         Ok(Response::new(ack))
     }
@@ -294,6 +333,25 @@ pub fn reflection_services() -> anyhow::Result<(
     Ok((builder().build_v1()?, builder().build_v1alpha()?))
 }
 
+/// `tgpo.v1.Replay` NOT_SERVING while the shared-memory ingest is down (restarting), SERVING
+/// again once it is back (readiness; the process answers meanwhile).
+pub async fn watch_ingest(replay: Arc<Replay>, health: tonic_health::server::HealthReporter) {
+    let ingest = replay.ingest_health();
+    let mut was_down = false;
+    loop {
+        let down = ingest.is_down();
+        if down != was_down {
+            if down {
+                health.set_not_serving::<ReplayServer<ReplayGrpc>>().await;
+            } else {
+                health.set_serving::<ReplayServer<ReplayGrpc>>().await;
+            }
+            was_down = down;
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+}
+
 /// Serves the replay service, health and reflection on `listener` until `shutdown` resolves.
 /// Health says NOT_SERVING (the whole server and `tgpo.v1.Replay`) from the moment `shutdown`
 /// resolves, while open calls finish.
@@ -305,6 +363,7 @@ pub async fn serve(
 ) -> anyhow::Result<()> {
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<ReplayServer<ReplayGrpc>>().await;
+    tokio::spawn(watch_ingest(replay.clone(), health.clone()));
     let (reflection, reflection_alpha) = reflection_services()?;
     let shutdown = async move {
         shutdown.await;

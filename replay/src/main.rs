@@ -178,8 +178,17 @@ fn serve(
             .await
             .with_context(|| format!("binding {}", cfg.addr))?;
         let addr = listener.local_addr()?;
-        let sec = tgpo_proto::net::ServerSecurity::new(security, addr, insecure)
+        let mut sec = tgpo_proto::net::ServerSecurity::new(security, addr, insecure)
             .map_err(|e| anyhow::anyhow!("replay {addr}: {e}"))?;
+        // Actor credentials are checked with the key the learner derives from the admin token
+        // (docs/SECURITY.md "Identity"); without one, inserts are bound to no actor here.
+        match sec.guard.shared_identity() {
+            Some(key) => sec.guard = sec.guard.clone().with_identity(key),
+            None if sec.guard.requires_token() => warn!(
+                "no admin token: inserts are not checked against actor credentials (set security.admin_token_file)"
+            ),
+            None => {}
+        }
         // One line on stdout for scripts and tests: where to connect.
         println!(
             "replay listening on {addr} (shm service {:?}, {}, token {})",

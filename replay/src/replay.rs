@@ -4,7 +4,7 @@
 
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use tgpo_proto::convert::{FieldError, Reason};
@@ -14,6 +14,7 @@ use tgpo_proto::shm::ShmTransition;
 use tgpo_proto::config::ReplayConfig;
 
 use crate::error::Result;
+use crate::shm::IngestHealth;
 use crate::rate_limiter::RateLimiter;
 use crate::table::{Table, TableCounts};
 use tgpo_proto::sync::lock;
@@ -100,6 +101,8 @@ pub struct Replay {
     started: Instant,
     /// One checkpoint save at a time (they share the temporary file).
     pub(crate) save_lock: Mutex<()>,
+    /// The shared-memory ingest's health (written by its thread).
+    ingest: Arc<IngestHealth>,
 }
 
 /// Window over which status computes rates.
@@ -118,7 +121,18 @@ impl Replay {
             marks: Mutex::default(),
             started: Instant::now(),
             save_lock: Mutex::default(),
+            ingest: Arc::default(),
         })
+    }
+
+    /// The shared-memory ingest's health: down (restarting) or not, restarts, last error.
+    pub fn ingest_health(&self) -> Arc<IngestHealth> {
+        self.ingest.clone()
+    }
+
+    /// Rows of actor `id` stored so far (as far as this replay remembers it).
+    pub fn transitions_of(&self, id: u32) -> u64 {
+        lock(&self.actors).get(&id).map_or(0, |a| a.transitions)
     }
 
     pub fn config(&self) -> &ReplayConfig {
@@ -171,9 +185,6 @@ impl Replay {
                 }
             }
         }
-        for rows in &by_phase {
-            self.note_actors(rows, transport);
-        }
         for (table, rows) in self.tables.iter().zip(&by_phase) {
             if !rows.is_empty() {
                 let r = table.insert(rows, timeout);
@@ -187,6 +198,8 @@ impl Replay {
                 };
                 out.accepted += stored;
                 self.by_transport[transport.index()].fetch_add(stored as u64, Ordering::Relaxed);
+                // Per actor, what was stored (the learner counts episodes against it).
+                self.note_actors(&rows[..stored], transport);
                 r?;
             }
         }
@@ -295,6 +308,9 @@ impl Replay {
             grpc_inserted: self.inserted_by(Transport::Grpc),
             uptime_s: self.started.elapsed().as_secs_f64(),
             peak_rss_bytes: tgpo_proto::host::peak_rss_bytes(),
+            shm_ingest_down: self.ingest.is_down(),
+            shm_ingest_restarts: self.ingest.restarts(),
+            shm_ingest_error: self.ingest.last_error(),
             ..Default::default()
         }
     }

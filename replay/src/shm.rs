@@ -3,53 +3,137 @@
 //! payload type names, sizes and alignments when a port opens the service, so a process built
 //! for another layout cannot connect.
 
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{mpsc, Arc};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{mpsc, Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::server::Server;
 use tgpo_proto::convert::Reason;
 use tgpo_proto::shm::{node, open, shm_err, ShmAck, ShmHeader, ShmTransition, Svc};
+use tgpo_proto::sync::lock;
 use tgpo_proto::LAYOUT_VERSION;
+use tracing::warn;
 
 use crate::error::{ReplayError, Result};
 use crate::replay::{Replay, Transport};
 
-/// The replay's side: a thread that answers requests by storing their rows.
+/// The ingest's health, owned by the [`Replay`] it feeds (status, metrics, readiness).
+#[derive(Debug, Default)]
+pub struct IngestHealth {
+    down: AtomicBool,
+    restarts: AtomicU64,
+    last_error: Mutex<String>,
+}
+
+impl IngestHealth {
+    /// Down now: restarting after an error.
+    pub fn is_down(&self) -> bool {
+        self.down.load(Ordering::Acquire)
+    }
+
+    pub fn restarts(&self) -> u64 {
+        self.restarts.load(Ordering::Relaxed)
+    }
+
+    pub fn last_error(&self) -> String {
+        lock(&self.last_error).clone()
+    }
+
+    fn went_down(&self, e: &ReplayError) {
+        warn!("shared-memory ingest failed, starting it again: {e}");
+        *lock(&self.last_error) = e.to_string();
+        self.down.store(true, Ordering::Release);
+    }
+
+    fn came_up(&self, again: bool) {
+        if again {
+            self.restarts.fetch_add(1, Ordering::Relaxed);
+            warn!("shared-memory ingest serving again");
+        }
+        self.down.store(false, Ordering::Release);
+    }
+}
+
+/// Backoff between restarts of a failed ingest: doubling from 100 ms to 2 s.
+const RESTART_BACKOFF: (Duration, Duration) = (Duration::from_millis(100), Duration::from_secs(2));
+
+/// The replay's side: a supervised thread that answers requests by storing their rows. An
+/// error (iceoryx2 failing under it) does not end it: the ports are opened again with backoff,
+/// and the replay's status says it is down meanwhile (docs/DESIGN.md "Shared memory").
 pub struct ShmIngest {
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<Result<()>>>,
 }
 
+type Ports = (iceoryx2::node::Node<Svc>, ShmServer, Listener<Svc>);
+#[cfg(test)]
+type Session = Box<dyn FnOnce(&Replay, &AtomicBool) -> Result<()>>;
+type ShmServer = Server<Svc, [ShmTransition], ShmHeader, ShmAck, ()>;
+
+fn open_ports(service: &str) -> Result<Ports> {
+    let node = node(service)?;
+    let (rr, events) = open(&node, service)?;
+    let server = rr.server_builder().create().map_err(|e| shm_err(service, e))?;
+    let listener = events.listener_builder().create().map_err(|e| shm_err(service, e))?;
+    Ok((node, server, listener))
+}
+
 impl ShmIngest {
-    /// Starts the server thread; returns once it is serving.
+    /// Starts the server thread; returns once it is serving (an error if it cannot start).
     pub fn spawn(replay: Arc<Replay>, service: &str) -> Result<Self> {
+        let service = service.to_string();
+        Self::supervise(replay, move || {
+            let (node, server, listener) = open_ports(&service)?;
+            let service = service.clone();
+            Ok(move |replay: &Replay, stop: &AtomicBool| {
+                let _node = node;
+                serve_loop(replay, &service, &server, &listener, stop)
+            })
+        })
+    }
+
+    /// Runs `session` (open, then serve) until it returns Ok or `stop`; a session that fails
+    /// is started again with backoff. `open` failing the first time is [`spawn`]'s error.
+    fn supervise<S, F>(replay: Arc<Replay>, mut open: F) -> Result<Self>
+    where
+        F: FnMut() -> Result<S> + Send + 'static,
+        S: FnOnce(&Replay, &AtomicBool) -> Result<()>,
+    {
         let stop = Arc::new(AtomicBool::new(false));
         let (ready_tx, ready_rx) = mpsc::channel();
-        let (service, flag) = (service.to_string(), stop.clone());
+        let flag = stop.clone();
         let thread = std::thread::Builder::new()
             .name("replay-shm".into())
             .spawn(move || {
-                let ports = (|| {
-                    let node = node(&service)?;
-                    let (rr, events) = open(&node, &service)?;
-                    let server = rr.server_builder().create().map_err(|e| shm_err(&service, e))?;
-                    let listener = events.listener_builder().create().map_err(|e| shm_err(&service, e))?;
-                    Ok((node, server, listener))
-                })();
-                let (_node, server, listener) = match ports {
-                    Ok(p) => {
-                        let _ = ready_tx.send(Ok(()));
-                        p
-                    }
-                    Err(e) => {
-                        let _ = ready_tx.send(Err(e));
-                        return Ok(());
-                    }
-                };
-                serve_loop(&replay, &service, &server, &listener, &flag)
+                let health = replay.ingest_health();
+                let (mut first, mut backoff) = (true, RESTART_BACKOFF.0);
+                while !flag.load(Ordering::Acquire) {
+                    let failed = match open() {
+                        Ok(session) => {
+                            if first {
+                                let _ = ready_tx.send(Ok(()));
+                            }
+                            health.came_up(!first);
+                            backoff = RESTART_BACKOFF.0;
+                            match session(&replay, &flag) {
+                                Ok(()) => return Ok(()),
+                                Err(e) => e,
+                            }
+                        }
+                        Err(e) if first => {
+                            let _ = ready_tx.send(Err(e));
+                            return Ok(());
+                        }
+                        Err(e) => e,
+                    };
+                    health.went_down(&failed);
+                    first = false;
+                    wait_unless(&flag, backoff);
+                    backoff = (backoff * 2).min(RESTART_BACKOFF.1);
+                }
+                Ok(())
             })
             .map_err(|e| shm_err("replay-shm", e))?;
         match ready_rx.recv() {
@@ -70,6 +154,14 @@ impl ShmIngest {
     }
 }
 
+/// Waits `d`, checking `stop` every 50 ms.
+fn wait_unless(stop: &AtomicBool, d: Duration) {
+    let until = std::time::Instant::now() + d;
+    while !stop.load(Ordering::Acquire) && std::time::Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(50).min(d));
+    }
+}
+
 impl Drop for ShmIngest {
     fn drop(&mut self) {
         self.stop.store(true, Ordering::Release);
@@ -82,7 +174,7 @@ impl Drop for ShmIngest {
 fn serve_loop(
     replay: &Replay,
     service: &str,
-    server: &Server<Svc, [ShmTransition], ShmHeader, ShmAck, ()>,
+    server: &ShmServer,
     listener: &Listener<Svc>,
     stop: &AtomicBool,
 ) -> Result<()> {
@@ -131,7 +223,53 @@ fn serve_loop(
         if stopping {
             return Ok(());
         }
-        // Woken by a writer's notification, or at the latest after 50 ms to check `stop`.
-        listener.timed_wait(|_| {}, Duration::from_millis(50)).map_err(|e| shm_err(service, e))?;
+        // Woken by a writer's notification, or at the latest after 50 ms to check `stop`. A
+        // signal (SIGSTOP then SIGCONT: Ctrl-Z and `fg`; a debugger) interrupts the wait:
+        // that is no error, the loop goes on.
+        match listener.timed_wait(|_| {}, Duration::from_millis(50)) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => return Err(shm_err(service, e).into()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ReplayConfig;
+    use std::time::Instant;
+
+    /// A session that fails is started again, and the replay's health says so meanwhile.
+    #[test]
+    fn a_failed_ingest_is_started_again_and_reported() {
+        let replay = Arc::new(Replay::new(ReplayConfig::default()).unwrap());
+        let mut opened = 0;
+        let ingest = ShmIngest::supervise(replay.clone(), move || {
+            opened += 1;
+            let n = opened;
+            match n {
+                // The first session fails while serving, the second cannot open: both restart.
+                1 => Ok(Box::new(|_: &Replay, _: &AtomicBool| Err(shm_err("test", "gone").into())) as Session),
+                2 => Err(shm_err("test", "cannot open").into()),
+                _ => Ok(Box::new(|_: &Replay, stop: &AtomicBool| {
+                    while !stop.load(Ordering::Acquire) {
+                        std::thread::sleep(Duration::from_millis(5));
+                    }
+                    Ok(())
+                }) as Session),
+            }
+        })
+        .unwrap();
+        let h = replay.ingest_health();
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while h.restarts() < 1 && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert_eq!(h.restarts(), 1);
+        assert!(!h.is_down());
+        assert!(h.last_error().contains("cannot open"), "{}", h.last_error());
+        let s = replay.status();
+        assert_eq!((s.shm_ingest_down, s.shm_ingest_restarts), (false, 1));
+        ingest.stop().unwrap();
     }
 }

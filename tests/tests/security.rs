@@ -241,6 +241,7 @@ fn tls_needs_the_ca_and_mutual_tls_a_client_certificate() {
     let rt = rt();
     let tls = |ca: &Path, cert: Option<&Path>| ClientCreds {
         token: None,
+        actor: None,
         tls: tgpo_proto::tls::client_config(
             Some(ca),
             cert.map(|c| c.join("actor.pem")).as_deref(),
@@ -439,7 +440,9 @@ fn the_learner_checks_tokens_report_rates_and_admin_stop_over_tls() {
     let h = rt.block_on(c.hello(hello)).unwrap().into_inner();
     assert_eq!(h.run_id.len(), 16, "a run id: {:?}", h.run_id);
     assert!(!h.config_toml.contains(TOKEN), "no secret in the config handed out");
-    // Reports faster than security.reports_per_s = 2 (bursts of 8) are refused, not counted.
+    // Reports faster than security.reports_per_s = 2 (bursts of 8) are refused, not counted;
+    // they are made as the registered actor (its credential from Hello).
+    let mut as_actor = client(with(Some(TOKEN)).with_actor(&h.actor_credential));
     let mut refused = 0;
     for _ in 0..20 {
         let r = pb::ReportRequest {
@@ -447,7 +450,7 @@ fn the_learner_checks_tokens_report_rates_and_admin_stop_over_tls() {
             episodes: vec![Default::default()],
             ..Default::default()
         };
-        if let Err(s) = rt.block_on(c.report(r)) {
+        if let Err(s) = rt.block_on(as_actor.report(r)) {
             assert_eq!(s.code(), Code::ResourceExhausted, "{s}");
             refused += 1;
         }
@@ -459,7 +462,9 @@ fn the_learner_checks_tokens_report_rates_and_admin_stop_over_tls() {
         st.reports_refused
     );
     let mine = st.actors.iter().find(|a| a.actor_id == h.actor_id).expect("the test's actor in status");
-    assert_eq!(mine.episodes, 20 - refused, "refused reports did not count");
+    // No transition of this actor backs its episodes: none counts, the accepted ones wait.
+    assert_eq!(mine.episodes, 0, "episodes without transitions did not count");
+    assert!(st.episodes_pending >= 20 - refused, "{} pending", st.episodes_pending);
     // Stop is an admin call.
     let e = rt.block_on(c.stop(pb::StopRequest {})).expect_err("stop with the cluster token");
     assert_eq!(e.code(), Code::PermissionDenied);

@@ -284,14 +284,23 @@ fn an_evaluator_actor_validates_new_policies_and_actors_stop_on_sigterm() {
 
     // Weights the learner did not publish are refused, and nothing is logged or kept.
     let before = validations();
+    let hello = pb::HelloRequest { layout: Some(tgpo_proto::layout()), evaluator: true, ..Default::default() };
+    let me = c.rt.block_on(c.learner.hello(hello)).unwrap().into_inner();
     let forged = pb::ValidationReport {
+        actor_id: me.actor_id,
         policy_version: 10,
         score: 1.0,
+        jumps: 10,
         policy_blob: vec![1, 2, 3],
         ..Default::default()
     };
-    let e = c.rt.block_on(c.learner.report_validation(forged)).unwrap_err();
+    let mut req = tonic::Request::new(forged.clone());
+    req.metadata_mut().insert(tgpo_proto::auth::ACTOR_HEADER, me.actor_credential.parse().unwrap());
+    let e = c.rt.block_on(c.learner.report_validation(req)).unwrap_err();
     assert_eq!(e.code(), tonic::Code::FailedPrecondition, "{e:?}");
+    // Without the credential the call does not reach the check at all.
+    let e = c.rt.block_on(c.learner.report_validation(forged)).unwrap_err();
+    assert_eq!(e.code(), tonic::Code::Unauthenticated, "{e:?}");
     assert!(validations() <= before + 1, "at most the evaluator's own next line");
 
     // SIGTERM: an actor finishes its episode, reports and exits cleanly; so does the evaluator.

@@ -64,6 +64,9 @@ impl LearnerLink {
             async move { tgpo_proto::net::call(c.hello(req)).await }
         })?;
         let cfg = Config::from_toml(&hello.config_toml, Path::new("<the learner's config>"))?;
+        // Every later call is made as this actor (docs/SECURITY.md "Identity").
+        let creds = creds.with_actor(&hello.actor_credential);
+        let client = retry(&rt, &cancel, "connecting to the learner", || connect(url, &creds))?;
         Ok(Self { rt, url: url.to_string(), creds, client, hello, cfg, cancel })
     }
 

@@ -52,6 +52,12 @@ pub struct BestRecord {
     /// the higher under `judge = "target_first"`. None under the bar (or in a record from before).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub(crate) target_shortfall: Option<f64>,
+    /// The evaluator whose report was kept, and how many agreed on its score (the quorum):
+    /// who to audit (`actor eval` on the kept policy scores it again).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(crate) evaluator: Option<u32>,
+    #[serde(default)]
+    pub(crate) agreed_by: u32,
 }
 
 impl BestRecord {
@@ -78,6 +84,8 @@ impl BestRecord {
             validation: Some(v),
             passes_bar,
             target_shortfall: passes_bar.then_some(shortfall),
+            evaluator: None,
+            agreed_by: 0,
         }
     }
 
@@ -109,14 +117,50 @@ pub(crate) struct Best {
     run: Arc<RunDir>,
     cfg: Config,
     pub(crate) record: Option<BestRecord>,
+    quorum: Quorum,
 }
+
+/// Validations wait for `training.validation_quorum` evaluators to agree: each recent
+/// version's claims, (evaluator, score).
+#[derive(Debug, Default)]
+struct Quorum {
+    needed: usize,
+    claims: std::collections::BTreeMap<u64, Vec<(u32, f64)>>,
+}
+
+impl Quorum {
+    /// The score `needed` evaluators agree on for `version` with this claim (the lowest of
+    /// theirs) and how many agree; None while fewer do. An evaluator's later claim replaces its
+    /// earlier one.
+    fn claim(&mut self, version: u64, evaluator: u32, score: f64) -> Option<(f64, u32)> {
+        if self.needed <= 1 {
+            return Some((score, 1));
+        }
+        let claims = self.claims.entry(version).or_default();
+        claims.retain(|(id, _)| *id != evaluator);
+        claims.push((evaluator, score));
+        let agreeing: Vec<f64> =
+            claims.iter().map(|(_, s)| *s).filter(|s| (s - score).abs() <= QUORUM_TOLERANCE).collect();
+        while self.claims.len() > CLAIMED_VERSIONS {
+            self.claims.pop_first();
+        }
+        let lowest = agreeing.iter().copied().fold(f64::INFINITY, f64::min);
+        (agreeing.len() >= self.needed).then_some((lowest, agreeing.len() as u32))
+    }
+}
+
+/// Two honest evaluators replay the same seeds with the mean action: their scores agree.
+const QUORUM_TOLERANCE: f64 = 1e-3;
+/// Versions whose claims are remembered while waiting for agreement.
+const CLAIMED_VERSIONS: usize = 64;
 
 impl Best {
     /// The judge of a run; a resumed run's `best.json`, if any, is the score to beat.
     pub(crate) fn open(run: Arc<RunDir>, cfg: &Config) -> Self {
         let record =
             std::fs::read_to_string(run.paths.best_record()).ok().and_then(|t| serde_json::from_str(&t).ok());
-        Self { run, cfg: cfg.clone(), record }
+        let quorum = Quorum { needed: cfg.training.validation_quorum, ..Default::default() };
+        Self { run, cfg: cfg.clone(), record, quorum }
     }
 
     /// Training-window judge: keeps the newest weights when the last window beats the best;
@@ -163,7 +207,11 @@ impl Best {
             mean_height_m: v.mean_height_m,
             success_rate: v.success_rate,
         };
-        let record = self.record_now(shared, v.score, v.policy_version, Some(figures));
+        let Some((score, agreed_by)) = self.quorum.claim(v.policy_version, v.actor_id, v.score) else {
+            return Ok(false);
+        };
+        let mut record = self.record_now(shared, score, v.policy_version, Some(figures));
+        (record.evaluator, record.agreed_by) = (Some(v.actor_id), agreed_by);
         if self.cfg.training.keep_passing && record.passes_bar {
             let path = self.run.paths.passing_policy(v.policy_version);
             if let Some(dir) = path.parent() {
@@ -321,5 +369,15 @@ mod tests {
         let r: BestRecord =
             serde_json::from_str(r#"{"score":0.5,"policy_version":3,"episodes":10,"seconds":1.0}"#).unwrap();
         assert!(!r.passes_bar);
+    }
+
+    #[test]
+    fn with_a_quorum_one_evaluators_claim_keeps_nothing() {
+        let mut q = Quorum { needed: 2, ..Default::default() };
+        assert_eq!(q.claim(7, 1, 1.0), None, "one claim alone");
+        assert_eq!(q.claim(7, 1, 1.0), None, "the same evaluator again");
+        assert_eq!(q.claim(7, 2, 0.4), None, "a second evaluator that disagrees");
+        assert_eq!(q.claim(7, 3, 0.4004), Some((0.4, 2)), "two agree: the lower of their scores");
+        assert_eq!(Quorum { needed: 1, ..Default::default() }.claim(7, 1, 0.3), Some((0.3, 1)));
     }
 }

@@ -202,6 +202,40 @@ pub(crate) const FIGURES: &[Figure] = &[
         "Actor reports refused for coming faster than security.reports_per_s.",
         |s| Some(s.reports_refused as f64),
     ),
+    one(
+        "episodes_pending",
+        Gauge,
+        Count,
+        "Reported episodes waiting until the replay has stored their transitions.",
+        |s| Some(s.episodes_pending as f64),
+    ),
+    one(
+        "episodes_unbacked",
+        Counter,
+        Count,
+        "Reported episodes never counted: their transitions were not stored.",
+        |s| Some(s.episodes_unbacked as f64),
+    ),
+    one(
+        "hellos_refused",
+        Counter,
+        Count,
+        "Registrations refused for coming faster than security.hellos_per_s from one address.",
+        |s| Some(s.hellos_refused as f64),
+    ),
+    one(
+        "validations_refused",
+        Counter,
+        Count,
+        "Validation reports refused: out of range, or not agreed by the quorum.",
+        |s| Some(s.validations_refused as f64),
+    ),
+    one("shm_ingest_down", Gauge, Count, "1 while the shared-memory ingest is down (restarting).", |s| {
+        s.replay.as_ref().map(|r| r.shm_ingest_down as u8 as f64)
+    }),
+    one("shm_ingest_restarts", Counter, Count, "Times the shared-memory ingest was started again.", |s| {
+        s.replay.as_ref().map(|r| r.shm_ingest_restarts as f64)
+    }),
     each(
         "auth_refused",
         Counter,
@@ -214,6 +248,8 @@ pub(crate) const FIGURES: &[Figure] = &[
                 ("wrong_token", a.wrong_token),
                 ("not_admin", a.not_admin),
                 ("connection_limit", a.connections_refused),
+                ("bad_credential", a.bad_credential),
+                ("not_this_actor", a.not_this_actor),
             ]
             .into_iter()
             .map(|(why, n)| (vec![("reason", why.to_string())], n as f64))

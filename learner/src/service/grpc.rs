@@ -7,6 +7,7 @@ use std::sync::atomic::Ordering;
 use std::sync::Arc;
 
 use tgpo_proto::convert::check_layout;
+use tgpo_proto::identity::{ActorRole, Caller, Presented};
 use tgpo_proto::pb::learner_server::{Learner as LearnerApi, LearnerServer};
 use tgpo_proto::pb::{self};
 use tokio_stream::wrappers::ReceiverStream;
@@ -134,23 +135,82 @@ pub(crate) fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::L
         reports_refused: shared.actors.refused(),
         actors_evicted: shared.actors.evicted(),
         cannot_train: shared.training.cannot_train().unwrap_or_default(),
+        episodes_pending: shared.actors.episodes_pending(),
+        episodes_unbacked: shared.actors.episodes_unbacked(),
+        hellos_refused: shared.actors.hellos_refused(),
+        validations_refused: shared.validations_refused(),
+    }
+}
+
+/// What the server's guard learnt of a call's caller (None: no guard, as in unit tests).
+fn caller<T>(request: &Request<T>) -> Option<Caller> {
+    request.extensions().get::<Caller>().copied()
+}
+
+/// A validation's figures must be ones `actor eval` can measure: a score and a success rate in
+/// [0, 1], finite distances within 100 m, at least one jump (INVALID_ARGUMENT naming the field).
+pub(crate) fn check_validation(v: &pb::ValidationReport) -> Result<(), Status> {
+    let unit = [("score", v.score), ("success_rate", v.success_rate as f64)];
+    if let Some((name, x)) = unit.iter().find(|(_, x)| !(0.0..=1.0).contains(x)) {
+        return Err(Status::invalid_argument(format!("{name}: {x} is not in [0, 1]")));
+    }
+    let metres = [("mean_displacement_m", v.mean_displacement_m), ("mean_height_m", v.mean_height_m)];
+    if let Some((name, x)) = metres.iter().find(|(_, x)| !(x.is_finite() && x.abs() <= 100.0)) {
+        return Err(Status::invalid_argument(format!("{name}: {x} is not a distance a jump can have")));
+    }
+    if v.jumps == 0 || v.jumps > 100_000 {
+        return Err(Status::invalid_argument(format!("jumps: {} is not in 1..=100000", v.jumps)));
+    }
+    Ok(())
+}
+
+impl LearnerGrpc {
+    /// A call made as an actor must name its credential's actor (and, where `evaluator`, carry
+    /// an evaluator's credential); without identity checks (no guard) anything goes.
+    fn check_actor(&self, who: Option<Caller>, field: &str, named: u32, evaluator: bool) -> Result<(), Status> {
+        let Some(c) = who.filter(|c| c.actor.is_some()) else { return Ok(()) };
+        let actor = c.actor.expect("filtered");
+        if actor.actor_id != named || actor.run_id != self.shared.run.run_id_u64() {
+            return Err(self.shared.auth.not_this_actor(field, named, &c));
+        }
+        if evaluator && actor.role != ActorRole::Evaluate {
+            return Err(self.shared.auth.not_this_actor("evaluator", named, &c));
+        }
+        Ok(())
     }
 }
 
 #[tonic::async_trait]
 impl LearnerApi for LearnerGrpc {
     async fn hello(&self, request: Request<pb::HelloRequest>) -> Result<Response<pb::HelloReply>, Status> {
+        let token = caller(&request).map_or(Presented::Open, |c| c.token);
+        let ip = request.remote_addr().map(|a| a.ip());
         let req = request.into_inner();
         let layout = req.layout.ok_or_else(|| Status::invalid_argument("layout: required"))?;
         check_layout(&layout).map_err(|e| Status::invalid_argument(e.to_string()))?;
         check_name("hostname", &req.hostname)?;
         check_name("host_id", &req.host_id)?;
         let s = &self.shared;
+        if req.evaluator && !token.may_evaluate() {
+            s.auth.not_this_actor.fetch_add(1, Ordering::Relaxed);
+            return Err(Status::permission_denied(format!(
+                "evaluator: registering as an evaluator needs the evaluator token ({}, or \
+                 security.evaluator_token_file) or the admin token",
+                tgpo_proto::auth::EVALUATOR_TOKEN_ENV
+            )));
+        }
+        if !s.actors.admit_hello(ip) {
+            return Err(Status::resource_exhausted(
+                "more registrations from this address than security.hellos_per_s allows",
+            ));
+        }
         let actor_id =
             s.run.ids.next().map_err(|e| Status::unavailable(format!("recording actor ids: {e}")))?;
         let role = if req.evaluator { Role::Evaluate } else { Role::Train };
         s.actors.add(actor_id, ActorEntry::joined(req.hostname.clone(), req.pid, role));
         tracing::info!(actor_id, host = %req.hostname, pid = req.pid, evaluator = req.evaluator, "actor joined");
+        let actor_role = if req.evaluator { ActorRole::Evaluate } else { ActorRole::Train };
+        let actor_credential = s.run.identity.issue(s.run.run_id_u64(), actor_id, actor_role);
         let policy = s.policy.newest();
         let run = &s.run;
         Ok(Response::new(pb::HelloReply {
@@ -165,6 +225,7 @@ impl LearnerApi for LearnerGrpc {
             seed: actor_seed(run.seed, actor_id),
             incarnation: run.incarnation,
             run_id: run.run_id.clone(),
+            actor_credential,
         }))
     }
 
@@ -174,7 +235,9 @@ impl LearnerApi for LearnerGrpc {
         &self,
         request: Request<pb::WatchPolicyRequest>,
     ) -> Result<Response<Self::WatchPolicyStream>, Status> {
+        let who = caller(&request);
         let r = request.into_inner();
+        self.check_actor(who, "actor_id", r.actor_id, false)?;
         let incarnation = self.shared.run.incarnation;
         let mut rx = self.shared.policy.subscribe();
         let (tx, out) = tokio::sync::mpsc::channel(2);
@@ -200,7 +263,9 @@ impl LearnerApi for LearnerGrpc {
     }
 
     async fn report(&self, request: Request<pb::ReportRequest>) -> Result<Response<pb::ReportReply>, Status> {
+        let who = caller(&request);
         let r = request.into_inner();
+        self.check_actor(who, "actor_id", r.actor_id, r.evaluator)?;
         check_name("hostname", &r.hostname)?;
         check_name("transport", &r.transport)?;
         check_report(&r)?;
@@ -215,7 +280,13 @@ impl LearnerApi for LearnerGrpc {
         &self,
         request: Request<pb::ValidationReport>,
     ) -> Result<Response<pb::ValidationReply>, Status> {
+        let who = caller(&request);
         let v = request.into_inner();
+        self.check_actor(who, "actor_id", v.actor_id, true)?;
+        if let Err(e) = check_validation(&v) {
+            self.shared.validation_refused();
+            return Err(e);
+        }
         let Some(best) = self.best.clone() else {
             return Err(Status::failed_precondition(
                 "this run keeps its best policy by training window (training.validate_every_s = 0)",
@@ -267,7 +338,10 @@ impl LearnerApi for LearnerGrpc {
 /// remote actors reach both on one address — until `shutdown` resolves.
 pub(crate) async fn serve(
     svc: LearnerGrpc,
-    replay: Option<tgpo_proto::pb::replay_server::ReplayServer<tgpo_replay::grpc::ReplayGrpc>>,
+    replay: Option<(
+        tgpo_proto::pb::replay_server::ReplayServer<tgpo_replay::grpc::ReplayGrpc>,
+        Arc<tgpo_replay::Replay>,
+    )>,
     sec: tgpo_proto::net::ServerSecurity,
     listener: tokio::net::TcpListener,
     shutdown: impl std::future::Future<Output = ()> + Send,
@@ -296,11 +370,17 @@ pub(crate) async fn serve(
         }
     });
     let (v1, v1alpha) = tgpo_replay::grpc::reflection_services()?;
-    if replay.is_some() {
-        health
-            .set_serving::<tgpo_proto::pb::replay_server::ReplayServer<tgpo_replay::grpc::ReplayGrpc>>()
-            .await;
-    }
+    let replay = match replay {
+        Some((svc, tables)) => {
+            health
+                .set_serving::<tgpo_proto::pb::replay_server::ReplayServer<tgpo_replay::grpc::ReplayGrpc>>()
+                .await;
+            // NOT_SERVING while the shared-memory ingest restarts.
+            tokio::spawn(tgpo_replay::grpc::watch_ingest(tables, health.clone()));
+            Some(svc)
+        }
+        None => None,
+    };
     // Evaluators send a policy blob back (ReportValidation): decoding allows the replay's size.
     let max_in = svc.max_message_bytes;
     sec.server()

@@ -5,6 +5,7 @@
 
 pub mod best;
 pub mod checkpoint_set;
+mod credentials;
 pub(crate) mod figures;
 pub(crate) mod grpc;
 pub(crate) mod metrics;
@@ -125,8 +126,9 @@ fn serve(
 ) -> anyhow::Result<(tokio::task::JoinHandle<anyhow::Result<()>>, String)> {
     let (shared, replay_status) = (svc.shared.clone(), svc.replay_status.clone());
     let replay_svc = tables.cloned().map(|r| ReplayGrpc::new(r, sec).into_server());
+    let replay = replay_svc.zip(tables.cloned());
     let server =
-        rt.spawn(grpc::serve(svc, replay_svc, sec.clone(), listener, stop_serving.clone().cancelled_owned()));
+        rt.spawn(grpc::serve(svc, replay, sec.clone(), listener, stop_serving.clone().cancelled_owned()));
     let mut shown = String::from("off");
     if !metrics_addr.is_empty() {
         let l = rt
@@ -234,8 +236,13 @@ fn set_up(o: &RunOptions, cancel: CancellationToken) -> anyhow::Result<Setup> {
         .block_on(tokio::net::TcpListener::bind(&t.addr))
         .with_context(|| format!("binding [training] addr {}", t.addr))?;
     let addr = listener.local_addr()?;
-    let sec = tgpo_proto::net::ServerSecurity::new(&cfg.security, addr, o.insecure)
+    let mut sec = tgpo_proto::net::ServerSecurity::new(&cfg.security, addr, o.insecure)
         .map_err(|e| anyhow::anyhow!("learner {addr}: {e}"))?;
+    // Who is who (docs/SECURITY.md "Identity"): credentials issued at Hello and checked on every
+    // call made as an actor; the local evaluator's token when none is configured.
+    let identity = credentials::identity_key(&sec.guard, &run_dir.paths)?;
+    sec.guard.ensure_evaluator_token();
+    sec.guard = sec.guard.clone().with_identity(identity.clone());
     // Remote actors are told `advertised`; local ones use `url`.
     let (advertised, url) = t.urls(addr, &tgpo_proto::host::hostname(), sec.scheme());
     let run_id = ids.run_id();
@@ -257,6 +264,7 @@ fn set_up(o: &RunOptions, cancel: CancellationToken) -> anyhow::Result<Setup> {
         run_dir: root.display().to_string(),
         incarnation: ids.incarnation(),
         run_id,
+        identity,
         ids,
         started: Instant::now(),
     };
@@ -266,6 +274,7 @@ fn set_up(o: &RunOptions, cancel: CancellationToken) -> anyhow::Result<Setup> {
         limits: cfg.security.clone(),
         replay_away: replay.away.clone(),
         auth: sec.guard.refusals.clone(),
+        stored: replay.stored.clone(),
         cancel,
     };
     let shared = Arc::new(Shared::new(identity, parts));

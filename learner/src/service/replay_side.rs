@@ -9,6 +9,8 @@ use tgpo_replay::shm::ShmIngest;
 use tgpo_replay::{Replay, ReplayConfig};
 
 use super::source::{ReplayAway, Source};
+use super::state::StoredFn;
+use std::collections::HashMap;
 use crate::service::run_dir::SetPaths;
 
 /// The replay the learner trains from: tables in this process (served on the learner's address
@@ -22,6 +24,29 @@ pub(crate) struct ReplaySide {
     pub(crate) shm_service: String,
     /// A standalone replay's availability.
     pub(crate) away: Option<Arc<ReplayAway>>,
+    /// Transitions stored per actor (episodes are counted against them).
+    pub(crate) stored: StoredFn,
+}
+
+/// A standalone replay's per-actor counts, read from its status every second.
+fn stored_remotely(
+    client: tgpo_proto::pb::replay_client::ReplayClient<tgpo_proto::net::AuthChannel>,
+    rt: &tokio::runtime::Runtime,
+) -> StoredFn {
+    let seen: Arc<std::sync::RwLock<HashMap<u32, u64>>> = Arc::default();
+    let into = seen.clone();
+    rt.spawn(async move {
+        let mut tick = tokio::time::interval(std::time::Duration::from_secs(1));
+        loop {
+            tick.tick().await;
+            let mut c = client.clone();
+            if let Ok(r) = tgpo_proto::net::call(c.status(tgpo_proto::pb::StatusRequest {})).await {
+                let m = r.actors.iter().map(|a| (a.actor_id, a.transitions)).collect();
+                *tgpo_proto::sync::write(&into) = m;
+            }
+        }
+    });
+    Arc::new(move |id| tgpo_proto::sync::read(&seen).get(&id).copied().unwrap_or(0))
 }
 
 impl ReplaySide {
@@ -59,6 +84,7 @@ impl ReplaySide {
                 grpc_url: t.replay_url.clone(),
                 shm_service: cfg.replay.shm_service.clone(),
                 away: Some(away.clone()),
+                stored: stored_remotely(client.clone(), rt),
             };
             return Ok((side, Source::Remote { client, rt: rt.handle().clone(), away }));
         }
@@ -74,8 +100,18 @@ impl ReplaySide {
         let ingest = Some(ShmIngest::spawn(replay.clone(), &shm_service)?);
         let rng = rand_chacha::ChaCha8Rng::seed_from_u64(t.seed ^ 0x7265_706c);
         let source = Source::Embedded { replay: replay.clone(), rng, rows: Vec::new() };
-        let side =
-            Self { tables: Some(replay), ingest, grpc_url: learner_url.to_string(), shm_service, away: None };
+        let stored: StoredFn = {
+            let r = replay.clone();
+            Arc::new(move |id| r.transitions_of(id))
+        };
+        let side = Self {
+            tables: Some(replay),
+            ingest,
+            grpc_url: learner_url.to_string(),
+            shm_service,
+            away: None,
+            stored,
+        };
         Ok((side, source))
     }
 }

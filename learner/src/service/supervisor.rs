@@ -34,6 +34,8 @@ pub(crate) struct LocalActors {
     /// Their credentials, in their environment: the cluster token, and the CA (and, for
     /// mutual TLS, the learner's own certificate) when the learner speaks TLS.
     env: Vec<(&'static str, std::ffi::OsString)>,
+    /// The evaluator's besides: the evaluator token.
+    evaluator_env: Vec<(&'static str, std::ffi::OsString)>,
     actors: Vec<LocalActor>,
 }
 
@@ -44,10 +46,17 @@ impl LocalActors {
             .append(true)
             .open(log)
             .with_context(|| log.display().to_string())?;
-        Command::new(&self.exe)
-            .args(["--learner-addr", &self.url, "--exit-with-parent"])
+        let mut cmd = Command::new(&self.exe);
+        // No secret of the learner's own environment reaches an actor (the admin token, most
+        // of all); each gets only what its role needs, below.
+        for k in tgpo_proto::auth::SECRET_ENVS {
+            cmd.env_remove(k);
+        }
+        let evaluator = args.iter().any(|a| a == "--evaluator");
+        cmd.args(["--learner-addr", &self.url, "--exit-with-parent"])
             .args(args)
             .envs(self.env.iter().map(|(k, v)| (k, v)))
+            .envs(self.evaluator_env.iter().filter(|_| evaluator).map(|(k, v)| (k, v)))
             // Who the parent is, for `--exit-with-parent` (this learner may die before the
             // actor looks).
             .env(tgpo_proto::host::PARENT_PID_ENV, std::process::id().to_string())
@@ -84,10 +93,12 @@ impl LocalActors {
                 env.push((tgpo_proto::tls::KEY_ENV, s.tls_key.clone().unwrap_or_default().into()));
             }
         }
+        let evaluator_env = sec.guard.evaluator_token().map(|t| (tgpo_proto::auth::EVALUATOR_TOKEN_ENV, t.expose().into()));
         let mut me = Self {
             exe: std::env::current_exe()?.with_file_name("actor"),
             url: url.to_string(),
             env,
+            evaluator_env: evaluator_env.into_iter().collect(),
             actors: Vec::new(),
         };
         // A standalone replay serves no shared memory: local actors reach it over gRPC.
@@ -109,7 +120,10 @@ impl LocalActors {
             })
             .collect();
         if o.local_actors > 0 && cfg.training.validate_every_s > 0.0 {
-            wanted.push((vec!["--evaluator".into()], paths.evaluator_log()));
+            // As many evaluators as must agree on a score (`training.validation_quorum`).
+            for i in 0..cfg.training.validation_quorum {
+                wanted.push((vec!["--evaluator".into()], paths.evaluator_log_n(i)));
+            }
         }
         for (args, log) in wanted {
             let child = me.start_one(&args, &log)?;

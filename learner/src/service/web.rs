@@ -131,7 +131,7 @@ async fn require_token(State(web): State<Arc<Web>>, Query(q): Params, req: Reque
         }
     }
     match web.guard.check("/tgpo.v1.Learner/Status", &headers) {
-        Ok(()) => next.run(req).await,
+        Ok(_) => next.run(req).await,
         Err(s) => text(StatusCode::UNAUTHORIZED, s.message()),
     }
 }

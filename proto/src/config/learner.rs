@@ -71,6 +71,11 @@ pub struct TrainingConfig {
     /// best, so that another judge can be applied afterwards (`validation.csv` has the figures).
     /// Default false.
     pub keep_passing: bool,
+    /// Evaluators (each its own credential) that must report the same score for a policy
+    /// version (within 0.001) before it can be kept (docs/SECURITY.md "Identity"): with 2 or
+    /// more, one evaluator's claim alone keeps nothing. The learner starts this many local
+    /// evaluators. 1..=16; default 1.
+    pub validation_quorum: usize,
     /// The bar a validation, an `actor eval` and `learner ablate` hold a policy to.
     pub bar: Bar,
 }
@@ -160,6 +165,7 @@ impl Default for TrainingConfig {
             validate_perturbed_jumps: 10,
             judge: Judge::TargetFirst,
             keep_passing: false,
+            validation_quorum: 1,
             bar: Bar::default(),
         }
     }
@@ -327,6 +333,7 @@ pub(super) fn validate(s: &SacConfig, i: &IcmConfig, t: &TrainingConfig) -> Resu
         ("training.checkpoints_kept", t.checkpoints_kept as f64, 1.0, 1000.0),
         ("training.validate_jumps", t.validate_jumps as f64, 1.0, 1000.0),
         ("training.validate_perturbed_jumps", t.validate_perturbed_jumps as f64, 0.0, 1000.0),
+        ("training.validation_quorum", t.validation_quorum as f64, 1.0, 16.0),
         ("training.envs_per_actor", t.envs_per_actor as f64, 1.0, 64.0),
         ("training.actor_buffer_episodes", t.actor_buffer_episodes as f64, 0.0, 1e5),
         ("training.actor_timeout_s", t.actor_timeout_s, 1.0, 3600.0),

@@ -18,6 +18,10 @@ pub struct SecurityConfig {
     /// File holding the admin token (Checkpoint, Stop); `TGPO_ADMIN_TOKEN` instead. None: no
     /// admin calls while a cluster token is set.
     pub admin_token_file: Option<PathBuf>,
+    /// File holding the evaluator token (`TGPO_EVALUATOR_TOKEN` instead): only a caller with it
+    /// (or the admin token) registers as an evaluator and reports validation scores. None: the
+    /// learner makes one for its local evaluator; remote evaluators are refused.
+    pub evaluator_token_file: Option<PathBuf>,
     /// The server's certificate chain and private key (PEM): TLS on the gRPC port. Both or
     /// neither. The learner presents them to a standalone replay as its client certificate.
     pub tls_cert: Option<PathBuf>,
@@ -44,6 +48,10 @@ pub struct SecurityConfig {
     /// Reports one actor may send per second on average (bursts of 4 s worth); beyond it
     /// RESOURCE_EXHAUSTED and the report is not counted. 0.1..=1,000; default 10.
     pub reports_per_s: f64,
+    /// Registrations (Hello) one IP address may make per second on average (bursts of
+    /// `max(64, 4 s worth)`); beyond it RESOURCE_EXHAUSTED. Each registration is a new actor
+    /// id with its own report budget. 0.01..=1,000; default 1.
+    pub hellos_per_s: f64,
 }
 
 impl Default for SecurityConfig {
@@ -51,6 +59,7 @@ impl Default for SecurityConfig {
         Self {
             token_file: None,
             admin_token_file: None,
+            evaluator_token_file: None,
             tls_cert: None,
             tls_key: None,
             tls_client_ca: None,
@@ -62,6 +71,7 @@ impl Default for SecurityConfig {
             max_pending_samples: 64,
             max_actors: 4096,
             reports_per_s: 10.0,
+            hellos_per_s: 1.0,
         }
     }
 }
@@ -75,6 +85,7 @@ impl SecurityConfig {
         in_range("security.max_pending_samples", self.max_pending_samples as f64, 1.0, 4096.0)?;
         in_range("security.max_actors", self.max_actors as f64, 16.0, 1e6)?;
         in_range("security.reports_per_s", self.reports_per_s, 0.1, 1000.0)?;
+        in_range("security.hellos_per_s", self.hellos_per_s, 0.01, 1000.0)?;
         if self.tls_cert.is_some() != self.tls_key.is_some() {
             return Err(Invalid::new(
                 "security.tls_key",

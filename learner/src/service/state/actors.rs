@@ -52,9 +52,97 @@ pub(crate) struct ActorEntry {
     pub(crate) transitions: Transitions,
     /// Has been answered `stop` (the run is over).
     pub(crate) told_stop: bool,
-    /// Its report budget (a token bucket of `security.reports_per_s`) and when it was filled.
-    report_budget: f64,
-    budget_at: Option<Instant>,
+    /// Its report budget (`security.reports_per_s`).
+    reports: TokenBucket,
+    /// What of its claims its stored transitions back.
+    backing: Backing,
+}
+
+/// A token bucket: `rate` a second on average, bursts of `burst`.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct TokenBucket {
+    budget: f64,
+    at: Option<Instant>,
+}
+
+impl TokenBucket {
+    /// Takes one from the budget; false when it is spent.
+    pub(crate) fn spend(&mut self, rate: f64, burst: f64) -> bool {
+        let filled = self.at.map_or(burst, |t| self.budget + rate * t.elapsed().as_secs_f64());
+        self.at = Some(Instant::now());
+        self.budget = filled.min(burst);
+        if self.budget < 1.0 {
+            return false;
+        }
+        self.budget -= 1.0;
+        true
+    }
+
+    /// Whether it would be full now (forgetting it changes nothing).
+    fn full(&self, rate: f64, burst: f64) -> bool {
+        self.at.is_none_or(|t| self.budget + rate * t.elapsed().as_secs_f64() >= burst)
+    }
+}
+
+/// Episodes an actor may have waiting for their transitions; beyond it the oldest are given up.
+pub(crate) const MAX_PENDING_EPISODES: usize = 4096;
+
+/// An actor's claims against its stored transitions (docs/SECURITY.md "Identity"): an episode
+/// counts once the replay has stored as many of the actor's transitions as it took steps
+/// (beyond those earlier episodes used); control steps count up to the transitions stored.
+#[derive(Debug, Clone, Default)]
+struct Backing {
+    /// The replay's count when last read, and the total stored since this learner started
+    /// (a replay that restarted counts from 0 again: its new count adds).
+    last_stored: u64,
+    stored: u64,
+    /// Steps of the episodes counted, and the episodes waiting.
+    credited_steps: u64,
+    pending: std::collections::VecDeque<pb::EpisodeReport>,
+    claimed_env_steps: u64,
+    credited_env_steps: u64,
+}
+
+/// What a report added to the run, as its transitions back it.
+#[derive(Debug, Default)]
+pub(crate) struct Credited {
+    pub(crate) episodes: Vec<pb::EpisodeReport>,
+    pub(crate) env_steps: u64,
+}
+
+/// Transitions an episode must have had stored to count: its steps (at least one).
+fn steps_of(e: &pb::EpisodeReport) -> u64 {
+    (e.steps as u64).max(e.take_off_steps as u64 + e.flight_landing_steps as u64).max(1)
+}
+
+impl Backing {
+    /// Adds a report's claims; returns what now counts and how many waiting episodes were
+    /// given up on (over [`MAX_PENDING_EPISODES`]).
+    fn credit(&mut self, r: &pb::ReportRequest, stored_now: u64) -> (Credited, u64) {
+        let grew = if stored_now >= self.last_stored { stored_now - self.last_stored } else { stored_now };
+        self.last_stored = stored_now;
+        self.stored = self.stored.saturating_add(grew);
+        self.pending.extend(r.episodes.iter().cloned());
+        let mut given_up = 0;
+        while self.pending.len() > MAX_PENDING_EPISODES {
+            self.pending.pop_front();
+            given_up += 1;
+        }
+        let mut out = Credited::default();
+        while let Some(e) = self.pending.front() {
+            let need = steps_of(e);
+            if self.credited_steps.saturating_add(need) > self.stored {
+                break;
+            }
+            self.credited_steps += need;
+            out.episodes.extend(self.pending.pop_front());
+        }
+        self.claimed_env_steps = self.claimed_env_steps.saturating_add(r.env_steps);
+        let env = self.claimed_env_steps.min(self.stored);
+        out.env_steps = env.saturating_sub(self.credited_env_steps);
+        self.credited_env_steps = self.credited_env_steps.max(env);
+        (out, given_up)
+    }
 }
 
 impl ActorEntry {
@@ -70,25 +158,10 @@ impl ActorEntry {
         }
     }
 
-    /// Takes one report from the budget; false when the actor reports faster than `rate`.
-    fn spend(&mut self, rate: f64) -> bool {
-        // A token bucket: `rate` reports/s, bursts of 4 s worth.
-        let burst = (4.0 * rate).max(2.0);
-        let filled = self.budget_at.map_or(burst, |t| self.report_budget + rate * t.elapsed().as_secs_f64());
-        self.budget_at = Some(Instant::now());
-        self.report_budget = filled.min(burst);
-        if self.report_budget < 1.0 {
-            return false;
-        }
-        self.report_budget -= 1.0;
-        true
-    }
-
-    fn heard(&mut self, r: &pb::ReportRequest, told_stop: bool) {
-        let n = r.episodes.len() as u64;
+    fn heard(&mut self, r: &pb::ReportRequest, credited: &Credited, told_stop: bool) {
         self.acting_version = r.acting_version;
-        self.episodes = self.episodes.saturating_add(n);
-        self.env_steps = self.env_steps.saturating_add(r.env_steps);
+        self.episodes = self.episodes.saturating_add(credited.episodes.len() as u64);
+        self.env_steps = self.env_steps.saturating_add(credited.env_steps);
         self.transport = r.transport.clone();
         self.transitions = Transitions {
             acked: r.transitions_acked,
@@ -102,11 +175,18 @@ impl ActorEntry {
     }
 }
 
-/// The actors, within `security.max_actors` and `security.reports_per_s`.
+/// The actors, within `security.max_actors`, `security.reports_per_s` and
+/// `security.hellos_per_s`.
 pub(crate) struct ActorRegistry {
     actors: Mutex<HashMap<u32, ActorEntry>>,
+    /// Registration budgets by peer address.
+    hellos: Mutex<HashMap<std::net::IpAddr, TokenBucket>>,
     max_actors: usize,
     reports_per_s: f64,
+    hellos_per_s: f64,
+    hellos_refused: AtomicU64,
+    /// Episodes given up on for want of stored transitions.
+    unbacked: AtomicU64,
     /// Actors dropped to keep within `max_actors`; reports refused for their rate; actors
     /// dropped after a heartbeat timeout.
     evicted: AtomicU64,
@@ -118,12 +198,32 @@ impl ActorRegistry {
     pub(crate) fn new(limits: &SecurityConfig) -> Self {
         Self {
             actors: Mutex::default(),
+            hellos: Mutex::default(),
             max_actors: limits.max_actors,
             reports_per_s: limits.reports_per_s,
+            hellos_per_s: limits.hellos_per_s,
+            hellos_refused: AtomicU64::new(0),
+            unbacked: AtomicU64::new(0),
             evicted: AtomicU64::new(0),
             refused: AtomicU64::new(0),
             lost: AtomicU64::new(0),
         }
+    }
+
+    /// Whether a peer at `ip` may register one more actor now (`security.hellos_per_s`, bursts
+    /// of `max(64, 4 s worth)`); a refusal is counted.
+    pub(crate) fn admit_hello(&self, ip: Option<std::net::IpAddr>) -> bool {
+        let (rate, burst) = (self.hellos_per_s, (4.0 * self.hellos_per_s).max(64.0));
+        let ip = ip.unwrap_or(std::net::IpAddr::V4(std::net::Ipv4Addr::UNSPECIFIED));
+        let mut hellos = lock(&self.hellos);
+        if hellos.len() >= 65_536 {
+            hellos.retain(|_, b| !b.full(rate, burst));
+        }
+        let ok = hellos.entry(ip).or_default().spend(rate, burst);
+        if !ok {
+            self.hellos_refused.fetch_add(1, Ordering::Relaxed);
+        }
+        ok
     }
 
     /// Registers an actor, keeping within `max_actors`: beyond it the longest silent one is
@@ -140,14 +240,17 @@ impl ActorRegistry {
             else {
                 return;
             };
-            actors.remove(&oldest);
+            if let Some(a) = actors.remove(&oldest) {
+                self.unbacked.fetch_add(a.backing.pending.len() as u64, Ordering::Relaxed);
+            }
             self.evicted.fetch_add(1, Ordering::Relaxed);
         }
     }
 
     /// Records an actor's report, unless it comes faster than `reports_per_s` allows (then
-    /// nothing of it counts: Err with the reason).
-    pub(crate) fn report(&self, r: &pb::ReportRequest, stopping: bool) -> Result<(), String> {
+    /// nothing of it counts: Err with the reason); returns what its stored transitions
+    /// (`stored`, the replay's count for it) back of it and of its earlier claims.
+    pub(crate) fn report(&self, r: &pb::ReportRequest, stopping: bool, stored: u64) -> Result<Credited, String> {
         let mut actors = lock(&self.actors);
         if !actors.contains_key(&r.actor_id) {
             tracing::info!(actor_id = r.actor_id, host = %r.hostname, pid = r.pid, "actor back (lost, or registered with an earlier start)");
@@ -159,15 +262,30 @@ impl ActorRegistry {
             role: if r.evaluator { Role::Evaluate } else { Role::Train },
             ..Default::default()
         });
-        if !a.spend(self.reports_per_s) {
+        if !a.reports.spend(self.reports_per_s, (4.0 * self.reports_per_s).max(2.0)) {
             self.refused.fetch_add(1, Ordering::Relaxed);
             return Err(format!(
                 "actor {}: more than {} reports/s (security.reports_per_s)",
                 r.actor_id, self.reports_per_s
             ));
         }
-        a.heard(r, stopping);
-        Ok(())
+        let (credited, given_up) = a.backing.credit(r, stored);
+        self.unbacked.fetch_add(given_up, Ordering::Relaxed);
+        a.heard(r, &credited, stopping);
+        Ok(credited)
+    }
+
+    /// Episodes waiting for their transitions, over all actors; and those given up on.
+    pub(crate) fn episodes_pending(&self) -> u64 {
+        lock(&self.actors).values().map(|a| a.backing.pending.len() as u64).sum()
+    }
+
+    pub(crate) fn episodes_unbacked(&self) -> u64 {
+        self.unbacked.load(Ordering::Relaxed)
+    }
+
+    pub(crate) fn hellos_refused(&self) -> u64 {
+        self.hellos_refused.load(Ordering::Relaxed)
     }
 
     /// Drops the actors not heard from in `timeout` seconds (SIGKILLed, partitioned, their
@@ -179,6 +297,7 @@ impl ActorRegistry {
             let silent = a.last_heartbeat.is_none_or(|t| t.elapsed().as_secs_f64() > timeout);
             if silent {
                 tracing::warn!(actor_id = id, host = %a.hostname, pid = a.pid, "no report for {timeout} s: actor counted lost");
+                self.unbacked.fetch_add(a.backing.pending.len() as u64, Ordering::Relaxed);
             }
             !silent
         });
@@ -250,7 +369,7 @@ mod tests {
         let report =
             pb::ReportRequest { actor_id: 3, episodes: vec![Default::default()], ..Default::default() };
         // A burst of 4 s worth, then refusals.
-        let ok = (0..10).filter(|_| r.report(&report, false).is_ok()).count();
+        let ok = (0..10).filter(|_| r.report(&report, false, 1000).is_ok()).count();
         assert_eq!(ok, 4);
         assert_eq!(r.refused(), 6);
         assert_eq!(r.statuses(0, 0, 1)[0].episodes, 4, "refused reports did not count");
@@ -265,5 +384,44 @@ mod tests {
         let ids: Vec<u32> = r.statuses(0, 0, 1).iter().map(|a| a.actor_id).collect();
         assert_eq!(ids, vec![2, 3]);
         assert_eq!(r.evicted(), 1);
+    }
+
+    fn episode(steps: u32) -> pb::EpisodeReport {
+        pb::EpisodeReport { steps, ..Default::default() }
+    }
+
+    #[test]
+    fn episodes_count_only_as_far_as_stored_transitions_back_them() {
+        let r = registry(8, 100.0);
+        let claim = |episodes: Vec<pb::EpisodeReport>, env_steps: u64| pb::ReportRequest {
+            actor_id: 1,
+            episodes,
+            env_steps,
+            ..Default::default()
+        };
+        // 4,096 claimed episodes of 100 steps with 250 transitions stored: two count.
+        let c = r.report(&claim(vec![episode(100); 4096], 1 << 20), false, 250).unwrap();
+        assert_eq!((c.episodes.len(), c.env_steps), (2, 250));
+        assert_eq!(r.episodes_pending(), 4094);
+        // The replay stores more: the waiting ones count as far as it goes.
+        let c = r.report(&claim(vec![], 0), false, 1000).unwrap();
+        assert_eq!((c.episodes.len(), c.env_steps), (8, 750));
+        // A replay that restarted counts from 0 again: what it stores now adds.
+        let c = r.report(&claim(vec![], 0), false, 300).unwrap();
+        assert_eq!(c.episodes.len(), 3);
+        // Beyond MAX_PENDING_EPISODES waiting, the oldest are given up on, counted.
+        r.report(&claim(vec![episode(100); 4096], 0), false, 300).unwrap();
+        assert_eq!(r.episodes_pending() as usize, MAX_PENDING_EPISODES);
+        assert_eq!(r.episodes_unbacked() as usize, 4094 - 8 - 3 + 4096 - MAX_PENDING_EPISODES);
+        assert_eq!(r.statuses(0, 0, 1)[0].episodes, 13);
+    }
+
+    #[test]
+    fn registrations_from_one_address_are_bounded() {
+        let r = ActorRegistry::new(&SecurityConfig { hellos_per_s: 0.01, ..Default::default() });
+        let (a, b) = (Some("10.0.0.1".parse().unwrap()), Some("10.0.0.2".parse().unwrap()));
+        assert_eq!((0..100).filter(|_| r.admit_hello(a)).count(), 64, "a burst of 64");
+        assert!(r.admit_hello(b), "another address has its own budget");
+        assert_eq!(r.hellos_refused(), 36);
     }
 }

@@ -131,7 +131,16 @@ pub(crate) struct RunIdentity {
     pub(crate) incarnation: u32,
     /// The run's id (hex; `RUN/run.json`), in every weights blob.
     pub(crate) run_id: String,
+    /// Actor credentials are issued with it (checked by the server's guard).
+    pub(crate) identity: tgpo_proto::identity::IdentityKey,
     pub(crate) started: Instant,
+}
+
+impl RunIdentity {
+    /// The run's id as a number (in actor credentials).
+    pub(crate) fn run_id_u64(&self) -> u64 {
+        u64::from_str_radix(&self.run_id, 16).unwrap_or_default()
+    }
 }
 
 /// The run's counters, and the marks its rates are measured from.
@@ -275,6 +284,10 @@ pub(crate) struct Shared {
     pub(crate) replay_away: Option<Arc<super::source::ReplayAway>>,
     /// The refusals of this learner's server.
     pub(crate) auth: Arc<tgpo_proto::auth::Refusals>,
+    /// Transitions the replay has stored from an actor (what its episodes are counted against).
+    stored: StoredFn,
+    /// Validation reports refused (out of range, or not agreed by the quorum).
+    validations_refused: AtomicU64,
     /// Cancelled when the run ends (a signal, a limit reached, an error): every thread and
     /// task of the learner watches it, and actors hear of it in their next report's answer.
     pub(crate) cancel: CancellationToken,
@@ -284,6 +297,9 @@ pub(crate) fn unix_ms() -> u64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64)
 }
 
+/// Transitions the replay has stored from actor `id`, as far as the learner knows.
+pub(crate) type StoredFn = Arc<dyn Fn(u32) -> u64 + Send + Sync>;
+
 /// The rest of what [`Shared::new`] needs beside the run's identity.
 pub(crate) struct SharedParts {
     pub(crate) counters: RunCounters,
@@ -291,6 +307,7 @@ pub(crate) struct SharedParts {
     pub(crate) limits: tgpo_proto::config::SecurityConfig,
     pub(crate) replay_away: Option<Arc<super::source::ReplayAway>>,
     pub(crate) auth: Arc<tgpo_proto::auth::Refusals>,
+    pub(crate) stored: StoredFn,
     pub(crate) cancel: CancellationToken,
 }
 
@@ -305,6 +322,8 @@ impl Shared {
             training: TrainingRecord::default(),
             replay_away: p.replay_away,
             auth: p.auth,
+            stored: p.stored,
+            validations_refused: AtomicU64::new(0),
             cancel: p.cancel,
         }
     }
@@ -322,13 +341,23 @@ impl Shared {
         self.cancel.is_cancelled()
     }
 
-    /// Records an actor's report in the registry, the counters and the episode log, unless it
-    /// comes faster than `security.reports_per_s` allows (then nothing of it counts).
+    /// Records an actor's report in the registry, unless it comes faster than
+    /// `security.reports_per_s` allows (then nothing of it counts); the counters and the
+    /// episode log get what the actor's stored transitions back (docs/SECURITY.md "Identity").
     pub(crate) fn report(&self, r: &tgpo_proto::pb::ReportRequest) -> Result<(), String> {
-        self.actors.report(r, self.stopping())?;
-        self.counters.add_report(r.episodes.len() as u64, r.env_steps);
-        self.episodes.record(r.actor_id, &r.episodes);
+        let credited = self.actors.report(r, self.stopping(), (self.stored)(r.actor_id))?;
+        self.counters.add_report(credited.episodes.len() as u64, credited.env_steps);
+        self.episodes.record(r.actor_id, &credited.episodes);
         Ok(())
+    }
+
+    /// One validation report refused; how many so far.
+    pub(crate) fn validation_refused(&self) -> u64 {
+        self.validations_refused.fetch_add(1, Ordering::Relaxed) + 1
+    }
+
+    pub(crate) fn validations_refused(&self) -> u64 {
+        self.validations_refused.load(Ordering::Relaxed)
     }
 
     pub(crate) fn actor_statuses(&self) -> Vec<tgpo_proto::pb::ActorStatus> {

@@ -1,0 +1,62 @@
+//! The run's identity key (docs/SECURITY.md "Identity"): actor credentials are issued with it
+//! at Hello and checked with it by the server's guard on every call made as an actor.
+
+use std::io::Write;
+use std::os::unix::fs::OpenOptionsExt;
+
+use anyhow::Context;
+use tgpo_proto::auth::Guard;
+use tgpo_proto::identity::IdentityKey;
+use tgpo_proto::run_paths::RunPaths;
+
+/// Bytes of `identity.key`.
+const KEY_BYTES: usize = 32;
+
+/// The key derived from the admin token when there is one (a standalone replay derives the
+/// same), else the run's `identity.key`, made with the run (owner-only) and read on resume, so
+/// that actors that outlive a learner keep their credentials.
+pub(crate) fn identity_key(guard: &Guard, paths: &RunPaths) -> anyhow::Result<IdentityKey> {
+    if let Some(k) = guard.shared_identity() {
+        return Ok(k);
+    }
+    let path = paths.identity_key();
+    match std::fs::read(&path) {
+        Ok(bytes) if bytes.len() == KEY_BYTES => return Ok(IdentityKey::from_bytes(&bytes)),
+        Ok(bytes) => anyhow::bail!("{}: {} bytes, an identity key has {KEY_BYTES}", path.display(), bytes.len()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    }
+    let key: [u8; KEY_BYTES] = rand::random();
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(0o600)
+        .open(&path)
+        .with_context(|| format!("creating {}", path.display()))?;
+    f.write_all(&key).and_then(|()| f.sync_all()).with_context(|| format!("writing {}", path.display()))?;
+    Ok(IdentityKey::from_bytes(&key))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+
+    #[test]
+    fn the_run_key_is_made_once_owner_only_and_read_again() {
+        let dir = std::env::temp_dir().join(format!("tgpo-idkey-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let paths = RunPaths::new(&dir);
+        let a = identity_key(&Guard::open(), &paths).unwrap();
+        let mode = std::fs::metadata(paths.identity_key()).unwrap().permissions().mode();
+        assert_eq!(mode & 0o777, 0o600);
+        let b = identity_key(&Guard::open(), &paths).unwrap();
+        let c = a.issue(1, 2, tgpo_proto::identity::ActorRole::Train);
+        assert!(b.verify(c.as_bytes()).is_some(), "a resumed learner checks the old credentials");
+        std::fs::write(paths.identity_key(), b"short").unwrap();
+        let e = identity_key(&Guard::open(), &paths).err().unwrap().to_string();
+        assert!(e.contains("identity.key") && e.contains("32"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
