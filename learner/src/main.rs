@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-use tgpo_learner::service::{self, checkpoint_set, run_dir::RunPaths};
+use tgpo_learner::service::{self, run_dir::RunPaths};
 use tgpo_proto::config::Config;
 
 // The allocator is the largest single lever on candle's CPU speed (docs/BENCHMARKS.md).
@@ -37,6 +37,10 @@ struct Cli {
     /// a service that is restarted with the same command line, e.g. a compose learner).
     #[arg(long, conflicts_with = "resume")]
     resume_or_start: bool,
+    /// With --resume (or --resume-or-start): continue a folder that lacks run.json under a
+    /// new run id, actor ids from 0 (refused without it: the run's id and ids are unknown).
+    #[arg(long)]
+    new_run_id: bool,
     /// Override `[training] seed` (written into the run's config.toml).
     #[arg(long)]
     seed: Option<u64>,
@@ -172,15 +176,18 @@ fn train(cli: Cli) -> anyhow::Result<()> {
         !(cli.resume || cli.resume_or_start) || cli.run_dir.is_some(),
         "--resume and --resume-or-start need --run-dir DIR (the run to continue)"
     );
-    let has_set = |d: &PathBuf| checkpoint_set::newest_complete(&RunPaths::new(d)).is_some();
-    let resume = cli.resume || (cli.resume_or_start && cli.run_dir.as_ref().is_some_and(has_set));
+    anyhow::ensure!(
+        !cli.new_run_id || cli.resume || cli.resume_or_start,
+        "--new-run-id goes with --resume or --resume-or-start"
+    );
     let cancel = tgpo_proto::host::cancel_on_signal()?;
     let options = service::RunOptions {
         config,
         local_actors: cli.local_actors,
         run_dir: cli.run_dir,
-        resume,
-        reuse_folder: cli.resume_or_start,
+        resume: cli.resume,
+        new_run_id: cli.new_run_id,
+        resume_or_start: cli.resume_or_start,
         max_updates: cli.max_updates,
         max_episodes: cli.max_episodes,
         seed: cli.seed,

@@ -9,6 +9,7 @@
 //! RUN/*.svg                       the training figures, redrawn from the logs
 //! RUN/actor-N.log, evaluator.log  local actors' logs
 //! RUN/run.json                    the learner's incarnation and the actor ids handed out
+//! RUN/learner.lock                held (flock) by the learner using the folder; holds its pid
 //! RUN/checkpoints/set-NNNNNN/     one checkpoint set, written as a unit:
 //!     agent.safetensors           every network, target, optimizer moment, counter
 //!     policy.safetensors          the policies alone (`actor eval --checkpoint`)
@@ -61,6 +62,16 @@ impl RunPaths {
     }
     pub fn run_record(&self) -> PathBuf {
         self.root.join("run.json")
+    }
+    /// The lock file a learner holds for its whole life; a folder holding only it is empty.
+    pub fn lock(&self) -> PathBuf {
+        self.root.join(LOCK_FILE)
+    }
+    /// The name of one thing the folder holds besides its lock file (None: nothing, or no
+    /// folder).
+    pub fn first_entry(&self) -> Option<String> {
+        let entries = std::fs::read_dir(&self.root).into_iter().flatten().flatten();
+        entries.map(|e| e.file_name().to_string_lossy().into_owned()).find(|n| n != LOCK_FILE)
     }
     /// Checkpoint set number `seq`.
     pub fn set(&self, seq: u64) -> SetPaths {
@@ -124,6 +135,7 @@ impl RunPaths {
 }
 
 const SET_PREFIX: &str = "set-";
+const LOCK_FILE: &str = "learner.lock";
 
 /// The files of one checkpoint set (`RUN/checkpoints/set-NNNNNN/`, or `latest/`).
 #[derive(Debug, Clone, PartialEq)]

@@ -165,6 +165,20 @@ fn serve(
     shm: bool,
     cancel: tokio_util::sync::CancellationToken,
 ) -> anyhow::Result<()> {
+    // One replay per checkpoint file, held for the process's life (`PATH.lock`).
+    let _lock = cfg
+        .checkpoint
+        .as_ref()
+        .map(|p| {
+            let what = format!("replay checkpoint {}", p.display());
+            tgpo_proto::fsx::ExclusiveLock::take(
+                &tgpo_proto::fsx::ExclusiveLock::beside(p),
+                &what,
+                "another replay",
+            )
+        })
+        .transpose()
+        .map_err(anyhow::Error::msg)?;
     let replay = Arc::new(Replay::new(cfg.clone())?);
     if let Some(path) = cfg.checkpoint.as_ref().filter(|p| p.exists()) {
         let digest = checkpoint::restore(&replay, path)?;

@@ -120,8 +120,13 @@ impl Best {
     }
 
     /// Training-window judge: keeps the newest weights when the last window beats the best;
-    /// returns the new score.
+    /// returns the new score. A failed write is counted in the status.
     pub(crate) fn offer_window(&mut self, shared: &Shared) -> anyhow::Result<Option<f64>> {
+        let r = self.window(shared);
+        counted(shared, r)
+    }
+
+    fn window(&mut self, shared: &Shared) -> anyhow::Result<Option<f64>> {
         let (score, full) = shared.episodes.with_recent(|recent| {
             let full = recent.len() >= RECENT && recent.iter().all(|e| e.policy_version > 0);
             let sum: f64 =
@@ -140,12 +145,18 @@ impl Best {
     }
 
     /// Validation judge: logs an evaluator's report and keeps its weights if they score best.
-    /// The caller has checked that the weights are what this learner published.
+    /// The caller has checked that the weights are what this learner published. A failed
+    /// write is counted in the status.
     pub(crate) fn on_validation(
         &mut self,
         shared: &Shared,
         v: &pb::ValidationReport,
     ) -> anyhow::Result<bool> {
+        let r = self.validation(shared, v);
+        counted(shared, r)
+    }
+
+    fn validation(&mut self, shared: &Shared, v: &pb::ValidationReport) -> anyhow::Result<bool> {
         self.run.log_validation(format!(
             "{:.1},{},{},{},{},{},{},{}",
             shared.run.started.elapsed().as_secs_f64(),
@@ -209,6 +220,15 @@ impl Best {
         self.record = Some(record);
         Ok(Some(score))
     }
+}
+
+/// `r`, a failure counted in the status's best-policy write failures (logged once per
+/// distinct error).
+fn counted<T>(shared: &Shared, r: anyhow::Result<T>) -> anyhow::Result<T> {
+    if let Err(e) = &r {
+        shared.training.best_writes.failed("keeping the best policy", &format_args!("{e:#}"));
+    }
+    r
 }
 
 /// The validation `judge` would have kept, read back from a run's `validation.csv` by the rule
@@ -313,6 +333,56 @@ mod tests {
         assert_eq!(pick(Judge::TargetFirst), Some(30));
         std::fs::write(&log, "seconds,episodes\n").unwrap();
         assert!(pick_from_log(&cfg, &log, Judge::BarFirst).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_failed_write_of_the_best_policy_is_counted_in_the_status() {
+        use crate::service::run_dir::{ActorIds, RunLock};
+        use crate::service::state::{RunIdentity, SharedParts};
+        let dir = std::env::temp_dir().join(format!("tgpo-best-fail-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let run = Arc::new(RunDir::open(RunLock::take(&dir).unwrap(), "", "h").unwrap());
+        let ids = ActorIds::read(&run.paths, false, false).unwrap();
+        let identity = RunIdentity {
+            config_text: String::new(),
+            host_id: String::new(),
+            replay_grpc_url: String::new(),
+            replay_shm_service: String::new(),
+            weights_shm_service: String::new(),
+            seed: 0,
+            weights_every: 1,
+            run_dir: String::new(),
+            incarnation: 1,
+            run_id: ids.run_id(),
+            ids,
+            started: std::time::Instant::now(),
+        };
+        let parts = SharedParts {
+            counters: Default::default(),
+            blob: Vec::new(),
+            limits: Default::default(),
+            replay_away: None,
+            auth: Default::default(),
+            log_writes: run.failures.clone(),
+            cancel: Default::default(),
+        };
+        let shared = Shared::new(identity, parts);
+        let mut best = Best::open(run.clone(), &Config::default());
+        // The checkpoints folder gone (a disk or a volume lost): the best policy cannot be kept.
+        std::fs::remove_dir_all(run.paths.checkpoints()).unwrap();
+        let v = pb::ValidationReport { policy_version: 3, score: 0.5, jumps: 10, ..Default::default() };
+        assert!(best.on_validation(&shared, &v).is_err());
+        assert!(best.on_validation(&shared, &v).is_err());
+        let status = crate::service::grpc::status(&shared, None);
+        assert_eq!(status.best_write_failures, 2);
+        assert!(
+            status.last_best_write_error.contains("best_policy.safetensors"),
+            "{}",
+            status.last_best_write_error
+        );
+        assert_eq!(status.log_write_failures, 0, "validation.csv was written");
+        drop((best, run));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

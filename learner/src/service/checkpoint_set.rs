@@ -34,11 +34,13 @@ pub struct Manifest {
     pub(crate) files: Vec<FileEntry>,
 }
 
-/// A set being written: nothing reads it until [`SetWriter::commit`].
+/// A set being written: nothing reads it until [`SetWriter::commit`]. One dropped before its
+/// commit (a failed write) removes its folder.
 pub(crate) struct SetWriter {
     pub(crate) paths: SetPaths,
     seq: u64,
     files: Vec<FileEntry>,
+    committed: bool,
 }
 
 fn name_of(path: &Path) -> String {
@@ -51,7 +53,7 @@ impl SetWriter {
         let seq = run.sets().first().map_or(1, |(s, _)| s + 1);
         let paths = run.set(seq);
         std::fs::create_dir_all(&paths.dir)?;
-        Ok(Self { paths, seq, files: Vec::new() })
+        Ok(Self { paths, seq, files: Vec::new(), committed: false })
     }
 
     /// Writes one file of the set (durably).
@@ -73,12 +75,25 @@ impl SetWriter {
 
     /// Writes the manifest, switches `latest` to this set and removes all but the newest
     /// `keep` complete sets.
-    pub(crate) fn commit(self, run: &RunPaths, updates: u64, keep: usize) -> io::Result<SetPaths> {
-        let m = Manifest { seq: self.seq, updates, written_unix_ms: unix_ms(), files: self.files };
+    pub(crate) fn commit(mut self, run: &RunPaths, updates: u64, keep: usize) -> io::Result<SetPaths> {
+        let files = std::mem::take(&mut self.files);
+        let m = Manifest { seq: self.seq, updates, written_unix_ms: unix_ms(), files };
         write_atomic(&self.paths.manifest(), serde_json::to_string_pretty(&m)?.as_bytes())?;
+        // Complete from here: kept even if the link or the pruning fails.
+        self.committed = true;
         switch_latest(run, &self.paths)?;
         prune(run, keep);
-        Ok(self.paths)
+        Ok(self.paths.clone())
+    }
+}
+
+impl Drop for SetWriter {
+    fn drop(&mut self) {
+        if !self.committed {
+            if let Err(e) = std::fs::remove_dir_all(&self.paths.dir) {
+                warn!("removing the failed checkpoint set {}: {e}", self.paths.dir.display());
+            }
+        }
     }
 }
 
@@ -179,10 +194,24 @@ mod tests {
         // A crash while writing the third set: files but no manifest.
         let torn = SetWriter::begin(&run).unwrap();
         std::fs::write(torn.paths.agent(), b"half").unwrap();
+        std::mem::forget(torn); // a crash runs no drop
         assert_eq!(newest_complete(&run), Some(second.clone()));
         // A file changed after its manifest (a disk that lost a write).
         std::fs::write(second.agent(), b"sec0nd").unwrap();
         assert_eq!(newest_complete(&run), Some(first));
+        let _ = std::fs::remove_dir_all(&run.root);
+    }
+
+    #[test]
+    fn a_set_that_fails_before_its_commit_leaves_no_folder() {
+        let run = run_dir("failed");
+        let first = write_set(&run, b"first", 3);
+        let mut w = SetWriter::begin(&run).unwrap();
+        let a = w.paths.agent();
+        w.write(&a, b"x").unwrap();
+        assert!(w.write(&w.paths.dir.join("no/such/dir"), b"y").is_err(), "a write fails");
+        drop(w);
+        assert_eq!(run.sets().into_iter().map(|(_, s)| s).collect::<Vec<_>>(), vec![first]);
         let _ = std::fs::remove_dir_all(&run.root);
     }
 

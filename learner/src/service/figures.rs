@@ -163,6 +163,16 @@ pub(crate) const FIGURES: &[Figure] = &[
         "Scheduled checkpoints that failed (training went on).",
         |s| Some(s.checkpoint_failures as f64),
     ),
+    one(
+        "log_write_failures",
+        Counter,
+        Count,
+        "Lines of episodes.csv, losses.csv or validation.csv that could not be written (lost).",
+        |s| Some(s.log_write_failures as f64),
+    ),
+    one("best_write_failures", Counter, Count, "Failed writes of the best policy or its record.", |s| {
+        Some(s.best_write_failures as f64)
+    }),
     one("can_train", Gauge, Count, "0 while training cannot go on (health NOT_SERVING), else 1.", |s| {
         Some(s.cannot_train.is_empty() as u8 as f64)
     }),

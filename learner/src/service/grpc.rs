@@ -134,6 +134,10 @@ pub(crate) fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::L
         reports_refused: shared.actors.refused(),
         actors_evicted: shared.actors.evicted(),
         cannot_train: shared.training.cannot_train().unwrap_or_default(),
+        log_write_failures: shared.log_writes.count(),
+        last_log_write_error: shared.log_writes.last_error(),
+        best_write_failures: shared.training.best_writes.count(),
+        last_best_write_error: shared.training.best_writes.last_error(),
     }
 }
 

@@ -41,7 +41,7 @@ use crate::algo::checkpoint;
 use best::Best;
 use replay_side::ReplaySide;
 use report::progress_loop;
-use run_dir::{ActorIds, RunDir, RunPaths};
+use run_dir::{ActorIds, RunDir, RunLock, RunPaths};
 use snapshot::{checkpoint_all, start_agent};
 use state::{LastUpdate, RunIdentity, Shared, SharedParts};
 use supervisor::LocalActors;
@@ -54,9 +54,12 @@ pub struct RunOptions {
     /// `None`: a new folder named after the config, the seed and the time.
     pub run_dir: Option<PathBuf>,
     pub resume: bool,
-    /// A new run may use a folder that holds files but no complete checkpoint set (a start
+    /// `--resume` of a folder without `run.json`: continue under a new run id.
+    pub new_run_id: bool,
+    /// `--resume-or-start`: resume if the folder holds a complete checkpoint set, else a new
+    /// run that may use a folder that holds files but no complete checkpoint set (a start
     /// killed before its first checkpoint; its logs are appended to).
-    pub reuse_folder: bool,
+    pub resume_or_start: bool,
     /// Overrides of `[training]`.
     pub max_updates: Option<u64>,
     pub max_episodes: Option<u64>,
@@ -120,7 +123,7 @@ fn serve(
     tables: Option<&Arc<Replay>>,
     sec: &tgpo_proto::net::ServerSecurity,
     listener: tokio::net::TcpListener,
-    metrics_addr: &str,
+    metrics: Option<tokio::net::TcpListener>,
     stop_serving: CancellationToken,
 ) -> anyhow::Result<(tokio::task::JoinHandle<anyhow::Result<()>>, String)> {
     let (shared, replay_status) = (svc.shared.clone(), svc.replay_status.clone());
@@ -128,10 +131,7 @@ fn serve(
     let server =
         rt.spawn(grpc::serve(svc, replay_svc, sec.clone(), listener, stop_serving.clone().cancelled_owned()));
     let mut shown = String::from("off");
-    if !metrics_addr.is_empty() {
-        let l = rt
-            .block_on(tokio::net::TcpListener::bind(metrics_addr))
-            .with_context(|| format!("binding [training] metrics_addr {metrics_addr}"))?;
+    if let Some(l) = metrics {
         shown = l.local_addr()?.to_string();
         let sh = shared.clone();
         rt.spawn(metrics::serve(
@@ -206,8 +206,9 @@ struct Setup {
     cfg: Config,
     run_dir: Arc<RunDir>,
     rt: tokio::runtime::Runtime,
-    /// The learner's address, bound; taken by the gRPC server.
+    /// The learner's address and the metrics', bound; taken by the servers.
     listener: Option<tokio::net::TcpListener>,
+    metrics: Option<tokio::net::TcpListener>,
     sec: tgpo_proto::net::ServerSecurity,
     /// The learner's URL for local actors.
     url: String,
@@ -218,34 +219,65 @@ struct Setup {
     shared: Arc<Shared>,
 }
 
-/// Opens the run folder, the agent (resumed or fresh), the learner's address and the replay
-/// side, and the state every thread shares.
+/// The learner's addresses, bound, and its security (tokens read, TLS loaded).
+struct Bound {
+    listener: tokio::net::TcpListener,
+    /// `[training] metrics_addr`'s listener (None: off).
+    metrics: Option<tokio::net::TcpListener>,
+    sec: tgpo_proto::net::ServerSecurity,
+}
+
+impl Bound {
+    fn bind(rt: &tokio::runtime::Runtime, cfg: &Config, insecure: bool) -> anyhow::Result<Self> {
+        let t = &cfg.training;
+        let listener = rt
+            .block_on(tokio::net::TcpListener::bind(&t.addr))
+            .with_context(|| format!("binding [training] addr {}", t.addr))?;
+        let addr = listener.local_addr()?;
+        let sec = tgpo_proto::net::ServerSecurity::new(&cfg.security, addr, insecure)
+            .map_err(|e| anyhow::anyhow!("learner {addr}: {e}"))?;
+        let metrics = match t.metrics_addr.as_str() {
+            "" => None,
+            m => Some(
+                rt.block_on(tokio::net::TcpListener::bind(m))
+                    .with_context(|| format!("binding [training] metrics_addr {m}"))?,
+            ),
+        };
+        Ok(Self { listener, metrics, sec })
+    }
+}
+
+/// Takes the run folder's lock, then checks and sets up everything (the agent, resumed or
+/// fresh; the learner's addresses and security; the replay side) before the first write into
+/// the folder: a start that fails leaves the folder as it was.
 fn set_up(o: &RunOptions, cancel: CancellationToken) -> anyhow::Result<Setup> {
     let RunConfig { text, cfg } = RunConfig::load(o)?;
     let t = &cfg.training;
     let root = o.run_dir.clone().unwrap_or_else(|| RunPaths::default_for(&o.config, t.seed));
-    let run_dir = Arc::new(RunDir::open(&root, &text, &LastUpdate::header(), o.resume, o.reuse_folder)?);
-    // The newest complete checkpoint set (torn ones skipped); RunDir::open made sure there is one.
-    let resume_from = if o.resume { checkpoint_set::newest_complete(&run_dir.paths) } else { None };
-    let (agent, counters) = start_agent(&cfg, resume_from.as_ref())?;
-    let ids = ActorIds::start(&run_dir.paths)?;
+    let lock = RunLock::take(&root)?;
+    // The newest complete checkpoint set, looked for once (torn ones skipped with a warning).
+    let newest =
+        (o.resume || o.resume_or_start).then(|| checkpoint_set::newest_complete(&lock.paths)).flatten();
+    let resume = o.resume || newest.is_some();
+    lock.check(resume, newest.as_ref(), o.resume_or_start)?;
+    let (agent, counters) = start_agent(&cfg, newest.as_ref())?;
+    let ids = ActorIds::read(&lock.paths, resume, o.new_run_id)?;
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
-    let listener = rt
-        .block_on(tokio::net::TcpListener::bind(&t.addr))
-        .with_context(|| format!("binding [training] addr {}", t.addr))?;
+    let Bound { listener, metrics, sec } = Bound::bind(&rt, &cfg, o.insecure)?;
     let addr = listener.local_addr()?;
-    let sec = tgpo_proto::net::ServerSecurity::new(&cfg.security, addr, o.insecure)
-        .map_err(|e| anyhow::anyhow!("learner {addr}: {e}"))?;
     // Remote actors are told `advertised`; local ones use `url`.
     let (advertised, url) = t.urls(addr, &tgpo_proto::host::hostname(), sec.scheme());
     let run_id = ids.run_id();
-    let (replay, source) = ReplaySide::start(&cfg, resume_from.as_ref(), &rt, &advertised, &sec, &run_id)?;
+    let (replay, source) = ReplaySide::start(&cfg, newest.as_ref(), &rt, &advertised, &sec, &run_id)?;
     let blob = checkpoint::policy_blob(&agent, agent.updates, ids.incarnation(), &run_id)?;
     // The run's own weights channel (its name goes to actors at Hello): runs can share a host.
     let weights_service = format!("{}/weights/{run_id}", cfg.replay.shm_service);
     let weights = WeightsPublisher::open(&weights_service, blob.len())
         .map_err(|e| warn!("weights over shared memory off: {e}"))
         .ok();
+    // The first writes: the folder's config, logs and run.json.
+    let run_dir = Arc::new(RunDir::open(lock, &text, &LastUpdate::header())?);
+    ids.record()?;
     let identity = RunIdentity {
         config_text: text,
         host_id: tgpo_proto::host::host_id(),
@@ -266,10 +298,12 @@ fn set_up(o: &RunOptions, cancel: CancellationToken) -> anyhow::Result<Setup> {
         limits: cfg.security.clone(),
         replay_away: replay.away.clone(),
         auth: sec.guard.refusals.clone(),
+        log_writes: run_dir.failures.clone(),
         cancel,
     };
     let shared = Arc::new(Shared::new(identity, parts));
-    Ok(Setup { cfg, run_dir, rt, listener: Some(listener), sec, url, replay, source, agent, weights, shared })
+    let listener = Some(listener);
+    Ok(Setup { cfg, run_dir, rt, listener, metrics, sec, url, replay, source, agent, weights, shared })
 }
 
 /// The servers of a run: gRPC and metrics, and the dashboard; they outlive the training loop
@@ -307,7 +341,7 @@ fn start_servers(s: &mut Setup) -> anyhow::Result<Servers> {
         s.replay.tables.as_ref(),
         &s.sec,
         listener,
-        &cfg.training.metrics_addr,
+        s.metrics.take(),
         stop_serving.clone(),
     )?;
     let web = web::Web {

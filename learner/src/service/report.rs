@@ -54,7 +54,7 @@ pub(crate) fn progress_loop(
             Some(Ok(Some(score))) => {
                 info!(score, "best policy so far ({})", run_dir.paths.best_policy().display())
             }
-            Some(Err(e)) => warn!("best policy: {e}"),
+            // Counted in the status and logged once (Best::offer_window).
             _ => {}
         }
         if last_plot.elapsed() > Duration::from_secs(30) || stopping {

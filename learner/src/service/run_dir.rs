@@ -3,19 +3,23 @@
 //!
 //! The file names are `tgpo_proto::run_paths::RunPaths` (shared with `actor eval`).
 //!
-//! A new run refuses a folder that holds anything; `--resume` reopens one.
+//! A learner holds the folder's lock ([`RunLock`]) for its whole life. A new run refuses a
+//! folder that holds anything; `--resume` reopens one. Nothing is written before the start
+//! has been checked and set up ([`RunDir::open`]).
 
 use std::fs::File;
-use std::io::{BufWriter, Write};
-use std::path::Path;
-use std::sync::Mutex;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 use anyhow::Context;
-use tgpo_proto::fsx::write_atomic;
+use tgpo_proto::fsx::{write_atomic, ExclusiveLock};
 use tgpo_proto::pb::EpisodeReport;
 pub use tgpo_proto::run_paths::RunPaths;
 pub(crate) use tgpo_proto::run_paths::SetPaths;
 use tgpo_proto::sync::lock;
+
+use crate::service::state::WriteFailures;
 
 /// The columns of `episodes.csv` after `episode` (its number in the run) and `actor`: each
 /// a name and how an actor's episode report writes it, one definition for header and rows.
@@ -53,82 +57,177 @@ pub(crate) fn episode_row(n: u64, actor: u32, e: &EpisodeReport) -> String {
 pub(crate) const VALIDATION_HEADER: &str =
     "seconds,episodes,updates,policy_version,mean_displacement_m,mean_height_m,success_rate,score";
 
-/// Opens a CSV log for appending; a new file gets `header` first.
-fn open_append(path: &Path, header: &str) -> std::io::Result<BufWriter<File>> {
-    let new = !path.exists();
-    let mut w = BufWriter::new(std::fs::OpenOptions::new().create(true).append(true).open(path)?);
-    if new {
-        writeln!(w, "{header}")?;
-        w.flush()?;
-    }
-    Ok(w)
+/// One CSV log, appended one whole line per write. A line cut short (a failed write, a
+/// killed run) is cut off before the next line is written, so the file stays parseable.
+struct CsvLog {
+    path: PathBuf,
+    file: File,
+    /// The file may end mid-line.
+    torn: bool,
 }
 
-/// An open run folder: its paths and its logs.
+impl CsvLog {
+    /// Opens a log for appending, cutting a torn last line; a new (or empty) file gets `header`.
+    fn open(path: &Path, header: &str) -> std::io::Result<Self> {
+        let file = std::fs::OpenOptions::new().read(true).append(true).create(true).open(path)?;
+        let mut log = Self { path: path.to_path_buf(), file, torn: true };
+        log.repair()?;
+        if log.file.metadata()?.len() == 0 {
+            log.append(header)?;
+        }
+        Ok(log)
+    }
+
+    /// Truncates a torn file back to its last '\n'.
+    fn repair(&mut self) -> std::io::Result<()> {
+        if self.torn {
+            self.file.set_len(whole_lines_len(&self.file)?)?;
+            self.torn = false;
+        }
+        Ok(())
+    }
+
+    fn append(&mut self, line: &str) -> std::io::Result<()> {
+        self.repair()?;
+        let r = self.file.write_all(format!("{line}\n").as_bytes());
+        self.torn = r.is_err();
+        r
+    }
+}
+
+/// The length of `f` up to and with its last '\n' (0: none).
+fn whole_lines_len(f: &File) -> std::io::Result<u64> {
+    use std::os::unix::fs::FileExt;
+    let mut end = f.metadata()?.len();
+    let mut buf = vec![0u8; 4096];
+    while end > 0 {
+        let start = end.saturating_sub(buf.len() as u64);
+        let chunk = &mut buf[..(end - start) as usize];
+        f.read_exact_at(chunk, start)?;
+        if let Some(i) = chunk.iter().rposition(|&b| b == b'\n') {
+            return Ok(start + i as u64 + 1);
+        }
+        end = start;
+    }
+    Ok(0)
+}
+
+/// A learner's hold on its run folder ([`RunPaths::lock`]), taken before anything is written
+/// there and kept for the process's life. A start that fails before its first write removes
+/// a folder it created.
+pub(crate) struct RunLock {
+    pub(crate) paths: RunPaths,
+    created: bool,
+    written: bool,
+    _lock: ExclusiveLock,
+}
+
+impl RunLock {
+    pub(crate) fn take(root: &Path) -> anyhow::Result<Self> {
+        let paths = RunPaths::new(root);
+        let created = !root.exists();
+        std::fs::create_dir_all(root).with_context(|| format!("creating run folder {}", root.display()))?;
+        let what = format!("run folder {}", root.display());
+        match ExclusiveLock::take(&paths.lock(), &what, "another learner") {
+            Ok(lock) => Ok(Self { paths, created, written: false, _lock: lock }),
+            Err(e) => {
+                if created {
+                    let _ = std::fs::remove_dir(root);
+                }
+                Err(anyhow::anyhow!(e))
+            }
+        }
+    }
+
+    /// Whether this start may use the folder (nothing written): `--resume` needs its newest
+    /// complete set `resume_from`; a new run, a folder with nothing in it unless `reuse`.
+    pub(crate) fn check(
+        &self,
+        resume: bool,
+        resume_from: Option<&SetPaths>,
+        reuse: bool,
+    ) -> anyhow::Result<()> {
+        let root = self.paths.root.display();
+        if resume {
+            anyhow::ensure!(
+                resume_from.is_some(),
+                "--resume: {root} has no complete checkpoint set (none in {})",
+                self.paths.checkpoints().display()
+            );
+        } else if let Some(first) = self.paths.first_entry().filter(|_| !reuse) {
+            anyhow::bail!(
+                "run folder {root} is not empty (it holds {first}, …): continue that run with --resume, \
+                 or give another --run-dir"
+            );
+        }
+        Ok(())
+    }
+}
+
+impl Drop for RunLock {
+    fn drop(&mut self) {
+        if self.created && !self.written {
+            let _ = std::fs::remove_file(self.paths.lock());
+            let _ = std::fs::remove_dir(&self.paths.root);
+        }
+    }
+}
+
+/// An open run folder: its lock, its paths and its logs.
 pub(crate) struct RunDir {
     pub(crate) paths: RunPaths,
-    episodes: Mutex<BufWriter<File>>,
-    losses: Mutex<BufWriter<File>>,
-    validation: Mutex<BufWriter<File>>,
+    episodes: Mutex<CsvLog>,
+    losses: Mutex<CsvLog>,
+    validation: Mutex<CsvLog>,
+    /// Log lines that could not be written (the run goes on), shared with the status.
+    pub(crate) failures: Arc<WriteFailures>,
+    _lock: RunLock,
 }
 
 impl RunDir {
-    /// Creates the folder of a new run (refusing one that holds anything, unless `reuse`) or,
-    /// with `resume`, reopens one that has a complete checkpoint set; writes the config as run.
-    pub(crate) fn open(
-        root: &Path,
-        config_text: &str,
-        losses_header: &str,
-        resume: bool,
-        reuse: bool,
-    ) -> anyhow::Result<Self> {
-        let paths = RunPaths::new(root);
-        if resume {
-            anyhow::ensure!(
-                crate::service::checkpoint_set::newest_complete(&paths).is_some(),
-                "--resume: {} has no complete checkpoint set (none in {})",
-                root.display(),
-                paths.checkpoints().display()
-            );
-        } else if let Some(first) = std::fs::read_dir(root).ok().and_then(|mut d| d.next()).filter(|_| !reuse)
-        {
-            let first = first.map(|e| e.file_name().to_string_lossy().into_owned()).unwrap_or_default();
-            anyhow::bail!(
-                "run folder {} is not empty (it holds {first}, …): continue that run with --resume, \
-                 or give another --run-dir",
-                root.display()
-            );
-        }
+    /// The first writes of a start, once everything has been checked and set up: the folder's
+    /// `checkpoints/`, the config as run and the logs (torn last lines cut).
+    pub(crate) fn open(mut lock: RunLock, config_text: &str, losses_header: &str) -> anyhow::Result<Self> {
+        let paths = lock.paths.clone();
+        lock.written = true;
         std::fs::create_dir_all(paths.checkpoints())
             .with_context(|| format!("creating {}", paths.checkpoints().display()))?;
-        write_atomic(&paths.config(), config_text.as_bytes())?;
+        write_atomic(&paths.config(), config_text.as_bytes())
+            .with_context(|| format!("writing {}", paths.config().display()))?;
+        let log = |p: PathBuf, header: &str| {
+            CsvLog::open(&p, header).map(Mutex::new).with_context(|| format!("opening {}", p.display()))
+        };
         Ok(Self {
-            episodes: Mutex::new(open_append(&paths.episodes(), &episode_header())?),
-            losses: Mutex::new(open_append(&paths.losses(), losses_header)?),
-            validation: Mutex::new(open_append(&paths.validation(), VALIDATION_HEADER)?),
+            episodes: log(paths.episodes(), &episode_header())?,
+            losses: log(paths.losses(), losses_header)?,
+            validation: log(paths.validation(), VALIDATION_HEADER)?,
+            failures: Arc::default(),
             paths,
+            _lock: lock,
         })
     }
 
-    /// Appends one line (its fields, comma-separated, already formatted) to a log.
-    fn append(log: &Mutex<BufWriter<File>>, lines: impl IntoIterator<Item = String>) {
+    /// Appends lines (fields comma-separated, already formatted) to a log, each whole or not
+    /// at all; a line that cannot be written is counted and dropped.
+    fn append(&self, log: &Mutex<CsvLog>, lines: impl IntoIterator<Item = String>) {
         let mut w = lock(log);
         for l in lines {
-            let _ = writeln!(w, "{l}");
+            if let Err(e) = w.append(&l) {
+                self.failures.failed(&w.path.display().to_string(), &e);
+            }
         }
-        let _ = w.flush();
     }
 
     pub(crate) fn log_episodes(&self, lines: impl IntoIterator<Item = String>) {
-        Self::append(&self.episodes, lines)
+        self.append(&self.episodes, lines)
     }
 
     pub(crate) fn log_update(&self, line: String) {
-        Self::append(&self.losses, [line])
+        self.append(&self.losses, [line])
     }
 
     pub(crate) fn log_validation(&self, line: String) {
-        Self::append(&self.validation, [line])
+        self.append(&self.validation, [line])
     }
 
     /// Writes a file of the folder atomically.
@@ -164,23 +263,36 @@ pub(crate) struct ActorIds {
 }
 
 impl ActorIds {
-    /// Starts the run's next incarnation: reads `run.json` (absent: a new run), counts one
-    /// more start and records it.
-    pub(crate) fn start(paths: &RunPaths) -> anyhow::Result<Self> {
+    /// The run's next incarnation, from `run.json` (nothing written: [`ActorIds::record`]).
+    /// Absent, it is a new run; on `--resume` that is refused unless `new_run_id` (the run's
+    /// id and the actor ids handed out are lost: a new id, ids from 0).
+    pub(crate) fn read(paths: &RunPaths, resume: bool, new_run_id: bool) -> anyhow::Result<Self> {
         let path = paths.run_record();
         let mut rec: RunRecord = match std::fs::read_to_string(&path) {
             Ok(t) => serde_json::from_str(&t).with_context(|| format!("reading {}", path.display()))?,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => RunRecord::default(),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                anyhow::ensure!(
+                    !resume || new_run_id,
+                    "--resume: {} is missing (the run's id and the actor ids it handed out): \
+                     add --new-run-id to continue under a new run id",
+                    path.display()
+                );
+                RunRecord::default()
+            }
             Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
         };
         rec.incarnation += 1;
         if rec.run_id == 0 {
             rec.run_id = rand::random::<u64>() | 1;
         }
-        let next = rec.actor_ids_below;
-        write_atomic(&path, serde_json::to_string_pretty(&rec)?.as_bytes())
-            .with_context(|| format!("writing {}", path.display()))?;
-        Ok(Self { path, state: Mutex::new((next, rec)) })
+        Ok(Self { path, state: Mutex::new((rec.actor_ids_below, rec)) })
+    }
+
+    /// Records this start in `run.json` (durably), before any id is handed out.
+    pub(crate) fn record(&self) -> anyhow::Result<()> {
+        let rec = lock(&self.state).1;
+        write_atomic(&self.path, serde_json::to_string_pretty(&rec)?.as_bytes())
+            .with_context(|| format!("writing {}", self.path.display()))
     }
 
     pub(crate) fn incarnation(&self) -> u32 {
@@ -215,36 +327,114 @@ impl ActorIds {
 mod tests {
     use super::*;
 
+    fn temp(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("tgpo-rundir-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        dir
+    }
+
+    /// A start: the lock, the check, the first writes.
+    fn open(dir: &Path, resume: bool, reuse: bool) -> anyhow::Result<RunDir> {
+        let l = RunLock::take(dir)?;
+        let from = crate::service::checkpoint_set::newest_complete(&l.paths);
+        l.check(resume, from.as_ref(), reuse)?;
+        RunDir::open(l, "x = 1\n", "h")
+    }
+
     #[test]
     fn a_new_run_refuses_a_folder_in_use_and_resume_needs_a_checkpoint() {
-        let dir = std::env::temp_dir().join(format!("tgpo-rundir-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let e =
-            RunDir::open(&dir, "", "h", true, false).err().expect("resume without a checkpoint").to_string();
+        let dir = temp("use");
+        let e = open(&dir, true, false).err().expect("resume without a checkpoint").to_string();
         assert!(e.contains("no complete checkpoint"), "{e}");
-        RunDir::open(&dir, "x = 1\n", "h", false, false).expect("a new folder");
-        let e = RunDir::open(&dir, "", "h", false, false).err().expect("a folder in use").to_string();
+        drop(open(&dir, false, false).expect("a new folder"));
+        let e = open(&dir, false, false).err().expect("a folder in use").to_string();
         assert!(e.contains("not empty") && e.contains("--resume"), "{e}");
-        RunDir::open(&dir, "x = 1\n", "h", false, true).expect("reusing a folder without a set");
+        drop(open(&dir, false, true).expect("reusing a folder without a set"));
         let paths = RunPaths::new(&dir);
         let mut set = crate::service::checkpoint_set::SetWriter::begin(&paths).unwrap();
         set.write(&set.paths.agent(), b"").unwrap();
         set.commit(&paths, 0, 3).unwrap();
-        RunDir::open(&dir, "x = 1\n", "h", true, false).expect("resuming");
+        drop(open(&dir, true, false).expect("resuming"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_second_learner_is_refused_while_the_first_holds_the_folder() {
+        let dir = temp("lock");
+        let first = open(&dir, false, false).unwrap();
+        for (resume, reuse) in [(false, false), (true, false), (false, true)] {
+            let e = open(&dir, resume, reuse).err().expect("the folder is held").to_string();
+            let folder = format!("run folder {} is in use: another learner", dir.display());
+            assert!(e.contains(&folder) && e.contains(&format!("pid {}", std::process::id())), "{e}");
+        }
+        drop(first);
+        drop(open(&dir, false, true).expect("free once the first has gone"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_start_that_fails_before_its_first_write_leaves_the_folder_as_it_was() {
+        let dir = temp("failed");
+        drop(RunLock::take(&dir).unwrap());
+        assert!(!dir.exists(), "a folder this start made is removed");
+        std::fs::create_dir_all(&dir).unwrap();
+        drop(RunLock::take(&dir).unwrap());
+        let l = RunLock::take(&dir).unwrap();
+        l.check(false, None, false).expect("a folder holding only its lock file is empty");
+        drop(l);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_torn_last_line_is_cut_before_the_next_is_appended() {
+        let dir = temp("torn");
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("e.csv");
+        std::fs::write(&p, "a,b\n1,2\n3,").unwrap(); // a run killed (or a disk full) mid-line
+        let mut log = CsvLog::open(&p, "a,b").unwrap();
+        log.append("5,6").unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "a,b\n1,2\n5,6\n");
+        // A failed write leaves a part of its line: cut before the next one.
+        std::fs::OpenOptions::new().append(true).open(&p).unwrap().write_all(b"7").unwrap();
+        log.torn = true;
+        log.append("8,9").unwrap();
+        assert_eq!(crate::tools::plots::Log::read(&p).unwrap().col("a").unwrap(), &[1.0, 5.0, 8.0]);
+        // A file with only a torn header gets its header again.
+        std::fs::write(&p, "a,").unwrap();
+        CsvLog::open(&p, "a,b").unwrap().append("1,2").unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "a,b\n1,2\n");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_log_line_that_cannot_be_written_is_counted_with_its_error() {
+        let dir = temp("fail");
+        let run = open(&dir, false, false).unwrap();
+        let path = run.paths.episodes();
+        // A handle that cannot write stands in for a full disk.
+        *lock(&run.episodes) = CsvLog { path: path.clone(), file: File::open(&path).unwrap(), torn: false };
+        run.log_episodes(["1".to_string(), "2".to_string()]);
+        assert_eq!(run.failures.count(), 2, "each lost line counted");
+        assert!(run.failures.last_error().contains("episodes.csv"), "{}", run.failures.last_error());
+        drop(run);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn no_actor_id_is_handed_out_twice_over_restarts() {
-        let dir = std::env::temp_dir().join(format!("tgpo-ids-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir = temp("ids");
         std::fs::create_dir_all(&dir).unwrap();
         let paths = RunPaths::new(&dir);
-        let first = ActorIds::start(&paths).unwrap();
+        let e = ActorIds::read(&paths, true, false).err().expect("--resume without run.json").to_string();
+        assert!(e.contains("run.json is missing") && e.contains("--new-run-id"), "{e}");
+        assert!(!paths.run_record().exists(), "nothing written");
+        let first = ActorIds::read(&paths, false, false).unwrap();
+        first.record().unwrap();
         assert_eq!(first.incarnation(), 1);
         let a: Vec<u32> = (0..70).map(|_| first.next().unwrap()).collect();
         // A crash: nothing of `first` is saved but what `next` recorded.
-        let second = ActorIds::start(&paths).unwrap();
+        let second = ActorIds::read(&paths, true, false).unwrap();
+        second.record().unwrap();
         assert_eq!(second.incarnation(), 2);
         assert_eq!(second.run_id(), first.run_id(), "one id over the run's starts");
         let b = second.next().unwrap();

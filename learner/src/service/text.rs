@@ -50,6 +50,15 @@ fn alerts(s: &LearnerStatus) -> Vec<String> {
     if !s.last_checkpoint_error.is_empty() {
         out.push(format!("last failed checkpoint: {}", s.last_checkpoint_error));
     }
+    if !s.last_log_write_error.is_empty() {
+        out.push(format!(
+            "last failed log write ({} lines lost): {}",
+            s.log_write_failures, s.last_log_write_error
+        ));
+    }
+    if !s.last_best_write_error.is_empty() {
+        out.push(format!("last failed best-policy write: {}", s.last_best_write_error));
+    }
     out
 }
 

@@ -169,7 +169,8 @@ impl Default for TrainingConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SacConfig {
-    /// Hidden layer widths of the actor and of each critic (ReLU), 1..=8192 units each.
+    /// Hidden layer widths of the actor and of each critic (ReLU): 1 to 8 layers of 1..=8192
+    /// units, at most 16 M parameters a network.
     /// Default [128, 128]; the paper: [512, 512, 512].
     pub hidden: Vec<usize>,
     /// Transitions per update, 1..=65536. Default 128; the paper: 1024.
@@ -367,16 +368,51 @@ pub(super) fn validate(s: &SacConfig, i: &IcmConfig, t: &TrainingConfig) -> Resu
         ));
     }
     for (key, h) in [("sac.hidden", &s.hidden), ("icm.hidden", &i.hidden)] {
-        if h.is_empty() || h.iter().any(|w| *w == 0 || *w > 8192) {
-            return Err(Invalid::new(key, format!("{h:?}: give 1 to n layers of 1..=8192 units")));
+        if h.is_empty() || h.len() > MAX_LAYERS || h.iter().any(|w| *w == 0 || *w > 8192) {
+            return Err(Invalid::new(key, format!("{h:?}: give 1 to {MAX_LAYERS} layers of 1..=8192 units")));
+        }
+        let params = mlp_parameters(h);
+        if params > MAX_PARAMETERS {
+            return Err(Invalid::new(
+                key,
+                format!("{h:?}: about {params} parameters a network, over the {MAX_PARAMETERS} allowed"),
+            ));
         }
     }
     Ok(())
 }
 
+/// Hidden layers a network may have.
+const MAX_LAYERS: usize = 8;
+/// Parameters one network may have (each is held many times over: targets, Adam's moments,
+/// two phases): 16 M, 30 times the paper's 3 × 512.
+const MAX_PARAMETERS: usize = 16_000_000;
+
+/// The weights and biases of an MLP with hidden layers `h`, from an input as wide as a
+/// critic's (observation, action, target) to an output as wide as the policy's.
+fn mlp_parameters(h: &[usize]) -> usize {
+    let (input, output) = (crate::spaces::OBS_DIM + crate::spaces::ACT_DIM + 2, 2 * crate::spaces::ACT_DIM);
+    let widths: Vec<usize> = std::iter::once(input).chain(h.iter().copied()).chain([output]).collect();
+    widths.windows(2).map(|w| (w[0] + 1) * w[1]).sum()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_hidden_layers_are_bounded_in_count_and_parameters() {
+        let check = |h: Vec<usize>| {
+            let s = SacConfig { hidden: h, ..SacConfig::default() };
+            validate(&s, &IcmConfig::default(), &TrainingConfig::default()).map_err(|e| (e.key, e.reason))
+        };
+        check(vec![512, 512, 512]).expect("the paper's");
+        check(vec![4096, 2048]).expect("8.4 M parameters");
+        let (key, why) = check(vec![8192; 10]).unwrap_err();
+        assert!(key == "sac.hidden" && why.contains("1 to 8 layers"), "{key}: {why}");
+        let (key, why) = check(vec![8192, 8192]).unwrap_err();
+        assert!(key == "sac.hidden" && why.contains("parameters"), "{key}: {why}");
+    }
 
     #[test]
     fn actors_are_told_a_reachable_url() {

@@ -106,13 +106,20 @@ impl Config {
         }
     }
 
-    /// Reads and checks a TOML file.
+    /// Reads and checks a TOML file. A file without a key (empty, or only comments) is the
+    /// defaults, with a warning: it may be the wrong file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
             file: path.to_path_buf(),
             key: None,
             reason: format!("cannot be read: {e}"),
         })?;
+        if no_keys(&text) {
+            tracing::warn!(
+                "{}: no keys (empty or only comments): every value is the default",
+                path.display()
+            );
+        }
         Self::from_toml(&text, path)
     }
 
@@ -181,6 +188,11 @@ impl Config {
     }
 }
 
+/// Whether TOML text sets nothing: only blank lines and comments.
+fn no_keys(text: &str) -> bool {
+    text.lines().map(str::trim).all(|l| l.is_empty() || l.starts_with('#'))
+}
+
 /// Resolves a relative asset path: the working directory first, then the workspace root (so
 /// tests and binaries run from any crate directory find `assets/`).
 pub fn resolve_asset(path: &Path) -> PathBuf {
@@ -198,6 +210,12 @@ pub fn resolve_asset(path: &Path) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_file_of_comments_sets_no_keys() {
+        assert!(no_keys("") && no_keys("\n  # all defaults\n\n"));
+        assert!(!no_keys("# a comment\n[sac]\n") && !no_keys("a = 1 # x"));
+    }
 
     #[test]
     fn the_jump_score_is_zero_without_landing_and_one_on_the_target() {

@@ -106,6 +106,44 @@ impl CheckpointLog {
     }
 }
 
+/// Writes that failed while the run went on (log lines, the best policy): how many, and the
+/// last one's error. Each distinct error is logged once, not at every failure.
+#[derive(Debug, Default)]
+pub(crate) struct WriteFailures {
+    inner: Mutex<WriteFailuresInner>,
+}
+
+#[derive(Debug, Default)]
+struct WriteFailuresInner {
+    count: u64,
+    last_error: String,
+    /// The errors logged so far (bounded).
+    logged: Vec<String>,
+}
+
+impl WriteFailures {
+    /// One more failure writing `what` (a file, or what was being written).
+    pub(crate) fn failed(&self, what: &str, e: &dyn std::fmt::Display) {
+        let msg = format!("{what}: {e}");
+        let mut g = lock(&self.inner);
+        g.count += 1;
+        if !g.logged.contains(&msg) && g.logged.len() < 32 {
+            tracing::warn!("{msg} (further failures like it are counted, not logged)");
+            g.logged.push(msg.clone());
+        }
+        g.last_error = msg;
+    }
+
+    pub(crate) fn count(&self) -> u64 {
+        lock(&self.inner).count
+    }
+
+    /// The last failure's error ("" for none).
+    pub(crate) fn last_error(&self) -> String {
+        lock(&self.inner).last_error.clone()
+    }
+}
+
 /// What a resumed learner needs besides the networks and the tables (`state.json`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub(crate) struct RunCounters {
@@ -226,6 +264,8 @@ pub(crate) struct TrainingRecord {
     last_update: Mutex<LastUpdate>,
     checkpoints: Mutex<CheckpointLog>,
     cannot_train: Mutex<Option<String>>,
+    /// Writes of the best policy (`checkpoints/best_policy.safetensors`, its record, its jump).
+    pub(crate) best_writes: WriteFailures,
 }
 
 impl TrainingRecord {
@@ -275,6 +315,8 @@ pub(crate) struct Shared {
     pub(crate) replay_away: Option<Arc<super::source::ReplayAway>>,
     /// The refusals of this learner's server.
     pub(crate) auth: Arc<tgpo_proto::auth::Refusals>,
+    /// The run folder's log lines that could not be written (`RunDir::failures`).
+    pub(crate) log_writes: Arc<WriteFailures>,
     /// Cancelled when the run ends (a signal, a limit reached, an error): every thread and
     /// task of the learner watches it, and actors hear of it in their next report's answer.
     pub(crate) cancel: CancellationToken,
@@ -291,6 +333,7 @@ pub(crate) struct SharedParts {
     pub(crate) limits: tgpo_proto::config::SecurityConfig,
     pub(crate) replay_away: Option<Arc<super::source::ReplayAway>>,
     pub(crate) auth: Arc<tgpo_proto::auth::Refusals>,
+    pub(crate) log_writes: Arc<WriteFailures>,
     pub(crate) cancel: CancellationToken,
 }
 
@@ -305,6 +348,7 @@ impl Shared {
             training: TrainingRecord::default(),
             replay_away: p.replay_away,
             auth: p.auth,
+            log_writes: p.log_writes,
             cancel: p.cancel,
         }
     }
