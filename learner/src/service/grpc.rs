@@ -139,6 +139,10 @@ pub(crate) fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::L
         episodes_unbacked: shared.actors.episodes_unbacked(),
         hellos_refused: shared.actors.hellos_refused(),
         validations_refused: shared.validations_refused(),
+        log_write_failures: shared.log_writes.count(),
+        last_log_write_error: shared.log_writes.last_error(),
+        best_write_failures: shared.training.best_writes.count(),
+        last_best_write_error: shared.training.best_writes.last_error(),
     }
 }
 
