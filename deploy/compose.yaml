@@ -60,7 +60,9 @@ services:
 
   learner:
     <<: *tgpo
-    command: [learner, --config, deploy/cluster.toml, --run-dir, /runs/cluster, --resume-or-start]
+    # --insecure: the metrics (plain HTTP, no token) bind the container's address; the port is
+    # published on the host's loopback only. gRPC keeps its token and mutual TLS.
+    command: [learner, --config, deploy/cluster.toml, --run-dir, /runs/cluster, --resume-or-start, --insecure]
     volumes:
       - runs:/runs
       - ${TGPO_SECRETS:-./secrets}/ca.pem:/secrets/ca.pem:ro

@@ -17,6 +17,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     tonic_prost_build::configure()
         .codec_path("crate::codec::TgpoCodec")
         .type_attribute(".tgpo.v1", "#[derive(serde::Serialize)]")
+        // The weights as one shared allocation: every Hello and WatchPolicy stream refers to
+        // the published blob instead of copying it (not in any JSON).
+        .bytes(".tgpo.v1.PolicyUpdate.policy_blob")
+        .bytes(".tgpo.v1.HelloReply.policy_blob")
+        .field_attribute(".tgpo.v1.PolicyUpdate.policy_blob", "#[serde(skip)]")
+        .field_attribute(".tgpo.v1.HelloReply.policy_blob", "#[serde(skip)]")
         .compile_fds(fds)?;
     Ok(())
 }

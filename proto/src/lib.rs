@@ -25,6 +25,7 @@ pub mod convert;
 pub mod fsx;
 pub mod host;
 pub mod http;
+pub mod listen;
 pub mod net;
 pub mod policy;
 pub mod run_paths;

@@ -2,24 +2,18 @@
 //! once, so that a dead or black-holed peer is noticed instead of waited on forever and a
 //! hostile one holds no more than its share (docs/SECURITY.md).
 
-use std::collections::HashMap;
-use std::net::{IpAddr, SocketAddr};
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
-use std::pin::Pin;
-use std::sync::atomic::Ordering;
-use std::sync::{Arc, Mutex};
-use std::task::{Context, Poll};
+use std::sync::Arc;
 use std::time::Duration;
 
-use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 use tokio::net::TcpStream;
 use tonic::service::interceptor::InterceptedService;
-use tonic::transport::server::{Connected, TcpConnectInfo};
 use tonic::transport::{Channel, ClientTlsConfig, Endpoint, Server};
 
-use crate::auth::{Bearer, Guard, Refusals, Token, TOKEN_ENV};
+use crate::auth::{Bearer, Guard, Token, TOKEN_ENV};
 use crate::config::SecurityConfig;
-use crate::sync::lock;
+use crate::listen::{Backoff, Conn, ListenerCounts, MarkStarted, Policy, Slots, Starting};
 use crate::tls;
 
 /// How long a connection attempt may take, TCP and HTTP/2 handshake together ([`connect`]).
@@ -174,6 +168,10 @@ pub struct ServerSecurity {
     pub guard: Guard,
     pub tls: Option<tonic::transport::ServerTlsConfig>,
     pub limits: SecurityConfig,
+    /// What this process's listeners counted (gRPC, dashboard, metrics).
+    pub counts: Arc<ListenerCounts>,
+    /// gRPC connections waiting for their first request.
+    starting: Arc<Starting>,
 }
 
 impl ServerSecurity {
@@ -193,12 +191,58 @@ impl ServerSecurity {
         if guard.requires_token() && tls.is_none() && !bound.ip().is_loopback() {
             tracing::warn!(%bound, "no TLS (security.tls_cert): tokens cross the network in plaintext");
         }
-        Ok(Self { guard, tls, limits: sec.clone() })
+        Ok(Self { guard, tls, limits: sec.clone(), counts: Arc::default(), starting: Arc::default() })
     }
 
     /// No tokens, no TLS, default bounds (tests and loopback servers).
     pub fn open() -> Self {
-        Self { guard: Guard::open(), tls: None, limits: SecurityConfig::default() }
+        Self {
+            guard: Guard::open(),
+            tls: None,
+            limits: SecurityConfig::default(),
+            counts: Arc::default(),
+            starting: Arc::default(),
+        }
+    }
+
+    /// An HTTP listener (dashboard, metrics, `actor view`) on `bound` for `key`: refused off
+    /// loopback unless `insecure`, since it speaks plain HTTP (a `?token=` would cross the
+    /// network in plaintext).
+    pub fn check_http_addr(key: &str, bound: SocketAddr, insecure: bool) -> Result<(), String> {
+        if bound.ip().is_loopback() {
+            return Ok(());
+        }
+        if !insecure {
+            return Err(format!(
+                "{key} {bound} is not a loopback address: it serves plain HTTP (no TLS), so its \
+                 data and any ?token= would cross the network in the clear. Bind it to 127.0.0.1 \
+                 (a proxy or an SSH tunnel can carry it further), \"\" turns it off, or start with \
+                 --insecure to accept that"
+            ));
+        }
+        tracing::warn!(%bound, key, "--insecure: plain HTTP off loopback");
+        Ok(())
+    }
+
+    /// How an HTTP listener of this process treats connections: `connections` in all, `per_ip`
+    /// from one address, the handshake deadline, the idle timeout, `max_age`.
+    pub fn http_policy(&self, connections: usize, per_ip: usize, max_age: Option<Duration>) -> Policy {
+        Policy {
+            idle: Some(Duration::from_secs_f64(self.limits.idle_timeout_s)),
+            max_age,
+            ..self.policy(Slots::new(connections, per_ip))
+        }
+    }
+
+    fn policy(&self, slots: Arc<Slots>) -> Policy {
+        Policy {
+            slots,
+            handshake: Duration::from_secs_f64(self.limits.handshake_timeout_s),
+            idle: None,
+            max_age: None,
+            refusals: self.guard.refusals.clone(),
+            counts: self.counts.clone(),
+        }
     }
 
     /// The URL scheme clients must use.
@@ -211,11 +255,15 @@ impl ServerSecurity {
     }
 
     /// The server builder: keepalives (a client that vanished is dropped), TLS, streams per
-    /// connection, a cap on every call's deadline, small headers, and the token check in front
-    /// of every service.
+    /// connection, a cap on every call's deadline, small headers, the token check in front
+    /// of every service, and the mark of a connection's first request (its handshake deadline).
+    #[allow(clippy::type_complexity)]
     pub fn server(
         &self,
-    ) -> Result<Server<tower::layer::util::Stack<Guard, tower::layer::util::Identity>>, String> {
+    ) -> Result<
+        Server<Stack<Guard, Stack<MarkStarted, tower::layer::util::Identity>>>,
+        String,
+    > {
         let l = &self.limits;
         let mut b = Server::builder()
             .http2_keepalive_interval(Some(KEEPALIVE_INTERVAL))
@@ -226,144 +274,41 @@ impl ServerSecurity {
             .http2_max_header_list_size(MAX_HEADER_BYTES)
             .http2_max_pending_accept_reset_streams(Some(64));
         if let Some(t) = &self.tls {
-            b = b.tls_config(t.clone()).map_err(|e| format!("TLS: {}", error_chain(&e)))?;
+            // The connection's own deadline (counted) fires first.
+            let t = t.clone().timeout(Duration::from_secs_f64(l.handshake_timeout_s) + Duration::from_secs(1));
+            b = b.tls_config(t).map_err(|e| format!("TLS: {}", error_chain(&e)))?;
         }
-        Ok(b.layer(self.guard.clone()))
+        // Marked before the token check: a refused call is still a request.
+        Ok(b.layer(MarkStarted(self.starting.clone())).layer(self.guard.clone()))
     }
 
     /// Accepted connections within `max_connections` in all and `max_connections_per_ip`
-    /// from one address; one beyond them is closed at once and counted.
+    /// from one address (one beyond them is closed at once and counted), each closed unless
+    /// it has done its handshake and sent a request within `handshake_timeout_s`.
     pub fn incoming(
         &self,
         listener: tokio::net::TcpListener,
-    ) -> impl tokio_stream::Stream<Item = std::io::Result<BoundedConn>> + Send + 'static {
-        let limits = Arc::new(ConnLimits {
-            max: self.limits.max_connections,
-            per_ip: self.limits.max_connections_per_ip,
-            open: Mutex::default(),
-            refusals: self.guard.refusals.clone(),
-        });
-        async_stream(listener, limits)
+    ) -> impl tokio_stream::Stream<Item = std::io::Result<Conn<TcpStream>>> + Send + 'static {
+        let policy = self.policy(Slots::new(self.limits.max_connections, self.limits.max_connections_per_ip));
+        let starting = self.starting.clone();
+        futures_util::stream::unfold(
+            (listener, policy, starting, Backoff::new()),
+            |(listener, policy, starting, mut backoff)| async move {
+                let (stream, peer, slot) = policy.accept(&listener, &mut backoff).await;
+                let conn = policy.conn(stream, slot, starting.start(peer));
+                Some((Ok(conn), (listener, policy, starting, backoff)))
+            },
+        )
     }
 }
+
+type Stack<A, B> = tower::layer::util::Stack<A, B>;
 
 /// Headers one call may carry (a token is small).
 pub const MAX_HEADER_BYTES: u32 = 16 << 10;
 /// What a server adds to `security.max_wait_s` before it cuts a call off (the handler's own
 /// deadline fires first and says more).
 pub const CALL_GRACE: Duration = Duration::from_secs(5);
-
-struct ConnLimits {
-    max: usize,
-    per_ip: usize,
-    /// Open connections by peer address, and their sum under key `None`.
-    open: Mutex<HashMap<Option<IpAddr>, usize>>,
-    refusals: Arc<Refusals>,
-}
-
-impl ConnLimits {
-    fn admit(self: &Arc<Self>, peer: IpAddr) -> Option<ConnPermit> {
-        let mut open = lock(&self.open);
-        let (all, one) = (open.get(&None).copied().unwrap_or(0), open.get(&Some(peer)).copied().unwrap_or(0));
-        if all >= self.max || one >= self.per_ip {
-            self.refusals.connections_refused.fetch_add(1, Ordering::Relaxed);
-            return None;
-        }
-        *open.entry(None).or_default() += 1;
-        *open.entry(Some(peer)).or_default() += 1;
-        Some(ConnPermit { limits: self.clone(), peer })
-    }
-}
-
-struct ConnPermit {
-    limits: Arc<ConnLimits>,
-    peer: IpAddr,
-}
-
-impl Drop for ConnPermit {
-    fn drop(&mut self) {
-        let mut open = lock(&self.limits.open);
-        for k in [None, Some(self.peer)] {
-            if let Some(n) = open.get_mut(&k) {
-                *n = n.saturating_sub(1);
-                if *n == 0 {
-                    open.remove(&k);
-                }
-            }
-        }
-    }
-}
-
-fn async_stream(
-    listener: tokio::net::TcpListener,
-    limits: Arc<ConnLimits>,
-) -> impl tokio_stream::Stream<Item = std::io::Result<BoundedConn>> + Send + 'static {
-    futures_util::stream::unfold((listener, limits), |(listener, limits)| async move {
-        loop {
-            match listener.accept().await {
-                Ok((stream, peer)) => {
-                    let Some(permit) = limits.admit(peer.ip()) else {
-                        drop(stream);
-                        continue;
-                    };
-                    let _ = stream.set_nodelay(true);
-                    return Some((Ok(BoundedConn { stream, _permit: permit }), (listener, limits)));
-                }
-                // Out of file descriptors and the like: the server goes on (tonic logs it).
-                Err(e) => return Some((Err(e), (listener, limits))),
-            }
-        }
-    })
-}
-
-/// A TCP connection that holds its place within the connection limits until dropped.
-pub struct BoundedConn {
-    stream: TcpStream,
-    _permit: ConnPermit,
-}
-
-impl Connected for BoundedConn {
-    type ConnectInfo = TcpConnectInfo;
-    fn connect_info(&self) -> Self::ConnectInfo {
-        self.stream.connect_info()
-    }
-}
-
-impl AsyncRead for BoundedConn {
-    fn poll_read(
-        mut self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-        buf: &mut ReadBuf<'_>,
-    ) -> Poll<std::io::Result<()>> {
-        Pin::new(&mut self.stream).poll_read(cx, buf)
-    }
-}
-
-impl AsyncWrite for BoundedConn {
-    fn poll_write(
-        mut self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-        buf: &[u8],
-    ) -> Poll<std::io::Result<usize>> {
-        Pin::new(&mut self.stream).poll_write(cx, buf)
-    }
-    fn poll_flush(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
-        Pin::new(&mut self.stream).poll_flush(cx)
-    }
-    fn poll_shutdown(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
-        Pin::new(&mut self.stream).poll_shutdown(cx)
-    }
-    fn poll_write_vectored(
-        mut self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-        bufs: &[std::io::IoSlice<'_>],
-    ) -> Poll<std::io::Result<usize>> {
-        Pin::new(&mut self.stream).poll_write_vectored(cx, bufs)
-    }
-    fn is_write_vectored(&self) -> bool {
-        self.stream.is_write_vectored()
-    }
-}
 
 /// Runs one unary call with [`CALL_TIMEOUT`]: a peer that does not answer in time gives
 /// DEADLINE_EXCEEDED.

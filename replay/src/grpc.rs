@@ -8,6 +8,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use tgpo_proto::auth::Refusals;
+use tgpo_proto::listen::ListenerCounts;
 use tgpo_proto::net::ServerSecurity;
 
 use tgpo_proto::convert::{check_layout, Reason};
@@ -48,6 +49,61 @@ pub struct ReplayGrpc {
     pending_samples: Arc<tokio::sync::Semaphore>,
     max_wait: Duration,
     samples_shed: Arc<AtomicU64>,
+    replies: Arc<ReplyBudget>,
+    /// What the server's listener counted.
+    listen: Arc<ListenerCounts>,
+}
+
+/// Bytes of Sample replies being built at once, at most `security.max_reply_bytes_in_flight`
+/// (permits of 1 KiB): a reply that does not fit waits for room within its call's timeout.
+struct ReplyBudget {
+    room: Arc<tokio::sync::Semaphore>,
+    kib: u32,
+    waited: AtomicU64,
+    refused: AtomicU64,
+    peak_bytes: AtomicU64,
+}
+
+impl ReplyBudget {
+    fn new(bytes: usize) -> Self {
+        let kib = (bytes / 1024).clamp(1, u32::MAX as usize) as u32;
+        Self {
+            room: Arc::new(tokio::sync::Semaphore::new(kib as usize)),
+            kib,
+            waited: AtomicU64::new(0),
+            refused: AtomicU64::new(0),
+            peak_bytes: AtomicU64::new(0),
+        }
+    }
+
+    fn in_flight_bytes(&self) -> u64 {
+        (self.kib as u64).saturating_sub(self.room.available_permits() as u64) * 1024
+    }
+
+    /// Room for a reply of `bytes` (one larger than the budget takes all of it), waited for
+    /// `within` at most; RESOURCE_EXHAUSTED after that (counted).
+    async fn take(&self, bytes: usize, within: Duration) -> Result<tokio::sync::OwnedSemaphorePermit, Status> {
+        let kib = (bytes.div_ceil(1024).min(self.kib as usize) as u32).max(1);
+        let permit = match self.room.clone().try_acquire_many_owned(kib) {
+            Ok(p) => p,
+            Err(_) => {
+                self.waited.fetch_add(1, Ordering::Relaxed);
+                match tokio::time::timeout(within, self.room.clone().acquire_many_owned(kib)).await {
+                    Ok(Ok(p)) => p,
+                    _ => {
+                        self.refused.fetch_add(1, Ordering::Relaxed);
+                        return Err(Status::resource_exhausted(format!(
+                            "a reply of {bytes} bytes did not fit in {within:?}: Sample replies of \
+                             security.max_reply_bytes_in_flight = {} bytes are being built",
+                            self.kib as u64 * 1024
+                        )));
+                    }
+                }
+            }
+        };
+        self.peak_bytes.fetch_max(self.in_flight_bytes(), Ordering::Relaxed);
+        Ok(permit)
+    }
 }
 
 impl ReplayGrpc {
@@ -58,14 +114,20 @@ impl ReplayGrpc {
             pending_samples: Arc::new(tokio::sync::Semaphore::new(sec.limits.max_pending_samples)),
             max_wait: Duration::from_secs_f64(sec.limits.max_wait_s),
             samples_shed: Arc::default(),
+            replies: Arc::new(ReplyBudget::new(sec.limits.max_reply_bytes_in_flight)),
+            listen: sec.counts.clone(),
         }
     }
 
     /// The tables' status with this server's refusals.
     pub fn status(&self) -> pb::ReplayStatus {
         pb::ReplayStatus {
-            auth: Some(self.auth.to_pb()),
+            auth: Some(self.listen.to_pb(&self.auth)),
             samples_shed: self.samples_shed.load(Ordering::Relaxed),
+            samples_waited_for_memory: self.replies.waited.load(Ordering::Relaxed),
+            samples_refused_for_memory: self.replies.refused.load(Ordering::Relaxed),
+            reply_bytes_in_flight: self.replies.in_flight_bytes(),
+            reply_bytes_peak: self.replies.peak_bytes.load(Ordering::Relaxed),
             ..self.replay.status()
         }
     }
@@ -227,6 +289,10 @@ impl ReplayApi for ReplayGrpc {
                 "as many Sample calls as security.max_pending_samples allows are waiting already",
             ));
         };
+        // Room for the reply before any row is read; the wait counts against the timeout.
+        let t0 = std::time::Instant::now();
+        let _room = self.replies.take(req.batch_size as usize * SAMPLE_ROW_BYTES, timeout).await?;
+        let timeout = timeout.saturating_sub(t0.elapsed());
         let replay = self.replay.clone();
         let rows = tokio::task::spawn_blocking(move || {
             let _permit = permit;
@@ -323,4 +389,35 @@ pub async fn serve(
         .serve_with_incoming_shutdown(sec.incoming(listener), shutdown)
         .await?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn a_reply_that_does_not_fit_waits_for_room_and_is_refused_after_its_timeout() {
+        let b = Arc::new(ReplyBudget::new(4 << 20));
+        let first = b.take(3 << 20, Duration::from_secs(1)).await.unwrap();
+        assert_eq!(b.in_flight_bytes(), 3 << 20);
+        // No room for 2 MiB more: refused after its wait, counted.
+        let e = b.take(2 << 20, Duration::from_millis(50)).await.unwrap_err();
+        assert_eq!(e.code(), tonic::Code::ResourceExhausted);
+        assert!(e.message().contains("security.max_reply_bytes_in_flight"), "{}", e.message());
+        // One that waits gets its room as soon as the first reply is done.
+        let waiting = tokio::spawn({
+            let b = b.clone();
+            async move { b.take(2 << 20, Duration::from_secs(30)).await.map(|_| ()) }
+        });
+        let end = std::time::Instant::now() + Duration::from_secs(10);
+        while b.waited.load(Ordering::Relaxed) < 2 {
+            assert!(std::time::Instant::now() < end, "the second reply never waited");
+            tokio::task::yield_now().await;
+        }
+        drop(first);
+        waiting.await.unwrap().unwrap();
+        // Larger than the whole budget: it takes all of it rather than never fitting.
+        drop(b.take(64 << 20, Duration::from_secs(1)).await.unwrap());
+        assert_eq!((b.refused.load(Ordering::Relaxed), b.peak_bytes.load(Ordering::Relaxed)), (1, 4 << 20));
+    }
 }

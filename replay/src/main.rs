@@ -178,7 +178,12 @@ fn serve(
             .await
             .with_context(|| format!("binding {}", cfg.addr))?;
         let addr = listener.local_addr()?;
-        let sec = tgpo_proto::net::ServerSecurity::new(security, addr, insecure)
+        // Its connections and a reserve within RLIMIT_NOFILE (raised to its hard limit).
+        let mut security = security.clone();
+        let nofile = tgpo_proto::listen::raise_nofile();
+        tgpo_proto::listen::fit_descriptors(&mut security, 0, tgpo_proto::listen::FD_RESERVE, nofile)
+            .map_err(|e| anyhow::anyhow!("replay {addr}: {e}"))?;
+        let sec = tgpo_proto::net::ServerSecurity::new(&security, addr, insecure)
             .map_err(|e| anyhow::anyhow!("replay {addr}: {e}"))?;
         // One line on stdout for scripts and tests: where to connect.
         println!(

@@ -147,7 +147,7 @@ async fn watch_policy(
                 wait = Duration::from_millis(100);
                 while let Ok(Some(u)) = stream.message().await {
                     have = (u.incarnation, u.version);
-                    *tgpo_proto::sync::lock(&slot) = Some((u.version, u.policy_blob));
+                    *tgpo_proto::sync::lock(&slot) = Some((u.version, u.policy_blob.into()));
                 }
             }
         }

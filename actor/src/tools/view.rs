@@ -22,6 +22,10 @@ const APP_JS: &str = include_str!("../../../assets/web/app.js");
 
 /// Connections served at once.
 const CONNECTIONS: usize = 32;
+const PER_ADDRESS: usize = 16;
+/// Test jumps one address may ask for per second on average (each is simulated), and its burst.
+const JUMPS_PER_S: f64 = 2.0;
+const JUMPS_BURST: f64 = 10.0;
 
 struct View {
     policies: PolicySet,
@@ -64,6 +68,10 @@ pub fn serve(
         let listener =
             tokio::net::TcpListener::bind(addr).await.with_context(|| format!("binding --addr {addr}"))?;
         println!("actor view on http://{}/ ({checkpoint})", listener.local_addr()?);
+        // The config's handshake deadline and idle timeout; each jump is simulated: rated.
+        let mut sec = tgpo_proto::net::ServerSecurity::open();
+        sec.limits = cfg.security.clone();
+        let rate = tgpo_proto::http::Rate::new(JUMPS_PER_S, JUMPS_BURST, sec.counts.clone());
         let view = Arc::new(View { policies, cfg, checkpoint, seed });
         let page = || async { bytes("text/html; charset=utf-8", INDEX_HTML) };
         let app = axum::Router::new()
@@ -71,7 +79,10 @@ pub fn serve(
             .route("/index.html", get(page))
             .route("/app.js", get(|| async { bytes("text/javascript; charset=utf-8", APP_JS) }))
             .route("/api/status", get(status))
-            .route("/api/jump", get(jump))
+            .route(
+                "/api/jump",
+                get(jump).route_layer(axum::middleware::from_fn_with_state(rate, tgpo_proto::http::limit)),
+            )
             .fallback(|| async { text(StatusCode::NOT_FOUND, "no such page") })
             .with_state(view);
         let stop = tokio_util::sync::CancellationToken::new();
@@ -80,8 +91,8 @@ pub fn serve(
             let _ = tokio::signal::ctrl_c().await;
             on_signal.cancel();
         });
-        let limits = tgpo_proto::http::Limits { connections: CONNECTIONS, max_age: None };
-        tgpo_proto::http::serve(listener, app, limits, stop).await;
+        let policy = sec.http_policy(CONNECTIONS, PER_ADDRESS, None);
+        tgpo_proto::http::serve(listener, app, policy, stop).await;
         Ok(())
     })
 }

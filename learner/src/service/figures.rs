@@ -220,6 +220,42 @@ pub(crate) const FIGURES: &[Figure] = &[
             .collect()
         },
     ),
+    each(
+        "connections_closed",
+        Counter,
+        Count,
+        "Connections the listeners closed: no handshake and first request within \
+         security.handshake_timeout_s, or HTTP idle past security.idle_timeout_s.",
+        |s| {
+            let a = s.auth.unwrap_or_default();
+            [("handshake_timeout", a.handshake_timeouts), ("idle", a.idle_closed)]
+                .into_iter()
+                .map(|(why, n)| (vec![("reason", why.to_string())], n as f64))
+                .collect()
+        },
+    ),
+    one(
+        "accept_errors",
+        Counter,
+        Count,
+        "Accepts that failed for the learner's own reasons (out of file descriptors), each backed off.",
+        |s| Some(s.auth.unwrap_or_default().accept_errors as f64),
+    ),
+    one(
+        "http_rate_limited",
+        Counter,
+        Count,
+        "Dashboard requests refused (429) for coming faster than an address's rate.",
+        |s| Some(s.auth.unwrap_or_default().rate_limited as f64),
+    ),
+    one("watch_streams", Gauge, Count, "WatchPolicy streams open.", |s| Some(s.watch_streams as f64)),
+    one(
+        "watch_streams_refused",
+        Counter,
+        Count,
+        "WatchPolicy streams refused over security.max_watch_streams or max_watch_streams_per_ip.",
+        |s| Some(s.watch_streams_refused as f64),
+    ),
     each("actor_heartbeat_age_seconds", Gauge, Seconds, "Seconds since each actor's last report.", |s| {
         let age = |a: &tgpo_proto::pb::ActorStatus| {
             a.seconds_since_heartbeat.map(|t| (vec![("actor", a.actor_id.to_string())], t))

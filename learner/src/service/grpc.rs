@@ -129,7 +129,9 @@ pub(crate) fn status(shared: &Shared, replay: Option<pb::ReplayStatus>) -> pb::L
         seconds_since_checkpoint: ck.last_ok.map(|t| t.elapsed().as_secs_f64()),
         incarnation: shared.run.incarnation,
         last_checkpoint_set: ck.last_set.clone(),
-        auth: Some(shared.auth.to_pb()),
+        auth: Some(shared.listen.to_pb(&shared.auth)),
+        watch_streams: shared.watch.open() as u64,
+        watch_streams_refused: shared.watch.refused(),
         nonfinite_batches: shared.counters.nonfinite_batches(),
         reports_refused: shared.actors.refused(),
         actors_evicted: shared.actors.evicted(),
@@ -174,11 +176,20 @@ impl LearnerApi for LearnerGrpc {
         &self,
         request: Request<pb::WatchPolicyRequest>,
     ) -> Result<Response<Self::WatchPolicyStream>, Status> {
+        // Each stream holds a task and up to two updates (shared blobs): bounded per address.
+        let peer = request.remote_addr().map_or(std::net::Ipv4Addr::UNSPECIFIED.into(), |a| a.ip());
+        let Some(slot) = self.shared.watch.take(peer) else {
+            return Err(Status::resource_exhausted(format!(
+                "WatchPolicy: as many streams as security.max_watch_streams (in all) or \
+                 max_watch_streams_per_ip (from {peer}) allow are open"
+            )));
+        };
         let r = request.into_inner();
         let incarnation = self.shared.run.incarnation;
         let mut rx = self.shared.policy.subscribe();
         let (tx, out) = tokio::sync::mpsc::channel(2);
         tokio::spawn(async move {
+            let _slot = slot;
             // Weights are ordered by (incarnation, version): an actor that outlived an earlier
             // start of this learner takes this one's weights at once.
             let mut have = (r.have_incarnation, r.have_version);
@@ -191,8 +202,10 @@ impl LearnerApi for LearnerGrpc {
                         return;
                     }
                 }
-                if rx.changed().await.is_err() {
-                    return;
+                // A stream its caller dropped gives its place back now, not at the next update.
+                tokio::select! {
+                    changed = rx.changed() => if changed.is_err() { return },
+                    () = tx.closed() => return,
                 }
             }
         });

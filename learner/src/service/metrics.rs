@@ -82,12 +82,18 @@ fn render(registry: &Registry) -> Result<String, std::fmt::Error> {
     Ok(out)
 }
 
-/// Metrics connections served at once (each closed after 10 s).
-const CONNECTIONS: usize = 16;
+/// Metrics connections served at once, and from one address (each closed after 10 s).
+pub(crate) const CONNECTIONS: usize = 16;
+const PER_ADDRESS: usize = 8;
 
 /// Serves the metrics on `listener` (any path answers) until `stop`. Read-only and open
 /// (Prometheus scrapes without a token: bind it to loopback or a private network), but bounded.
-pub(crate) async fn serve(listener: tokio::net::TcpListener, status: StatusFn, stop: CancellationToken) {
+pub(crate) async fn serve(
+    listener: tokio::net::TcpListener,
+    status: StatusFn,
+    sec: &tgpo_proto::net::ServerSecurity,
+    stop: CancellationToken,
+) {
     let registry = Arc::new(registry(status));
     let scrape = move || {
         let registry = registry.clone();
@@ -102,11 +108,8 @@ pub(crate) async fn serve(listener: tokio::net::TcpListener, status: StatusFn, s
         }
     };
     let app = axum::Router::new().fallback(scrape);
-    let limits = tgpo_proto::http::Limits {
-        connections: CONNECTIONS,
-        max_age: Some(std::time::Duration::from_secs(10)),
-    };
-    tgpo_proto::http::serve(listener, app, limits, stop).await;
+    let policy = sec.http_policy(CONNECTIONS, PER_ADDRESS, Some(std::time::Duration::from_secs(10)));
+    tgpo_proto::http::serve(listener, app, policy, stop).await;
 }
 
 #[cfg(test)]

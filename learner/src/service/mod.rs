@@ -121,6 +121,7 @@ fn serve(
     sec: &tgpo_proto::net::ServerSecurity,
     listener: tokio::net::TcpListener,
     metrics_addr: &str,
+    insecure: bool,
     stop_serving: CancellationToken,
 ) -> anyhow::Result<(tokio::task::JoinHandle<anyhow::Result<()>>, String)> {
     let (shared, replay_status) = (svc.shared.clone(), svc.replay_status.clone());
@@ -132,11 +133,15 @@ fn serve(
         let l = rt
             .block_on(tokio::net::TcpListener::bind(metrics_addr))
             .with_context(|| format!("binding [training] metrics_addr {metrics_addr}"))?;
-        shown = l.local_addr()?.to_string();
+        let bound = l.local_addr()?;
+        tgpo_proto::net::ServerSecurity::check_http_addr("training.metrics_addr", bound, insecure)
+            .map_err(anyhow::Error::msg)?;
+        shown = bound.to_string();
         let sh = shared.clone();
         rt.spawn(metrics::serve(
             l,
             Arc::new(move || grpc::status(&sh, replay_status())),
+            sec,
             stop_serving.clone(),
         ));
     }
@@ -144,25 +149,30 @@ fn serve(
 }
 
 /// The dashboard on `addr` ("" = off): its URL, or "off". An address in use (another run on
-/// this host) is warned about and skipped: the dashboard is not needed to train.
+/// this host) is warned about and skipped: the dashboard is not needed to train. One off
+/// loopback without `insecure` is an error (plain HTTP).
 fn start_dashboard(
     rt: &tokio::runtime::Runtime,
     addr: &str,
     web: web::Web,
+    sec: &tgpo_proto::net::ServerSecurity,
+    insecure: bool,
     stop: CancellationToken,
-) -> String {
+) -> anyhow::Result<String> {
     if addr.is_empty() {
-        return "off".into();
+        return Ok("off".into());
     }
     match rt.block_on(tokio::net::TcpListener::bind(addr)).and_then(|l| Ok((l.local_addr()?, l))) {
         Ok((bound, l)) => {
-            rt.spawn(web::serve(l, Arc::new(web), stop));
+            tgpo_proto::net::ServerSecurity::check_http_addr("training.web_addr", bound, insecure)
+                .map_err(anyhow::Error::msg)?;
+            rt.spawn(web::serve(l, Arc::new(web), sec, stop));
             info!(url = %format!("http://{bound}/"), "dashboard");
-            format!("http://{bound}/")
+            Ok(format!("http://{bound}/"))
         }
         Err(e) => {
             warn!(%addr, "dashboard off: binding [training] web_addr: {e} (--web-addr to choose another)");
-            "off".into()
+            Ok("off".into())
         }
     }
 }
@@ -209,6 +219,8 @@ struct Setup {
     /// The learner's address, bound; taken by the gRPC server.
     listener: Option<tokio::net::TcpListener>,
     sec: tgpo_proto::net::ServerSecurity,
+    /// `--insecure`: plain servers off loopback allowed.
+    insecure: bool,
     /// The learner's URL for local actors.
     url: String,
     replay: ReplaySide,
@@ -221,7 +233,13 @@ struct Setup {
 /// Opens the run folder, the agent (resumed or fresh), the learner's address and the replay
 /// side, and the state every thread shares.
 fn set_up(o: &RunOptions, cancel: CancellationToken) -> anyhow::Result<Setup> {
-    let RunConfig { text, cfg } = RunConfig::load(o)?;
+    let RunConfig { text, mut cfg } = RunConfig::load(o)?;
+    // Every listener's connections, and a reserve, within RLIMIT_NOFILE (raised to its hard limit).
+    let http = [(&cfg.training.web_addr, web::CONNECTIONS), (&cfg.training.metrics_addr, metrics::CONNECTIONS)];
+    let http: usize = http.iter().filter(|(a, _)| !a.is_empty()).map(|(_, n)| n).sum();
+    let reserve = tgpo_proto::listen::FD_RESERVE + 8 * o.local_actors;
+    tgpo_proto::listen::fit_descriptors(&mut cfg.security, http, reserve, tgpo_proto::listen::raise_nofile())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", o.config.display()))?;
     let t = &cfg.training;
     let root = o.run_dir.clone().unwrap_or_else(|| RunPaths::default_for(&o.config, t.seed));
     let run_dir = Arc::new(RunDir::open(&root, &text, &LastUpdate::header(), o.resume, o.reuse_folder)?);
@@ -266,10 +284,12 @@ fn set_up(o: &RunOptions, cancel: CancellationToken) -> anyhow::Result<Setup> {
         limits: cfg.security.clone(),
         replay_away: replay.away.clone(),
         auth: sec.guard.refusals.clone(),
+        listen: sec.counts.clone(),
         cancel,
     };
     let shared = Arc::new(Shared::new(identity, parts));
-    Ok(Setup { cfg, run_dir, rt, listener: Some(listener), sec, url, replay, source, agent, weights, shared })
+    let insecure = o.insecure;
+    Ok(Setup { cfg, run_dir, rt, listener: Some(listener), sec, insecure, url, replay, source, agent, weights, shared })
 }
 
 /// The servers of a run: gRPC and metrics, and the dashboard; they outlive the training loop
@@ -308,6 +328,7 @@ fn start_servers(s: &mut Setup) -> anyhow::Result<Servers> {
         &s.sec,
         listener,
         &cfg.training.metrics_addr,
+        s.insecure,
         stop_serving.clone(),
     )?;
     let web = web::Web {
@@ -317,7 +338,8 @@ fn start_servers(s: &mut Setup) -> anyhow::Result<Servers> {
         cfg: cfg.clone(),
         run: s.run_dir.paths.clone(),
     };
-    let dashboard = start_dashboard(&s.rt, &cfg.training.web_addr, web, stop_serving.clone());
+    let dashboard =
+        start_dashboard(&s.rt, &cfg.training.web_addr, web, &s.sec, s.insecure, stop_serving.clone())?;
     // One line on stdout for scripts and tests.
     println!(
         "learner listening on {addr} (metrics {metrics_addr}, dashboard {dashboard}, run dir {})",

@@ -36,8 +36,14 @@ use super::state::Shared;
 const INDEX_HTML: &str = include_str!("../../../assets/web/index.html");
 const APP_JS: &str = include_str!("../../../assets/web/app.js");
 
-/// Connections served at once (event streams stay open); more are closed at once.
-const CONNECTIONS: usize = 32;
+/// Connections served at once, and from one address (event streams stay open); more are
+/// closed at once.
+pub(crate) const CONNECTIONS: usize = 32;
+const PER_ADDRESS: usize = 16;
+/// Requests per second one address may make to the heavy endpoints (curves, jump), on
+/// average, and its burst (a page load takes three).
+const HEAVY_PER_S: f64 = 2.0;
+const HEAVY_BURST: f64 = 10.0;
 /// At most this many points per curve.
 const CURVE_POINTS: usize = 400;
 
@@ -166,12 +172,15 @@ async fn events(State(web): State<Arc<Web>>) -> impl IntoResponse {
     ([(axum::http::header::CACHE_CONTROL, "no-cache")], Sse::new(stream))
 }
 
-fn router(web: Arc<Web>) -> axum::Router {
-    let api = axum::Router::new()
-        .route("/api/status", get(status))
+fn router(web: Arc<Web>, heavy: Arc<tgpo_proto::http::Rate>) -> axum::Router {
+    let heavy = axum::Router::new()
         .route("/api/curves", get(curves))
         .route("/api/jump", get(jump))
+        .route_layer(axum::middleware::from_fn_with_state(heavy, tgpo_proto::http::limit));
+    let api = axum::Router::new()
+        .route("/api/status", get(status))
         .route("/api/events", get(events))
+        .merge(heavy)
         .route_layer(axum::middleware::from_fn_with_state(web.clone(), require_token));
     let page = || async { bytes("text/html; charset=utf-8", INDEX_HTML) };
     axum::Router::new()
@@ -184,7 +193,13 @@ fn router(web: Arc<Web>) -> axum::Router {
 }
 
 /// Serves the dashboard on `listener` until `stop`.
-pub(crate) async fn serve(listener: tokio::net::TcpListener, web: Arc<Web>, stop: CancellationToken) {
-    let limits = tgpo_proto::http::Limits { connections: CONNECTIONS, max_age: None };
-    tgpo_proto::http::serve(listener, router(web), limits, stop).await;
+pub(crate) async fn serve(
+    listener: tokio::net::TcpListener,
+    web: Arc<Web>,
+    sec: &tgpo_proto::net::ServerSecurity,
+    stop: CancellationToken,
+) {
+    let policy = sec.http_policy(CONNECTIONS, PER_ADDRESS, None);
+    let heavy = tgpo_proto::http::Rate::new(HEAVY_PER_S, HEAVY_BURST, sec.counts.clone());
+    tgpo_proto::http::serve(listener, router(web, heavy), policy, stop).await;
 }

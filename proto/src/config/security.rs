@@ -44,6 +44,21 @@ pub struct SecurityConfig {
     /// Reports one actor may send per second on average (bursts of 4 s worth); beyond it
     /// RESOURCE_EXHAUSTED and the report is not counted. 0.1..=1,000; default 10.
     pub reports_per_s: f64,
+    /// Seconds a new connection has to finish its TLS handshake and send its first request
+    /// (HTTP/2 preface and headers, or an HTTP/1 request's headers) on every listener; beyond
+    /// it the connection is closed and counted. 0.5..=60; default 5.
+    pub handshake_timeout_s: f64,
+    /// Seconds an HTTP connection (dashboard, metrics, `actor view`) may stay without a byte
+    /// either way before it is closed (gRPC has HTTP/2 pings instead). 1..=3,600; default 30.
+    pub idle_timeout_s: f64,
+    /// Bytes of Sample replies being built at once; a Sample whose reply does not fit waits
+    /// (within its timeout) and is then refused RESOURCE_EXHAUSTED. 1 MiB..=64 GiB; default
+    /// 256 MiB.
+    pub max_reply_bytes_in_flight: usize,
+    /// WatchPolicy streams the learner serves at once, in all and to one IP address; beyond
+    /// them RESOURCE_EXHAUSTED (counted). 1..=65,536; defaults 1,024 and 64.
+    pub max_watch_streams: usize,
+    pub max_watch_streams_per_ip: usize,
 }
 
 impl Default for SecurityConfig {
@@ -62,6 +77,11 @@ impl Default for SecurityConfig {
             max_pending_samples: 64,
             max_actors: 4096,
             reports_per_s: 10.0,
+            handshake_timeout_s: 5.0,
+            idle_timeout_s: 30.0,
+            max_reply_bytes_in_flight: 256 << 20,
+            max_watch_streams: 1024,
+            max_watch_streams_per_ip: 64,
         }
     }
 }
@@ -75,6 +95,11 @@ impl SecurityConfig {
         in_range("security.max_pending_samples", self.max_pending_samples as f64, 1.0, 4096.0)?;
         in_range("security.max_actors", self.max_actors as f64, 16.0, 1e6)?;
         in_range("security.reports_per_s", self.reports_per_s, 0.1, 1000.0)?;
+        in_range("security.handshake_timeout_s", self.handshake_timeout_s, 0.5, 60.0)?;
+        in_range("security.idle_timeout_s", self.idle_timeout_s, 1.0, 3600.0)?;
+        in_range("security.max_reply_bytes_in_flight", self.max_reply_bytes_in_flight as f64, 1048576.0, 68719476736.0)?;
+        in_range("security.max_watch_streams", self.max_watch_streams as f64, 1.0, 65536.0)?;
+        in_range("security.max_watch_streams_per_ip", self.max_watch_streams_per_ip as f64, 1.0, 65536.0)?;
         if self.tls_cert.is_some() != self.tls_key.is_some() {
             return Err(Invalid::new(
                 "security.tls_key",

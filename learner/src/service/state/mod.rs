@@ -273,8 +273,11 @@ pub(crate) struct Shared {
     pub(crate) training: TrainingRecord,
     /// A standalone replay's availability (`None`: the tables are in this process).
     pub(crate) replay_away: Option<Arc<super::source::ReplayAway>>,
-    /// The refusals of this learner's server.
+    /// The refusals of this learner's server, and what its listeners counted.
     pub(crate) auth: Arc<tgpo_proto::auth::Refusals>,
+    pub(crate) listen: Arc<tgpo_proto::listen::ListenerCounts>,
+    /// WatchPolicy streams open, within `security.max_watch_streams` (and per address).
+    pub(crate) watch: Arc<tgpo_proto::listen::Slots>,
     /// Cancelled when the run ends (a signal, a limit reached, an error): every thread and
     /// task of the learner watches it, and actors hear of it in their next report's answer.
     pub(crate) cancel: CancellationToken,
@@ -291,6 +294,7 @@ pub(crate) struct SharedParts {
     pub(crate) limits: tgpo_proto::config::SecurityConfig,
     pub(crate) replay_away: Option<Arc<super::source::ReplayAway>>,
     pub(crate) auth: Arc<tgpo_proto::auth::Refusals>,
+    pub(crate) listen: Arc<tgpo_proto::listen::ListenerCounts>,
     pub(crate) cancel: CancellationToken,
 }
 
@@ -305,6 +309,8 @@ impl Shared {
             training: TrainingRecord::default(),
             replay_away: p.replay_away,
             auth: p.auth,
+            listen: p.listen,
+            watch: tgpo_proto::listen::Slots::new(p.limits.max_watch_streams, p.limits.max_watch_streams_per_ip),
             cancel: p.cancel,
         }
     }

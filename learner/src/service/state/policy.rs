@@ -12,8 +12,8 @@ use super::lock;
 /// over half an hour of versions).
 pub(crate) const PUBLISHED_KEPT: usize = 65_536;
 
-/// One version's weights: (version, blob).
-pub(crate) type Weights = Arc<(u64, Vec<u8>)>;
+/// One version's weights: (version, blob); the blob is one allocation every stream shares.
+pub(crate) type Weights = Arc<(u64, Bytes)>;
 
 pub(crate) struct PolicyBoard {
     newest: tokio::sync::watch::Sender<Weights>,
@@ -27,7 +27,7 @@ pub(crate) struct PolicyBoard {
 
 impl PolicyBoard {
     pub(crate) fn new(version: u64, blob: Vec<u8>) -> Self {
-        let (newest, _) = tokio::sync::watch::channel(Arc::new((version, blob)));
+        let (newest, _) = tokio::sync::watch::channel(Arc::new((version, Bytes::from(blob))));
         Self { newest, published: Mutex::default(), jump: Mutex::default() }
     }
 
@@ -54,7 +54,7 @@ impl PolicyBoard {
                 p.pop_front();
             }
         }
-        self.newest.send_replace(Arc::new((version, blob)));
+        self.newest.send_replace(Arc::new((version, Bytes::from(blob))));
     }
 
     /// Whether `blob` is what this learner published as `version` (among the last
