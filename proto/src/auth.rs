@@ -130,6 +130,8 @@ impl Refusals {
             wrong_token: l(&self.wrong_token),
             not_admin: l(&self.not_admin),
             connections_refused: l(&self.connections_refused),
+            // The listeners' counts: tgpo_proto::listen::ListenerCounts::to_pb.
+            ..Default::default()
         }
     }
 }

@@ -8,7 +8,7 @@ use std::io;
 use std::net::{IpAddr, SocketAddr};
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use tokio::net::{TcpListener, TcpStream};
 use tokio_util::sync::CancellationToken;
@@ -17,13 +17,23 @@ use crate::listen::{Backoff, Conn, ListenerCounts, Policy, Start};
 use crate::sync::lock;
 
 /// Serves `app` on `listener` until `stop` is cancelled; handlers may extract
-/// `ConnectInfo<SocketAddr>`.
+/// `ConnectInfo<Peer>`.
 pub async fn serve(listener: TcpListener, app: axum::Router, policy: Policy, stop: CancellationToken) {
     let bounded = Bounded { inner: listener, policy, backoff: Backoff::new() };
-    let app = app.into_make_service_with_connect_info::<SocketAddr>();
+    let app = app.into_make_service_with_connect_info::<Peer>();
     let served = axum::serve(bounded, app).with_graceful_shutdown(stop.cancelled_owned()).await;
     if let Err(e) = served {
         tracing::warn!("http server: {e}");
+    }
+}
+
+/// The peer of a request's connection.
+#[derive(Debug, Clone, Copy)]
+pub struct Peer(pub SocketAddr);
+
+impl axum::extract::connect_info::Connected<axum::serve::IncomingStream<'_, Bounded>> for Peer {
+    fn connect_info(stream: axum::serve::IncomingStream<'_, Bounded>) -> Self {
+        Peer(*stream.remote_addr())
     }
 }
 
@@ -88,7 +98,7 @@ impl Rate {
 /// A middleware answering 429 to a peer over `rate` (`from_fn_with_state(rate, limit)`).
 pub async fn limit(
     axum::extract::State(rate): axum::extract::State<Arc<Rate>>,
-    axum::extract::ConnectInfo(peer): axum::extract::ConnectInfo<SocketAddr>,
+    axum::extract::ConnectInfo(Peer(peer)): axum::extract::ConnectInfo<Peer>,
     req: axum::extract::Request,
     next: axum::middleware::Next,
 ) -> axum::response::Response {
@@ -114,6 +124,7 @@ pub fn bytes(content_type: &'static str, body: impl Into<axum::body::Bytes>) -> 
 mod tests {
     use super::*;
     use crate::listen::Slots;
+    use std::time::Duration;
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
     async fn get(addr: SocketAddr) -> String {

@@ -190,8 +190,8 @@ impl Policy {
         let now = Instant::now();
         let at = |d: Option<Duration>| d.map(|d| Box::pin(tokio::time::sleep_until(now + d)));
         Conn {
-            io,
             _slot: slot,
+            io,
             start,
             handshake: at(Some(self.handshake)),
             idle: self.idle.map(|d| (d, now, Box::pin(tokio::time::sleep_until(now + d)))),
@@ -308,8 +308,9 @@ where
 /// An accepted connection: it holds its [`Slot`] until dropped, and its reads fail (so the
 /// server closes it) once a deadline of its [`Policy`] passes.
 pub struct Conn<S> {
-    io: S,
+    /// Given back before `io` closes: a peer that saw the close finds its place free.
     _slot: Slot,
+    io: S,
     start: Start,
     handshake: Option<Pin<Box<Sleep>>>,
     /// The timeout, the last byte's time, and the timer.

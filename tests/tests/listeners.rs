@@ -29,7 +29,7 @@ fn start_learner(dir: &Path, security: &str) -> tgpo_tests::Started {
     std::fs::write(&cfg, text).unwrap();
     let run = dir.join("run");
     let args = tgpo_tests::run_args(&cfg, &run);
-    tgpo_tests::launch_learner(&args, &[("TGPO_TOKEN", "")], &dir.join("learner.log"))
+    tgpo_tests::launch_learner(&args, &[], &dir.join("learner.log"))
 }
 
 fn learner_status(rt: &tokio::runtime::Runtime, url: &str) -> Result<pb::LearnerStatus, tonic::Status> {
@@ -107,12 +107,14 @@ fn the_dashboard_serves_past_idle_sockets_rates_heavy_calls_and_stays_on_loopbac
     eprintln!("dashboard answered {:?} after 64 idle sockets", t0.elapsed());
     assert!(idle.iter_mut().all(closed_by_peer), "every idle socket closed");
     // The jump (heavy) is rated per address: a burst past it gets 429, the status does not.
-    let codes: Vec<String> = (0..30).map(|_| http_get(web, "/api/jump")[..12].to_string()).collect();
+    let codes: Vec<String> =
+        (0..30).map(|_| http_get(web, "/api/jump").get(..12).unwrap_or("").to_string()).collect();
     assert!(codes.iter().any(|c| c == "HTTP/1.1 429"), "{codes:?}");
     assert!(codes.iter().take(5).all(|c| c != "HTTP/1.1 429"), "within the burst: {codes:?}");
     assert!(http_get(web, "/api/status").starts_with("HTTP/1.1 200"));
     let auth = learner_status(&rt(), &l.url).unwrap().auth.unwrap();
-    assert!(auth.rate_limited >= 1 && auth.handshake_timeouts >= 32, "{auth:?}");
+    // 16 of the 64 took places (one address's share) and were cut at the deadline.
+    assert!(auth.rate_limited >= 1 && auth.handshake_timeouts >= 16 && auth.connections_refused >= 48, "{auth:?}");
     drop(l);
 
     // Plain HTTP off loopback is refused at start, naming the key.
@@ -172,8 +174,8 @@ fn start_replay(dir: &Path, config: &str, shell: &str) -> Result<(Proc, String),
 #[test]
 fn connection_limits_must_fit_rlimit_nofile_and_a_default_one_is_lowered_to_fit() {
     let dir = tempfile::tempdir().unwrap();
-    let err = start_replay(dir.path(), "[security]\nmax_connections = 1024\n", "ulimit -n 512 &&").unwrap_err();
-    assert!(err.contains("security.max_connections = 1024") && err.contains("RLIMIT_NOFILE allows 512"), "{err}");
+    let err = start_replay(dir.path(), "[security]\nmax_connections = 1000\n", "ulimit -n 512 &&").unwrap_err();
+    assert!(err.contains("security.max_connections = 1000") && err.contains("RLIMIT_NOFILE allows 512"), "{err}");
     let (_p, _addr) = start_replay(dir.path(), "", "ulimit -n 512 &&").unwrap();
     let log = std::fs::read_to_string(dir.path().join("replay.log")).unwrap();
     assert!(log.contains("lowered from its default"), "{log}");
