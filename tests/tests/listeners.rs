@@ -174,7 +174,9 @@ fn start_replay(dir: &Path, config: &str, shell: &str) -> Result<(Proc, String),
 #[test]
 fn connection_limits_must_fit_rlimit_nofile_and_a_default_one_is_lowered_to_fit() {
     let dir = tempfile::tempdir().unwrap();
-    let err = start_replay(dir.path(), "[security]\nmax_connections = 1000\n", "ulimit -n 512 &&").unwrap_err();
+    let Err(err) = start_replay(dir.path(), "[security]\nmax_connections = 1000\n", "ulimit -n 512 &&") else {
+        panic!("a replay started with max_connections = 1000 in 512 descriptors")
+    };
     assert!(err.contains("security.max_connections = 1000") && err.contains("RLIMIT_NOFILE allows 512"), "{err}");
     let (_p, _addr) = start_replay(dir.path(), "", "ulimit -n 512 &&").unwrap();
     let log = std::fs::read_to_string(dir.path().join("replay.log")).unwrap();

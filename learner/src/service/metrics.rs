@@ -88,12 +88,12 @@ const PER_ADDRESS: usize = 8;
 
 /// Serves the metrics on `listener` (any path answers) until `stop`. Read-only and open
 /// (Prometheus scrapes without a token: bind it to loopback or a private network), but bounded.
-pub(crate) async fn serve(
+pub(crate) fn serve(
     listener: tokio::net::TcpListener,
     status: StatusFn,
     sec: &tgpo_proto::net::ServerSecurity,
     stop: CancellationToken,
-) {
+) -> impl std::future::Future<Output = ()> + Send + 'static {
     let registry = Arc::new(registry(status));
     let scrape = move || {
         let registry = registry.clone();
@@ -109,7 +109,7 @@ pub(crate) async fn serve(
     };
     let app = axum::Router::new().fallback(scrape);
     let policy = sec.http_policy(CONNECTIONS, PER_ADDRESS, Some(std::time::Duration::from_secs(10)));
-    tgpo_proto::http::serve(listener, app, policy, stop).await;
+    tgpo_proto::http::serve(listener, app, policy, stop)
 }
 
 #[cfg(test)]

@@ -193,13 +193,13 @@ fn router(web: Arc<Web>, heavy: Arc<tgpo_proto::http::Rate>) -> axum::Router {
 }
 
 /// Serves the dashboard on `listener` until `stop`.
-pub(crate) async fn serve(
+pub(crate) fn serve(
     listener: tokio::net::TcpListener,
     web: Arc<Web>,
     sec: &tgpo_proto::net::ServerSecurity,
     stop: CancellationToken,
-) {
+) -> impl std::future::Future<Output = ()> + Send + 'static {
     let policy = sec.http_policy(CONNECTIONS, PER_ADDRESS, None);
     let heavy = tgpo_proto::http::Rate::new(HEAVY_PER_S, HEAVY_BURST, sec.counts.clone());
-    tgpo_proto::http::serve(listener, router(web, heavy), policy, stop).await;
+    tgpo_proto::http::serve(listener, router(web, heavy), policy, stop)
 }
