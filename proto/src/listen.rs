@@ -160,7 +160,11 @@ pub struct Policy {
 impl Policy {
     /// The next connection within the limits (one beyond them is closed at once and counted).
     /// An accept error of this process (out of descriptors) is counted and waited on.
-    pub(crate) async fn accept(&self, l: &TcpListener, backoff: &mut Backoff) -> (TcpStream, SocketAddr, Slot) {
+    pub(crate) async fn accept(
+        &self,
+        l: &TcpListener,
+        backoff: &mut Backoff,
+    ) -> (TcpStream, SocketAddr, Slot) {
         loop {
             match l.accept().await {
                 Ok((stream, peer)) => {
@@ -295,9 +299,10 @@ where
     fn call(&mut self, req: Request<B>) -> S::Future {
         use tonic::transport::server::{TcpConnectInfo, TlsConnectInfo};
         let x = req.extensions();
-        let peer = x.get::<TcpConnectInfo>().and_then(TcpConnectInfo::remote_addr).or_else(|| {
-            x.get::<TlsConnectInfo<TcpConnectInfo>>().and_then(|t| t.get_ref().remote_addr())
-        });
+        let peer = x
+            .get::<TcpConnectInfo>()
+            .and_then(TcpConnectInfo::remote_addr)
+            .or_else(|| x.get::<TlsConnectInfo<TcpConnectInfo>>().and_then(|t| t.get_ref().remote_addr()));
         if let Some(p) = peer {
             self.starting.mark(p);
         }
@@ -376,7 +381,11 @@ impl<S> Conn<S> {
 }
 
 impl<S: AsyncRead + Unpin> AsyncRead for Conn<S> {
-    fn poll_read(mut self: Pin<&mut Self>, cx: &mut Context<'_>, buf: &mut ReadBuf<'_>) -> Poll<io::Result<()>> {
+    fn poll_read(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &mut ReadBuf<'_>,
+    ) -> Poll<io::Result<()>> {
         if let Some(what) = self.expired(cx) {
             return timed_out(what);
         }
@@ -444,14 +453,19 @@ pub fn raise_nofile() -> u64 {
                 l.rlim_cur = l.rlim_max;
             }
         }
-        l.rlim_cur as u64
+        l.rlim_cur
     }
 }
 
 /// Checks that `sec.max_connections`, `others` (the process's HTTP listeners' connections)
 /// and `reserve` fit in `nofile` descriptors. A `max_connections` left at its default is
 /// lowered to fit (and `max_connections_per_ip` with it); one set is refused naming the keys.
-pub fn fit_descriptors(sec: &mut SecurityConfig, others: usize, reserve: usize, nofile: u64) -> Result<(), String> {
+pub fn fit_descriptors(
+    sec: &mut SecurityConfig,
+    others: usize,
+    reserve: usize,
+    nofile: u64,
+) -> Result<(), String> {
     let need = sec.max_connections + others + reserve;
     if need as u64 <= nofile {
         return Ok(());
@@ -500,7 +514,10 @@ mod tests {
         assert_eq!((sec.max_connections, sec.max_connections_per_ip), (1024 - 48 - 256, 128));
         let mut set = SecurityConfig { max_connections: 2000, ..SecurityConfig::default() };
         let e = fit_descriptors(&mut set, 48, FD_RESERVE, 1024).unwrap_err();
-        assert!(e.starts_with("security.max_connections = 2000") && e.contains("RLIMIT_NOFILE allows 1024"), "{e}");
+        assert!(
+            e.starts_with("security.max_connections = 2000") && e.contains("RLIMIT_NOFILE allows 1024"),
+            "{e}"
+        );
         let mut tiny = SecurityConfig::default();
         assert!(fit_descriptors(&mut tiny, 48, FD_RESERVE, 300).is_err(), "no room at all is an error");
     }
@@ -532,7 +549,7 @@ mod tests {
 
     async fn read_until_closed<S: AsyncRead + Unpin>(c: &mut S) -> io::Result<Vec<u8>> {
         use tokio::io::AsyncReadExt;
-        let mut out = vec![0; 64];
+        let mut out = [0; 64];
         let mut n = 0;
         loop {
             match c.read(&mut out[n..]).await? {

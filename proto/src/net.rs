@@ -260,10 +260,7 @@ impl ServerSecurity {
     #[allow(clippy::type_complexity)]
     pub fn server(
         &self,
-    ) -> Result<
-        Server<Stack<Guard, Stack<MarkStarted, tower::layer::util::Identity>>>,
-        String,
-    > {
+    ) -> Result<Server<Stack<Guard, Stack<MarkStarted, tower::layer::util::Identity>>>, String> {
         let l = &self.limits;
         let mut b = Server::builder()
             .http2_keepalive_interval(Some(KEEPALIVE_INTERVAL))
@@ -275,7 +272,8 @@ impl ServerSecurity {
             .http2_max_pending_accept_reset_streams(Some(64));
         if let Some(t) = &self.tls {
             // The connection's own deadline (counted) fires first.
-            let t = t.clone().timeout(Duration::from_secs_f64(l.handshake_timeout_s) + Duration::from_secs(1));
+            let t =
+                t.clone().timeout(Duration::from_secs_f64(l.handshake_timeout_s) + Duration::from_secs(1));
             b = b.tls_config(t).map_err(|e| format!("TLS: {}", error_chain(&e)))?;
         }
         // Marked before the token check: a refused call is still a request.

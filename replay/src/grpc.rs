@@ -82,7 +82,11 @@ impl ReplyBudget {
 
     /// Room for a reply of `bytes` (one larger than the budget takes all of it), waited for
     /// `within` at most; RESOURCE_EXHAUSTED after that (counted).
-    async fn take(&self, bytes: usize, within: Duration) -> Result<tokio::sync::OwnedSemaphorePermit, Status> {
+    async fn take(
+        &self,
+        bytes: usize,
+        within: Duration,
+    ) -> Result<tokio::sync::OwnedSemaphorePermit, Status> {
         let kib = (bytes.div_ceil(1024).min(self.kib as usize) as u32).max(1);
         let permit = match self.room.clone().try_acquire_many_owned(kib) {
             Ok(p) => p,

@@ -21,7 +21,8 @@ fn rt() -> tokio::runtime::Runtime {
 /// A learner with no actors, `security` added to its `[security]`, the dashboard on loopback.
 fn start_learner(dir: &Path, security: &str) -> tgpo_tests::Started {
     let cfg = dir.join("run.toml");
-    let service = format!("tgpo/test/{}/listeners-{}", std::process::id(), dir.file_name().unwrap().to_string_lossy());
+    let service =
+        format!("tgpo/test/{}/listeners-{}", std::process::id(), dir.file_name().unwrap().to_string_lossy());
     let text = format!(
         "[replay]\nshm_service = \"{service}\"\n[training]\nmetrics_addr = \"\"\nweb_addr = \"127.0.0.1:0\"\n\
          validate_every_s = 0\n[security]\n{security}"
@@ -51,7 +52,9 @@ fn closed_by_peer(s: &mut TcpStream) -> bool {
         match s.read(&mut b) {
             Ok(0) => return true,
             Ok(_) => continue, // an HTTP/2 server's SETTINGS
-            Err(e) => return !matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut),
+            Err(e) => {
+                return !matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut)
+            }
         }
     }
 }
@@ -64,8 +67,11 @@ fn silent_sockets_are_closed_at_the_handshake_deadline_and_learner_status_answer
     // As many silent sockets as one address may hold: every place of 127.0.0.1 is taken.
     let mut silent: Vec<TcpStream> = (0..128).map(|_| TcpStream::connect(addr_of(&l.url)).unwrap()).collect();
     let t0 = Instant::now();
-    let out = || Command::new(bin("learner")).args(["status", "--addr", &l.url]).env_remove("TGPO_TOKEN").output();
-    wait_until("`learner status` to answer", Duration::from_secs(15), || out().is_ok_and(|o| o.status.success()));
+    let out =
+        || Command::new(bin("learner")).args(["status", "--addr", &l.url]).env_remove("TGPO_TOKEN").output();
+    wait_until("`learner status` to answer", Duration::from_secs(15), || {
+        out().is_ok_and(|o| o.status.success())
+    });
     eprintln!("learner status answered {:?} after 128 silent sockets", t0.elapsed());
     assert!(silent.iter_mut().all(closed_by_peer), "every silent socket closed by the learner");
     let s = learner_status(&rt, &l.url).unwrap();
@@ -114,7 +120,10 @@ fn the_dashboard_serves_past_idle_sockets_rates_heavy_calls_and_stays_on_loopbac
     assert!(http_get(web, "/api/status").starts_with("HTTP/1.1 200"));
     let auth = learner_status(&rt(), &l.url).unwrap().auth.unwrap();
     // 16 of the 64 took places (one address's share) and were cut at the deadline.
-    assert!(auth.rate_limited >= 1 && auth.handshake_timeouts >= 16 && auth.connections_refused >= 48, "{auth:?}");
+    assert!(
+        auth.rate_limited >= 1 && auth.handshake_timeouts >= 16 && auth.connections_refused >= 48,
+        "{auth:?}"
+    );
     drop(l);
 
     // Plain HTTP off loopback is refused at start, naming the key.
@@ -124,7 +133,10 @@ fn the_dashboard_serves_past_idle_sockets_rates_heavy_calls_and_stays_on_loopbac
     args.extend(["--web-addr", "0.0.0.0:0"]);
     let out = Command::new(bin("learner")).args(&args).env_remove("TGPO_TOKEN").output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && err.contains("training.web_addr") && err.contains("--insecure"), "{err}");
+    assert!(
+        !out.status.success() && err.contains("training.web_addr") && err.contains("--insecure"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -134,7 +146,8 @@ fn watch_policy_streams_are_bounded_per_address_and_a_dropped_one_gives_its_plac
     let rt = rt();
     rt.block_on(async {
         let ch = net::connect(&l.url, &ClientCreds::none()).await.unwrap();
-        let req = || pb::WatchPolicyRequest { actor_id: 1, have_version: u64::MAX, have_incarnation: u32::MAX };
+        let req =
+            || pb::WatchPolicyRequest { actor_id: 1, have_version: u64::MAX, have_incarnation: u32::MAX };
         let mut c = LearnerClient::new(ch);
         let a = c.watch_policy(req()).await.unwrap();
         let _b = c.watch_policy(req()).await.unwrap();
@@ -149,7 +162,12 @@ fn watch_policy_streams_are_bounded_per_address_and_a_dropped_one_gives_its_plac
         }
     });
     let s = learner_status(&rt, &l.url).unwrap();
-    assert!(s.watch_streams_refused >= 1 && s.watch_streams <= 2, "{} {}", s.watch_streams, s.watch_streams_refused);
+    assert!(
+        s.watch_streams_refused >= 1 && s.watch_streams <= 2,
+        "{} {}",
+        s.watch_streams,
+        s.watch_streams_refused
+    );
 }
 
 /// `replay serve` with `config` under `shell` (e.g. `ulimit -n 512 &&`); its address.
@@ -157,7 +175,8 @@ fn start_replay(dir: &Path, config: &str, shell: &str) -> Result<(Proc, String),
     let cfg = dir.join("replay.toml");
     std::fs::write(&cfg, config).unwrap();
     let log = dir.join("replay.log");
-    let line = format!("{shell} exec {:?} serve --no-shm --addr 127.0.0.1:0 --config {:?}", bin("replay"), cfg);
+    let line =
+        format!("{shell} exec {:?} serve --no-shm --addr 127.0.0.1:0 --config {:?}", bin("replay"), cfg);
     let mut cmd = Command::new("sh");
     cmd.args(["-c", &line]).env_remove("TGPO_TOKEN").stdout(Stdio::piped());
     cmd.stderr(std::fs::File::create(&log).unwrap());
@@ -174,10 +193,14 @@ fn start_replay(dir: &Path, config: &str, shell: &str) -> Result<(Proc, String),
 #[test]
 fn connection_limits_must_fit_rlimit_nofile_and_a_default_one_is_lowered_to_fit() {
     let dir = tempfile::tempdir().unwrap();
-    let Err(err) = start_replay(dir.path(), "[security]\nmax_connections = 1000\n", "ulimit -n 512 &&") else {
+    let Err(err) = start_replay(dir.path(), "[security]\nmax_connections = 1000\n", "ulimit -n 512 &&")
+    else {
         panic!("a replay started with max_connections = 1000 in 512 descriptors")
     };
-    assert!(err.contains("security.max_connections = 1000") && err.contains("RLIMIT_NOFILE allows 512"), "{err}");
+    assert!(
+        err.contains("security.max_connections = 1000") && err.contains("RLIMIT_NOFILE allows 512"),
+        "{err}"
+    );
     let (_p, _addr) = start_replay(dir.path(), "", "ulimit -n 512 &&").unwrap();
     let log = std::fs::read_to_string(dir.path().join("replay.log")).unwrap();
     assert!(log.contains("lowered from its default"), "{log}");
@@ -204,7 +227,11 @@ fn concurrent_big_samples_wait_for_room_in_the_reply_budget() {
         let calls: Vec<_> = (0..8)
             .map(|_| {
                 let mut c = ReplayClient::new(ch.clone());
-                let r = pb::SampleRequest { phase: pb::Phase::TakeOff as i32, batch_size: 8192, timeout_ms: 30_000 };
+                let r = pb::SampleRequest {
+                    phase: pb::Phase::TakeOff as i32,
+                    batch_size: 8192,
+                    timeout_ms: 30_000,
+                };
                 tokio::spawn(async move { c.sample(r).await.map(|r| r.into_inner().batch_size) })
             })
             .collect();

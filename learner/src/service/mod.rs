@@ -32,7 +32,6 @@ use tgpo_proto::sync::lock;
 use tgpo_proto::transport::Transport;
 use tgpo_proto::weights::WeightsPublisher;
 use tgpo_replay::grpc::ReplayGrpc;
-use tgpo_replay::Replay;
 use tokio_util::sync::CancellationToken;
 use tracing::{info, warn};
 
@@ -115,15 +114,13 @@ impl RunConfig {
 /// Serves gRPC (learner, embedded replay, health, reflection) until `stop_serving`, and the
 /// metrics.
 fn serve(
-    rt: &tokio::runtime::Runtime,
+    s: &Setup,
     svc: grpc::LearnerGrpc,
-    tables: Option<&Arc<Replay>>,
-    sec: &tgpo_proto::net::ServerSecurity,
     listener: tokio::net::TcpListener,
-    metrics_addr: &str,
-    insecure: bool,
     stop_serving: CancellationToken,
 ) -> anyhow::Result<(tokio::task::JoinHandle<anyhow::Result<()>>, String)> {
+    let (rt, tables, sec, insecure) = (&s.rt, s.replay.tables.as_ref(), &s.sec, s.insecure);
+    let metrics_addr = &s.cfg.training.metrics_addr;
     let (shared, replay_status) = (svc.shared.clone(), svc.replay_status.clone());
     let replay_svc = tables.cloned().map(|r| ReplayGrpc::new(r, sec).into_server());
     let server =
@@ -235,7 +232,8 @@ struct Setup {
 fn set_up(o: &RunOptions, cancel: CancellationToken) -> anyhow::Result<Setup> {
     let RunConfig { text, mut cfg } = RunConfig::load(o)?;
     // Every listener's connections, and a reserve, within RLIMIT_NOFILE (raised to its hard limit).
-    let http = [(&cfg.training.web_addr, web::CONNECTIONS), (&cfg.training.metrics_addr, metrics::CONNECTIONS)];
+    let http =
+        [(&cfg.training.web_addr, web::CONNECTIONS), (&cfg.training.metrics_addr, metrics::CONNECTIONS)];
     let http: usize = http.iter().filter(|(a, _)| !a.is_empty()).map(|(_, n)| n).sum();
     let reserve = tgpo_proto::listen::FD_RESERVE + 8 * o.local_actors;
     tgpo_proto::listen::fit_descriptors(&mut cfg.security, http, reserve, tgpo_proto::listen::raise_nofile())
@@ -289,7 +287,20 @@ fn set_up(o: &RunOptions, cancel: CancellationToken) -> anyhow::Result<Setup> {
     };
     let shared = Arc::new(Shared::new(identity, parts));
     let insecure = o.insecure;
-    Ok(Setup { cfg, run_dir, rt, listener: Some(listener), sec, insecure, url, replay, source, agent, weights, shared })
+    Ok(Setup {
+        cfg,
+        run_dir,
+        rt,
+        listener: Some(listener),
+        sec,
+        insecure,
+        url,
+        replay,
+        source,
+        agent,
+        weights,
+        shared,
+    })
 }
 
 /// The servers of a run: gRPC and metrics, and the dashboard; they outlive the training loop
@@ -321,16 +332,7 @@ fn start_servers(s: &mut Setup) -> anyhow::Result<Servers> {
     let stop_serving = CancellationToken::new();
     let listener = s.listener.take().context("the learner's address is served once")?;
     let addr = listener.local_addr()?;
-    let (grpc, metrics_addr) = serve(
-        &s.rt,
-        svc,
-        s.replay.tables.as_ref(),
-        &s.sec,
-        listener,
-        &cfg.training.metrics_addr,
-        s.insecure,
-        stop_serving.clone(),
-    )?;
+    let (grpc, metrics_addr) = serve(s, svc, listener, stop_serving.clone())?;
     let web = web::Web {
         shared: shared.clone(),
         status,

@@ -97,7 +97,12 @@ impl SecurityConfig {
         in_range("security.reports_per_s", self.reports_per_s, 0.1, 1000.0)?;
         in_range("security.handshake_timeout_s", self.handshake_timeout_s, 0.5, 60.0)?;
         in_range("security.idle_timeout_s", self.idle_timeout_s, 1.0, 3600.0)?;
-        in_range("security.max_reply_bytes_in_flight", self.max_reply_bytes_in_flight as f64, 1048576.0, 68719476736.0)?;
+        in_range(
+            "security.max_reply_bytes_in_flight",
+            self.max_reply_bytes_in_flight as f64,
+            1048576.0,
+            68719476736.0,
+        )?;
         in_range("security.max_watch_streams", self.max_watch_streams as f64, 1.0, 65536.0)?;
         in_range("security.max_watch_streams_per_ip", self.max_watch_streams_per_ip as f64, 1.0, 65536.0)?;
         if self.tls_cert.is_some() != self.tls_key.is_some() {

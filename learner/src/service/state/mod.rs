@@ -310,7 +310,10 @@ impl Shared {
             replay_away: p.replay_away,
             auth: p.auth,
             listen: p.listen,
-            watch: tgpo_proto::listen::Slots::new(p.limits.max_watch_streams, p.limits.max_watch_streams_per_ip),
+            watch: tgpo_proto::listen::Slots::new(
+                p.limits.max_watch_streams,
+                p.limits.max_watch_streams_per_ip,
+            ),
             cancel: p.cancel,
         }
     }
