@@ -158,6 +158,7 @@ impl Refusals {
             connections_refused: l(&self.connections_refused),
             bad_credential: l(&self.bad_credential),
             not_this_actor: l(&self.not_this_actor),
+            // The listeners' counts: tgpo_proto::listen::ListenerCounts::to_pb.
             ..Default::default()
         }
     }

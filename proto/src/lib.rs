@@ -26,6 +26,7 @@ pub mod fsx;
 pub mod host;
 pub mod identity;
 pub mod http;
+pub mod listen;
 pub mod net;
 pub mod policy;
 pub mod run_paths;

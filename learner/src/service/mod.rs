@@ -33,7 +33,6 @@ use tgpo_proto::sync::lock;
 use tgpo_proto::transport::Transport;
 use tgpo_proto::weights::WeightsPublisher;
 use tgpo_replay::grpc::ReplayGrpc;
-use tgpo_replay::Replay;
 use tokio_util::sync::CancellationToken;
 use tracing::{info, warn};
 
@@ -119,14 +118,13 @@ impl RunConfig {
 /// Serves gRPC (learner, embedded replay, health, reflection) until `stop_serving`, and the
 /// metrics.
 fn serve(
-    rt: &tokio::runtime::Runtime,
+    s: &Setup,
     svc: grpc::LearnerGrpc,
-    tables: Option<&Arc<Replay>>,
-    sec: &tgpo_proto::net::ServerSecurity,
     listener: tokio::net::TcpListener,
     metrics: Option<tokio::net::TcpListener>,
     stop_serving: CancellationToken,
 ) -> anyhow::Result<(tokio::task::JoinHandle<anyhow::Result<()>>, String)> {
+    let (rt, tables, sec) = (&s.rt, s.replay.tables.as_ref(), &s.sec);
     let (shared, replay_status) = (svc.shared.clone(), svc.replay_status.clone());
     let replay_svc = tables.cloned().map(|r| ReplayGrpc::new(r, sec).into_server());
     let replay = replay_svc.zip(tables.cloned());
@@ -139,6 +137,7 @@ fn serve(
         rt.spawn(metrics::serve(
             l,
             Arc::new(move || grpc::status(&sh, replay_status())),
+            sec,
             stop_serving.clone(),
         ));
     }
@@ -146,25 +145,30 @@ fn serve(
 }
 
 /// The dashboard on `addr` ("" = off): its URL, or "off". An address in use (another run on
-/// this host) is warned about and skipped: the dashboard is not needed to train.
+/// this host) is warned about and skipped: the dashboard is not needed to train. One off
+/// loopback without `insecure` is an error (plain HTTP).
 fn start_dashboard(
     rt: &tokio::runtime::Runtime,
     addr: &str,
     web: web::Web,
+    sec: &tgpo_proto::net::ServerSecurity,
+    insecure: bool,
     stop: CancellationToken,
-) -> String {
+) -> anyhow::Result<String> {
     if addr.is_empty() {
-        return "off".into();
+        return Ok("off".into());
     }
     match rt.block_on(tokio::net::TcpListener::bind(addr)).and_then(|l| Ok((l.local_addr()?, l))) {
         Ok((bound, l)) => {
-            rt.spawn(web::serve(l, Arc::new(web), stop));
+            tgpo_proto::net::ServerSecurity::check_http_addr("training.web_addr", bound, insecure)
+                .map_err(anyhow::Error::msg)?;
+            rt.spawn(web::serve(l, Arc::new(web), sec, stop));
             info!(url = %format!("http://{bound}/"), "dashboard");
-            format!("http://{bound}/")
+            Ok(format!("http://{bound}/"))
         }
         Err(e) => {
             warn!(%addr, "dashboard off: binding [training] web_addr: {e} (--web-addr to choose another)");
-            "off".into()
+            Ok("off".into())
         }
     }
 }
@@ -212,6 +216,8 @@ struct Setup {
     listener: Option<tokio::net::TcpListener>,
     metrics: Option<tokio::net::TcpListener>,
     sec: tgpo_proto::net::ServerSecurity,
+    /// `--insecure`: plain servers off loopback allowed.
+    insecure: bool,
     /// The learner's URL for local actors.
     url: String,
     replay: ReplaySide,
@@ -240,10 +246,14 @@ impl Bound {
             .map_err(|e| anyhow::anyhow!("learner {addr}: {e}"))?;
         let metrics = match t.metrics_addr.as_str() {
             "" => None,
-            m => Some(
-                rt.block_on(tokio::net::TcpListener::bind(m))
-                    .with_context(|| format!("binding [training] metrics_addr {m}"))?,
-            ),
+            m => {
+                let l = rt
+                    .block_on(tokio::net::TcpListener::bind(m))
+                    .with_context(|| format!("binding [training] metrics_addr {m}"))?;
+                tgpo_proto::net::ServerSecurity::check_http_addr("training.metrics_addr", l.local_addr()?, insecure)
+                    .map_err(anyhow::Error::msg)?;
+                Some(l)
+            }
         };
         Ok(Self { listener, metrics, sec })
     }
@@ -253,7 +263,14 @@ impl Bound {
 /// fresh; the learner's addresses and security; the replay side) before the first write into
 /// the folder: a start that fails leaves the folder as it was.
 fn set_up(o: &RunOptions, cancel: CancellationToken) -> anyhow::Result<Setup> {
-    let RunConfig { text, cfg } = RunConfig::load(o)?;
+    let RunConfig { text, mut cfg } = RunConfig::load(o)?;
+    // Every listener's connections, and a reserve, within RLIMIT_NOFILE (raised to its hard limit).
+    let http =
+        [(&cfg.training.web_addr, web::CONNECTIONS), (&cfg.training.metrics_addr, metrics::CONNECTIONS)];
+    let http: usize = http.iter().filter(|(a, _)| !a.is_empty()).map(|(_, n)| n).sum();
+    let reserve = tgpo_proto::listen::FD_RESERVE + 8 * o.local_actors;
+    tgpo_proto::listen::fit_descriptors(&mut cfg.security, http, reserve, tgpo_proto::listen::raise_nofile())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", o.config.display()))?;
     let t = &cfg.training;
     let root = o.run_dir.clone().unwrap_or_else(|| RunPaths::default_for(&o.config, t.seed));
     let lock = RunLock::take(&root)?;
@@ -310,11 +327,26 @@ fn set_up(o: &RunOptions, cancel: CancellationToken) -> anyhow::Result<Setup> {
         auth: sec.guard.refusals.clone(),
         stored: replay.stored.clone(),
         log_writes: run_dir.failures.clone(),
+        listen: sec.counts.clone(),
         cancel,
     };
     let shared = Arc::new(Shared::new(identity, parts));
-    let listener = Some(listener);
-    Ok(Setup { cfg, run_dir, rt, listener, metrics, sec, url, replay, source, agent, weights, shared })
+    let insecure = o.insecure;
+    Ok(Setup {
+        cfg,
+        run_dir,
+        rt,
+        listener: Some(listener),
+        metrics,
+        sec,
+        insecure,
+        url,
+        replay,
+        source,
+        agent,
+        weights,
+        shared,
+    })
 }
 
 /// The servers of a run: gRPC and metrics, and the dashboard; they outlive the training loop
@@ -346,15 +378,8 @@ fn start_servers(s: &mut Setup) -> anyhow::Result<Servers> {
     let stop_serving = CancellationToken::new();
     let listener = s.listener.take().context("the learner's address is served once")?;
     let addr = listener.local_addr()?;
-    let (grpc, metrics_addr) = serve(
-        &s.rt,
-        svc,
-        s.replay.tables.as_ref(),
-        &s.sec,
-        listener,
-        s.metrics.take(),
-        stop_serving.clone(),
-    )?;
+    let metrics = s.metrics.take();
+    let (grpc, metrics_addr) = serve(s, svc, listener, metrics, stop_serving.clone())?;
     let web = web::Web {
         shared: shared.clone(),
         status,
@@ -362,7 +387,8 @@ fn start_servers(s: &mut Setup) -> anyhow::Result<Servers> {
         cfg: cfg.clone(),
         run: s.run_dir.paths.clone(),
     };
-    let dashboard = start_dashboard(&s.rt, &cfg.training.web_addr, web, stop_serving.clone());
+    let dashboard =
+        start_dashboard(&s.rt, &cfg.training.web_addr, web, &s.sec, s.insecure, stop_serving.clone())?;
     // One line on stdout for scripts and tests.
     println!(
         "learner listening on {addr} (metrics {metrics_addr}, dashboard {dashboard}, run dir {})",

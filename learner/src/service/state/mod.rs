@@ -322,7 +322,7 @@ pub(crate) struct Shared {
     pub(crate) training: TrainingRecord,
     /// A standalone replay's availability (`None`: the tables are in this process).
     pub(crate) replay_away: Option<Arc<super::source::ReplayAway>>,
-    /// The refusals of this learner's server.
+    /// The refusals of this learner's server, and what its listeners counted.
     pub(crate) auth: Arc<tgpo_proto::auth::Refusals>,
     /// Transitions the replay has stored from an actor (what its episodes are counted against).
     stored: StoredFn,
@@ -330,6 +330,9 @@ pub(crate) struct Shared {
     validations_refused: AtomicU64,
     /// The run folder's log lines that could not be written (`RunDir::failures`).
     pub(crate) log_writes: Arc<WriteFailures>,
+    pub(crate) listen: Arc<tgpo_proto::listen::ListenerCounts>,
+    /// WatchPolicy streams open, within `security.max_watch_streams` (and per address).
+    pub(crate) watch: Arc<tgpo_proto::listen::Slots>,
     /// Cancelled when the run ends (a signal, a limit reached, an error): every thread and
     /// task of the learner watches it, and actors hear of it in their next report's answer.
     pub(crate) cancel: CancellationToken,
@@ -351,6 +354,7 @@ pub(crate) struct SharedParts {
     pub(crate) auth: Arc<tgpo_proto::auth::Refusals>,
     pub(crate) stored: StoredFn,
     pub(crate) log_writes: Arc<WriteFailures>,
+    pub(crate) listen: Arc<tgpo_proto::listen::ListenerCounts>,
     pub(crate) cancel: CancellationToken,
 }
 
@@ -368,6 +372,11 @@ impl Shared {
             stored: p.stored,
             validations_refused: AtomicU64::new(0),
             log_writes: p.log_writes,
+            listen: p.listen,
+            watch: tgpo_proto::listen::Slots::new(
+                p.limits.max_watch_streams,
+                p.limits.max_watch_streams_per_ip,
+            ),
             cancel: p.cancel,
         }
     }
