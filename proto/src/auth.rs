@@ -185,16 +185,24 @@ pub struct Guard {
 impl Guard {
     /// `cluster` None: every call is open (a loopback server, or `--insecure`). The admin and
     /// evaluator tokens need a cluster token, and all must differ.
-    pub fn new(cluster: Option<Token>, admin: Option<Token>, evaluator: Option<Token>) -> Result<Self, String> {
+    pub fn new(
+        cluster: Option<Token>,
+        admin: Option<Token>,
+        evaluator: Option<Token>,
+    ) -> Result<Self, String> {
         if cluster.is_none() && (admin.is_some() || evaluator.is_some()) {
-            return Err("an admin or evaluator token is set but no cluster token: set the cluster token too".into());
+            return Err(
+                "an admin or evaluator token is set but no cluster token: set the cluster token too".into()
+            );
         }
         let same = |a: &Option<Token>, b: &Option<Token>| matches!((a, b), (Some(x), Some(y)) if x.0 == y.0);
         if same(&cluster, &admin) {
             return Err("the admin token equals the cluster token: every actor would be an admin".into());
         }
         if same(&cluster, &evaluator) || same(&admin, &evaluator) {
-            return Err("the evaluator token equals the cluster or the admin token: set a token of its own".into());
+            return Err(
+                "the evaluator token equals the cluster or the admin token: set a token of its own".into()
+            );
         }
         Ok(Self { cluster, admin, evaluator, identity: None, refusals: Arc::default() })
     }
@@ -287,7 +295,11 @@ impl Guard {
         Ok(Caller { token, actor })
     }
 
-    fn check_token(&self, path: &str, headers: &tonic::codegen::http::HeaderMap) -> Result<Presented, Status> {
+    fn check_token(
+        &self,
+        path: &str,
+        headers: &tonic::codegen::http::HeaderMap,
+    ) -> Result<Presented, Status> {
         let Some(_) = &self.cluster else { return Ok(Presented::Open) };
         let role = role_of(path);
         if role == Role::Open {

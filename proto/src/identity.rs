@@ -145,7 +145,8 @@ mod tests {
         assert_eq!(k.verify(&c.as_bytes()[..c.len() - 1]), None);
         assert_eq!(k.verify(b"not.a.credential"), None);
         // The same admin token gives the same key on two servers.
-        let (a, b) = (IdentityKey::derived_from("admin-token-xyz"), IdentityKey::derived_from("admin-token-xyz"));
+        let (a, b) =
+            (IdentityKey::derived_from("admin-token-xyz"), IdentityKey::derived_from("admin-token-xyz"));
         assert!(b.verify(a.issue(1, 2, ActorRole::Evaluate).as_bytes()).is_some());
         assert!(!format!("{k:?}").contains('7'));
     }

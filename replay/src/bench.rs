@@ -102,14 +102,9 @@ pub fn grpc_rate(clients: usize, opts: &BenchOptions, identity: bool) -> anyhow:
         if identity {
             sec.guard = sec.guard.clone().with_identity(key.clone());
         }
-        let server = tokio::spawn(crate::grpc::serve(
-            replay.clone(),
-            sec,
-            listener,
-            async {
-                let _ = stop_rx.await;
-            },
-        ));
+        let server = tokio::spawn(crate::grpc::serve(replay.clone(), sec, listener, async {
+            let _ = stop_rx.await;
+        }));
         let max = replay.config().max_message_bytes;
         let mut writers = Vec::new();
         for c in 0..clients {

@@ -299,7 +299,10 @@ impl ReplayApi for ReplayGrpc {
         let who = Inserter::of(&request, &self.auth);
         let ack = handle_insert(&self.replay, request.into_inner(), &mut false, &who).await?;
         if let Some(first) = ack.refusals.first() {
-            let text = format!("{}: {}; {} transitions stored, {} refused", first.field, first.reason, ack.accepted, ack.refused);
+            let text = format!(
+                "{}: {}; {} transitions stored, {} refused",
+                first.field, first.reason, ack.accepted, ack.refused
+            );
             return Err(match first.code {
                 PERMISSION_DENIED => Status::permission_denied(text),
                 _ => Status::invalid_argument(text),

@@ -14,8 +14,8 @@ use tgpo_proto::shm::ShmTransition;
 use tgpo_proto::config::ReplayConfig;
 
 use crate::error::Result;
-use crate::shm::IngestHealth;
 use crate::rate_limiter::RateLimiter;
+use crate::shm::IngestHealth;
 use crate::table::{Table, TableCounts};
 use tgpo_proto::sync::lock;
 

@@ -249,7 +249,9 @@ mod tests {
             let n = opened;
             match n {
                 // The first session fails while serving, the second cannot open: both restart.
-                1 => Ok(Box::new(|_: &Replay, _: &AtomicBool| Err(shm_err("test", "gone").into())) as Session),
+                1 => {
+                    Ok(Box::new(|_: &Replay, _: &AtomicBool| Err(shm_err("test", "gone").into())) as Session)
+                }
                 2 => Err(shm_err("test", "cannot open").into()),
                 _ => Ok(Box::new(|_: &Replay, stop: &AtomicBool| {
                     while !stop.load(Ordering::Acquire) {

@@ -23,8 +23,10 @@ fn client(url: &str) -> tgpo_proto::pb::learner_client::LearnerClient<tgpo_proto
         ..Default::default()
     };
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
-    rt.block_on(async { tgpo_proto::net::connect(url, &creds).await.map(tgpo_proto::pb::learner_client::LearnerClient::new) })
-        .unwrap()
+    rt.block_on(async {
+        tgpo_proto::net::connect(url, &creds).await.map(tgpo_proto::pb::learner_client::LearnerClient::new)
+    })
+    .unwrap()
 }
 
 #[test]
@@ -32,7 +34,8 @@ fn client(url: &str) -> tgpo_proto::pb::learner_client::LearnerClient<tgpo_proto
 fn attacks_with_the_cluster_token_are_refused_and_move_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = tgpo_tests::write_config(dir.path(), "attacks");
-    let text = std::fs::read_to_string(&cfg).unwrap().replace("[training]", "[training]\nmax_episodes = 100000");
+    let text =
+        std::fs::read_to_string(&cfg).unwrap().replace("[training]", "[training]\nmax_episodes = 100000");
     std::fs::write(&cfg, text).unwrap();
     let run = dir.path().join("run");
     let args = tgpo_tests::run_args(&cfg, &run);
@@ -73,7 +76,8 @@ fn attacks_with_the_cluster_token_are_refused_and_move_nothing() {
     };
     let rt = tokio::runtime::Runtime::new().unwrap();
     rt.block_on(async {
-        let mut c = tgpo_proto::pb::learner_client::LearnerClient::new(tgpo_proto::net::connect(&url, &admin).await?);
+        let mut c =
+            tgpo_proto::pb::learner_client::LearnerClient::new(tgpo_proto::net::connect(&url, &admin).await?);
         c.stop(tgpo_proto::pb::StopRequest {}).await
     })
     .unwrap();
@@ -100,7 +104,9 @@ fn local_actors_get_only_the_secrets_of_their_role() {
     let env = [("TGPO_TOKEN", TOKEN), ("TGPO_ADMIN_TOKEN", ADMIN)];
     let (mut learner, url, _) = start_learner_env(&args, &env, &dir.path().join("learner.log"));
     let environ = |pid: u32| std::fs::read(format!("/proc/{pid}/environ")).unwrap_or_default();
-    wait_until("a local actor and the evaluator", Duration::from_secs(30), || children(learner.pid()).len() >= 2);
+    wait_until("a local actor and the evaluator", Duration::from_secs(30), || {
+        children(learner.pid()).len() >= 2
+    });
     let mut roles = Vec::new();
     for pid in children(learner.pid()) {
         let vars: Vec<String> =

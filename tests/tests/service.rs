@@ -284,7 +284,8 @@ fn an_evaluator_actor_validates_new_policies_and_actors_stop_on_sigterm() {
 
     // Weights the learner did not publish are refused, and nothing is logged or kept.
     let before = validations();
-    let hello = pb::HelloRequest { layout: Some(tgpo_proto::layout()), evaluator: true, ..Default::default() };
+    let hello =
+        pb::HelloRequest { layout: Some(tgpo_proto::layout()), evaluator: true, ..Default::default() };
     let me = c.rt.block_on(c.learner.hello(hello)).unwrap().into_inner();
     let forged = pb::ValidationReport {
         actor_id: me.actor_id,

@@ -403,6 +403,7 @@ mod tests {
             run_dir: String::new(),
             incarnation: 1,
             run_id: ids.run_id(),
+            identity: tgpo_proto::identity::IdentityKey::from_bytes(&[1; 32]),
             ids,
             started: std::time::Instant::now(),
         };
@@ -412,7 +413,9 @@ mod tests {
             limits: Default::default(),
             replay_away: None,
             auth: Default::default(),
+            stored: Arc::new(|_| u64::MAX),
             log_writes: run.failures.clone(),
+            listen: Default::default(),
             cancel: Default::default(),
         };
         let shared = Shared::new(identity, parts);

@@ -31,7 +31,9 @@ pub(crate) fn identity_key(guard: &Guard, paths: &RunPaths) -> anyhow::Result<Ru
         Ok(bytes) if bytes.len() == KEY_BYTES => {
             return Ok(RunKey { key: IdentityKey::from_bytes(&bytes), fresh: None })
         }
-        Ok(bytes) => anyhow::bail!("{}: {} bytes, an identity key has {KEY_BYTES}", path.display(), bytes.len()),
+        Ok(bytes) => {
+            anyhow::bail!("{}: {} bytes, an identity key has {KEY_BYTES}", path.display(), bytes.len())
+        }
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
         Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
     }

@@ -173,7 +173,13 @@ pub(crate) fn check_validation(v: &pb::ValidationReport) -> Result<(), Status> {
 impl LearnerGrpc {
     /// A call made as an actor must name its credential's actor (and, where `evaluator`, carry
     /// an evaluator's credential); without identity checks (no guard) anything goes.
-    fn check_actor(&self, who: Option<Caller>, field: &str, named: u32, evaluator: bool) -> Result<(), Status> {
+    fn check_actor(
+        &self,
+        who: Option<Caller>,
+        field: &str,
+        named: u32,
+        evaluator: bool,
+    ) -> Result<(), Status> {
         let Some(c) = who.filter(|c| c.actor.is_some()) else { return Ok(()) };
         let actor = c.actor.expect("filtered");
         if actor.actor_id != named || actor.run_id != self.shared.run.run_id_u64() {

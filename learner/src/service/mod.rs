@@ -250,8 +250,12 @@ impl Bound {
                 let l = rt
                     .block_on(tokio::net::TcpListener::bind(m))
                     .with_context(|| format!("binding [training] metrics_addr {m}"))?;
-                tgpo_proto::net::ServerSecurity::check_http_addr("training.metrics_addr", l.local_addr()?, insecure)
-                    .map_err(anyhow::Error::msg)?;
+                tgpo_proto::net::ServerSecurity::check_http_addr(
+                    "training.metrics_addr",
+                    l.local_addr()?,
+                    insecure,
+                )
+                .map_err(anyhow::Error::msg)?;
                 Some(l)
             }
         };

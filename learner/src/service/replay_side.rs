@@ -10,8 +10,8 @@ use tgpo_replay::{Replay, ReplayConfig};
 
 use super::source::{ReplayAway, Source};
 use super::state::StoredFn;
-use std::collections::HashMap;
 use crate::service::run_dir::SetPaths;
+use std::collections::HashMap;
 
 /// The replay the learner trains from: tables in this process (served on the learner's address
 /// and over shared memory) or a standalone server; its batches come from a [`Source`].

@@ -50,12 +50,9 @@ pub(crate) fn progress_loop(
         shared.actors.drop_silent(t.actor_timeout_s);
         let restarted = lock(local).restart_dead(stopping);
         shared.counters.local_actors_restarted(restarted as usize);
-        match window.as_ref().map(|b| lock(b).offer_window(shared)) {
-            Some(Ok(Some(score))) => {
-                info!(score, "best policy so far ({})", run_dir.paths.best_policy().display())
-            }
-            // Counted in the status and logged once (Best::offer_window).
-            _ => {}
+        // A failure is counted in the status and logged once (Best::offer_window).
+        if let Some(Ok(Some(score))) = window.as_ref().map(|b| lock(b).offer_window(shared)) {
+            info!(score, "best policy so far ({})", run_dir.paths.best_policy().display())
         }
         if last_plot.elapsed() > Duration::from_secs(30) || stopping {
             if let Err(e) = crate::tools::plots::draw_run(&run_dir.paths) {

@@ -93,7 +93,8 @@ impl LocalActors {
                 env.push((tgpo_proto::tls::KEY_ENV, s.tls_key.clone().unwrap_or_default().into()));
             }
         }
-        let evaluator_env = sec.guard.evaluator_token().map(|t| (tgpo_proto::auth::EVALUATOR_TOKEN_ENV, t.expose().into()));
+        let evaluator_env =
+            sec.guard.evaluator_token().map(|t| (tgpo_proto::auth::EVALUATOR_TOKEN_ENV, t.expose().into()));
         let mut me = Self {
             exe: std::env::current_exe()?.with_file_name("actor"),
             url: url.to_string(),

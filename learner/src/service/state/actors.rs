@@ -250,7 +250,12 @@ impl ActorRegistry {
     /// Records an actor's report, unless it comes faster than `reports_per_s` allows (then
     /// nothing of it counts: Err with the reason); returns what its stored transitions
     /// (`stored`, the replay's count for it) back of it and of its earlier claims.
-    pub(crate) fn report(&self, r: &pb::ReportRequest, stopping: bool, stored: u64) -> Result<Credited, String> {
+    pub(crate) fn report(
+        &self,
+        r: &pb::ReportRequest,
+        stopping: bool,
+        stored: u64,
+    ) -> Result<Credited, String> {
         let mut actors = lock(&self.actors);
         if !actors.contains_key(&r.actor_id) {
             tracing::info!(actor_id = r.actor_id, host = %r.hostname, pid = r.pid, "actor back (lost, or registered with an earlier start)");
