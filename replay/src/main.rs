@@ -166,19 +166,7 @@ fn serve(
     cancel: tokio_util::sync::CancellationToken,
 ) -> anyhow::Result<()> {
     // One replay per checkpoint file, held for the process's life (`PATH.lock`).
-    let _lock = cfg
-        .checkpoint
-        .as_ref()
-        .map(|p| {
-            let what = format!("replay checkpoint {}", p.display());
-            tgpo_proto::fsx::ExclusiveLock::take(
-                &tgpo_proto::fsx::ExclusiveLock::beside(p),
-                &what,
-                "another replay",
-            )
-        })
-        .transpose()
-        .map_err(anyhow::Error::msg)?;
+    let _lock = cfg.checkpoint.as_deref().map(lock_checkpoint).transpose()?;
     let replay = Arc::new(Replay::new(cfg.clone())?);
     if let Some(path) = cfg.checkpoint.as_ref().filter(|p| p.exists()) {
         let digest = checkpoint::restore(&replay, path)?;
@@ -192,22 +180,7 @@ fn serve(
             .await
             .with_context(|| format!("binding {}", cfg.addr))?;
         let addr = listener.local_addr()?;
-        // Its connections and a reserve within RLIMIT_NOFILE (raised to its hard limit).
-        let mut security = security.clone();
-        let nofile = tgpo_proto::listen::raise_nofile();
-        tgpo_proto::listen::fit_descriptors(&mut security, 0, tgpo_proto::listen::FD_RESERVE, nofile)
-            .map_err(|e| anyhow::anyhow!("replay {addr}: {e}"))?;
-        let mut sec = tgpo_proto::net::ServerSecurity::new(&security, addr, insecure)
-            .map_err(|e| anyhow::anyhow!("replay {addr}: {e}"))?;
-        // Actor credentials are checked with the key the learner derives from the admin token
-        // (docs/SECURITY.md "Identity"); without one, inserts are bound to no actor here.
-        match sec.guard.shared_identity() {
-            Some(key) => sec.guard = sec.guard.clone().with_identity(key),
-            None if sec.guard.requires_token() => warn!(
-                "no admin token: inserts are not checked against actor credentials (set security.admin_token_file)"
-            ),
-            None => {}
-        }
+        let sec = server_security(security, addr, insecure)?;
         // One line on stdout for scripts and tests: where to connect.
         println!(
             "replay listening on {addr} (shm service {:?}, {}, token {})",
@@ -217,20 +190,7 @@ fn serve(
         );
         info!(%addr, shm, capacity = cfg.capacity, "serving");
         if let (Some(path), true) = (cfg.checkpoint.clone(), cfg.checkpoint_every_s > 0.0) {
-            let (replay, every) = (replay.clone(), Duration::from_secs_f64(cfg.checkpoint_every_s));
-            tokio::spawn(async move {
-                let mut tick = tokio::time::interval(every);
-                tick.tick().await;
-                loop {
-                    tick.tick().await;
-                    let (r, p) = (replay.clone(), path.clone());
-                    match tokio::task::spawn_blocking(move || checkpoint::save(&r, &p)).await {
-                        Ok(Ok(i)) => info!(bytes = i.bytes, seconds = i.seconds, "checkpoint"),
-                        Ok(Err(e)) => warn!("checkpoint failed: {e}"),
-                        Err(e) => warn!("checkpoint task: {e}"),
-                    }
-                }
-            });
+            spawn_checkpoints(replay.clone(), path, Duration::from_secs_f64(cfg.checkpoint_every_s));
         }
         let server = grpc::serve(replay.clone(), sec, listener, cancel.clone().cancelled_owned());
         tokio::select! {
@@ -256,6 +216,54 @@ fn serve(
         info!(path = %path.display(), bytes = i.bytes, "final checkpoint");
     }
     Ok(())
+}
+
+fn lock_checkpoint(p: &std::path::Path) -> anyhow::Result<tgpo_proto::fsx::ExclusiveLock> {
+    let what = format!("replay checkpoint {}", p.display());
+    tgpo_proto::fsx::ExclusiveLock::take(&tgpo_proto::fsx::ExclusiveLock::beside(p), &what, "another replay")
+        .map_err(anyhow::Error::msg)
+}
+
+/// The server's security: its connections and a reserve within RLIMIT_NOFILE (raised to its
+/// hard limit), tokens and TLS, and the identity key actor credentials are checked with.
+fn server_security(
+    security: &tgpo_proto::config::SecurityConfig,
+    addr: std::net::SocketAddr,
+    insecure: bool,
+) -> anyhow::Result<tgpo_proto::net::ServerSecurity> {
+    let mut security = security.clone();
+    let nofile = tgpo_proto::listen::raise_nofile();
+    tgpo_proto::listen::fit_descriptors(&mut security, 0, tgpo_proto::listen::FD_RESERVE, nofile)
+        .map_err(|e| anyhow::anyhow!("replay {addr}: {e}"))?;
+    let mut sec = tgpo_proto::net::ServerSecurity::new(&security, addr, insecure)
+        .map_err(|e| anyhow::anyhow!("replay {addr}: {e}"))?;
+    // Actor credentials are checked with the key the learner derives from the admin token
+    // (docs/SECURITY.md "Identity"); without one, inserts are bound to no actor here.
+    match sec.guard.shared_identity() {
+        Some(key) => sec.guard = sec.guard.clone().with_identity(key),
+        None if sec.guard.requires_token() => warn!(
+            "no admin token: inserts are not checked against actor credentials (set security.admin_token_file)"
+        ),
+        None => {}
+    }
+    Ok(sec)
+}
+
+/// A checkpoint of the tables every `every`, off the async threads.
+fn spawn_checkpoints(replay: Arc<Replay>, path: std::path::PathBuf, every: Duration) {
+    tokio::spawn(async move {
+        let mut tick = tokio::time::interval(every);
+        tick.tick().await;
+        loop {
+            tick.tick().await;
+            let (r, p) = (replay.clone(), path.clone());
+            match tokio::task::spawn_blocking(move || checkpoint::save(&r, &p)).await {
+                Ok(Ok(i)) => info!(bytes = i.bytes, seconds = i.seconds, "checkpoint"),
+                Ok(Err(e)) => warn!("checkpoint failed: {e}"),
+                Err(e) => warn!("checkpoint task: {e}"),
+            }
+        }
+    });
 }
 
 /// How long open connections may finish after SIGINT/SIGTERM.

@@ -263,18 +263,22 @@ impl Bound {
     }
 }
 
-/// Takes the run folder's lock, then checks and sets up everything (the agent, resumed or
-/// fresh; the learner's addresses and security; the replay side) before the first write into
-/// the folder: a start that fails leaves the folder as it was.
-fn set_up(o: &RunOptions, cancel: CancellationToken) -> anyhow::Result<Setup> {
-    let RunConfig { text, mut cfg } = RunConfig::load(o)?;
-    // Every listener's connections, and a reserve, within RLIMIT_NOFILE (raised to its hard limit).
+/// Every listener's connections, and a reserve, within RLIMIT_NOFILE (raised to its hard limit).
+fn fit_descriptors(o: &RunOptions, cfg: &mut Config) -> anyhow::Result<()> {
     let http =
         [(&cfg.training.web_addr, web::CONNECTIONS), (&cfg.training.metrics_addr, metrics::CONNECTIONS)];
     let http: usize = http.iter().filter(|(a, _)| !a.is_empty()).map(|(_, n)| n).sum();
     let reserve = tgpo_proto::listen::FD_RESERVE + 8 * o.local_actors;
     tgpo_proto::listen::fit_descriptors(&mut cfg.security, http, reserve, tgpo_proto::listen::raise_nofile())
-        .map_err(|e| anyhow::anyhow!("{}: {e}", o.config.display()))?;
+        .map_err(|e| anyhow::anyhow!("{}: {e}", o.config.display()))
+}
+
+/// Takes the run folder's lock, then checks and sets up everything (the agent, resumed or
+/// fresh; the learner's addresses and security; the replay side) before the first write into
+/// the folder: a start that fails leaves the folder as it was.
+fn set_up(o: &RunOptions, cancel: CancellationToken) -> anyhow::Result<Setup> {
+    let RunConfig { text, mut cfg } = RunConfig::load(o)?;
+    fit_descriptors(o, &mut cfg)?;
     let t = &cfg.training;
     let root = o.run_dir.clone().unwrap_or_else(|| RunPaths::default_for(&o.config, t.seed));
     let lock = RunLock::take(&root)?;
