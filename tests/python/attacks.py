@@ -72,6 +72,19 @@ def fake_episodes(peer, reports=40, per_report=4096):
             "unbacked": s.episodes_unbacked}
 
 
+def bad_values(peer):
+    """Reports whose figures no episode can have: each refused, naming the field."""
+    h = peer.hello()
+    ep = lambda **kw: peer.pb.EpisodeReport(steps=120, take_off_steps=60, flight_landing_steps=60, **kw)
+    return {
+        "z_i_inf": code(lambda: peer.report(h.actor_id, [ep(z_i=float("inf"))])),
+        "x_i_nan": code(lambda: peer.report(h.actor_id, [ep(x_i=float("nan"))])),
+        "return_minus_inf": code(lambda: peer.report(h.actor_id, [ep(return_take_off=float("-inf"))])),
+        "env_steps_max": code(lambda: peer.report(h.actor_id, env_steps=2**64 - 1)),
+        "mean_z_i": peer.status().mean_z_i,
+    }
+
+
 def impersonation(peer):
     """Speaking as another actor: its id under our credential, no credential, a forged one."""
     victim = peer.hello().actor_id
@@ -136,6 +149,7 @@ def main():
     peer = Peer(addr, os.environ["TGPO_TOKEN"])
     out = {
         "fake_episodes": fake_episodes(peer),
+        "bad_values": bad_values(peer),
         "impersonation": impersonation(peer),
         "insert_as_other": insert_as_other(peer),
         "forged_scores": forged_scores(peer, os.environ["TGPO_EVALUATOR_TOKEN"]),

@@ -53,6 +53,12 @@ fn attacks_with_the_cluster_token_are_refused_and_move_nothing() {
     let f = &v["fake_episodes"];
     assert_eq!((f["episodes"].as_u64(), f["pending"].as_u64()), (Some(0), Some(4096)), "{v}");
     assert!(learner.child.try_wait().unwrap().is_none(), "the run did not end");
+    // Non-finite figures and a wrapping step count (they hung the figure thread and the exit).
+    let b = &v["bad_values"];
+    for k in ["z_i_inf", "x_i_nan", "return_minus_inf", "env_steps_max"] {
+        assert_eq!(b[k], "INVALID_ARGUMENT", "{k}: {v}");
+    }
+    assert!(b["mean_z_i"].as_f64().is_some_and(f64::is_finite), "{v}");
     let i = &v["impersonation"];
     assert_eq!(i["other_id"], "PERMISSION_DENIED", "{v}");
     assert_eq!(i["no_credential"], "UNAUTHENTICATED", "{v}");

@@ -145,9 +145,21 @@ fn watch_policy_streams_are_bounded_per_address_and_a_dropped_one_gives_its_plac
     let l = start_learner(dir.path(), "max_watch_streams_per_ip = 2\n");
     let rt = rt();
     rt.block_on(async {
+        // Streams are watched as a registered actor (its credential from Hello).
         let ch = net::connect(&l.url, &ClientCreds::none()).await.unwrap();
-        let req =
-            || pb::WatchPolicyRequest { actor_id: 1, have_version: u64::MAX, have_incarnation: u32::MAX };
+        let hello = pb::HelloRequest {
+            layout: Some(tgpo_proto::layout()),
+            hostname: "t".into(),
+            ..Default::default()
+        };
+        let h = LearnerClient::new(ch).hello(hello).await.unwrap().into_inner();
+        let creds = ClientCreds::none().with_actor(&h.actor_credential);
+        let ch = net::connect(&l.url, &creds).await.unwrap();
+        let req = || pb::WatchPolicyRequest {
+            actor_id: h.actor_id,
+            have_version: u64::MAX,
+            have_incarnation: u32::MAX,
+        };
         let mut c = LearnerClient::new(ch);
         let a = c.watch_policy(req()).await.unwrap();
         let _b = c.watch_policy(req()).await.unwrap();

@@ -137,7 +137,11 @@ fn tokens_refuse_strangers_and_admin_calls_while_the_cluster_inserts() {
     let (_replay, addr) = start_replay(&cfg, &env, &[], &dir.path().join("replay.log"));
     let url = format!("http://{addr}");
     let rt = rt();
-    let legit = Inserter::start(&rt, &url, creds(Some(TOKEN)), 1);
+    // With an admin token the replay checks inserts against actor credentials issued under the
+    // key derived from it (docs/SECURITY.md "Identity"): the legitimate actor has one.
+    let key = tgpo_proto::identity::IdentityKey::derived_from(ADMIN);
+    let own = key.issue(7, 1, tgpo_proto::identity::ActorRole::Train);
+    let legit = Inserter::start(&rt, &url, creds(Some(TOKEN)).with_actor(&own), 1);
     tgpo_tests::wait_until("the first acknowledgements", Duration::from_secs(20), || {
         legit.acked.load(Ordering::Relaxed) > 0
     });
