@@ -81,7 +81,7 @@ def bad_values(peer):
         "x_i_nan": code(lambda: peer.report(h.actor_id, [ep(x_i=float("nan"))])),
         "return_minus_inf": code(lambda: peer.report(h.actor_id, [ep(return_take_off=float("-inf"))])),
         "env_steps_max": code(lambda: peer.report(h.actor_id, env_steps=2**64 - 1)),
-        "mean_z_i": peer.status().mean_z_i,
+        "mean_z_i": peer.status().jumps.mean_z_i,
     }
 
 

@@ -263,6 +263,9 @@ impl Bound {
     }
 }
 
+/// How long the end of a run waits for the figure thread's last drawing.
+const PROGRESS_GRACE: Duration = Duration::from_secs(20);
+
 /// Every listener's connections, and a reserve, within RLIMIT_NOFILE (raised to its hard limit).
 fn fit_descriptors(o: &RunOptions, cfg: &mut Config) -> anyhow::Result<()> {
     let http =
@@ -440,7 +443,17 @@ pub fn run(o: RunOptions, cancel: CancellationToken) -> anyhow::Result<()> {
     let result = trainer.run(&|a: &mut Agent| checkpoint_all(a, &shared, &run_dir, tables.as_ref(), keep));
     finish(&mut trainer, &mut replay, &actors, &run_dir, keep)?;
     result?;
-    let _ = progress.join();
+    // The figure thread draws once more, then ends; a stuck one (a figure that never finishes)
+    // must not keep the learner from exiting: its work is only figures, redrawn by `learner plot`.
+    let deadline = Instant::now() + PROGRESS_GRACE;
+    while !progress.is_finished() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    if progress.is_finished() {
+        let _ = progress.join();
+    } else {
+        warn!("the figure thread is still drawing {PROGRESS_GRACE:?} after the end; exiting without it");
+    }
     servers.stop_serving.cancel();
     let _ = rt.block_on(async { tokio::time::timeout(Duration::from_secs(3), servers.grpc).await });
     let c = shared.counters();
