@@ -51,6 +51,7 @@ services:
       - ${TGPO_SECRETS:-./secrets}/replay.pem:/secrets/self.pem:ro
       - ${TGPO_SECRETS:-./secrets}/replay.key:/secrets/self.key:ro
       - ${TGPO_SECRETS:-./secrets}/admin-token:/secrets/admin-token:ro
+      - ${TGPO_SECRETS:-./secrets}/evaluator-token:/secrets/evaluator-token:ro
     healthcheck:
       test: [CMD, replay, health, --addr, "https://127.0.0.1:50052"]
       interval: 5s
@@ -70,6 +71,7 @@ services:
       - ${TGPO_SECRETS:-./secrets}/learner.pem:/secrets/self.pem:ro
       - ${TGPO_SECRETS:-./secrets}/learner.key:/secrets/self.key:ro
       - ${TGPO_SECRETS:-./secrets}/admin-token:/secrets/admin-token:ro
+      - ${TGPO_SECRETS:-./secrets}/evaluator-token:/secrets/evaluator-token:ro
     ports:
       - "${TGPO_LEARNER_PORT:-127.0.0.1:50051}:50051"
       - "${TGPO_METRICS_PORT:-127.0.0.1:9091}:9091"
@@ -115,7 +117,8 @@ services:
     command: [actor, --learner-addr, "https://learner:50051", --evaluator]
     volumes:
       - ${TGPO_SECRETS:-./secrets}/ca.pem:/secrets/ca.pem:ro
-      - ${TGPO_SECRETS:-./secrets}/token:/secrets/token:ro
+      # Its token is the evaluator token: only it registers evaluators and reports validations.
+      - ${TGPO_SECRETS:-./secrets}/evaluator-token:/secrets/token:ro
       - ${TGPO_SECRETS:-./secrets}/evaluator.pem:/secrets/self.pem:ro
       - ${TGPO_SECRETS:-./secrets}/evaluator.key:/secrets/self.key:ro
     depends_on:

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Makes a cluster's credentials in DIR (default deploy/secrets): a CA, one certificate per
 # service name signed by it (server and client use, so the same file serves mutual TLS), and
-# the cluster and admin tokens (32 random bytes, hex). Existing files are kept: run it again
+# the cluster, admin and evaluator tokens (32 random bytes, hex). Existing files are kept: run it again
 # to add names. Needs openssl.
 #
 #   deploy/make-certs.sh [DIR] [NAME...]     default names: replay learner actor evaluator
@@ -41,7 +41,7 @@ EOF
   echo "made certificate: $dir/$n.pem ($n, localhost, 127.0.0.1)"
 done
 
-for t in token admin-token; do
+for t in token admin-token evaluator-token; do
   if [ ! -s "$t" ]; then
     openssl rand -hex 32 > "$t"
     echo "made $t: $dir/$t"
@@ -50,4 +50,4 @@ done
 # Containers run as other users: the certificates are world-readable, keys and tokens stay
 # 0600 but readable by the group the compose file gives (see deploy/compose.yaml).
 chmod 0644 ca.pem ./*.pem
-chmod 0640 ./*.key token admin-token
+chmod 0640 ./*.key token admin-token evaluator-token
