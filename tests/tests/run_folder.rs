@@ -74,6 +74,11 @@ fn a_start_that_fails_before_serving_leaves_the_folder_as_it_was() {
     assert!(!ok && err.contains("binding [training] addr"), "{err}");
     let (ok, err) = learner(&run_args(&cfg, &run), &[("TGPO_TOKEN", "short")]);
     assert!(!ok && err.contains("token"), "{err}");
+    // A dashboard off loopback without --insecure (bound only after the servers start).
+    let mut a = run_args(&cfg, &run);
+    a.extend(["--web-addr", "0.0.0.0:0"]);
+    let (ok, err) = learner(&a, &[]);
+    assert!(!ok && err.contains("training.web_addr"), "{err}");
     assert_eq!(RunPaths::new(&run).first_entry(), None, "nothing written");
 }
 

@@ -451,7 +451,12 @@ fn the_learner_checks_tokens_report_rates_and_admin_stop_over_tls() {
     for _ in 0..20 {
         let r = pb::ReportRequest {
             actor_id: h.actor_id,
-            episodes: vec![Default::default()],
+            episodes: vec![pb::EpisodeReport {
+                steps: 2,
+                take_off_steps: 1,
+                flight_landing_steps: 1,
+                ..Default::default()
+            }],
             ..Default::default()
         };
         if let Err(s) = rt.block_on(as_actor.report(r)) {

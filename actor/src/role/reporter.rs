@@ -89,6 +89,17 @@ impl Reporter {
                     Err(s) if s.code() == tonic::Code::InvalidArgument => {
                         warn!("report refused, its {} episodes dropped: {}", req.episodes.len(), s.message());
                     }
+                    // Refused for its credentials (a learner restarted with another identity key,
+                    // or a new run id): no retry can help; the actor stops, to register anew.
+                    Err(s)
+                        if matches!(
+                            s.code(),
+                            tonic::Code::Unauthenticated | tonic::Code::PermissionDenied
+                        ) =>
+                    {
+                        warn!("report refused for this actor's credentials, stopping: {}", s.message());
+                        sp.store(true, Ordering::Release);
+                    }
                     Err(s) => {
                         every = (every * 2).clamp(Duration::from_secs(1), Duration::from_secs(8));
                         warn!("report: {} (next try in {every:?})", s.message());

@@ -29,6 +29,8 @@ pub(crate) struct LearnerGrpc {
     pub(crate) best: Option<Arc<std::sync::Mutex<Best>>>,
     /// The largest message accepted (`replay.max_message_bytes`).
     pub(crate) max_message_bytes: usize,
+    /// The longest episode (`task.max_steps`): no reported episode has more steps.
+    pub(crate) max_steps: u32,
 }
 
 /// The longest hostname, host id or transport name accepted (a DNS name is at most 253).
@@ -51,9 +53,11 @@ fn check_name(field: &str, v: &str) -> Result<(), Status> {
 /// The most control steps one report may add (an actor reports twice a second).
 pub(crate) const MAX_ENV_STEPS_PER_REPORT: u64 = 1 << 32;
 
-/// A report's figures must be ones an episode can have: every float finite, bounded counts.
-/// A bad one is refused whole (INVALID_ARGUMENT naming the field), nothing of it counted.
-pub(crate) fn check_report(r: &pb::ReportRequest) -> Result<(), Status> {
+/// A report's figures must be ones an episode can have: every float finite, bounded counts,
+/// 1 to `max_steps` steps that its phases' steps add up to (its stored transitions back it,
+/// docs/SECURITY.md "Identity"). A bad one is refused whole (INVALID_ARGUMENT naming the
+/// field), nothing of it counted.
+pub(crate) fn check_report(r: &pb::ReportRequest, max_steps: u32) -> Result<(), Status> {
     if r.episodes.len() > MAX_EPISODES_PER_REPORT {
         return Err(Status::invalid_argument(format!(
             "episodes: {} in one report, at most {MAX_EPISODES_PER_REPORT}",
@@ -67,6 +71,18 @@ pub(crate) fn check_report(r: &pb::ReportRequest) -> Result<(), Status> {
         )));
     }
     for (i, e) in r.episodes.iter().enumerate() {
+        if !(1..=max_steps).contains(&e.steps) {
+            return Err(Status::invalid_argument(format!(
+                "episodes[{i}].steps: {} is not in 1..={max_steps} (task.max_steps)",
+                e.steps
+            )));
+        }
+        if e.take_off_steps as u64 + e.flight_landing_steps as u64 != e.steps as u64 {
+            return Err(Status::invalid_argument(format!(
+                "episodes[{i}]: take_off_steps {} + flight_landing_steps {} is not steps {}",
+                e.take_off_steps, e.flight_landing_steps, e.steps
+            )));
+        }
         let floats = [
             ("x_i", e.x_i),
             ("z_i", e.z_i),
@@ -291,7 +307,7 @@ impl LearnerApi for LearnerGrpc {
         self.check_actor(who, "actor_id", r.actor_id, r.evaluator)?;
         check_name("hostname", &r.hostname)?;
         check_name("transport", &r.transport)?;
-        check_report(&r)?;
+        check_report(&r, self.max_steps)?;
         self.shared.report(&r).map_err(Status::resource_exhausted)?;
         Ok(Response::new(pb::ReportReply {
             latest_version: self.shared.policy.version(),
@@ -427,20 +443,35 @@ mod tests {
     use super::*;
 
     fn report(e: pb::EpisodeReport) -> pb::ReportRequest {
-        pb::ReportRequest { episodes: vec![Default::default(), e], env_steps: 300, ..Default::default() }
+        let ok = episode(pb::EpisodeReport::default());
+        pb::ReportRequest { episodes: vec![ok, episode(e)], env_steps: 300, ..Default::default() }
+    }
+
+    /// An episode of 120 steps, 60 in each phase.
+    fn episode(e: pb::EpisodeReport) -> pb::EpisodeReport {
+        pb::EpisodeReport { steps: 120, take_off_steps: 60, flight_landing_steps: 60, ..e }
     }
 
     #[test]
     fn a_report_with_a_non_finite_figure_or_too_many_steps_is_refused_naming_it() {
-        assert!(check_report(&report(pb::EpisodeReport { z_i: 0.4, ..Default::default() })).is_ok());
-        let e = check_report(&report(pb::EpisodeReport { z_i: f32::INFINITY, ..Default::default() }))
-            .unwrap_err();
+        let check = |r: &pb::ReportRequest| check_report(r, 150);
+        assert!(check(&report(pb::EpisodeReport { z_i: 0.4, ..Default::default() })).is_ok());
+        let e = check(&report(pb::EpisodeReport { z_i: f32::INFINITY, ..Default::default() })).unwrap_err();
         assert_eq!(e.code(), tonic::Code::InvalidArgument);
         assert_eq!(e.message(), "episodes[1].z_i: not finite (inf)");
-        let e = check_report(&report(pb::EpisodeReport { return_take_off: f32::NAN, ..Default::default() }))
+        let e = check(&report(pb::EpisodeReport { return_take_off: f32::NAN, ..Default::default() }))
             .unwrap_err();
         assert!(e.message().starts_with("episodes[1].return_take_off"), "{}", e.message());
+        // Episodes must be ones the transitions can back: 1..=task.max_steps steps, split
+        // between the phases.
+        let mut r = report(Default::default());
+        r.episodes[1].steps = 151;
+        assert!(check(&r).unwrap_err().message().starts_with("episodes[1].steps: 151"));
+        r.episodes[1] = pb::EpisodeReport::default();
+        assert!(check(&r).unwrap_err().message().starts_with("episodes[1].steps: 0"));
+        r.episodes[1] = pb::EpisodeReport { take_off_steps: 1, ..episode(Default::default()) };
+        assert!(check(&r).unwrap_err().message().contains("is not steps 120"));
         let many = pb::ReportRequest { env_steps: u64::MAX, ..Default::default() };
-        assert!(check_report(&many).unwrap_err().message().starts_with("env_steps:"));
+        assert!(check(&many).unwrap_err().message().starts_with("env_steps:"));
     }
 }

@@ -259,6 +259,13 @@ impl Bound {
                 Some(l)
             }
         };
+        // The dashboard binds later (an address in use only turns it off), but its loopback
+        // rule is checked now, before anything is written.
+        use std::net::ToSocketAddrs;
+        for a in t.web_addr.to_socket_addrs().into_iter().flatten() {
+            tgpo_proto::net::ServerSecurity::check_http_addr("training.web_addr", a, insecure)
+                .map_err(anyhow::Error::msg)?;
+        }
         Ok(Self { listener, metrics, sec })
     }
 }
@@ -313,8 +320,8 @@ fn set_up(o: &RunOptions, cancel: CancellationToken) -> anyhow::Result<Setup> {
         .ok();
     // The first writes: the folder's config, logs and run.json.
     let run_dir = Arc::new(RunDir::open(lock, &text, &LastUpdate::header())?);
-    ids.record()?;
     run_key.record(&run_dir.paths)?;
+    ids.record()?;
     let identity = RunIdentity {
         config_text: text,
         host_id: tgpo_proto::host::host_id(),
@@ -385,6 +392,7 @@ fn start_servers(s: &mut Setup) -> anyhow::Result<Servers> {
         replay_status,
         best: validating.then(|| best.clone()),
         max_message_bytes: cfg.replay.max_message_bytes,
+        max_steps: u32::try_from(cfg.task.max_steps).unwrap_or(u32::MAX),
     };
     let stop_serving = CancellationToken::new();
     let listener = s.listener.take().context("the learner's address is served once")?;

@@ -86,6 +86,11 @@ impl TokenBucket {
 
 /// Episodes an actor may have waiting for their transitions; beyond it the oldest are given up.
 pub(crate) const MAX_PENDING_EPISODES: usize = 4096;
+/// Episodes waiting over all actors (each ~100 bytes): beyond it a report's new ones are
+/// given up on at once.
+pub(crate) const MAX_PENDING_TOTAL: usize = 1 << 18;
+/// Addresses whose registration budgets are tracked at once.
+const MAX_HELLO_ADDRESSES: usize = 65_536;
 
 /// An actor's claims against its stored transitions (docs/SECURITY.md "Identity"): an episode
 /// counts once the replay has stored as many of the actor's transitions as it took steps
@@ -118,12 +123,14 @@ fn steps_of(e: &pb::EpisodeReport) -> u64 {
 impl Backing {
     /// Adds a report's claims; returns what now counts and how many waiting episodes were
     /// given up on (over [`MAX_PENDING_EPISODES`]).
-    fn credit(&mut self, r: &pb::ReportRequest, stored_now: u64) -> (Credited, u64) {
+    /// `room`: how many more may wait over all actors ([`MAX_PENDING_TOTAL`]).
+    fn credit(&mut self, r: &pb::ReportRequest, stored_now: u64, room: usize) -> (Credited, u64) {
         let grew = if stored_now >= self.last_stored { stored_now - self.last_stored } else { stored_now };
         self.last_stored = stored_now;
         self.stored = self.stored.saturating_add(grew);
-        self.pending.extend(r.episodes.iter().cloned());
-        let mut given_up = 0;
+        let taken = r.episodes.len().min(room);
+        self.pending.extend(r.episodes[..taken].iter().cloned());
+        let mut given_up = (r.episodes.len() - taken) as u64;
         while self.pending.len() > MAX_PENDING_EPISODES {
             self.pending.pop_front();
             given_up += 1;
@@ -185,7 +192,9 @@ pub(crate) struct ActorRegistry {
     reports_per_s: f64,
     hellos_per_s: f64,
     hellos_refused: AtomicU64,
-    /// Episodes given up on for want of stored transitions.
+    /// Episodes waiting over all actors (changed under the `actors` lock), and those given up
+    /// on for want of stored transitions.
+    waiting: std::sync::atomic::AtomicUsize,
     unbacked: AtomicU64,
     /// Actors dropped to keep within `max_actors`; reports refused for their rate; actors
     /// dropped after a heartbeat timeout.
@@ -203,6 +212,7 @@ impl ActorRegistry {
             reports_per_s: limits.reports_per_s,
             hellos_per_s: limits.hellos_per_s,
             hellos_refused: AtomicU64::new(0),
+            waiting: Default::default(),
             unbacked: AtomicU64::new(0),
             evicted: AtomicU64::new(0),
             refused: AtomicU64::new(0),
@@ -216,10 +226,13 @@ impl ActorRegistry {
         let (rate, burst) = (self.hellos_per_s, (4.0 * self.hellos_per_s).max(64.0));
         let ip = ip.unwrap_or(std::net::IpAddr::V4(std::net::Ipv4Addr::UNSPECIFIED));
         let mut hellos = lock(&self.hellos);
-        if hellos.len() >= 65_536 {
+        if hellos.len() >= MAX_HELLO_ADDRESSES && !hellos.contains_key(&ip) {
             hellos.retain(|_, b| !b.full(rate, burst));
         }
-        let ok = hellos.entry(ip).or_default().spend(rate, burst);
+        // As many addresses registering at once as the table holds: new ones wait (bounded
+        // memory, whatever number of addresses a peer has).
+        let ok = (hellos.len() < MAX_HELLO_ADDRESSES || hellos.contains_key(&ip))
+            && hellos.entry(ip).or_default().spend(rate, burst);
         if !ok {
             self.hellos_refused.fetch_add(1, Ordering::Relaxed);
         }
@@ -231,7 +244,9 @@ impl ActorRegistry {
     pub(crate) fn add(&self, id: u32, entry: ActorEntry) {
         let mut actors = lock(&self.actors);
         self.evict_for_one(&mut actors);
-        actors.insert(id, entry);
+        if let Some(old) = actors.insert(id, entry) {
+            self.give_up(old.backing.pending.len());
+        }
     }
 
     fn evict_for_one(&self, actors: &mut HashMap<u32, ActorEntry>) {
@@ -241,7 +256,7 @@ impl ActorRegistry {
                 return;
             };
             if let Some(a) = actors.remove(&oldest) {
-                self.unbacked.fetch_add(a.backing.pending.len() as u64, Ordering::Relaxed);
+                self.give_up(a.backing.pending.len());
             }
             self.evicted.fetch_add(1, Ordering::Relaxed);
         }
@@ -261,10 +276,14 @@ impl ActorRegistry {
             tracing::info!(actor_id = r.actor_id, host = %r.hostname, pid = r.pid, "actor back (lost, or registered with an earlier start)");
             self.evict_for_one(&mut actors);
         }
+        // An actor back after it was dropped (silent, evicted) or from an earlier start of
+        // this learner: the transitions stored before now backed what it claimed then, so its
+        // new claims count against those stored from now on only.
         let a = actors.entry(r.actor_id).or_insert_with(|| ActorEntry {
             hostname: r.hostname.clone(),
             pid: r.pid,
             role: if r.evaluator { Role::Evaluate } else { Role::Train },
+            backing: Backing { last_stored: stored, ..Default::default() },
             ..Default::default()
         });
         if !a.reports.spend(self.reports_per_s, (4.0 * self.reports_per_s).max(2.0)) {
@@ -274,15 +293,24 @@ impl ActorRegistry {
                 r.actor_id, self.reports_per_s
             ));
         }
-        let (credited, given_up) = a.backing.credit(r, stored);
+        let (waiting, before) = (self.waiting.load(Ordering::Relaxed), a.backing.pending.len());
+        let (credited, given_up) = a.backing.credit(r, stored, MAX_PENDING_TOTAL.saturating_sub(waiting));
+        // Changed only under the `actors` lock: the total stays exact.
+        self.waiting.store(waiting + a.backing.pending.len() - before, Ordering::Relaxed);
         self.unbacked.fetch_add(given_up, Ordering::Relaxed);
         a.heard(r, &credited, stopping);
         Ok(credited)
     }
 
+    /// A dropped actor's waiting episodes (under the `actors` lock).
+    fn give_up(&self, n: usize) {
+        self.waiting.fetch_sub(n, Ordering::Relaxed);
+        self.unbacked.fetch_add(n as u64, Ordering::Relaxed);
+    }
+
     /// Episodes waiting for their transitions, over all actors; and those given up on.
     pub(crate) fn episodes_pending(&self) -> u64 {
-        lock(&self.actors).values().map(|a| a.backing.pending.len() as u64).sum()
+        self.waiting.load(Ordering::Relaxed) as u64
     }
 
     pub(crate) fn episodes_unbacked(&self) -> u64 {
@@ -302,7 +330,7 @@ impl ActorRegistry {
             let silent = a.last_heartbeat.is_none_or(|t| t.elapsed().as_secs_f64() > timeout);
             if silent {
                 tracing::warn!(actor_id = id, host = %a.hostname, pid = a.pid, "no report for {timeout} s: actor counted lost");
-                self.unbacked.fetch_add(a.backing.pending.len() as u64, Ordering::Relaxed);
+                self.give_up(a.backing.pending.len());
             }
             !silent
         });
@@ -371,6 +399,7 @@ mod tests {
     #[test]
     fn reports_beyond_the_budget_are_refused_and_counted() {
         let r = registry(8, 1.0);
+        r.add(3, ActorEntry::default());
         let report =
             pb::ReportRequest { actor_id: 3, episodes: vec![Default::default()], ..Default::default() };
         // A burst of 4 s worth, then refusals.
@@ -398,6 +427,7 @@ mod tests {
     #[test]
     fn episodes_count_only_as_far_as_stored_transitions_back_them() {
         let r = registry(8, 100.0);
+        r.add(1, ActorEntry::default());
         let claim = |episodes: Vec<pb::EpisodeReport>, env_steps: u64| pb::ReportRequest {
             actor_id: 1,
             episodes,
@@ -419,6 +449,18 @@ mod tests {
         assert_eq!(r.episodes_pending() as usize, MAX_PENDING_EPISODES);
         assert_eq!(r.episodes_unbacked() as usize, 4094 - 8 - 3 + 4096 - MAX_PENDING_EPISODES);
         assert_eq!(r.statuses(0, 0, 1)[0].episodes, 13);
+    }
+
+    #[test]
+    fn an_actor_back_after_it_was_dropped_counts_against_transitions_stored_since() {
+        let r = registry(1, 100.0);
+        r.add(1, ActorEntry::default());
+        let claim = pb::ReportRequest { actor_id: 1, episodes: vec![episode(100)], ..Default::default() };
+        assert_eq!(r.report(&claim, false, 100).unwrap().episodes.len(), 1);
+        // Evicted for another; back with the same 100 stored: they backed its first claim.
+        r.add(2, ActorEntry::default());
+        assert_eq!(r.report(&claim, false, 100).unwrap().episodes.len(), 0);
+        assert_eq!(r.report(&claim, false, 200).unwrap().episodes.len(), 1);
     }
 
     #[test]

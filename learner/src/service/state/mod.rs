@@ -326,7 +326,7 @@ pub(crate) struct Shared {
     pub(crate) auth: Arc<tgpo_proto::auth::Refusals>,
     /// Transitions the replay has stored from an actor (what its episodes are counted against).
     stored: StoredFn,
-    /// Validation reports refused (out of range, or not agreed by the quorum).
+    /// Validation reports refused: out of range (claims waiting for the quorum are not).
     validations_refused: AtomicU64,
     /// The run folder's log lines that could not be written (`RunDir::failures`).
     pub(crate) log_writes: Arc<WriteFailures>,
