@@ -165,8 +165,12 @@ fn a_partitioned_actor_buffers_never_hangs_and_reconnects() {
         })
     });
     eprintln!("partition healed → far actor delivering: {:.1} s", healed.elapsed().as_secs_f64());
+    // Back after its heartbeat timeout, the actor is a new entry: the episodes it reports count
+    // as its transitions stored from now on back them (docs/SECURITY.md "Identity").
+    wait_until("the far actor's episodes counted again", Duration::from_secs(60), || {
+        far_of(&c.status()).is_some_and(|a| a.episodes > 8)
+    });
     let a = far_of(&c.status()).unwrap();
-    assert!(a.episodes > before.episodes + 8, "it went on acting during the partition: {a:?} {before:?}");
     assert!(a.acting_version > before.acting_version, "new weights after the partition: {a:?}");
     assert!(far.child.try_wait().unwrap().is_none() && near.child.try_wait().unwrap().is_none());
     learner.signal("-TERM");

@@ -9,13 +9,11 @@ use std::time::Duration;
 use tgpo_proto::run_paths::RunPaths;
 use tgpo_tests::{bin, run_args, start_learner, write_config, Client};
 
+/// The learner with `args` (no dashboard unless they name one): whether it succeeded, its log.
 fn learner(args: &[&str], env: &[(&str, &str)]) -> (bool, String) {
-    let out: Output = Command::new(bin("learner"))
-        .args(args)
-        .args(["--web-addr", ""])
-        .envs(env.iter().copied())
-        .output()
-        .unwrap();
+    let web: &[&str] = if args.contains(&"--web-addr") { &[] } else { &["--web-addr", ""] };
+    let out: Output =
+        Command::new(bin("learner")).args(args).args(web).envs(env.iter().copied()).output().unwrap();
     (out.status.success(), String::from_utf8_lossy(&out.stderr).into_owned())
 }
 
