@@ -210,15 +210,17 @@ fn a_validation_adds_jumps_in_drawn_worlds_after_the_nominal_ones() {
     cfg.training.validate_jumps = 3;
     cfg.training.validate_perturbed_jumps = 0;
     let nominal = tgpo_actor::role::evaluator::validate(&policies, &cfg).unwrap();
-    assert_eq!(nominal.jumps.len(), 3, "no perturbed jumps unless asked");
+    assert!(nominal.drawn.is_none(), "no perturbed jumps unless asked");
+    assert_eq!(nominal.all().jumps.len(), 3);
     // Half the motor in every drawn world: those jumps fall short of the nominal ones.
     cfg.training.validate_perturbed_jumps = 3;
     cfg.perturb.motor_strength = [0.5, 0.5];
-    let r = tgpo_actor::role::evaluator::validate(&policies, &cfg).unwrap();
+    let v = tgpo_actor::role::evaluator::validate(&policies, &cfg).unwrap();
+    let r = v.all();
     let seeds: Vec<u64> = r.jumps.iter().map(|j| j.seed).collect();
-    let v = cfg.training.validate_seed;
-    assert_eq!(seeds, (v..v + 6).collect::<Vec<_>>());
-    for (a, b) in nominal.jumps.iter().zip(&r.jumps) {
+    let first = cfg.training.validate_seed;
+    assert_eq!(seeds, (first..first + 6).collect::<Vec<_>>());
+    for (a, b) in nominal.nominal.jumps.iter().zip(&r.jumps) {
         assert_eq!((a.displacement_m, a.height_m), (b.displacement_m, b.height_m), "nominal jumps unchanged");
     }
     let mean_h = |js: &[tgpo_actor::tools::eval::JumpRecord]| {
@@ -227,7 +229,12 @@ fn a_validation_adds_jumps_in_drawn_worlds_after_the_nominal_ones() {
     let (h_nominal, h_drawn) = (mean_h(&r.jumps[..3]), mean_h(&r.jumps[3..]));
     assert!(h_drawn < h_nominal - 0.1, "drawn {h_drawn:.3} m, nominal {h_nominal:.3} m");
     let all = r.jumps.iter().map(|j| j.height_m).sum::<f32>() / 6.0;
-    assert!((r.mean_height_m - all).abs() < 1e-6, "the report's figures cover every jump");
+    assert!((r.mean_height_m - all).abs() < 1e-6, "the combined figures cover every jump");
+    // Each kind's figures apart: what the judge reads (docs/METHOD.md §7).
+    let drawn = v.drawn.as_ref().expect("drawn jumps asked for");
+    assert!(
+        (v.nominal.mean_height_m - h_nominal).abs() < 1e-6 && (drawn.mean_height_m - h_drawn).abs() < 1e-6
+    );
 }
 
 #[test]

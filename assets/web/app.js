@@ -50,10 +50,12 @@ function showStatus(s) {
   const b = s.best;
   if (b && b.validation) {
     const v = b.validation;
+    const jumps = (f) => `${fmt(f.mean_displacement_m, 3)} m forward, ${fmt(f.mean_height_m, 3)} m high, ` +
+      `${pct(f.success_rate)} landed and standing`;
     $("best").innerHTML =
       `version ${b.policy_version} at episode ${b.episodes} (${fmt(b.seconds / 60, 1)} min): ` +
-      `${fmt(v.mean_displacement_m, 3)} m forward, ${fmt(v.mean_height_m, 3)} m high, ` +
-      `${pct(v.success_rate)} landed and standing` + (b.passes_bar ? " — passes the bar" : "");
+      (v.nominal ? `nominal ${jumps(v.nominal)}` : jumps(v)) +
+      (v.drawn ? `; in drawn worlds ${jumps(v.drawn)}` : "") + (b.passes_bar ? " — passes the bar" : "");
   } else if (b) {
     $("best").textContent = `version ${b.policy_version}, score ${fmt(b.score, 3)}`;
   }
@@ -131,11 +133,20 @@ function drawCurves() {
   ], { xlabel: "episodes" });
   const v = curves.validation;
   if (v && v.episodes) {
-    chart($("chart_validation"), [
+    // The nominal jumps (what the bar reads) solid colours, the drawn worlds' lighter.
+    const series = v.nominal_height_m ? [
+      { x: v.episodes, y: v.nominal_height_m, color: "#2a6fdb", label: "height, nominal (m)" },
+      { x: v.episodes, y: v.nominal_displacement_m, color: "#e0812a", label: "forward, nominal (m)" },
+      { x: v.episodes, y: v.nominal_success_rate, color: "#3a9d5d", label: "standing, nominal" },
+      { x: v.episodes, y: v.drawn_height_m, color: "#9bb8ee", label: "height, drawn worlds" },
+      { x: v.episodes, y: v.drawn_displacement_m, color: "#f0c095", label: "forward, drawn worlds" },
+      { x: v.episodes, y: v.drawn_success_rate, color: "#a3d4b2", label: "standing, drawn worlds" },
+    ] : [
       { x: v.episodes, y: v.mean_height_m, color: "#2a6fdb", label: "height (m)" },
       { x: v.episodes, y: v.mean_displacement_m, color: "#e0812a", label: "forward (m)" },
       { x: v.episodes, y: v.success_rate, color: "#3a9d5d", label: "standing" },
-    ], { ymin: 0, xlabel: "episodes" });
+    ];
+    chart($("chart_validation"), series, { ymin: 0, xlabel: "episodes" });
   }
 }
 

@@ -84,10 +84,13 @@ fn a_short_run_of_the_default_config_learns_to_jump() {
     assert!(v.rows >= 10, "{} validations", v.rows);
     let record: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("checkpoints/best.json")).unwrap()).unwrap();
-    let pick =
-        tgpo_learner::service::best::pick_from_log(&lcfg, &run.join("validation.csv"), lcfg.training.judge)
-            .unwrap()
-            .expect("a validation to keep");
+    let pick = tgpo_learner::tools::validations::pick_from_log(
+        &lcfg,
+        &run.join("validation.csv"),
+        lcfg.training.judge,
+    )
+    .unwrap()
+    .expect("a validation to keep");
     assert_eq!(
         record["policy_version"].as_u64(),
         Some(pick.policy_version),
@@ -96,6 +99,9 @@ fn a_short_run_of_the_default_config_learns_to_jump() {
     let t = &lcfg.training;
     let jumps = (t.validate_jumps + t.validate_perturbed_jumps) as u64;
     assert!(record["validation"]["jumps"].as_u64() == Some(jumps), "{jumps} jumps: {record}");
+    let apart = |kind: &str| record["validation"][kind]["jumps"].as_u64();
+    let (n, d) = (t.validate_jumps as u64, t.validate_perturbed_jumps as u64);
+    assert_eq!((apart("nominal"), apart("drawn")), (Some(n), (d > 0).then_some(d)), "{record}");
 
     // The best policy's mean actions against the initial networks' (what `actor eval` judges).
     let agent = tgpo_learner::algo::agent::Agent::new(&lcfg, 0).unwrap();

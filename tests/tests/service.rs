@@ -277,8 +277,9 @@ fn an_evaluator_actor_validates_new_policies_and_actors_stop_on_sigterm() {
     let roles: Vec<&str> = s.actors.iter().map(|a| a.role.as_str()).collect();
     assert!(roles.contains(&"evaluate") && roles.contains(&"train"), "{roles:?}");
     let text = std::fs::read_to_string(run.join("validation.csv")).unwrap();
+    let k = text.lines().next().unwrap().split(',').position(|c| c == "policy_version").unwrap();
     let versions: Vec<u64> =
-        text.lines().skip(1).map(|l| l.split(',').nth(3).unwrap().parse().unwrap()).collect();
+        text.lines().skip(1).map(|l| l.split(',').nth(k).unwrap().parse().unwrap()).collect();
     assert!(versions.iter().all(|v| *v > 0), "only trained versions are validated: {versions:?}");
     assert!(versions.windows(2).all(|w| w[0] < w[1]), "each version once, newest first: {versions:?}");
 

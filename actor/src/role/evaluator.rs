@@ -20,14 +20,22 @@ use crate::role::link::{LearnerLink, Role};
 use crate::role::weights::{self, WeightSource};
 use crate::tools::eval::{self, EvalReport, World};
 
-/// The figures of one validation and its mean jump score.
-pub(crate) fn validation(cfg: &Config, report: &EvalReport) -> (f64, pb::ValidationReport) {
+/// The figures of one validation and its mean jump score over all its jumps; the nominal
+/// and the drawn-world jumps' figures apart too (docs/METHOD.md §7).
+pub(crate) fn validation(cfg: &Config, v: &Validated) -> (f64, pb::ValidationReport) {
+    let report = v.all();
     let score = report
         .jumps
         .iter()
         .map(|j| cfg.jump_score_at(j.target, j.displacement_m, j.height_m, j.success))
         .sum::<f64>()
         / report.jumps.len().max(1) as f64;
+    let figures = |r: &EvalReport| pb::JumpFigures {
+        jumps: r.jumps.len() as u32,
+        mean_displacement_m: r.mean_displacement_m,
+        mean_height_m: r.mean_height_m,
+        success_rate: r.success_rate,
+    };
     let v = pb::ValidationReport {
         policy_version: report.policy_version,
         jumps: report.jumps.len() as u32,
@@ -35,22 +43,38 @@ pub(crate) fn validation(cfg: &Config, report: &EvalReport) -> (f64, pb::Validat
         mean_height_m: report.mean_height_m,
         success_rate: report.success_rate,
         score,
+        nominal: Some(figures(&v.nominal)),
+        drawn: v.drawn.as_ref().map(figures),
         ..Default::default()
     };
     (score, v)
 }
 
+/// One validation's jumps: the nominal ones and, apart, those in drawn worlds.
+pub struct Validated {
+    pub nominal: EvalReport,
+    pub drawn: Option<EvalReport>,
+}
+
+impl Validated {
+    /// Every jump, the nominal ones first.
+    pub fn all(&self) -> EvalReport {
+        let drawn = self.drawn.iter().flat_map(|d| d.jumps.iter().cloned());
+        EvalReport::of(self.nominal.policy_version, self.nominal.jumps.iter().cloned().chain(drawn).collect())
+    }
+}
+
 /// One validation's jumps: `validate_jumps` on the nominal model, then
 /// `validate_perturbed_jumps` each in a world drawn from `[perturb]` (docs/METHOD.md §7, §9).
-pub fn validate(policies: &PolicySet, cfg: &Config) -> anyhow::Result<EvalReport> {
+pub fn validate(policies: &PolicySet, cfg: &Config) -> anyhow::Result<Validated> {
     let t = &cfg.training;
     let (nominal, _) = eval::evaluate(policies, cfg, t.validate_jumps, t.validate_seed)?;
     if t.validate_perturbed_jumps == 0 {
-        return Ok(nominal);
+        return Ok(Validated { nominal, drawn: None });
     }
     let seed = t.validate_seed + t.validate_jumps as u64;
     let (drawn, _) = eval::evaluate_perturbed(policies, cfg, t.validate_perturbed_jumps, seed, World::Drawn)?;
-    Ok(EvalReport::of(policies.version, nominal.jumps.into_iter().chain(drawn.jumps).collect()))
+    Ok(Validated { nominal, drawn: Some(drawn) })
 }
 
 /// The seed of the jump sent for the dashboard's player (`actor eval`'s first).
@@ -77,8 +101,8 @@ impl Evaluator {
         };
         self.validated = *version;
         let policies = PolicySet::from_blob(blob)?;
-        let report = validate(&policies, &self.link.cfg)?;
-        let (score, mut req) = validation(&self.link.cfg, &report);
+        let validated = validate(&policies, &self.link.cfg)?;
+        let (score, mut req) = validation(&self.link.cfg, &validated);
         req.actor_id = self.link.actor_id();
         req.policy_blob = blob.clone();
         let jump = crate::tools::render::jump_json(&policies, &self.link.cfg, JUMP_SEED)?;
@@ -87,10 +111,11 @@ impl Evaluator {
             Ok(r) if r.kept => info!(
                 version,
                 score,
-                height = report.mean_height_m,
-                displacement = report.mean_displacement_m,
-                success = report.success_rate,
-                "best policy so far"
+                height = validated.nominal.mean_height_m,
+                displacement = validated.nominal.mean_displacement_m,
+                success = validated.nominal.success_rate,
+                drawn_success = validated.drawn.as_ref().map(|d| d.success_rate),
+                "best policy so far (nominal jumps)"
             ),
             Ok(_) => {}
             Err(s) => warn!(version, "validation report: {}", s.message()),

@@ -16,23 +16,64 @@
 
 use std::sync::Arc;
 
-use std::path::Path;
-
-use anyhow::Context;
 use serde::{Deserialize, Serialize};
-use tgpo_proto::config::{target_distance, Config, Judge};
+use tgpo_proto::config::{target_distance, Bar, BarReads, Config, Judge};
 use tgpo_proto::pb;
 
 use super::state::{Shared, RECENT};
-use crate::service::run_dir::{RunDir, VALIDATION_HEADER};
+use crate::service::run_dir::RunDir;
 
-/// What a validation measured (the `actor eval` figures of its jumps).
+/// What a set of validation jumps measured (the `actor eval` figures of its jumps).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub(crate) struct Validation {
+pub(crate) struct Figures {
     pub(crate) jumps: usize,
     pub(crate) mean_displacement_m: f32,
     pub(crate) mean_height_m: f32,
     pub(crate) success_rate: f32,
+}
+
+impl From<&pb::JumpFigures> for Figures {
+    fn from(f: &pb::JumpFigures) -> Self {
+        Self {
+            jumps: f.jumps as usize,
+            mean_displacement_m: f.mean_displacement_m,
+            mean_height_m: f.mean_height_m,
+            success_rate: f.success_rate,
+        }
+    }
+}
+
+/// What a validation measured: every jump together, and the nominal and the drawn-world jumps
+/// apart (absent in a record from before they were reported apart).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub(crate) struct Validation {
+    #[serde(flatten)]
+    pub(crate) all: Figures,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(crate) nominal: Option<Figures>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(crate) drawn: Option<Figures>,
+}
+
+impl Validation {
+    pub(crate) fn of(v: &pb::ValidationReport) -> Self {
+        let all = Figures {
+            jumps: v.jumps as usize,
+            mean_displacement_m: v.mean_displacement_m,
+            mean_height_m: v.mean_height_m,
+            success_rate: v.success_rate,
+        };
+        Self { all, nominal: v.nominal.as_ref().map(Into::into), drawn: v.drawn.as_ref().map(Into::into) }
+    }
+
+    /// The figures the bar's distance and height read under `reads`, and whether the jumps it
+    /// reads only for standing stand as often as the bar asks (docs/METHOD.md §7).
+    fn read(&self, reads: BarReads, bar: &Bar) -> (Figures, bool) {
+        match (reads, self.nominal) {
+            (BarReads::Nominal, Some(n)) => (n, self.drawn.is_none_or(|d| bar.stands(d.success_rate as f64))),
+            _ => (self.all, true),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
@@ -41,6 +82,9 @@ pub struct BestRecord {
     pub policy_version: u64,
     pub(crate) episodes: u64,
     pub(crate) seconds: f64,
+    /// The run's env steps when it was validated (0 in a record from before they were kept).
+    #[serde(default)]
+    pub(crate) env_steps: u64,
     /// Present when a validation chose it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub(crate) validation: Option<Validation>,
@@ -71,16 +115,18 @@ impl BestRecord {
         v: Validation,
     ) -> Self {
         let bar = &cfg.training.bar;
-        let (x, z, s) = (v.mean_displacement_m as f64, v.mean_height_m as f64, v.success_rate as f64);
-        let passes_bar = bar.passes(x, z, s);
+        let (f, others_stand) = v.read(cfg.training.bar_reads, bar);
+        let (x, z, s) = (f.mean_displacement_m as f64, f.mean_height_m as f64, f.success_rate as f64);
+        let passes_bar = others_stand && bar.passes(x, z, s);
         let (t, r) = (&cfg.task, &cfg.reward);
-        let p = [v.mean_displacement_m, v.mean_height_m];
+        let p = [f.mean_displacement_m, f.mean_height_m];
         let shortfall = target_distance(p, [t.x_d, t.z_d], [r.sigma_x, r.sigma_z], 0.0) as f64;
         Self {
             score,
             policy_version,
             episodes,
             seconds,
+            env_steps: 0,
             validation: Some(v),
             passes_bar,
             target_shortfall: passes_bar.then_some(shortfall),
@@ -201,23 +247,8 @@ impl Best {
     }
 
     fn validation(&mut self, shared: &Shared, v: &pb::ValidationReport) -> anyhow::Result<bool> {
-        self.run.log_validation(format!(
-            "{:.1},{},{},{},{},{},{},{}",
-            shared.run.started.elapsed().as_secs_f64(),
-            shared.counters.episodes(),
-            shared.counters.updates(),
-            v.policy_version,
-            v.mean_displacement_m,
-            v.mean_height_m,
-            v.success_rate,
-            v.score
-        ));
-        let figures = Validation {
-            jumps: v.jumps as usize,
-            mean_displacement_m: v.mean_displacement_m,
-            mean_height_m: v.mean_height_m,
-            success_rate: v.success_rate,
-        };
+        let figures = Validation::of(v);
+        self.run.log_validation(validation_row(shared, v.policy_version, v.score, &figures));
         let Some((score, agreed_by)) = self.quorum.claim(v.policy_version, v.actor_id, v.score) else {
             return Ok(false);
         };
@@ -250,10 +281,12 @@ impl Best {
         validation: Option<Validation>,
     ) -> BestRecord {
         let (episodes, seconds) = (shared.counters.episodes(), shared.run.started.elapsed().as_secs_f64());
-        match validation {
+        let mut r = match validation {
             Some(v) => BestRecord::of_validation(&self.cfg, score, version, episodes, seconds, v),
             None => BestRecord { score, policy_version: version, episodes, seconds, ..BestRecord::default() },
-        }
+        };
+        r.env_steps = shared.counters.env_steps();
+        r
     }
 
     /// Keeps `blob` as the best policy when `record` outranks the best so far; returns its score.
@@ -279,40 +312,25 @@ fn counted<T>(shared: &Shared, r: anyhow::Result<T>) -> anyhow::Result<T> {
     r
 }
 
-/// The validation `judge` would have kept, read back from a run's `validation.csv` by the rule
-/// the run applies as it goes, so that a run can be judged again afterwards (`learner ablate
-/// --judge`); None when no validation landed a jump.
-pub fn pick_from_log(cfg: &Config, log: &Path, judge: Judge) -> anyhow::Result<Option<BestRecord>> {
-    let text = std::fs::read_to_string(log).with_context(|| format!("reading {}", log.display()))?;
-    let mut lines = text.lines();
-    let header = lines.next().unwrap_or_default();
-    anyhow::ensure!(
-        header == VALIDATION_HEADER,
-        "{}: header {header:?}, expected {VALIDATION_HEADER:?}",
-        log.display()
-    );
-    let mut best: Option<BestRecord> = None;
-    for (i, line) in lines.enumerate() {
-        let f: Vec<&str> = line.split(',').collect();
-        if f.len() != 8 {
-            continue; // a last line cut short by a killed run
-        }
-        let num = |k: usize| {
-            f[k].parse::<f64>()
-                .with_context(|| format!("{}:{}: field {} {:?}", log.display(), i + 2, k + 1, f[k]))
-        };
-        let v = Validation {
-            jumps: 0,
-            mean_displacement_m: num(4)? as f32,
-            mean_height_m: num(5)? as f32,
-            success_rate: num(6)? as f32,
-        };
-        let r = BestRecord::of_validation(cfg, num(7)?, num(3)? as u64, num(1)? as u64, num(0)?, v);
-        if r.outranks(best.as_ref(), judge) {
-            best = Some(r);
-        }
-    }
-    Ok(best)
+/// One `validation.csv` row ([`VALIDATION_HEADER`]); a kind of jumps the validation did not
+/// make reads NaN.
+fn validation_row(shared: &Shared, version: u64, score: f64, v: &Validation) -> String {
+    let part = |f: Option<Figures>| {
+        let f = f.map_or([f32::NAN; 3], |f| [f.mean_displacement_m, f.mean_height_m, f.success_rate]);
+        format!("{},{},{}", f[0], f[1], f[2])
+    };
+    format!(
+        "{:.1},{},{},{},{version},{},{},{},{score},{},{}",
+        shared.run.started.elapsed().as_secs_f64(),
+        shared.counters.episodes(),
+        shared.counters.env_steps(),
+        shared.counters.updates(),
+        v.all.mean_displacement_m,
+        v.all.mean_height_m,
+        v.all.success_rate,
+        part(v.nominal),
+        part(v.drawn),
+    )
 }
 
 #[cfg(test)]
@@ -324,8 +342,58 @@ mod tests {
     }
 
     fn validated(x: f32, z: f32, success: f32, score: f64) -> BestRecord {
-        let v = Validation { jumps: 10, mean_displacement_m: x, mean_height_m: z, success_rate: success };
-        BestRecord::of_validation(&Config::default(), score, 1, 1, 1.0, v)
+        let all = figures(x, z, success);
+        BestRecord::of_validation(
+            &Config::default(),
+            score,
+            1,
+            1,
+            1.0,
+            Validation { all, ..Default::default() },
+        )
+    }
+
+    fn figures(x: f32, z: f32, success: f32) -> Figures {
+        Figures { jumps: 10, mean_displacement_m: x, mean_height_m: z, success_rate: success }
+    }
+
+    #[test]
+    fn the_bar_reads_the_nominal_jumps_and_standing_in_the_drawn_worlds() {
+        let (nominal, drawn) = (figures(0.42, 0.40, 1.0), figures(0.20, 0.25, 0.9));
+        let all = figures(0.31, 0.325, 0.95);
+        let v = Validation { all, nominal: Some(nominal), drawn: Some(drawn) };
+        let mut cfg = Config::default();
+        let record = |cfg: &Config, v| BestRecord::of_validation(cfg, 0.5, 1, 1, 1.0, v);
+        // The mean over both kinds is under the bar's height; the nominal jumps pass it, and
+        // the drawn ones stand in 9 of 10.
+        let r = record(&cfg, v);
+        assert!(r.passes_bar);
+        assert_eq!(r.target_shortfall, Some(0.0), "the nominal jumps reach the target");
+        // A landing that does not hold in the drawn worlds fails the bar however high.
+        let falls = Validation { drawn: Some(figures(0.4, 0.4, 0.8)), ..v };
+        assert!(!record(&cfg, falls).passes_bar);
+        // Without drawn jumps, the nominal ones alone; a record without the split, all of them.
+        assert!(record(&cfg, Validation { drawn: None, ..v }).passes_bar);
+        assert!(!record(&cfg, Validation { all, nominal: None, drawn: None }).passes_bar);
+        cfg.training.bar_reads = BarReads::All;
+        assert!(!record(&cfg, v).passes_bar, "one mean over every jump");
+    }
+
+    #[test]
+    fn a_best_record_keeps_the_figures_of_each_kind_and_reads_an_older_one() {
+        let v = Validation {
+            all: figures(0.3, 0.3, 0.9),
+            nominal: Some(figures(0.4, 0.4, 1.0)),
+            drawn: Some(figures(0.2, 0.2, 0.8)),
+        };
+        let r = BestRecord { validation: Some(v), ..BestRecord::default() };
+        let text = serde_json::to_string(&r).unwrap();
+        assert!(text.contains(r#""mean_height_m":0.3,"success_rate":0.9,"nominal""#), "{text}");
+        let back: BestRecord = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.validation, Some(v));
+        let old = r#"{"score":0.5,"policy_version":3,"episodes":10,"seconds":1.0,"validation":{"jumps":20,"mean_displacement_m":0.3,"mean_height_m":0.3,"success_rate":0.9}}"#;
+        let back: BestRecord = serde_json::from_str(old).unwrap();
+        assert_eq!(back.validation.map(|v| (v.all.jumps, v.nominal)), Some((20, None)));
     }
 
     #[test]
@@ -357,31 +425,6 @@ mod tests {
         assert!(passing.rank(Judge::Score) < closer.rank(Judge::Score));
         // Among validations that pass, the score decides.
         assert!(record(0.7, true).rank(Judge::BarFirst) > passing.rank(Judge::BarFirst));
-    }
-
-    #[test]
-    fn a_validation_log_is_judged_again_by_the_rule_of_the_run() {
-        let cfg = Config::default();
-        let dir = std::env::temp_dir().join(format!("tgpo-best-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let log = dir.join("validation.csv");
-        // Under the bar but the best score; past the bar, closer; past the target, farther; a
-        // tie with the closer one; a line cut short.
-        let rows = [
-            "1.0,100,10,10,0.39,0.33,1,0.95",
-            "2.0,200,20,20,0.40,0.39,1,0.99",
-            "3.0,300,30,30,0.42,0.41,0.9,0.96",
-            "4.0,400,40,40,0.40,0.39,1,0.99",
-            "5.0,500,50,50,0.4",
-        ];
-        std::fs::write(&log, format!("{VALIDATION_HEADER}\n{}", rows.join("\n"))).unwrap();
-        let pick = |j| pick_from_log(&cfg, &log, j).unwrap().map(|r| r.policy_version);
-        assert_eq!(pick(Judge::Score), Some(20));
-        assert_eq!(pick(Judge::BarFirst), Some(20));
-        assert_eq!(pick(Judge::TargetFirst), Some(30));
-        std::fs::write(&log, "seconds,episodes\n").unwrap();
-        assert!(pick_from_log(&cfg, &log, Judge::BarFirst).is_err());
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

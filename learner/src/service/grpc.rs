@@ -169,19 +169,54 @@ fn caller<T>(request: &Request<T>) -> Option<Caller> {
     request.extensions().get::<Caller>().copied()
 }
 
-/// A validation's figures must be ones `actor eval` can measure: a score and a success rate in
-/// [0, 1], finite distances within 100 m, at least one jump (INVALID_ARGUMENT naming the field).
+/// A validation's figures must be ones `actor eval` can measure: a score and success rates in
+/// [0, 1], finite distances within 100 m, at least one jump, and the nominal and drawn jumps no
+/// more than all of them (INVALID_ARGUMENT naming the field).
 pub(crate) fn check_validation(v: &pb::ValidationReport) -> Result<(), Status> {
-    let unit = [("score", v.score), ("success_rate", v.success_rate as f64)];
-    if let Some((name, x)) = unit.iter().find(|(_, x)| !(0.0..=1.0).contains(x)) {
-        return Err(Status::invalid_argument(format!("{name}: {x} is not in [0, 1]")));
+    if !(0.0..=1.0).contains(&v.score) {
+        return Err(Status::invalid_argument(format!("score: {} is not in [0, 1]", v.score)));
     }
-    let metres = [("mean_displacement_m", v.mean_displacement_m), ("mean_height_m", v.mean_height_m)];
+    let all = pb::JumpFigures {
+        jumps: v.jumps,
+        mean_displacement_m: v.mean_displacement_m,
+        mean_height_m: v.mean_height_m,
+        success_rate: v.success_rate,
+    };
+    check_figures("", &all, 1..=100_000)?;
+    let parts = [("nominal.", &v.nominal), ("drawn.", &v.drawn)];
+    for (prefix, f) in parts.iter().filter_map(|(p, f)| Some((p, f.as_ref()?))) {
+        check_figures(prefix, f, 1..=v.jumps)?;
+    }
+    let apart: u32 = parts.iter().filter_map(|(_, f)| f.as_ref()).map(|f| f.jumps).sum();
+    if apart > v.jumps {
+        return Err(Status::invalid_argument(format!(
+            "nominal.jumps + drawn.jumps: {apart} > jumps {}",
+            v.jumps
+        )));
+    }
+    Ok(())
+}
+
+fn check_figures(
+    prefix: &str,
+    f: &pb::JumpFigures,
+    jumps: std::ops::RangeInclusive<u32>,
+) -> Result<(), Status> {
+    if !(0.0..=1.0).contains(&f.success_rate) {
+        return Err(Status::invalid_argument(format!(
+            "{prefix}success_rate: {} is not in [0, 1]",
+            f.success_rate
+        )));
+    }
+    let metres = [("mean_displacement_m", f.mean_displacement_m), ("mean_height_m", f.mean_height_m)];
     if let Some((name, x)) = metres.iter().find(|(_, x)| !(x.is_finite() && x.abs() <= 100.0)) {
-        return Err(Status::invalid_argument(format!("{name}: {x} is not a distance a jump can have")));
+        return Err(Status::invalid_argument(format!(
+            "{prefix}{name}: {x} is not a distance a jump can have"
+        )));
     }
-    if v.jumps == 0 || v.jumps > 100_000 {
-        return Err(Status::invalid_argument(format!("jumps: {} is not in 1..=100000", v.jumps)));
+    if !jumps.contains(&f.jumps) {
+        let (lo, hi) = (jumps.start(), jumps.end());
+        return Err(Status::invalid_argument(format!("{prefix}jumps: {} is not in {lo}..={hi}", f.jumps)));
     }
     Ok(())
 }
@@ -445,6 +480,30 @@ mod tests {
     fn report(e: pb::EpisodeReport) -> pb::ReportRequest {
         let ok = episode(pb::EpisodeReport::default());
         pb::ReportRequest { episodes: vec![ok, episode(e)], env_steps: 300, ..Default::default() }
+    }
+
+    #[test]
+    fn a_validation_with_a_kind_of_jumps_out_of_range_is_refused_naming_it() {
+        let kind = |jumps, h| {
+            Some(pb::JumpFigures { jumps, mean_height_m: h, success_rate: 1.0, ..Default::default() })
+        };
+        let v = pb::ValidationReport {
+            jumps: 20,
+            score: 0.5,
+            nominal: kind(10, 0.4),
+            drawn: kind(10, 0.3),
+            ..Default::default()
+        };
+        assert!(check_validation(&v).is_ok());
+        let refused = |v: pb::ValidationReport| check_validation(&v).unwrap_err().message().to_string();
+        let e = refused(pb::ValidationReport { drawn: kind(10, f32::NAN), ..v.clone() });
+        assert!(e.starts_with("drawn.mean_height_m: NaN"), "{e}");
+        let e = refused(pb::ValidationReport { nominal: kind(15, 0.4), ..v.clone() });
+        assert!(e.starts_with("nominal.jumps + drawn.jumps: 25"), "{e}");
+        let e = refused(pb::ValidationReport { nominal: kind(0, 0.4), ..v.clone() });
+        assert!(e.starts_with("nominal.jumps: 0 is not in 1..=20"), "{e}");
+        let e = refused(pb::ValidationReport { success_rate: 1.5, ..v });
+        assert!(e.starts_with("success_rate: 1.5"), "{e}");
     }
 
     /// An episode of 120 steps, 60 in each phase.

@@ -54,7 +54,12 @@ pub(crate) fn episode_row(n: u64, actor: u32, e: &EpisodeReport) -> String {
     let values: Vec<String> = EPISODE_COLUMNS.iter().map(|(_, f)| f(e)).collect();
     format!("{n},{actor},{}", values.join(","))
 }
-pub(crate) const VALIDATION_HEADER: &str =
+/// `validation.csv`: when (time, episodes, env steps, updates), each validation's figures over all its jumps, then the nominal jumps' and
+/// the drawn-world jumps' apart (NaN where it made none of that kind; docs/METHOD.md §7).
+pub(crate) const VALIDATION_HEADER: &str = "seconds,episodes,env_steps,updates,policy_version,mean_displacement_m,mean_height_m,success_rate,score,nominal_displacement_m,nominal_height_m,nominal_success_rate,drawn_displacement_m,drawn_height_m,drawn_success_rate";
+/// The header of a `validation.csv` written before the kinds were apart (until 2026-12-24),
+/// still read by `learner ablate --judge`.
+pub(crate) const VALIDATION_HEADER_BEFORE_SPLIT: &str =
     "seconds,episodes,updates,policy_version,mean_displacement_m,mean_height_m,success_rate,score";
 
 /// One CSV log, appended one whole line per write. A line cut short (a failed write, a
@@ -68,7 +73,10 @@ struct CsvLog {
 
 impl CsvLog {
     /// Opens a log for appending, cutting a torn last line; a new (or empty) file gets `header`.
+    /// One written under another header (an older version's columns) is kept aside as
+    /// `NAME.N` (the first N free) and a new one begun, so no line lands under the wrong columns.
     fn open(path: &Path, header: &str) -> std::io::Result<Self> {
+        set_aside_if_header_differs(path, header)?;
         let file = std::fs::OpenOptions::new().read(true).append(true).create(true).open(path)?;
         let mut log = Self { path: path.to_path_buf(), file, torn: true };
         log.repair()?;
@@ -93,6 +101,29 @@ impl CsvLog {
         self.torn = r.is_err();
         r
     }
+}
+
+fn set_aside_if_header_differs(path: &Path, header: &str) -> std::io::Result<()> {
+    use std::io::BufRead;
+    let Ok(f) = File::open(path) else { return Ok(()) };
+    let mut first = String::new();
+    std::io::BufReader::new(f).read_line(&mut first)?;
+    // A header cut short is no header: the repair cuts it and writes this one.
+    match first.strip_suffix('\n') {
+        Some(whole) if whole != header => {}
+        _ => return Ok(()),
+    }
+    let aside = (1..)
+        .map(|n| PathBuf::from(format!("{}.{n}", path.display())))
+        .find(|p| !p.exists())
+        .expect("a free name");
+    std::fs::rename(path, &aside)?;
+    tracing::warn!(
+        "{}: written under other columns; kept as {} and begun again",
+        path.display(),
+        aside.display()
+    );
+    Ok(())
 }
 
 /// The length of `f` up to and with its last '\n' (0: none).
@@ -403,6 +434,11 @@ mod tests {
         std::fs::write(&p, "a,").unwrap();
         CsvLog::open(&p, "a,b").unwrap().append("1,2").unwrap();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "a,b\n1,2\n");
+        // One written under other columns (an older version's) is kept aside, whole.
+        CsvLog::open(&p, "a,b,c").unwrap().append("1,2,3").unwrap();
+        CsvLog::open(&p, "a,b,c").unwrap().append("4,5,6").unwrap();
+        assert_eq!(std::fs::read_to_string(dir.join("e.csv.1")).unwrap(), "a,b\n1,2\n");
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "a,b,c\n1,2,3\n4,5,6\n");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -105,8 +105,12 @@ impl Web {
         }
         if let Ok(log) = crate::tools::plots::Log::read(&self.run.validation()) {
             let mut v = json!({});
-            for c in ["episodes", "mean_displacement_m", "mean_height_m", "success_rate", "score"] {
-                if let Ok(col) = log.col(c) {
+            let apart = ["displacement_m", "height_m", "success_rate"]
+                .iter()
+                .flat_map(|c| [format!("nominal_{c}"), format!("drawn_{c}")]);
+            let cols = ["episodes", "mean_displacement_m", "mean_height_m", "success_rate", "score"];
+            for c in cols.iter().map(|c| c.to_string()).chain(apart) {
+                if let Ok(col) = log.col(&c) {
                     v[c] = json!(col);
                 }
             }

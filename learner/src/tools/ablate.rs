@@ -9,8 +9,8 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::service::best::pick_from_log;
 use crate::service::run_dir::RunPaths;
+use crate::tools::validations::{first_past_bar, kept_in_order, pick_from_log, read_validations, Reached};
 use std::process::Command;
 
 use anyhow::Context;
@@ -200,18 +200,34 @@ fn evaluate(actor: &Path, policy: &Path, jumps: usize, out: &Path) -> anyhow::Re
     Ok((f("mean_displacement_m"), f("mean_height_m"), f("success_rate")))
 }
 
-/// Minutes from the run's start to its first validation that passed the bar (None: none did).
-/// Validations score fewer jumps than the test: this is when the run first looked good enough.
-fn minutes_to_bar(dir: &Path, bar: &Bar) -> Option<f64> {
-    let log = crate::tools::plots::Log::read(&RunPaths::new(dir).validation()).ok()?;
-    let (t, d, h, s) = (
-        log.col("seconds").ok()?,
-        log.col("mean_displacement_m").ok()?,
-        log.col("mean_height_m").ok()?,
-        log.col("success_rate").ok()?,
-    );
-    (0..t.len()).find(|&i| bar.passes(d[i] as f64, h[i] as f64, s[i] as f64)).map(|i| t[i] as f64 / 60.0)
+/// The first policy the run kept that passes the bar on `o.jumps` test jumps (None: none
+/// did): the kept validations past the bar in order (each in `checkpoints/passing/`), tested
+/// into `DIR/eval-first-pass/vVERSION/` until one passes, at most [`FIRST_PASS_TRIES`].
+fn first_passing_kept(
+    o: &AblateOptions,
+    actor: &Path,
+    dir: &Path,
+    cfg: &Config,
+) -> anyhow::Result<Option<Reached>> {
+    let paths = RunPaths::new(dir);
+    let records = read_validations(cfg, &paths.validation())?;
+    let candidates = kept_in_order(records, cfg.training.judge).into_iter().filter(|r| r.passes_bar);
+    for r in candidates.take(FIRST_PASS_TRIES) {
+        let policy = paths.passing_policy(r.policy_version);
+        if !policy.exists() {
+            continue; // a run trained without keep_passing
+        }
+        let out = dir.join("eval-first-pass").join(format!("v{}", r.policy_version));
+        let (x, z, s) = evaluate(actor, &policy, o.jumps, &out)?;
+        if cfg.training.bar.passes(x, z, s) {
+            return Ok(Some((&r).into()));
+        }
+    }
+    Ok(None)
 }
+
+/// Kept policies past the bar tested for the first one that passes on the test jumps.
+const FIRST_PASS_TRIES: usize = 8;
 
 /// One trained and evaluated run.
 struct SeedRun {
@@ -222,7 +238,9 @@ struct SeedRun {
     kept: (f64, f64, f64),
     last: (f64, f64, f64),
     minutes: Option<f64>,
-    to_bar: Option<f64>,
+    /// The first validation past the bar, and the first kept policy past it on the test jumps.
+    to_bar: Option<Reached>,
+    to_pass: Option<Reached>,
     kept_at_episode: Option<u64>,
 }
 
@@ -379,7 +397,8 @@ pub fn run(o: &AblateOptions) -> anyhow::Result<()> {
                 variant: name.clone(),
                 seed,
                 minutes: read_json(&dir.join("trained.json")).and_then(|v| v["minutes"].as_f64()),
-                to_bar: minutes_to_bar(&dir, &bar),
+                to_bar: first_past_bar(&read_validations(&cfg, &RunPaths::new(&dir).validation())?),
+                to_pass: first_passing_kept(o, &actor, &dir, &cfg)?,
                 kept_at_episode,
                 dir,
                 kept,
@@ -431,21 +450,22 @@ fn single_table(runs: &[SeedRun], described: &[(String, String)]) -> String {
     t
 }
 
-/// Per-seed rows (also `seeds.csv`) and, per variant, the interquartile mean with its 95 %
-/// bootstrap interval of each figure, and how many seeds pass the bar.
-/// Per seed: `seeds.csv` (written) and the Markdown table's rows.
+/// Per seed: `seeds.csv` (written) and the Markdown table's rows. "To bar": the first
+/// validation past the bar; "to pass": the first kept policy past it on the test jumps.
 fn per_seed_rows(runs: &[SeedRun], bar: &Bar) -> (String, String) {
     let mut csv = String::from(
-        "variant,seed,kept_displacement_m,kept_height_m,kept_success,final_displacement_m,final_height_m,final_success,minutes_to_bar,training_minutes,kept_at_episode\n",
+        "variant,seed,kept_displacement_m,kept_height_m,kept_success,final_displacement_m,final_height_m,final_success,minutes_to_bar,episodes_to_bar,minutes_to_pass,episodes_to_pass,env_steps_to_pass,training_minutes,kept_at_episode\n",
     );
     let mut t = String::from(
-        "| variant | seed | kept: displacement, height, success | final: displacement, height, success | kept passes | final passes | min to bar |\n|---|---|---|---|---|---|---|\n",
+        "| variant | seed | kept: displacement, height, success | final: displacement, height, success | kept passes | final passes | min to bar | to a passing kept policy: min, episodes, env steps |\n|---|---|---|---|---|---|---|---|\n",
     );
     let opt = |v: Option<f64>| v.map_or(String::new(), |m| format!("{m:.2}"));
+    let count = |v: Option<u64>| v.map_or(String::new(), |n| n.to_string());
     for r in runs {
         let s = r.seed.unwrap_or_default();
+        let (bar_at, pass_at) = (r.to_bar, r.to_pass);
         csv.push_str(&format!(
-            "{},{s},{:.4},{:.4},{:.3},{:.4},{:.4},{:.3},{},{},{}\n",
+            "{},{s},{:.4},{:.4},{:.3},{:.4},{:.4},{:.3},{},{},{},{},{},{},{}\n",
             r.variant,
             r.kept.0,
             r.kept.1,
@@ -453,13 +473,19 @@ fn per_seed_rows(runs: &[SeedRun], bar: &Bar) -> (String, String) {
             r.last.0,
             r.last.1,
             r.last.2,
-            opt(r.to_bar),
+            opt(bar_at.map(|b| b.minutes)),
+            count(bar_at.map(|b| b.episodes)),
+            opt(pass_at.map(|b| b.minutes)),
+            count(pass_at.map(|b| b.episodes)),
+            count(pass_at.map(|b| b.env_steps)),
             opt(r.minutes),
-            r.kept_at_episode.map_or(String::new(), |e| e.to_string())
+            count(r.kept_at_episode)
         ));
         let yes = |p: (f64, f64, f64)| if bar.passes(p.0, p.1, p.2) { "yes" } else { "no" };
+        let pass =
+            pass_at.map_or("–".into(), |p| format!("{:.1}, {}, {}", p.minutes, p.episodes, p.env_steps));
         t.push_str(&format!(
-            "| {} | {s} | {:.3} m, {:.3} m, {:.0} % | {:.3} m, {:.3} m, {:.0} % | {} | {} | {} |\n",
+            "| {} | {s} | {:.3} m, {:.3} m, {:.0} % | {:.3} m, {:.3} m, {:.0} % | {} | {} | {} | {pass} |\n",
             r.variant,
             r.kept.0,
             r.kept.1,
@@ -469,7 +495,7 @@ fn per_seed_rows(runs: &[SeedRun], bar: &Bar) -> (String, String) {
             100.0 * r.last.2,
             yes(r.kept),
             yes(r.last),
-            fmt_opt(r.to_bar)
+            fmt_opt(bar_at.map(|b| b.minutes))
         ));
     }
     (csv, t)
@@ -484,26 +510,30 @@ fn seeds_tables(
     let (csv, mut t) = per_seed_rows(runs, bar);
     std::fs::write(out_file(o, "seeds", "csv"), csv)?;
     t.push_str(
-        "\nInterquartile mean [95 % bootstrap interval] over seeds (runs that never passed the bar count as the whole budget's minutes in the time to bar):\n\n| variant | what | seeds | kept height, m | kept displacement, m | kept success | final height, m | min to bar | kept pass | final pass | median kept: displacement, height | median min to bar |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "\nInterquartile mean [95 % bootstrap interval] over seeds (a run that never got there counts as the whole budget: its minutes, its episodes):\n\n| variant | what | seeds | kept height, m | kept displacement, m | kept success | final height, m | min to bar | kept pass | final pass | median kept: displacement, height | median min to bar | median to a passing kept policy: min, episodes |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut summary = serde_json::Map::new();
     for (name, what) in described {
         let rs: Vec<&SeedRun> = runs.iter().filter(|r| &r.variant == name).collect();
         let col = |f: &dyn Fn(&SeedRun) -> f64| rs.iter().map(|r| f(r)).collect::<Vec<f64>>();
         let budget = rs.iter().filter_map(|r| r.minutes).fold(0.0f64, f64::max);
+        let episodes = o.max_episodes as f64;
+        use crate::tools::stats::summarize;
         let figures = [
-            ("kept_height_m", crate::tools::stats::summarize(&col(&|r| r.kept.1))),
-            ("kept_displacement_m", crate::tools::stats::summarize(&col(&|r| r.kept.0))),
-            ("kept_success", crate::tools::stats::summarize(&col(&|r| r.kept.2))),
-            ("final_height_m", crate::tools::stats::summarize(&col(&|r| r.last.1))),
-            ("minutes_to_bar", crate::tools::stats::summarize(&col(&|r| r.to_bar.unwrap_or(budget)))),
+            ("kept_height_m", summarize(&col(&|r| r.kept.1))),
+            ("kept_displacement_m", summarize(&col(&|r| r.kept.0))),
+            ("kept_success", summarize(&col(&|r| r.kept.2))),
+            ("final_height_m", summarize(&col(&|r| r.last.1))),
+            ("minutes_to_bar", summarize(&col(&|r| r.to_bar.map_or(budget, |b| b.minutes)))),
+            ("minutes_to_pass", summarize(&col(&|r| r.to_pass.map_or(budget, |b| b.minutes)))),
+            ("episodes_to_pass", summarize(&col(&|r| r.to_pass.map_or(episodes, |b| b.episodes as f64)))),
         ];
         let cell =
             |s: &crate::tools::stats::Summary| format!("{:.3} [{:.3}, {:.3}]", s.iqm, s.ci_low, s.ci_high);
         let kept_pass = rs.iter().filter(|r| bar.passes(r.kept.0, r.kept.1, r.kept.2)).count();
         let final_pass = rs.iter().filter(|r| bar.passes(r.last.0, r.last.1, r.last.2)).count();
         t.push_str(&format!(
-            "| {name} | {what} | {} | {} | {} | {} | {} | {} | {kept_pass} of {n} | {final_pass} of {n} | {:.3} m, {:.3} m | {:.1} |\n",
+            "| {name} | {what} | {} | {} | {} | {} | {} | {} | {kept_pass} of {n} | {final_pass} of {n} | {:.3} m, {:.3} m | {:.1} | {:.1}, {:.0} |\n",
             rs.len(),
             cell(&figures[0].1),
             cell(&figures[1].1),
@@ -513,6 +543,8 @@ fn seeds_tables(
             figures[1].1.median,
             figures[0].1.median,
             figures[4].1.median,
+            figures[5].1.median,
+            figures[6].1.median,
             n = rs.len()
         ));
         let mut m = serde_json::Map::new();

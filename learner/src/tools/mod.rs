@@ -9,3 +9,4 @@ pub mod ablate;
 pub mod bench;
 pub mod plots;
 pub(crate) mod stats;
+pub mod validations;

@@ -183,12 +183,14 @@ fn draw_curves(paths: &RunPaths, e: &Log) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The validations: displacement, height and success of each, over training episodes (they
-/// count on across resumes); the score's running best (the policy kept).
+/// The validations: displacement, height and success of each over training episodes (they
+/// count on across resumes), the nominal and the drawn-world jumps apart where the log has
+/// them; the score's running best (the policy kept).
 fn draw_validation(paths: &RunPaths, v: &Log) -> anyhow::Result<()> {
     let t = v.col("episodes")?;
+    // NaN: a validation that made no jumps of that kind.
     let xy = |c: &str| -> anyhow::Result<Vec<(f32, f32)>> {
-        Ok(t.iter().copied().zip(v.col(c)?.iter().copied()).collect())
+        Ok(t.iter().copied().zip(v.col(c)?.iter().copied()).filter(|(_, y)| y.is_finite()).collect())
     };
     let mut best = f32::MIN;
     let kept: Vec<(f32, f32)> = xy("score")?
@@ -202,11 +204,22 @@ fn draw_validation(paths: &RunPaths, v: &Log) -> anyhow::Result<()> {
     let root = SVGBackend::new(&path, (900, 600)).into_drawing_area();
     root.fill(&WHITE)?;
     let areas = root.split_evenly((2, 1));
-    let jumps = vec![
-        ("height, m".to_string(), xy("mean_height_m")?),
-        ("displacement, m".to_string(), xy("mean_displacement_m")?),
-        ("success".to_string(), xy("success_rate")?),
+    // (label, the kinds' column suffix, the column over all jumps in a log without them)
+    let figures = [
+        ("height, m", "height_m", "mean_height_m"),
+        ("displacement, m", "displacement_m", "mean_displacement_m"),
+        ("standing", "success_rate", "success_rate"),
     ];
+    let mut jumps = Vec::new();
+    for (label, c, all) in figures {
+        match v.col(&format!("nominal_{c}")) {
+            Ok(_) => {
+                jumps.push((format!("{label} (nominal)"), xy(&format!("nominal_{c}"))?));
+                jumps.push((format!("{label} (drawn worlds)"), xy(&format!("drawn_{c}"))?));
+            }
+            Err(_) => jumps.push((label.to_string(), xy(all)?)),
+        }
+    }
     panel(&areas[0], "validation: mean-action test jumps of the newest policy", "episode", &jumps, false)?;
     let score = vec![("score".to_string(), xy("score")?), ("best so far (kept)".to_string(), kept)];
     panel(&areas[1], "validation score (1 = landed on the target)", "episode", &score, false)?;

@@ -66,6 +66,12 @@ pub struct TrainingConfig {
     /// wins (σ_x·max(0, x_d − x̄) + σ_z·max(0, z_d − z̄): 0 at or beyond it), then the score;
     /// `"score"`: the score alone.
     pub judge: Judge,
+    /// **[reading]** Which of a validation's jumps the bar and the target's shortfall read
+    /// (docs/METHOD.md §7): `"nominal"` (default): the nominal jumps' mean displacement and
+    /// height, and the share standing in the nominal and in the drawn-world jumps, each; the
+    /// test jumps of `actor eval` are nominal, and the drawn ones guard the landing. `"all"`:
+    /// one mean over every jump (the reading until 2026-12-24).
+    pub bar_reads: BarReads,
     /// Keep every validated policy that passes the bar as
     /// `RUN/checkpoints/passing/v<VERSION>.safetensors` (~180 KB each), beside the judge's one
     /// best, so that another judge can be applied afterwards (`validation.csv` has the figures).
@@ -112,6 +118,14 @@ impl std::str::FromStr for Judge {
     }
 }
 
+/// Which validation jumps the bar reads ([`TrainingConfig::bar_reads`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BarReads {
+    Nominal,
+    All,
+}
+
 /// Jumps good enough to count: mean forward displacement and height above stance over the
 /// test jumps, and the share that landed and stood (the 0.30 m, 0.35 m, 90 %).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -138,7 +152,12 @@ impl Bar {
     pub fn passes(&self, displacement_m: f64, height_m: f64, success: f64) -> bool {
         displacement_m + BAR_SLACK >= self.displacement_m
             && height_m + BAR_SLACK >= self.height_m
-            && success + BAR_SLACK >= self.success
+            && self.stands(success)
+    }
+
+    /// Whether `success` of the jumps landed and stood is as many as the bar asks.
+    pub fn stands(&self, success: f64) -> bool {
+        success + BAR_SLACK >= self.success
     }
 }
 
@@ -164,6 +183,7 @@ impl Default for TrainingConfig {
             validate_seed: 500_000,
             validate_perturbed_jumps: 10,
             judge: Judge::TargetFirst,
+            bar_reads: BarReads::Nominal,
             keep_passing: false,
             validation_quorum: 1,
             bar: Bar::default(),
