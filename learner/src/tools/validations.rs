@@ -14,13 +14,7 @@ use crate::service::run_dir::{VALIDATION_HEADER, VALIDATION_HEADER_BEFORE_SPLIT}
 /// the run applies as it goes, so that a run can be judged again afterwards (`learner ablate
 /// --judge`); None when no validation landed a jump.
 pub fn pick_from_log(cfg: &Config, log: &Path, judge: Judge) -> anyhow::Result<Option<BestRecord>> {
-    let mut best: Option<BestRecord> = None;
-    for r in read_validations(cfg, log)? {
-        if r.outranks(best.as_ref(), judge) {
-            best = Some(r);
-        }
-    }
-    Ok(best)
+    Ok(kept_in_order(read_validations(cfg, log)?, judge).pop())
 }
 
 /// Every validation of a run's `validation.csv`, as the run's judge records it. A log from
