@@ -47,6 +47,18 @@ pub mod pb {
     tonic::include_proto!("tgpo.v1");
 }
 
+impl pb::ValidationReport {
+    /// The figures over all its jumps, as one kind's are sent (`nominal`, `drawn`).
+    pub fn all(&self) -> pb::JumpFigures {
+        pb::JumpFigures {
+            jumps: self.jumps,
+            mean_displacement_m: self.mean_displacement_m,
+            mean_height_m: self.mean_height_m,
+            success_rate: self.success_rate,
+        }
+    }
+}
+
 /// The encoded `FileDescriptorSet` of every tgpo `.proto` file (for gRPC server reflection).
 pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/tgpo_descriptor.bin"));
 

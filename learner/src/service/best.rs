@@ -57,12 +57,7 @@ pub(crate) struct Validation {
 
 impl Validation {
     pub(crate) fn of(v: &pb::ValidationReport) -> Self {
-        let all = Figures {
-            jumps: v.jumps as usize,
-            mean_displacement_m: v.mean_displacement_m,
-            mean_height_m: v.mean_height_m,
-            success_rate: v.success_rate,
-        };
+        let all = (&v.all()).into();
         Self { all, nominal: v.nominal.as_ref().map(Into::into), drawn: v.drawn.as_ref().map(Into::into) }
     }
 

@@ -176,13 +176,7 @@ pub(crate) fn check_validation(v: &pb::ValidationReport) -> Result<(), Status> {
     if !(0.0..=1.0).contains(&v.score) {
         return Err(Status::invalid_argument(format!("score: {} is not in [0, 1]", v.score)));
     }
-    let all = pb::JumpFigures {
-        jumps: v.jumps,
-        mean_displacement_m: v.mean_displacement_m,
-        mean_height_m: v.mean_height_m,
-        success_rate: v.success_rate,
-    };
-    check_figures("", &all, 1..=100_000)?;
+    check_figures("", &v.all(), 1..=100_000)?;
     let parts = [("nominal.", &v.nominal), ("drawn.", &v.drawn)];
     for (prefix, f) in parts.iter().filter_map(|(p, f)| Some((p, f.as_ref()?))) {
         check_figures(prefix, f, 1..=v.jumps)?;

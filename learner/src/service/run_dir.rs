@@ -54,8 +54,9 @@ pub(crate) fn episode_row(n: u64, actor: u32, e: &EpisodeReport) -> String {
     let values: Vec<String> = EPISODE_COLUMNS.iter().map(|(_, f)| f(e)).collect();
     format!("{n},{actor},{}", values.join(","))
 }
-/// `validation.csv`: when (time, episodes, env steps, updates), each validation's figures over all its jumps, then the nominal jumps' and
-/// the drawn-world jumps' apart (NaN where it made none of that kind; docs/METHOD.md §7).
+/// `validation.csv`: when (time, episodes, env steps, updates), each validation's figures over
+/// all its jumps, then the nominal jumps' and the drawn-world jumps' apart (NaN where it made
+/// none of that kind; docs/METHOD.md §7).
 pub(crate) const VALIDATION_HEADER: &str = "seconds,episodes,env_steps,updates,policy_version,mean_displacement_m,mean_height_m,success_rate,score,nominal_displacement_m,nominal_height_m,nominal_success_rate,drawn_displacement_m,drawn_height_m,drawn_success_rate";
 /// The header of a `validation.csv` written before the kinds were apart (until 2026-12-24),
 /// still read by `learner ablate --judge`.
