@@ -1,6 +1,7 @@
 //! One episode's world (docs/METHOD.md §9): the nominal model, one perturbation set by name
 //! (`actor eval --perturb`), or every perturbation drawn from `[perturb]` (randomized training).
 
+use rand::seq::SliceRandom;
 use rand::Rng;
 use serde::Serialize;
 
@@ -57,10 +58,31 @@ impl Variation {
     /// Every perturbation drawn uniformly from its `[perturb]` range (latency: a whole number
     /// of steps), and the push's direction and time.
     pub(crate) fn sample(cfg: &Config, rng: &mut impl Rng) -> Self {
+        Self::drawn(cfg, rng, |rng, _, [lo, hi]| rng.random_range(lo..=hi))
+    }
+
+    /// World `j` of a Latin hypercube over `strata.n` worlds (docs/METHOD.md §9): each
+    /// perturbation drawn uniformly within the `strata.of(p, j)`-th of `n` equal parts of its
+    /// range, so that over the `n` worlds every part of every range, both ends included, is
+    /// visited once.
+    pub(crate) fn sample_stratum(cfg: &Config, strata: &Strata, j: usize, rng: &mut impl Rng) -> Self {
+        let n = strata.n as f32;
+        Self::drawn(cfg, rng, |rng, p, [lo, hi]| {
+            lo + (hi - lo) * (strata.of(p, j) as f32 + rng.random::<f32>()) / n
+        })
+    }
+
+    /// The nominal world with every perturbation `p` of its range `[lo, hi]` (lo < hi) set to
+    /// `value(rng, p, range)`, then the push's direction and time.
+    fn drawn<R: Rng>(
+        cfg: &Config,
+        rng: &mut R,
+        mut value: impl FnMut(&mut R, usize, [f32; 2]) -> f32,
+    ) -> Self {
         let mut v = Self::nominal(cfg);
-        for s in cfg.perturb.specs() {
+        for (p, s) in cfg.perturb.specs().into_iter().enumerate() {
             let [lo, hi] = s.range;
-            let x = if lo < hi { rng.random_range(lo..=hi) } else { lo };
+            let x = if lo < hi { value(rng, p, s.range) } else { lo };
             let x = if s.name == "latency_steps" { x.round() } else { x };
             v.set(s.name, x).expect("PerturbConfig::NAMES are Variation's fields");
         }
@@ -123,5 +145,55 @@ impl Variation {
             payload_kg: self.payload_kg,
             payload_x_m: self.payload_x_m,
         }
+    }
+}
+
+/// Which of `n` equal parts of each perturbation's range each of `n` worlds draws from: one
+/// permutation of 0..n per perturbation (a Latin hypercube, docs/METHOD.md §9).
+pub(crate) struct Strata {
+    n: usize,
+    perms: Vec<Vec<usize>>,
+}
+
+impl Strata {
+    pub(crate) fn new(n: usize, rng: &mut impl Rng) -> Self {
+        let perms = PerturbConfig::NAMES
+            .iter()
+            .map(|_| {
+                let mut p: Vec<usize> = (0..n).collect();
+                p.shuffle(rng);
+                p
+            })
+            .collect();
+        Self { n, perms }
+    }
+
+    /// The part of perturbation `p`'s range that world `j` draws from.
+    fn of(&self, p: usize, j: usize) -> usize {
+        self.perms[p][j % self.n]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn stratified_worlds_visit_every_tenth_of_every_range_once() {
+        let cfg = Config::default();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let strata = Strata::new(10, &mut rng);
+        let worlds: Vec<Variation> =
+            (0..10).map(|j| Variation::sample_stratum(&cfg, &strata, j, &mut rng)).collect();
+        let [lo, hi] = cfg.perturb.contact_hz;
+        let mut parts: Vec<usize> =
+            worlds.iter().map(|w| ((w.contact_hz - lo) / (hi - lo) * 10.0).floor() as usize).collect();
+        parts.sort();
+        assert_eq!(parts, (0..10).collect::<Vec<_>>(), "one world in each tenth of contact_hz");
+        // The softest ground of the range is among them, as is the weakest motor.
+        assert!(worlds.iter().any(|w| w.contact_hz < lo + 0.1 * (hi - lo)));
+        let [m_lo, m_hi] = cfg.perturb.motor_strength;
+        assert!(worlds.iter().any(|w| w.motor_strength < m_lo + 0.1 * (m_hi - m_lo)));
     }
 }

@@ -13,7 +13,7 @@ use serde::Serialize;
 
 use crate::config::Config;
 use crate::sim::robot::{Leg, RobotModel};
-use crate::sim::variation::Variation;
+use crate::sim::variation::{Strata, Variation};
 use crate::sim::world::Moment;
 use crate::task::env::{Failure, JumpEnv};
 use rand::SeedableRng;
@@ -130,6 +130,9 @@ pub fn evaluate(
     evaluate_perturbed(policies, cfg, jumps, seed, World::Nominal)
 }
 
+/// Salt for the drawn worlds' strata, apart from the jumps' own seeds.
+const STRATA_SALT: u64 = 0x5754_5241_5441;
+
 /// The world of each test jump (docs/METHOD.md §9).
 #[derive(Debug, Clone, Copy)]
 pub enum World<'a> {
@@ -137,8 +140,9 @@ pub enum World<'a> {
     Nominal,
     /// The nominal model with one perturbation (name, value) (`actor eval --perturb`).
     One(&'a str, f32),
-    /// Every perturbation drawn from `[perturb]`'s ranges, per jump from its seed (the
-    /// validation's perturbed jumps, `training.validate_perturbed_jumps`).
+    /// Every perturbation drawn from `[perturb]`'s ranges, the jumps' worlds a Latin
+    /// hypercube over them (the validation's perturbed jumps, `training.validate_perturbed_jumps`;
+    /// docs/METHOD.md §9).
     Drawn,
 }
 
@@ -155,6 +159,7 @@ pub fn evaluate_perturbed(
     let mut env = JumpEnv::new(cfg, model, true);
     let mut records = Vec::new();
     let mut rec = Recording::default();
+    let strata = Strata::new(jumps.max(1), &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ STRATA_SALT));
     for j in 0..jumps {
         let s = seed.wrapping_add(j as u64);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s);
@@ -164,7 +169,7 @@ pub fn evaluate_perturbed(
                 let v = Variation::one(cfg, name, value, &mut rng).map_err(anyhow::Error::msg)?;
                 env.set_variation(Some(v));
             }
-            World::Drawn => env.set_variation(Some(Variation::sample(cfg, &mut rng))),
+            World::Drawn => env.set_variation(Some(Variation::sample_stratum(cfg, &strata, j, &mut rng))),
         }
         let mut obs = env.reset(s);
         let start = env.sim().trunk_com();

@@ -65,7 +65,9 @@ impl Validation {
     /// reads only for standing stand as often as the bar asks (docs/METHOD.md §7).
     fn read(&self, reads: BarReads, bar: &Bar) -> (Figures, bool) {
         match (reads, self.nominal) {
-            (BarReads::Nominal, Some(n)) => (n, self.drawn.is_none_or(|d| bar.stands(d.success_rate as f64))),
+            (BarReads::Nominal, Some(n)) => {
+                (n, self.drawn.is_none_or(|d| bar.stands_drawn(d.success_rate as f64)))
+            }
             _ => (self.all, true),
         }
     }
@@ -359,12 +361,14 @@ mod tests {
         let v = Validation { all, nominal: Some(nominal), drawn: Some(drawn) };
         let mut cfg = Config::default();
         let record = |cfg: &Config, v| BestRecord::of_validation(cfg, 0.5, 1, 1, 1.0, v);
-        // The mean over both kinds is under the bar's height; the nominal jumps pass it, and
-        // the drawn ones stand in 9 of 10.
+        // The drawn ones stand in 9 of 10: one fall in the drawn worlds is one too many by
+        // default (training.bar.drawn_success = 1), however high the nominal jumps.
+        assert!(!record(&cfg, v).passes_bar);
+        cfg.training.bar.drawn_success = 0.9;
+        // The mean over both kinds is under the bar's height; the nominal jumps pass it.
         let r = record(&cfg, v);
         assert!(r.passes_bar);
         assert_eq!(r.target_shortfall, Some(0.0), "the nominal jumps reach the target");
-        // A landing that does not hold in the drawn worlds fails the bar however high.
         let falls = Validation { drawn: Some(figures(0.4, 0.4, 0.8)), ..v };
         assert!(!record(&cfg, falls).passes_bar);
         // Without drawn jumps, the nominal ones alone; a record without the split, all of them.

@@ -137,11 +137,16 @@ pub struct Bar {
     pub height_m: f64,
     /// Share of jumps landed and standing, 0..=1. Default 0.90.
     pub success: f64,
+    /// **[reading]** Share of a validation's drawn-world jumps (`validate_perturbed_jumps`)
+    /// landed and standing under `bar_reads = "nominal"`, 0..=1. Default 1.0: those worlds
+    /// cover every perturbation's range, its ends included (docs/METHOD.md §9), and a landing
+    /// that falls in one of them is not kept.
+    pub drawn_success: f64,
 }
 
 impl Default for Bar {
     fn default() -> Self {
-        Self { displacement_m: 0.30, height_m: 0.35, success: 0.90 }
+        Self { displacement_m: 0.30, height_m: 0.35, success: 0.90, drawn_success: 1.0 }
     }
 }
 
@@ -158,6 +163,11 @@ impl Bar {
     /// Whether `success` of the jumps landed and stood is as many as the bar asks.
     pub fn stands(&self, success: f64) -> bool {
         success + BAR_SLACK >= self.success
+    }
+
+    /// Whether `success` of the drawn-world validation jumps stood as many as the bar asks.
+    pub fn stands_drawn(&self, success: f64) -> bool {
+        success + BAR_SLACK >= self.drawn_success
     }
 }
 
@@ -361,6 +371,7 @@ pub(super) fn validate(s: &SacConfig, i: &IcmConfig, t: &TrainingConfig) -> Resu
         ("training.bar.displacement_m", t.bar.displacement_m, 0.0, 10.0),
         ("training.bar.height_m", t.bar.height_m, 0.0, 10.0),
         ("training.bar.success", t.bar.success, 0.0, 1.0),
+        ("training.bar.drawn_success", t.bar.drawn_success, 0.0, 1.0),
     ];
     for (key, v, lo, hi) in checks {
         in_range(key, v, lo, hi)?;
