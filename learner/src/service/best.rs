@@ -361,16 +361,18 @@ mod tests {
         let v = Validation { all, nominal: Some(nominal), drawn: Some(drawn) };
         let mut cfg = Config::default();
         let record = |cfg: &Config, v| BestRecord::of_validation(cfg, 0.5, 1, 1, 1.0, v);
-        // The drawn ones stand in 9 of 10: one fall in the drawn worlds is one too many by
-        // default (training.bar.drawn_success = 1), however high the nominal jumps.
-        assert!(!record(&cfg, v).passes_bar);
-        cfg.training.bar.drawn_success = 0.9;
-        // The mean over both kinds is under the bar's height; the nominal jumps pass it.
+        // The mean over both kinds is under the bar's height; the nominal jumps pass it, and
+        // the drawn ones stand in 9 of 10 (training.bar.drawn_success = 0.9).
         let r = record(&cfg, v);
         assert!(r.passes_bar);
         assert_eq!(r.target_shortfall, Some(0.0), "the nominal jumps reach the target");
+        // A landing that does not hold in the drawn worlds fails the bar however high.
         let falls = Validation { drawn: Some(figures(0.4, 0.4, 0.8)), ..v };
         assert!(!record(&cfg, falls).passes_bar);
+        // The drawn worlds' own share: asked to stand in all of them, 9 of 10 is one too few.
+        cfg.training.bar.drawn_success = 1.0;
+        assert!(!record(&cfg, v).passes_bar);
+        cfg.training.bar.drawn_success = 0.9;
         // Without drawn jumps, the nominal ones alone; a record without the split, all of them.
         assert!(record(&cfg, Validation { drawn: None, ..v }).passes_bar);
         assert!(!record(&cfg, Validation { all, nominal: None, drawn: None }).passes_bar);

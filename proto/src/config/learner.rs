@@ -138,15 +138,14 @@ pub struct Bar {
     /// Share of jumps landed and standing, 0..=1. Default 0.90.
     pub success: f64,
     /// **[reading]** Share of a validation's drawn-world jumps (`validate_perturbed_jumps`)
-    /// landed and standing under `bar_reads = "nominal"`, 0..=1. Default 1.0: those worlds
-    /// cover every perturbation's range, its ends included (docs/METHOD.md §9), and a landing
-    /// that falls in one of them is not kept.
+    /// landed and standing under `bar_reads = "nominal"`, 0..=1; those worlds cover every
+    /// perturbation's range, its ends included (docs/METHOD.md §9). Default 0.90.
     pub drawn_success: f64,
 }
 
 impl Default for Bar {
     fn default() -> Self {
-        Self { displacement_m: 0.30, height_m: 0.35, success: 0.90, drawn_success: 1.0 }
+        Self { displacement_m: 0.30, height_m: 0.35, success: 0.90, drawn_success: 0.90 }
     }
 }
 
