@@ -13,10 +13,10 @@ fn err(text: &str) -> String {
 fn shipped_configs_load_and_match_the_presets() {
     let default =
         Config::load(&resolve_asset(Path::new("assets/configs/default.toml"))).expect("default.toml");
-    // default.toml paces the learner (half an update per row inserted into each table); the
+    // default.toml paces the learner (a quarter update per row inserted into each table); the
     // library's replay default has no ratio (embedders choose).
     let paced = ReplayConfig {
-        samples_per_insert: 64.0,
+        samples_per_insert: 32.0,
         error_buffer: 64_000.0,
         min_size_to_sample: 2_000,
         ..ReplayConfig::default()

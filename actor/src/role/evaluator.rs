@@ -73,7 +73,13 @@ pub fn validate(policies: &PolicySet, cfg: &Config) -> anyhow::Result<Validated>
         return Ok(Validated { nominal, drawn: None });
     }
     let seed = t.validate_seed + t.validate_jumps as u64;
-    let (drawn, _) = eval::evaluate_perturbed(policies, cfg, t.validate_perturbed_jumps, seed, World::Drawn)?;
+    let (drawn, _) = eval::evaluate_perturbed(
+        policies,
+        cfg,
+        t.validate_perturbed_jumps,
+        seed,
+        World::Drawn(t.validate_worlds),
+    )?;
     Ok(Validated { nominal, drawn: Some(drawn) })
 }
 

@@ -11,7 +11,7 @@ use anyhow::Context;
 use plotters::prelude::*;
 use serde::Serialize;
 
-use crate::config::Config;
+use crate::config::{Config, ValidateWorlds};
 use crate::sim::robot::{Leg, RobotModel};
 use crate::sim::variation::{Strata, Variation};
 use crate::sim::world::Moment;
@@ -140,10 +140,10 @@ pub enum World<'a> {
     Nominal,
     /// The nominal model with one perturbation (name, value) (`actor eval --perturb`).
     One(&'a str, f32),
-    /// Every perturbation drawn from `[perturb]`'s ranges, the jumps' worlds a Latin
-    /// hypercube over them (the validation's perturbed jumps, `training.validate_perturbed_jumps`;
-    /// docs/METHOD.md §9).
-    Drawn,
+    /// Every perturbation drawn from `[perturb]`'s ranges, per jump from its seed, or the
+    /// jumps' worlds a Latin hypercube over them (the validation's perturbed jumps,
+    /// `training.validate_perturbed_jumps`, `validate_worlds`; docs/METHOD.md §9).
+    Drawn(ValidateWorlds),
 }
 
 /// Runs the test jumps in `world`; a push's direction and time, and a drawn world, come from
@@ -169,7 +169,12 @@ pub fn evaluate_perturbed(
                 let v = Variation::one(cfg, name, value, &mut rng).map_err(anyhow::Error::msg)?;
                 env.set_variation(Some(v));
             }
-            World::Drawn => env.set_variation(Some(Variation::sample_stratum(cfg, &strata, j, &mut rng))),
+            World::Drawn(ValidateWorlds::Independent) => {
+                env.set_variation(Some(Variation::sample(cfg, &mut rng)))
+            }
+            World::Drawn(ValidateWorlds::Stratified) => {
+                env.set_variation(Some(Variation::sample_stratum(cfg, &strata, j, &mut rng)))
+            }
         }
         let mut obs = env.reset(s);
         let start = env.sim().trunk_com();

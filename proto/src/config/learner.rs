@@ -60,6 +60,11 @@ pub struct TrainingConfig {
     /// that the kept policy is one that lands under variation (docs/METHOD.md §9); 0..=1000.
     /// Default 10.
     pub validate_perturbed_jumps: usize,
+    /// **[reading]** How those worlds are drawn (docs/METHOD.md §9): `"independent"`
+    /// (default): each world every perturbation uniformly from its range, from the jump's seed;
+    /// `"stratified"`: the worlds a Latin hypercube over the ranges, so that each tenth (for
+    /// ten worlds) of every range, both ends included, is drawn from once.
+    pub validate_worlds: ValidateWorlds,
     /// **[reading]** How validations are ranked (docs/METHOD.md §7): `"bar_first"`: a
     /// validation that passes `[training.bar]` beats one that does not, then the higher score
     /// wins; `"target_first"` (default): past the bar, the smaller shortfall from the target
@@ -116,6 +121,14 @@ impl std::str::FromStr for Judge {
             format!("unknown judge {s:?}: expected one of {}", names.join(", "))
         })
     }
+}
+
+/// How the drawn validation worlds are drawn ([`TrainingConfig::validate_worlds`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ValidateWorlds {
+    Independent,
+    Stratified,
 }
 
 /// Which validation jumps the bar reads ([`TrainingConfig::bar_reads`]).
@@ -191,6 +204,7 @@ impl Default for TrainingConfig {
             validate_jumps: 10,
             validate_seed: 500_000,
             validate_perturbed_jumps: 10,
+            validate_worlds: ValidateWorlds::Independent,
             judge: Judge::TargetFirst,
             bar_reads: BarReads::Nominal,
             keep_passing: false,
