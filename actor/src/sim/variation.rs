@@ -170,7 +170,7 @@ impl Strata {
 
     /// The part of perturbation `p`'s range that world `j` draws from.
     fn of(&self, p: usize, j: usize) -> usize {
-        self.perms[p][j % self.n]
+        self.perms[p][j]
     }
 }
 

@@ -159,7 +159,8 @@ pub fn evaluate_perturbed(
     let mut env = JumpEnv::new(cfg, model, true);
     let mut records = Vec::new();
     let mut rec = Recording::default();
-    let strata = Strata::new(jumps.max(1), &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ STRATA_SALT));
+    let strata = matches!(world, World::Drawn(ValidateWorlds::Stratified))
+        .then(|| Strata::new(jumps, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ STRATA_SALT)));
     for j in 0..jumps {
         let s = seed.wrapping_add(j as u64);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s);
@@ -169,12 +170,10 @@ pub fn evaluate_perturbed(
                 let v = Variation::one(cfg, name, value, &mut rng).map_err(anyhow::Error::msg)?;
                 env.set_variation(Some(v));
             }
-            World::Drawn(ValidateWorlds::Independent) => {
-                env.set_variation(Some(Variation::sample(cfg, &mut rng)))
-            }
-            World::Drawn(ValidateWorlds::Stratified) => {
-                env.set_variation(Some(Variation::sample_stratum(cfg, &strata, j, &mut rng)))
-            }
+            World::Drawn(_) => env.set_variation(Some(match &strata {
+                Some(strata) => Variation::sample_stratum(cfg, strata, j, &mut rng),
+                None => Variation::sample(cfg, &mut rng),
+            })),
         }
         let mut obs = env.reset(s);
         let start = env.sim().trunk_com();

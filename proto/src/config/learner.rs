@@ -151,8 +151,8 @@ pub struct Bar {
     /// Share of jumps landed and standing, 0..=1. Default 0.90.
     pub success: f64,
     /// **[reading]** Share of a validation's drawn-world jumps (`validate_perturbed_jumps`)
-    /// landed and standing under `bar_reads = "nominal"`, 0..=1; those worlds cover every
-    /// perturbation's range, its ends included (docs/METHOD.md §9). Default 0.90.
+    /// landed and standing under `bar_reads = "nominal"`, 0..=1 (docs/METHOD.md §9). Default
+    /// 0.90.
     pub drawn_success: f64,
 }
 
@@ -167,20 +167,25 @@ const BAR_SLACK: f64 = 1e-6;
 
 impl Bar {
     pub fn passes(&self, displacement_m: f64, height_m: f64, success: f64) -> bool {
-        displacement_m + BAR_SLACK >= self.displacement_m
-            && height_m + BAR_SLACK >= self.height_m
+        at_least(displacement_m, self.displacement_m)
+            && at_least(height_m, self.height_m)
             && self.stands(success)
     }
 
     /// Whether `success` of the jumps landed and stood is as many as the bar asks.
     pub fn stands(&self, success: f64) -> bool {
-        success + BAR_SLACK >= self.success
+        at_least(success, self.success)
     }
 
     /// Whether `success` of the drawn-world validation jumps stood as many as the bar asks.
     pub fn stands_drawn(&self, success: f64) -> bool {
-        success + BAR_SLACK >= self.drawn_success
+        at_least(success, self.drawn_success)
     }
+}
+
+/// `figure` reaches `floor`, within [`BAR_SLACK`].
+fn at_least(figure: f64, floor: f64) -> bool {
+    figure + BAR_SLACK >= floor
 }
 
 impl Default for TrainingConfig {
