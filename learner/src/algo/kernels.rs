@@ -43,6 +43,18 @@ pub(crate) fn relu_mask(g: &Tensor, y: &Tensor) -> Result<Tensor> {
 }
 
 /// Σ over rows: g [B, n] → [n] (a bias gradient).
+/// Dropout: each value zeroed with probability `p`, the rest scaled by 1 / (1 − p).
+pub(crate) fn dropout(h: &Tensor, p: f32, rng: &mut rand_chacha::ChaCha8Rng) -> Result<Tensor> {
+    use rand::RngCore;
+    let (shape, scale) = (h.shape().clone(), 1.0 / (1.0 - p));
+    // Kept where a uniform u32 is at or past p's share of the range.
+    let cut = (p as f64 * u32::MAX as f64) as u32;
+    let out = with_slice(h, |hs| {
+        hs.iter().map(|v| if rng.next_u32() >= cut { v * scale } else { 0.0 }).collect::<Vec<_>>()
+    })?;
+    Ok(Tensor::from_vec(out, shape, h.device())?)
+}
+
 pub(crate) fn col_sum(g: &Tensor) -> Result<Tensor> {
     let (_, n) = g.dims2()?;
     let out = with_slice(g, |gs| {

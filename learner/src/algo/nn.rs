@@ -23,12 +23,15 @@ pub struct Param {
 
 /// A multilayer perceptron: Linear layers with ReLU between them, none after the last; with
 /// `layer_norm`, each hidden layer's output is normalized over its units (LayerNorm without
-/// a learned scale or shift, ε = `LN_EPS`) before the ReLU.
+/// a learned scale or shift, ε = `LN_EPS`) before the ReLU. With `dropout` p > 0, the passes
+/// given a noise generator ([`Mlp::forward_tape_dropped`]) zero each hidden unit after its ReLU
+/// with probability p and scale the rest by 1 / (1 − p) (the critics' dropout, docs/METHOD.md §7).
 #[derive(Debug, Clone)]
 pub struct Mlp {
     /// `(weight [out, in], bias [out])` per layer.
     layers: Vec<(Param, Param)>,
     layer_norm: bool,
+    dropout: f32,
 }
 
 /// ε of the hidden layers' LayerNorm.
@@ -50,7 +53,7 @@ impl Mlp {
                 Param { name: format!("{name}/l{i}/bias"), var: bias },
             ));
         }
-        Ok(Self { layers, layer_norm: false })
+        Ok(Self { layers, layer_norm: false, dropout: 0.0 })
     }
 
     /// The same network with (or without) LayerNorm on its hidden layers.
@@ -61,6 +64,12 @@ impl Mlp {
 
     pub(crate) fn layer_norm(&self) -> bool {
         self.layer_norm
+    }
+
+    /// The same network with dropout p on its hidden units, 0 ≤ p < 1 (0: none).
+    pub(crate) fn with_dropout(mut self, p: f64) -> Self {
+        self.dropout = p as f32;
+        self
     }
 
     pub fn params(&self) -> Vec<&Param> {
@@ -99,6 +108,17 @@ impl Mlp {
     /// Forward pass without autograd, recording what [`Mlp::backward`] needs: each layer's input
     /// and each hidden layer's (post-ReLU) output. The same function as [`Mlp::forward`].
     pub(crate) fn forward_tape(&self, x: &Tensor) -> Result<(Tensor, Tape)> {
+        self.tape_pass(x, None)
+    }
+
+    /// [`Mlp::forward_tape`] with the network's dropout drawn from `rng` (the same pass when
+    /// its dropout is 0). [`Mlp::backward`] reads the kept units off the tape.
+    pub(crate) fn forward_tape_dropped(&self, x: &Tensor, rng: &mut ChaCha8Rng) -> Result<(Tensor, Tape)> {
+        self.tape_pass(x, Some(rng))
+    }
+
+    fn tape_pass(&self, x: &Tensor, mut rng: Option<&mut ChaCha8Rng>) -> Result<(Tensor, Tape)> {
+        let drop = self.dropout > 0.0 && rng.is_some();
         let last = self.layers.len() - 1;
         let mut inputs = Vec::with_capacity(self.layers.len());
         let mut norms = Vec::new();
@@ -112,10 +132,14 @@ impl Mlp {
                 norms.push(norm);
                 out = relu;
             }
+            if let (true, true, Some(rng)) = (hidden, drop, rng.as_deref_mut()) {
+                out = kernels::dropout(&out, self.dropout, rng)?;
+            }
             inputs.push(h);
             h = out;
         }
-        Ok((h, Tape { inputs, norms }))
+        let keep_scale = if drop { 1.0 / (1.0 - self.dropout) } else { 1.0 };
+        Ok((h, Tape { inputs, norms, keep_scale }))
     }
 
     /// Forward pass without autograd and without a tape.
@@ -145,13 +169,19 @@ impl Mlp {
             }
             if i > 0 || need_input {
                 let dx = kernels::input_grad(&g, w.var.as_tensor())?;
-                // The input of layer i is the ReLU output of layer i − 1 (of its LayerNorm).
+                // The input of layer i is the ReLU output of layer i − 1 (of its LayerNorm),
+                // a dropped unit's 0 included: x > 0 where the unit passed both, scaled by
+                // 1 / (1 − p) under dropout.
+                let through = |dx: &Tensor| -> Result<Tensor> {
+                    let g = kernels::relu_mask(dx, x)?;
+                    Ok(if tape.keep_scale == 1.0 { g } else { g.affine(tape.keep_scale as f64, 0.0)? })
+                };
                 g = if i == 0 {
                     dx
                 } else if self.layer_norm {
-                    kernels::layer_norm_grad(&kernels::relu_mask(&dx, x)?, &tape.norms[i - 1])?
+                    kernels::layer_norm_grad(&through(&dx)?, &tape.norms[i - 1])?
                 } else {
-                    kernels::relu_mask(&dx, x)?
+                    through(&dx)?
                 };
             }
         }
@@ -175,6 +205,8 @@ pub(crate) struct Tape {
     pub(crate) inputs: Vec<Tensor>,
     /// Each hidden layer's LayerNorm, when the network has it.
     pub(crate) norms: Vec<kernels::Norm>,
+    /// 1 / (1 − p) when the pass dropped units, else 1.
+    pub(crate) keep_scale: f32,
 }
 
 /// What a policy sample returns: squashed action, its log-probability, and the mean action.
@@ -306,14 +338,15 @@ impl QNetwork {
         obs_dim: usize,
         act_dim: usize,
         hidden: &[usize],
-        layer_norm: bool,
+        (layer_norm, dropout): (bool, f64),
         rng: &mut ChaCha8Rng,
         dev: &Device,
     ) -> Result<Self> {
         let mut dims = vec![obs_dim + act_dim];
         dims.extend_from_slice(hidden);
         dims.push(1);
-        Ok(Self { net: Mlp::new(name, &dims, rng, dev)?.with_layer_norm(layer_norm) })
+        let net = Mlp::new(name, &dims, rng, dev)?.with_layer_norm(layer_norm).with_dropout(dropout);
+        Ok(Self { net })
     }
 
     pub fn forward(&self, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
@@ -334,4 +367,82 @@ pub fn normal(rng: &mut ChaCha8Rng, rows: usize, cols: usize, dev: &Device) -> R
 /// A scalar f32 tensor's value.
 pub(crate) fn scalar(t: &Tensor) -> Result<f32> {
     Ok(t.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?[0])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// Under dropout the hand-written backward pass is the gradient of the network whose dropped
+    /// units are fixed: autograd through ReLU(LayerNorm(·)) × mask, the mask read off the tape.
+    #[test]
+    fn dropout_backward_matches_autograd_through_the_same_mask() {
+        let dev = Device::Cpu;
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let p = 0.2;
+        let net =
+            Mlp::new("q", &[9, 16, 12, 1], &mut rng, &dev).unwrap().with_layer_norm(true).with_dropout(p);
+        let x = normal(&mut rng, 32, 9, &dev).unwrap();
+        let (y, tape) = net.forward_tape_dropped(&x, &mut rng).unwrap();
+        let g_out = normal(&mut rng, 32, 1, &dev).unwrap();
+        let (grads, dx) = net.backward(&tape, &g_out, true, true).unwrap();
+
+        let scale = 1.0 / (1.0 - p);
+        let masks: Vec<Tensor> = tape.inputs[1..]
+            .iter()
+            .map(|h| (h.gt(0.0).unwrap().to_dtype(DType::F32).unwrap() * scale).unwrap())
+            .collect();
+        let dropped: f32 = masks
+            .iter()
+            .map(|m| {
+                m.eq(0.0)
+                    .unwrap()
+                    .to_dtype(DType::F32)
+                    .unwrap()
+                    .mean_all()
+                    .unwrap()
+                    .to_scalar::<f32>()
+                    .unwrap()
+            })
+            .sum();
+        assert!(
+            dropped > 0.2 && dropped < 1.6,
+            "about p of the units at zero in each layer (with ReLU's): {dropped}"
+        );
+        let xv = Var::from_tensor(&x).unwrap();
+        let mut h = xv.as_tensor().clone();
+        for (i, (w, b)) in net.layers.iter().enumerate() {
+            h = Linear::new(w.var.as_tensor().clone(), Some(b.var.as_tensor().clone())).forward(&h).unwrap();
+            if i + 1 < net.layers.len() {
+                let c = h.broadcast_sub(&h.mean_keepdim(D::Minus1).unwrap()).unwrap();
+                let std =
+                    (c.sqr().unwrap().mean_keepdim(D::Minus1).unwrap() + LN_EPS).unwrap().sqrt().unwrap();
+                h = (c.broadcast_div(&std).unwrap().relu().unwrap() * &masks[i]).unwrap();
+            }
+        }
+        let diff = |a: &Tensor, b: &Tensor| {
+            (a - b).unwrap().abs().unwrap().flatten_all().unwrap().max(0).unwrap().to_scalar::<f32>().unwrap()
+        };
+        assert!(diff(&h, &y) < 1e-5, "the same forward pass");
+        let auto = (&h * &g_out).unwrap().sum_all().unwrap().backward().unwrap();
+        for (param, g) in net.params().iter().zip(grads.unwrap()) {
+            let want = auto.get(&param.var).expect("a gradient for every parameter");
+            assert!(diff(want, &g) < 1e-4, "{}: {}", param.name, diff(want, &g));
+        }
+        assert!(diff(auto.get(&xv).unwrap(), &dx.unwrap()) < 1e-4, "the input's gradient");
+    }
+
+    #[test]
+    fn dropout_zeroes_about_p_and_keeps_the_mean() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let ones = Tensor::ones((200, 100), DType::F32, &Device::Cpu).unwrap();
+        let out =
+            kernels::dropout(&ones, 0.1, &mut rng).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let zero = out.iter().filter(|v| **v == 0.0).count() as f64 / out.len() as f64;
+        let mean = out.iter().map(|v| *v as f64).sum::<f64>() / out.len() as f64;
+        assert!((zero - 0.1).abs() < 0.01, "{zero}");
+        assert!((mean - 1.0).abs() < 0.02, "{mean}");
+        assert!(out.iter().all(|v| *v == 0.0 || (v - 1.0 / 0.9).abs() < 1e-6));
+    }
 }

@@ -116,7 +116,7 @@ impl Sac {
         dev: &Device,
     ) -> Result<Self> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let (h, ln) = (&cfg.hidden, cfg.critic_layer_norm);
+        let (h, ln) = (&cfg.hidden, (cfg.critic_layer_norm, cfg.critic_dropout));
         let actor = GaussianPolicy::new(&format!("{name}/actor"), obs_dim, h, act_dim, &mut rng, dev)?;
         let q1 = QNetwork::new(&format!("{name}/q1"), obs_dim, act_dim, h, ln, &mut rng, dev)?;
         let q2 = QNetwork::new(&format!("{name}/q2"), obs_dim, act_dim, h, ln, &mut rng, dev)?;
@@ -180,8 +180,9 @@ impl Sac {
         let eps = normal(&mut self.rng, b.len(), self.actor.act_dim, &self.dev)?;
         let (next, _) = self.actor.sample_tape(&b.next_obs, &eps)?;
         let x = Tensor::cat(&[&b.next_obs, &next.action], D::Minus1)?;
-        let q1 = self.q1_target.net.forward_fast(&x)?;
-        let q2 = self.q2_target.net.forward_fast(&x)?;
+        // Under the critics' dropout the targets drop units too (DroQ; docs/METHOD.md §7).
+        let q1 = self.q1_target.net.forward_tape_dropped(&x, &mut self.rng)?.0;
+        let q2 = self.q2_target.net.forward_tape_dropped(&x, &mut self.rng)?.0;
         let alpha = self.log_alpha.as_detached_tensor().exp()?;
         let soft = if self.cfg.backup_entropy {
             (q1.minimum(&q2)? - next.log_prob.broadcast_mul(&alpha)?)?
@@ -199,8 +200,8 @@ impl Sac {
         // Critics: J_Q = mean (Q_1 − y)² + mean (Q_2 − y)² (CleanRL's sum of MSEs).
         let y = self.target_value(b)?;
         let x = Tensor::cat(&[&b.obs, &b.action], D::Minus1)?;
-        let (q1, t1) = self.q1.net.forward_tape(&x)?;
-        let (q2, t2) = self.q2.net.forward_tape(&x)?;
+        let (q1, t1) = self.q1.net.forward_tape_dropped(&x, &mut self.rng)?;
+        let (q2, t2) = self.q2.net.forward_tape_dropped(&x, &mut self.rng)?;
         let (e1, e2) = ((&q1 - &y)?, (&q2 - &y)?);
         let critic_loss = (e1.sqr()?.mean_all()? + e2.sqr()?.mean_all()?)?;
         if !scalar(&critic_loss)?.is_finite() {
@@ -218,8 +219,8 @@ impl Sac {
         let (pi, ptape) = self.actor.sample_tape(&b.obs, &eps)?;
         let alpha = self.log_alpha.as_detached_tensor().exp()?;
         let xa = Tensor::cat(&[&b.obs, &pi.action], D::Minus1)?;
-        let (qa1, ta1) = self.q1.net.forward_tape(&xa)?;
-        let (qa2, ta2) = self.q2.net.forward_tape(&xa)?;
+        let (qa1, ta1) = self.q1.net.forward_tape_dropped(&xa, &mut self.rng)?;
+        let (qa2, ta2) = self.q2.net.forward_tape_dropped(&xa, &mut self.rng)?;
         let qmin = qa1.minimum(&qa2)?;
         let actor_loss = (pi.log_prob.broadcast_mul(&alpha)? - &qmin)?.mean_all()?;
         // d min(q1, q2): to q1 where q1 ≤ q2, else to q2.

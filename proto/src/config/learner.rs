@@ -254,6 +254,10 @@ pub struct SacConfig {
     /// **[reading]** LayerNorm (no learned scale or shift) on the critics' hidden layers
     /// (`true`, default); the paper's critics are plain MLPs (`false`) (docs/METHOD.md §7).
     pub critic_layer_norm: bool,
+    /// **[reading]** Dropout on the critics' hidden units, 0..=0.5 (docs/METHOD.md §7, DroQ):
+    /// every critic pass of an update, the targets' included, zeroes each hidden unit after its
+    /// ReLU with this probability. Default 0 (off, the paper).
+    pub critic_dropout: f64,
     /// **[reading]** Policy averaging, 0..=1 (docs/METHOD.md §7): with τ_π > 0 each phase keeps
     /// an exponential moving average of its actor's weights, π̄ ← τ_π π + (1 − τ_π) π̄ after
     /// every update, and that average is the policy the actors run, the validations judge and
@@ -283,6 +287,7 @@ impl Default for SacConfig {
             init_alpha: 1.0,
             backup_entropy: false,
             critic_layer_norm: true,
+            critic_dropout: 0.0,
             policy_average_tau: 0.0,
             n_step: 3,
         }
@@ -370,6 +375,7 @@ pub(super) fn validate(s: &SacConfig, i: &IcmConfig, t: &TrainingConfig) -> Resu
         ("sac.gamma_fl", s.gamma_fl, 0.0, 1.0),
         ("sac.tau", s.tau, 0.0, 1.0),
         ("sac.policy_average_tau", s.policy_average_tau, 0.0, 1.0),
+        ("sac.critic_dropout", s.critic_dropout, 0.0, 0.5),
         ("sac.target_entropy", s.target_entropy, -1e3, 1e3),
         ("sac.init_alpha", s.init_alpha, 1e-8, 1e3),
         ("sac.batch_size", s.batch_size as f64, 1.0, 65536.0),
