@@ -129,8 +129,16 @@ impl Evaluator {
         Ok(())
     }
 
-    /// A heartbeat; true if the learner ends the run.
-    fn heartbeat(&mut self) -> bool {
+    /// [`Evaluator::validate_newest`], its failure logged (the next validation tries again).
+    fn validate_logged(&mut self) {
+        if let Err(err) = self.validate_newest() {
+            warn!("validation: {err:#}");
+        }
+    }
+
+    /// A heartbeat; the learner's reply (its episode count, whether it ends the run), `None`
+    /// when it did not answer.
+    fn heartbeat(&mut self) -> Option<pb::ReportReply> {
         let req = pb::ReportRequest {
             actor_id: self.link.actor_id(),
             acting_version: self.validated,
@@ -141,13 +149,20 @@ impl Evaluator {
             ..Default::default()
         };
         match self.link.report(req) {
-            Ok(r) => r.stop,
+            Ok(r) => Some(r),
             Err(s) => {
                 warn!("report: {}", s.message());
-                false
+                None
             }
         }
     }
+}
+
+/// When the evaluator validates: every so many seconds of wall-clock, or each time the run
+/// has trained so many more episodes (`training.validate_every_episodes`, docs/METHOD.md §7).
+enum Cadence {
+    Seconds(Duration),
+    Episodes(u64),
 }
 
 pub fn run(
@@ -156,36 +171,58 @@ pub fn run(
     cancel: CancellationToken,
 ) -> anyhow::Result<()> {
     let link = LearnerLink::connect(learner_addr, creds, 0, Role::Evaluate, cancel.clone())?;
-    let every = link.cfg.training.validate_every_s;
-    anyhow::ensure!(every > 0.0, "the run keeps its best policy by training window (training.validate_every_s = 0): no evaluator needed");
-    let every = Duration::from_secs_f64(every);
+    let t = &link.cfg.training;
+    anyhow::ensure!(t.validate_every_s > 0.0, "the run keeps its best policy by training window (training.validate_every_s = 0): no evaluator needed");
+    let cadence = match t.validate_every_episodes {
+        0 => Cadence::Seconds(Duration::from_secs_f64(t.validate_every_s)),
+        n => Cadence::Episodes(n),
+    };
     let first = link.first_policies()?;
     let source = weights::source(&link, link.same_host(), first.stamp(), cancel.clone());
-    info!(actor_id = link.actor_id(), every_s = every.as_secs_f64(), "evaluator running");
+    info!(
+        actor_id = link.actor_id(),
+        every_s = t.validate_every_s,
+        every_episodes = t.validate_every_episodes,
+        "evaluator running"
+    );
     let mut e = Evaluator { link, source, newest: None, validated: 0 };
     let heartbeat = Duration::from_millis(500);
-    let (mut next_validation, mut next_beat) = (Instant::now() + every, Instant::now());
+    let first_wait = match cadence {
+        Cadence::Seconds(every) => every,
+        Cadence::Episodes(_) => heartbeat,
+    };
+    let (mut next_validation, mut next_beat) = (Instant::now() + first_wait, Instant::now());
+    let mut next_episodes = 0;
     loop {
         let now = Instant::now();
-        if now >= next_validation {
-            next_validation = now + every;
-            if let Err(err) = e.validate_newest() {
-                warn!("validation: {err:#}");
-            }
+        if let (Cadence::Seconds(every), true) = (&cadence, now >= next_validation) {
+            next_validation = now + *every;
+            e.validate_logged();
         }
         if now >= next_beat {
             next_beat = now + heartbeat;
-            if e.heartbeat() {
+            let reply = e.heartbeat();
+            if reply.as_ref().is_some_and(|r| r.stop) {
                 // The weights as trained by now: one last validation.
-                if let Err(err) = e.validate_newest() {
-                    warn!("validation: {err:#}");
-                }
+                e.validate_logged();
                 info!("the learner ends the run");
                 return Ok(());
             }
+            if let (Cadence::Episodes(n), Some(r)) = (&cadence, &reply) {
+                if r.episodes >= next_episodes {
+                    // The next multiple of n past the count: a slow validation skips, never queues.
+                    next_episodes = (r.episodes / n + 1) * n;
+                    if r.episodes > 0 {
+                        e.validate_logged();
+                    }
+                }
+            }
         }
-        let until = next_validation.min(next_beat).saturating_duration_since(Instant::now());
-        if e.link.wait(until) {
+        let wake = match cadence {
+            Cadence::Seconds(_) => next_validation.min(next_beat),
+            Cadence::Episodes(_) => next_beat,
+        };
+        if e.link.wait(wake.saturating_duration_since(Instant::now())) {
             info!("signal: stopping");
             return Ok(());
         }

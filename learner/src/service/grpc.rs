@@ -341,6 +341,7 @@ impl LearnerApi for LearnerGrpc {
         Ok(Response::new(pb::ReportReply {
             latest_version: self.shared.policy.version(),
             stop: self.shared.stopping(),
+            episodes: self.shared.counters.episodes(),
         }))
     }
 

@@ -51,6 +51,12 @@ pub struct TrainingConfig {
     /// distance to the target; the best-scoring weights are kept (docs/METHOD.md §7).
     /// 0 = keep the best 100-episode training window's weights instead. Default 5; else 1..=1e6.
     pub validate_every_s: f64,
+    /// **[reading]** Training episodes between validations, 0..=1e6 (docs/METHOD.md §7): when
+    /// set, the evaluator validates the newest policy each time the run has trained this many
+    /// more episodes, whatever the machine's speed, and `validate_every_s` only says that the
+    /// evaluator keeps the best (any value above 0). Default 0: every `validate_every_s` of
+    /// wall-clock.
+    pub validate_every_episodes: u64,
     /// Test jumps per validation, 1..=1000. Default 10.
     pub validate_jumps: usize,
     /// The first validation seed. Default 500000 (`actor eval` starts at 1000000).
@@ -206,6 +212,7 @@ impl Default for TrainingConfig {
             actor_timeout_s: 30.0,
             actor_buffer_episodes: 256,
             validate_every_s: 5.0,
+            validate_every_episodes: 0,
             validate_jumps: 10,
             validate_seed: 500_000,
             validate_perturbed_jumps: 10,
@@ -387,6 +394,7 @@ pub(super) fn validate(s: &SacConfig, i: &IcmConfig, t: &TrainingConfig) -> Resu
         ("training.weights_every", t.weights_every as f64, 1.0, 1e6),
         ("training.checkpoints_kept", t.checkpoints_kept as f64, 1.0, 1000.0),
         ("training.validate_jumps", t.validate_jumps as f64, 1.0, 1000.0),
+        ("training.validate_every_episodes", t.validate_every_episodes as f64, 0.0, 1e6),
         ("training.validate_perturbed_jumps", t.validate_perturbed_jumps as f64, 0.0, 1000.0),
         ("training.validation_quorum", t.validation_quorum as f64, 1.0, 16.0),
         ("training.envs_per_actor", t.envs_per_actor as f64, 1.0, 64.0),
