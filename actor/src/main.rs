@@ -33,6 +33,15 @@ struct Cli {
     /// the scores, instead of training episodes.
     #[arg(long)]
     evaluator: bool,
+    /// Be this host's weights relay: follow the learner's weights with one stream and publish
+    /// them on the host's shared memory for its actors started with `--weights host`.
+    #[arg(long, conflicts_with = "evaluator")]
+    relay: bool,
+    /// Where a training actor's weights come from: auto (the learner's shared memory on its
+    /// host, else a stream of its own), stream, or host (the host's shared memory: the
+    /// learner's, or the host's relay's).
+    #[arg(long, env = "TGPO_WEIGHTS", default_value = "auto")]
+    weights: tgpo_actor::role::weights::WeightsFrom,
     /// File holding the cluster token (or give the token itself in TGPO_TOKEN).
     #[arg(long, env = "TGPO_TOKEN_FILE")]
     token_file: Option<PathBuf>,
@@ -249,6 +258,9 @@ fn run_role(cli: Cli) -> anyhow::Result<()> {
         let creds = creds.as_evaluator().map_err(anyhow::Error::msg)?;
         return tgpo_actor::role::evaluator::run(&learner_addr, creds, cancel);
     }
+    if cli.relay {
+        return tgpo_actor::role::relay::run(&learner_addr, creds, cancel);
+    }
     let opts = ActorOptions {
         learner_addr,
         envs: cli.envs,
@@ -256,6 +268,7 @@ fn run_role(cli: Cli) -> anyhow::Result<()> {
         max_episodes: cli.max_episodes,
         creds,
         targets: cli.target,
+        weights: cli.weights,
     };
     tgpo_actor::role::train::run(opts, cancel)
 }

@@ -1,9 +1,13 @@
 //! Who and where this process is: the host identity that decides whether shared memory can
 //! work between two processes, and the peak memory every `bench` line reports.
 
-/// This host's identity: /etc/machine-id, else the hostname. Two processes with the same id can
-/// meet over shared memory.
+/// This host's identity: `TGPO_HOST_ID` where set (processes of one machine that should count
+/// as separate hosts, as the tests' relay does), else /etc/machine-id, else the hostname. Two
+/// processes with the same id can meet over shared memory.
 pub fn host_id() -> String {
+    if let Some(id) = std::env::var("TGPO_HOST_ID").ok().filter(|s| !s.is_empty()) {
+        return id;
+    }
     std::fs::read_to_string("/etc/machine-id")
         .ok()
         .map(|s| s.trim().to_string())

@@ -15,6 +15,8 @@ use ring::hmac;
 pub enum ActorRole {
     Train,
     Evaluate,
+    /// Follows the weights for the actors of its host (`actor relay`).
+    Relay,
 }
 
 impl ActorRole {
@@ -22,6 +24,7 @@ impl ActorRole {
         match self {
             ActorRole::Train => "t",
             ActorRole::Evaluate => "e",
+            ActorRole::Relay => "r",
         }
     }
 }
@@ -111,6 +114,7 @@ impl IdentityKey {
         let role = match parts.next()? {
             "t" => ActorRole::Train,
             "e" => ActorRole::Evaluate,
+            "r" => ActorRole::Relay,
             _ => return None,
         };
         let hex = parts.next()?;

@@ -54,6 +54,14 @@ impl WeightsPublisher {
         Ok(Self { publisher, _node: node })
     }
 
+    /// Connects subscribers that came since the last publish and hands them the newest
+    /// weights (history 1): a relay calls it between versions, so that an actor that starts
+    /// while the learner is idle gets the weights at once.
+    pub fn connect_new_subscribers(&self) -> Result<(), String> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.publisher.update_connections().map_err(|e| format!("weights: {e:?}"))
+    }
+
     pub fn publish(&self, version: u64, blob: &[u8]) -> Result<(), String> {
         let mut s = self.publisher.loan_slice_uninit(blob.len()).map_err(|e| format!("weights: {e:?}"))?;
         *s.user_header_mut() = version;

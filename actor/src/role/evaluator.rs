@@ -178,7 +178,7 @@ pub fn run(
         n => Cadence::Episodes(n),
     };
     let first = link.first_policies()?;
-    let source = weights::source(&link, link.same_host(), first.stamp(), cancel.clone());
+    let source = weights::source(&link, link.same_host(), false, first.stamp(), cancel.clone());
     info!(
         actor_id = link.actor_id(),
         every_s = t.validate_every_s,

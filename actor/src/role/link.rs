@@ -21,6 +21,8 @@ pub(crate) enum Role {
     Train,
     /// Validates each new policy with mean-action test jumps and reports the scores.
     Evaluate,
+    /// Follows the weights and publishes them on its host's shared memory (`--relay`).
+    Relay,
 }
 
 pub(crate) struct LearnerLink {
@@ -57,6 +59,7 @@ impl LearnerLink {
             pid: std::process::id(),
             envs: envs as u32,
             evaluator: role == Role::Evaluate,
+            relay: role == Role::Relay,
         };
         let client = retry(&rt, &cancel, "connecting to the learner", || connect(url, &creds))?;
         let hello = retry(&rt, &cancel, "hello", || {

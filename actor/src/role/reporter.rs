@@ -74,6 +74,7 @@ impl Reporter {
                         hostname: tgpo_proto::host::hostname(),
                         pid: std::process::id(),
                         evaluator: false,
+                        relay: false,
                     };
                     (req, g.done)
                 };

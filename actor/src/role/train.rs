@@ -19,7 +19,7 @@ use crate::config::Config;
 use crate::role::link::{LearnerLink, Role};
 use crate::role::reporter::{Figures, Reporter};
 use crate::role::sink::{Delivery, ReplayAddress};
-use crate::role::weights::{self, Policies};
+use crate::role::weights::{self, Policies, WeightsFrom};
 use crate::sim::robot::RobotModel;
 use crate::sim::spaces::{Action, Observation};
 use crate::task::env::{Episode, JumpEnv, Transition};
@@ -35,6 +35,8 @@ pub struct ActorOptions {
     pub creds: tgpo_proto::net::ClientCreds,
     /// The x_d and z_d ranges this actor draws targets from (`--target`), instead of the run's.
     pub targets: Option<[[f32; 2]; 2]>,
+    /// Where its weights come from (`--weights`).
+    pub weights: WeightsFrom,
 }
 
 /// The wire row of an environment transition (observations scaled as the networks see them).
@@ -138,10 +140,16 @@ pub fn run(opts: ActorOptions, cancel: CancellationToken) -> anyhow::Result<()> 
     let buffer = link.cfg.training.actor_buffer_episodes;
     let mut delivery = Delivery::connect(opts.transport, addr, actor_id, link.rt.handle().clone(), buffer)?;
     let first = link.first_policies()?;
-    // Weights over shared memory come from the learner's host only (transitions may go over
-    // shared memory to a standalone replay on another host, e.g. a container sharing its IPC).
-    let shm_weights = delivery.transport() == Some(Transport::Shm) && link.same_host();
-    let source = weights::source(&link, shm_weights, first.stamp(), cancel.clone());
+    // By default weights over shared memory come from the learner's host only (transitions
+    // may go over shared memory to a standalone replay on another host, e.g. a container
+    // sharing its IPC); `--weights host` reads the host's channel wherever it is, which a relay
+    // publishes off the learner's host.
+    let (shm_weights, wait) = match opts.weights {
+        WeightsFrom::Auto => (delivery.transport() == Some(Transport::Shm) && link.same_host(), false),
+        WeightsFrom::Stream => (false, false),
+        WeightsFrom::Host => (true, !link.same_host()),
+    };
+    let source = weights::source(&link, shm_weights, wait, first.stamp(), cancel.clone());
     let mut policies = Policies::new(first, source, &link.hello.run_id);
     info!(
         actor_id,

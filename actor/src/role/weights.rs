@@ -45,34 +45,113 @@ impl GrpcWeights {
     /// Starts the stream on the link's runtime, from weights `have` = (incarnation, version)
     /// on; it reconnects until `cancel` fires.
     pub(crate) fn start(link: &LearnerLink, have: (u32, u64), cancel: CancellationToken) -> Self {
-        let slot = Arc::new(Mutex::new(None));
-        let (url, id, s) = (link.url().to_string(), link.actor_id(), slot.clone());
-        let creds = link.creds.clone();
-        link.rt.spawn(async move {
-            tokio::select! {
-                _ = watch_policy(url, creds, id, have, s) => {}
-                _ = cancel.cancelled() => {}
-            }
-        });
+        let slot: Slot = Arc::new(Mutex::new(None));
+        let s = slot.clone();
+        watch(link, have, cancel, move |v, blob| *tgpo_proto::sync::lock(&s) = Some((v, blob)));
         Self(slot)
     }
 }
 
-/// The weights channel this actor should read: shared memory when `shm` and it opens, else
-/// the learner's stream.
+/// Follows the learner's WatchPolicy stream on the link's runtime from weights `have` =
+/// (incarnation, version) on, handing each version to `deliver`; it reconnects until `cancel`
+/// fires.
+pub(crate) fn watch(
+    link: &LearnerLink,
+    have: (u32, u64),
+    cancel: CancellationToken,
+    deliver: impl FnMut(u64, Vec<u8>) + Send + 'static,
+) {
+    let (url, id, creds) = (link.url().to_string(), link.actor_id(), link.creds.clone());
+    link.rt.spawn(async move {
+        tokio::select! {
+            _ = watch_policy(url, creds, id, have, deliver) => {}
+            _ = cancel.cancelled() => {}
+        }
+    });
+}
+
+/// Where a training actor takes its weights from (`actor --weights`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum WeightsFrom {
+    /// The learner's shared memory on its host when transitions go over shared memory, else
+    /// the learner's stream.
+    Auto,
+    /// A WatchPolicy stream of this actor's own from the learner.
+    Stream,
+    /// The host's shared-memory channel, published by the learner on its own host or by the
+    /// host's relay (`actor --relay`) elsewhere: one stream per host, not per actor.
+    Host,
+}
+
+/// The shared-memory weights channel of this host off the learner's: the learner's service
+/// name and this host's id (letters and digits), published by the host's relay.
+pub(crate) fn host_channel(link: &LearnerLink) -> String {
+    let id: String =
+        tgpo_proto::host::host_id().chars().filter(char::is_ascii_alphanumeric).take(64).collect();
+    format!("{}/host/{id}", link.hello.weights_shm_service)
+}
+
+/// How long a `--weights host` actor waits for the host's channel to hand it the current
+/// weights (history 1: at once when a publisher is there) before it takes a stream.
+const HOST_CHANNEL_WAIT: Duration = Duration::from_secs(10);
+
+/// The weights channel this actor should read: shared memory when `shm` and it opens (with
+/// `wait_for_publisher`, once it has given the weights newer than `have`), else the learner's
+/// stream.
 pub(crate) fn source(
     link: &LearnerLink,
     shm: bool,
+    wait_for_publisher: bool,
     have: (u32, u64),
     cancel: CancellationToken,
 ) -> Box<dyn WeightSource> {
     if shm {
-        match WeightsSubscriber::open(&link.hello.weights_shm_service) {
-            Ok(s) => return Box::new(ShmWeights(s)),
+        let service =
+            if link.same_host() { link.hello.weights_shm_service.clone() } else { host_channel(link) };
+        match WeightsSubscriber::open(&service) {
+            Ok(s) if !wait_for_publisher => return Box::new(ShmWeights(s)),
+            Ok(s) => {
+                if let Some(first) = first_on_channel(&s, link) {
+                    return Box::new(Primed(Some(first), ShmWeights(s)));
+                }
+                warn!(
+                    %service,
+                    "no weights on this host's shared memory in {HOST_CHANNEL_WAIT:?} (is the host's `actor --relay` running?); using the learner's stream"
+                );
+            }
             Err(e) => warn!("weights over shared memory unavailable ({e}); using the learner's stream"),
         }
     }
     Box::new(GrpcWeights::start(link, have, cancel))
+}
+
+/// The first weights the host's channel gives within [`HOST_CHANNEL_WAIT`].
+fn first_on_channel(s: &WeightsSubscriber, link: &LearnerLink) -> Option<(u64, Vec<u8>)> {
+    let until = std::time::Instant::now() + HOST_CHANNEL_WAIT;
+    while std::time::Instant::now() < until {
+        match s.latest() {
+            Ok(Some(w)) => return Some(w),
+            Ok(None) => {}
+            Err(e) => {
+                warn!("weights over shared memory: {e}");
+                return None;
+            }
+        }
+        if link.wait(Duration::from_millis(50)) {
+            return None;
+        }
+    }
+    None
+}
+
+/// A source whose first weights were read already.
+struct Primed(Option<(u64, Vec<u8>)>, ShmWeights);
+
+impl WeightSource for Primed {
+    fn latest(&mut self) -> Option<(u64, Vec<u8>)> {
+        let newer = self.1.latest();
+        newer.or_else(|| self.0.take())
+    }
 }
 
 /// The policies an actor acts with, switched to newer weights between episodes.
@@ -129,7 +208,7 @@ async fn watch_policy(
     creds: tgpo_proto::net::ClientCreds,
     actor_id: u32,
     mut have: (u32, u64),
-    slot: Slot,
+    mut deliver: impl FnMut(u64, Vec<u8>),
 ) {
     let mut wait = Duration::from_millis(100);
     loop {
@@ -147,7 +226,7 @@ async fn watch_policy(
                 wait = Duration::from_millis(100);
                 while let Ok(Some(u)) = stream.message().await {
                     have = (u.incarnation, u.version);
-                    *tgpo_proto::sync::lock(&slot) = Some((u.version, u.policy_blob.into()));
+                    deliver(u.version, u.policy_blob.into());
                 }
             }
         }

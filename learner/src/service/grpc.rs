@@ -263,11 +263,10 @@ impl LearnerApi for LearnerGrpc {
         }
         let actor_id =
             s.run.ids.next().map_err(|e| Status::unavailable(format!("recording actor ids: {e}")))?;
-        let role = if req.evaluator { Role::Evaluate } else { Role::Train };
+        let role = Role::of(req.evaluator, req.relay);
         s.actors.add(actor_id, ActorEntry::joined(req.hostname.clone(), req.pid, role));
-        tracing::info!(actor_id, host = %req.hostname, pid = req.pid, evaluator = req.evaluator, "actor joined");
-        let actor_role = if req.evaluator { ActorRole::Evaluate } else { ActorRole::Train };
-        let actor_credential = s.run.identity.issue(s.run.run_id_u64(), actor_id, actor_role);
+        tracing::info!(actor_id, host = %req.hostname, pid = req.pid, role = role.name(), "actor joined");
+        let actor_credential = s.run.identity.issue(s.run.run_id_u64(), actor_id, role.credential());
         let policy = s.policy.newest();
         let run = &s.run;
         Ok(Response::new(pb::HelloReply {

@@ -17,13 +17,34 @@ pub(crate) enum Role {
     #[default]
     Train,
     Evaluate,
+    Relay,
 }
 
 impl Role {
+    /// The role a Hello or a Report names.
+    pub(crate) fn of(evaluator: bool, relay: bool) -> Self {
+        match (evaluator, relay) {
+            (true, _) => Role::Evaluate,
+            (false, true) => Role::Relay,
+            (false, false) => Role::Train,
+        }
+    }
+
+    /// The role its credential carries.
+    pub(crate) fn credential(self) -> tgpo_proto::identity::ActorRole {
+        use tgpo_proto::identity::ActorRole;
+        match self {
+            Role::Train => ActorRole::Train,
+            Role::Evaluate => ActorRole::Evaluate,
+            Role::Relay => ActorRole::Relay,
+        }
+    }
+
     pub(crate) fn name(self) -> &'static str {
         match self {
             Role::Train => "train",
             Role::Evaluate => "evaluate",
+            Role::Relay => "relay",
         }
     }
 }
@@ -282,7 +303,7 @@ impl ActorRegistry {
         let a = actors.entry(r.actor_id).or_insert_with(|| ActorEntry {
             hostname: r.hostname.clone(),
             pid: r.pid,
-            role: if r.evaluator { Role::Evaluate } else { Role::Train },
+            role: Role::of(r.evaluator, r.relay),
             backing: Backing { last_stored: stored, ..Default::default() },
             ..Default::default()
         });
