@@ -96,8 +96,8 @@ pub(crate) fn host_channel(link: &LearnerLink) -> String {
 const HOST_CHANNEL_WAIT: Duration = Duration::from_secs(10);
 
 /// The weights channel this actor should read: shared memory when `shm` and it opens (with
-/// `wait_for_publisher`, once it has given the weights newer than `have`), else the learner's
-/// stream.
+/// `wait_for_publisher`, once a publisher has handed it weights within [`HOST_CHANNEL_WAIT`]),
+/// else the learner's stream from `have` on.
 pub(crate) fn source(
     link: &LearnerLink,
     shm: bool,
