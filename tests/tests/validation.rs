@@ -29,5 +29,10 @@ fn the_evaluator_validates_by_training_episodes_when_asked() {
         text.lines().skip(1).map(|l| l.split(',').nth(e).unwrap().parse().unwrap()).collect();
     assert!((3..=4).contains(&rows.len()), "one validation per 100 episodes and the last: {rows:?}");
     assert!(rows[0] >= 100, "none before the run's 100th episode: {rows:?}");
-    assert!(rows.windows(2).all(|w| w[0] < w[1]), "{rows:?}");
+    // The last validation, when the run ends, may come at the count of the one before it.
+    assert!(rows.windows(2).all(|w| w[0] <= w[1]), "{rows:?}");
+    assert!(
+        rows[..rows.len() - 1].windows(2).all(|w| w[1] >= w[0] + 50),
+        "about 100 episodes apart: {rows:?}"
+    );
 }
